@@ -1,0 +1,64 @@
+cmake_minimum_required(VERSION 3.20)
+project(handsculpt VERSION 0.1.0 LANGUAGES CXX)
+
+# The core is a plain C++ library; the Python module and the C++ tests are optional layers on top.
+if(DEFINED SKBUILD)
+  set(_handsculpt_python_default ON)
+else()
+  set(_handsculpt_python_default OFF)
+endif()
+option(HANDSCULPT_PYTHON "Build the pybind11 module handsculpt._core" ${_handsculpt_python_default})
+option(HANDSCULPT_TESTS "Build the GoogleTest suite (run by ctest)" OFF)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(glm CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+add_library(handsculpt_core STATIC
+  cpp/src/bspline.cpp
+  cpp/src/grid.cpp
+  cpp/src/surface.cpp
+  cpp/src/projection.cpp
+  cpp/src/locator.cpp
+  cpp/src/binding.cpp
+  cpp/src/deform.cpp
+  cpp/src/parallel.cpp
+)
+add_library(handsculpt::core ALIAS handsculpt_core)
+target_include_directories(handsculpt_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>)
+target_link_libraries(handsculpt_core PUBLIC glm::glm Threads::Threads)
+# Portable baseline (any x86-64); the hot kernels carry their own run-time dispatched clones.
+# -fno-math-errno lets sqrt vectorise (errno is never read).
+target_compile_options(handsculpt_core PRIVATE -O3 -fno-math-errno -Wall -Wextra -Wpedantic)
+
+if(HANDSCULPT_PYTHON)
+  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  python_add_library(_core MODULE
+    cpp/bindings/module.cpp
+    cpp/bindings/bind_surface.cpp
+    cpp/bindings/bind_binding.cpp
+    WITH_SOABI)
+  target_link_libraries(_core PRIVATE handsculpt::core pybind11::headers)
+  install(TARGETS _core DESTINATION handsculpt)
+endif()
+
+if(HANDSCULPT_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_executable(handsculpt_tests
+    tests/cpp/bspline_test.cpp
+    tests/cpp/locator_test.cpp
+    tests/cpp/surface_test.cpp
+    tests/cpp/deform_test.cpp)
+  target_link_libraries(handsculpt_tests PRIVATE handsculpt::core GTest::gtest_main)
+  include(GoogleTest)
+  gtest_discover_tests(handsculpt_tests)
+endif()

@@ -1,0 +1,69 @@
+// Binding mesh vertices to the hand surface (paper §4) and deforming them with it (paper §5).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "handsculpt/projection.hpp"
+#include "handsculpt/surface.hpp"
+
+namespace handsculpt {
+
+// How the border weight falls from 1 at the inner edge of the border ring to 0 at its outer edge.
+enum class Ramp {
+  kLinear,  // the paper's: proportional to the parametric distance from the outer edge
+  kSmooth,  // smoothstep of the linear ramp (C1 at both edges of the ring)
+  kNone,    // weight 1 everywhere: the border deforms like the rest of the hand
+};
+
+struct BindOptions {
+  // Refine the triangle hit with Newton steps so that S(u, v) lies exactly on the ray; with the
+  // hand at its bind pose deformation then returns every vertex where it was. false reproduces
+  // the paper (S(u, v) of the barycentric (u, v) is off the ray).
+  bool refine = true;
+  Ramp ramp = Ramp::kLinear;
+};
+
+// Marks an unmapped vertex in Binding::patch.
+inline constexpr std::uint8_t kNoPatch = 0xff;
+
+// Per-vertex mapping of a mesh onto a hand surface, plus what deformation needs of bind time.
+struct Binding {
+  std::vector<float> uv;            // (n, 2) surface parameters
+  std::vector<float> distance;      // (n,) signed d: V = S(u, v) + d [P_c - S(u, v)]_I
+  std::vector<float> weight;        // (n,) border weight in [0, 1]
+  std::vector<std::uint8_t> mapped; // (n,) 1 where the ray met the hand
+  std::vector<std::uint8_t> patch;  // (n,) derived: span_u * 6 + span_v, or kNoPatch
+
+  Parameters params_u{}, params_v{};  // the surface parameters the uv refer to
+  ControlNet control_points{};        // the bind-pose control net (parallel mode and fallbacks)
+  Projection projection;              // the bind-time projection
+  bool refined = true;
+  std::size_t refine_failures = 0;  // vertices left unmapped because Newton did not converge
+
+  std::size_t size() const { return distance.size(); }
+  std::size_t mapped_count() const;
+
+  // Checks a binding restored from saved arrays (sizes, finiteness, ranges) and derives `patch`.
+  // Throws std::invalid_argument naming the offending field.
+  void Validate();
+};
+
+// Maps n vertices (xyz, flat) onto the hand. Threaded; results do not depend on the thread count.
+// Throws std::invalid_argument on non-finite vertices or a hand without a palm plane.
+Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
+             const Projection& proj, const BindOptions& options = {});
+
+// Equation (7) with the border weights: writes n deformed vertices to out (n * 3 floats, which must
+// not overlap vertices). vertices are the rest positions the binding was made from; proj may differ
+// from the bind-time projection. Threaded, allocation-free, identical for any thread count.
+// Throws std::invalid_argument if n or the surface's parameters do not match the binding.
+void Deform(const Binding& binding, const float* vertices, std::size_t n,
+            const HandSurface& surface, const Projection& proj, float* out);
+
+// Bytes Deform reads and writes per vertex, for the memory-bandwidth comparison of the benchmark.
+inline constexpr std::size_t kDeformBytesRead = 2 * 4 + 4 + 4 + 1 + 3 * 4;
+inline constexpr std::size_t kDeformBytesWritten = 3 * 4;
+
+}  // namespace handsculpt

@@ -1,0 +1,10 @@
+// HandSculpt's core: include this for the whole C++ API.
+#pragma once
+
+#include "handsculpt/binding.hpp"
+#include "handsculpt/bspline.hpp"
+#include "handsculpt/grid.hpp"
+#include "handsculpt/locator.hpp"
+#include "handsculpt/parallel.hpp"
+#include "handsculpt/projection.hpp"
+#include "handsculpt/surface.hpp"

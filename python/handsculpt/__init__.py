@@ -1,0 +1,37 @@
+"""HandSculpt: sculpt meshes with a glove-driven parametric hand surface.
+
+After Wong, Lau and Ma, "Virtual 3D Sculpturing with a Parametric Hand Surface". The maths lives
+in the C++ module ``handsculpt._core``; this package re-exports it.
+"""
+
+from ._core import (
+    Binding,
+    CentralProjection,
+    HandSurface,
+    ParallelProjection,
+    Projection,
+    bind,
+    chord_parameters,
+    deform,
+    extend_grid,
+    get_num_threads,
+    set_num_threads,
+    uniform_parameters,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Binding",
+    "CentralProjection",
+    "HandSurface",
+    "ParallelProjection",
+    "Projection",
+    "bind",
+    "chord_parameters",
+    "deform",
+    "extend_grid",
+    "get_num_threads",
+    "set_num_threads",
+    "uniform_parameters",
+]
