@@ -4,6 +4,7 @@ After Wong, Lau and Ma, "Virtual 3D Sculpturing with a Parametric Hand Surface".
 in the C++ module ``handsculpt._core``; this package re-exports it.
 """
 
+from . import sample
 from ._core import (
     Binding,
     CentralProjection,
@@ -33,5 +34,6 @@ __all__ = [
     "extend_grid",
     "get_num_threads",
     "set_num_threads",
+    "sample",
     "uniform_parameters",
 ]

@@ -1,0 +1,50 @@
+"""Shared hands and meshes for the Python tests."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import handsculpt as hs
+from handsculpt import sample
+
+# Border width used by the tests' hands, in the hand's millimetres.
+BORDER = 15.0
+
+
+def curved_grid7(closure: float = 0.4, border: float = BORDER) -> np.ndarray:
+    return hs.extend_grid(sample.grasp_grid(closure), border)
+
+
+def random_grid7(rng: np.random.Generator, noise: float = 4.0) -> np.ndarray:
+    """A hand-like 7x7 grid with random bumps: a flat 7x7 lattice plus noise."""
+    i, j = np.meshgrid(np.arange(7.0), np.arange(7.0), indexing="ij")
+    grid = np.stack([i * 20.0, j * 25.0, np.zeros_like(i)], axis=-1)
+    return grid + rng.normal(scale=noise, size=grid.shape)
+
+
+def cloud_in_front(surface: hs.HandSurface, n: int, rng: np.random.Generator,
+                   depth: tuple[float, float] = (5.0, 60.0)) -> np.ndarray:
+    """Points hovering over the hand on its palm side (between the hand and a centre in front)."""
+    uv = rng.uniform(0.02, 0.98, size=(n, 2))
+    base = surface.evaluate(uv)
+    normal = surface.palm_normal
+    heights = rng.uniform(*depth, size=(n, 1))
+    return (base + heights * normal).astype(np.float32)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def surface() -> hs.HandSurface:
+    grid = curved_grid7()
+    return hs.HandSurface(grid, *hs.chord_parameters(grid))
+
+
+@pytest.fixture(autouse=True)
+def restore_threads():
+    yield
+    hs.set_num_threads(0)
