@@ -52,8 +52,9 @@ void BindSurface(py::module_& m) {
       "chord_parameters",
       [](py::handle grid7) {
         const Grid7 g = AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize);
-        return py::make_tuple(ToArray(ChordParameters(g, Direction::kU)),
-                              ToArray(ChordParameters(g, Direction::kV)));
+        const Parameters u = ChordParameters(g, Direction::kU);
+        const Parameters v = ChordParameters(g, Direction::kV);
+        return py::make_tuple(ToArray(u), ToArray(v));
       },
       py::arg("grid7"),
       "Averaged chord-length parameters (u, v) of a (7, 7, 3) grid: u between rows, v between "

@@ -26,7 +26,7 @@ template <typename T>
 py::array_t<T, py::array::c_style> AsArray(py::handle obj, const char* name,
                                            std::initializer_list<py::ssize_t> shape) {
   py::array_t<T, py::array::c_style> a;
-  // forcecast would take strings as numbers; numpy's own cast rules say what converts.
+  // Only numeric kinds convert: forcecast alone would parse strings as numbers.
   {
     py::object numpy = py::module_::import("numpy");
     try {
@@ -37,7 +37,7 @@ py::array_t<T, py::array::c_style> AsArray(py::handle obj, const char* name,
                                     ShapeText(shape) + ", got dtype " +
                                     py::str(py::cast<py::array>(arr).dtype()).cast<std::string>());
       }
-      a = py::array_t<T, py::array::c_style>::ensure(arr);
+      a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(arr);
     } catch (const py::error_already_set& e) {
       throw std::invalid_argument(std::string(name) + ": expected an array of shape " +
                                   ShapeText(shape) + " (" + e.what() + ")");
