@@ -1,7 +1,10 @@
 // handsculpt._core: the Python module of the core.
 #include <pybind11/stl.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 
 #include "convert.hpp"
@@ -90,4 +93,38 @@ PYBIND11_MODULE(_core, m) {
 
   BindSurface(m);
   BindBinding(m);
+
+  // Benchmark helpers (scripts/bench): timings taken inside C++, free of Python call overhead.
+  m.def(
+      "_time_refit",
+      [](HandSurface& surface, py::handle grid7, int repeats) {
+        const Grid7 g = AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize);
+        py::gil_scoped_release release;
+        const auto start = std::chrono::steady_clock::now();
+        for (int r = 0; r < repeats; ++r) surface.Refit(g);
+        const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
+        return took.count() / std::max(repeats, 1);
+      },
+      py::arg("surface"), py::arg("grid7"), py::arg("repeats"),
+      "Seconds per HandSurface refit, timed in C++ over `repeats` calls.");
+  m.def(
+      "_parallel_copy",
+      [](py::array_t<std::uint8_t, py::array::c_style> src,
+         py::array_t<std::uint8_t, py::array::c_style> dst) {
+        if (src.size() != dst.size()) throw std::invalid_argument("dst: size differs from src");
+        const std::uint8_t* from = src.data();
+        std::uint8_t* to = dst.mutable_data();
+        const std::size_t n = std::size_t(src.size());
+        // Blocks as large as the deform kernel's (8192 vertices of 41 bytes).
+        constexpr std::size_t kBlock = 8192 * 41;
+        py::gil_scoped_release release;
+        ParallelFor((n + kBlock - 1) / kBlock, [&](std::size_t t) {
+          const std::size_t begin = t * kBlock, end = std::min(n, begin + kBlock);
+          std::memcpy(to + begin, from + begin, end - begin);
+        });
+      },
+      py::arg("src"), py::arg("dst"),
+      "Copies bytes on all kernel threads: the memory-bandwidth bound of the benchmark.");
+  m.attr("DEFORM_BYTES_READ") = kDeformBytesRead;
+  m.attr("DEFORM_BYTES_WRITTEN") = kDeformBytesWritten;
 }

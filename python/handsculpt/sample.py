@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["grasp_grid", "grasp_sequence"]
+__all__ = ["grasp_grid", "grasp_sequence", "uv_sphere"]
 
 # Knuckle positions (x, y) in the palm plane and phalanx lengths (proximal, middle, distal), in
 # millimetres, for an average adult hand; the thumb is modelled as a short finger on the side.
@@ -61,3 +61,34 @@ def grasp_sequence(frames: int, scale: float = 1.0) -> np.ndarray:
     t = np.linspace(0.0, 1.0, frames)
     eased = t * t * (3.0 - 2.0 * t)
     return np.stack([grasp_grid(c, scale) for c in eased])
+
+
+def uv_sphere(vertices: int, center=(0.0, 0.0, 0.0), radius: float = 1.0):
+    """A UV sphere with about `vertices` vertices: (vertices (n, 3) float32, faces (m, 3) int32).
+
+    Vertices run ring by ring from pole to pole, the order a modeller's mesh has, and the faces
+    are triangles (each quad split in two).
+    """
+    if vertices < 6:
+        raise ValueError(f"vertices: expected at least 6, got {vertices}")
+    rings = max(2, int(round(np.sqrt(vertices / 2.0))))
+    segments = max(3, int(round((vertices - 2) / (rings - 1))))
+    theta = np.linspace(0.0, np.pi, rings + 1)[1:-1]
+    phi = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    body = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
+    points = np.vstack([[0.0, 0.0, 1.0], body, [0.0, 0.0, -1.0]])
+    points = points * radius + np.asarray(center, dtype=np.float64)
+
+    def ring(k):  # vertex indices of ring k (0-based among the body rings)
+        return 1 + k * segments + np.arange(segments)
+
+    nxt = np.roll(np.arange(segments), -1)
+    faces = [np.column_stack([np.zeros(segments, int), ring(0)[nxt], ring(0)])]
+    for k in range(rings - 2):
+        a, b = ring(k), ring(k + 1)
+        faces.append(np.column_stack([a, a[nxt], b[nxt]]))
+        faces.append(np.column_stack([a, b[nxt], b]))
+    last = len(points) - 1
+    faces.append(np.column_stack([np.full(segments, last), ring(rings - 2), ring(rings - 2)[nxt]]))
+    return points.astype(np.float32), np.vstack(faces).astype(np.int32)

@@ -363,23 +363,22 @@ TEST(BasisTest, UniformKnotValuesMatchClosedForms) {
   // Given uniform clamped knots {0,0,0,0,1/6,..,5/6,1,1,1,1}.
   const Parameters p = Uniform();
   const Knots k = MakeKnots(p);
-  // The textbook values: at the first interior knot 1/4, 7/12, 1/6; in the uniform middle
-  // (knots 1/3 .. 2/3, whose supports hold no repeated knot) 1/6, 2/3, 1/6.
+  // The textbook values (h = 1/6): next to the clamped ends 1/4, 7/12, 1/6 (the end knot's
+  // multiplicity shortens the supports), elsewhere the uniform 1/6, 2/3, 1/6.
   const double expected[5][3] = {{1.0 / 4, 7.0 / 12, 1.0 / 6},
-                                 {1.0 / 4, 7.0 / 12, 1.0 / 6},
                                  {1.0 / 6, 2.0 / 3, 1.0 / 6},
-                                 {1.0 / 6, 7.0 / 12, 1.0 / 4},
+                                 {1.0 / 6, 2.0 / 3, 1.0 / 6},
+                                 {1.0 / 6, 2.0 / 3, 1.0 / 6},
                                  {1.0 / 6, 7.0 / 12, 1.0 / 4}};
-  // At the second knot N_2 = (1/6)^2 / ((1/2)(1/3)) = 1/6 and N_4 = (1/6)^2/((1/2)(1/3)) = 1/6.
-  const double second[3] = {1.0 / 6, 2.0 / 3, 1.0 / 6};
 
   for (int i = 1; i <= 5; ++i) {
     // When evaluating at the interior knot p_i.
     double ders[1][4];
     BasisDerivatives(k, i, p[i], 0, ders);
     // Then N_i, N_{i+1}, N_{i+2} take the closed-form values.
-    const double* want = (i == 2 || i == 4) ? second : expected[i - 1];
-    for (int j = 0; j < 3; ++j) EXPECT_NEAR(ders[0][j], want[j], kBasisTolerance) << i << j;
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_NEAR(ders[0][j], expected[i - 1][j], kBasisTolerance) << "knot " << i << " j=" << j;
+    }
   }
   // And at the ends only the end basis function is 1 (clamping).
   double ders[1][4];

@@ -1,0 +1,121 @@
+"""HandSculpt benchmark: fit, bind and deform side by side with the paper and the targets.
+
+Run through scripts/bench. Prints one Markdown table; every figure is measured in this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+import handsculpt as hs
+from handsculpt import _core, sample
+
+PAPER_FIT_S = (5e-3, 10e-3)    # Table 1 text: 0.005 s to 0.01 s per fit (SGI Indigo2, 200 MHz)
+PAPER_BIND_S = 0.5e-3          # per vertex
+PAPER_DEFORM_S = 0.05e-3       # per vertex
+
+
+def best_of(fn, repeats: int) -> float:
+    """The fastest of `repeats` timed calls (the least disturbed by a shared machine)."""
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def median_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def fmt_time(seconds: float) -> str:
+    if seconds < 1e-6:
+        return f"{seconds * 1e9:.0f} ns"
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.2f} µs"
+    if seconds < 1.0:
+        return f"{seconds * 1e3:.2f} ms"
+    return f"{seconds:.2f} s"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--repeats", type=int, default=30, help="deform frames timed per size")
+    args = parser.parse_args()
+
+    bind_grid = hs.extend_grid(sample.grasp_grid(0.0), 20.0)
+    frame_grid = hs.extend_grid(sample.grasp_grid(0.6), 20.0)
+    surface = hs.HandSurface(bind_grid, *hs.chord_parameters(bind_grid))
+    proj = hs.CentralProjection.from_palm(surface, 250.0)
+    center = surface.palm_center + 60.0 * surface.palm_normal
+
+    fit_cpp = _core._time_refit(surface, frame_grid, 200_000)
+    fit_py = best_of(lambda: surface.refit(frame_grid), 2000)
+    surface.refit(bind_grid)
+
+    rows = [
+        ("fit (9x9 control points, C++)", "—", f"{fmt_time(PAPER_FIT_S[0])}–{fmt_time(PAPER_FIT_S[1])}",
+         "≤ 5 µs", fmt_time(fit_cpp), "—", ""),
+        ("fit through Python `refit()`", "—", "", "", fmt_time(fit_py), "—", ""),
+    ]
+    for n in args.sizes:
+        vertices, _ = sample.uv_sphere(n, center, 55.0)
+        n = len(vertices)
+        repeats_bind = 3 if n >= 1_000_000 else 5
+        binding = hs.bind(vertices, surface, proj)
+        t_bind = best_of(lambda: hs.bind(vertices, surface, proj), repeats_bind)
+        surface.refit(frame_grid)
+        out = np.empty_like(vertices)
+        hs.deform(binding, vertices, surface, proj, out=out)  # warm up
+        t_deform = median_of(lambda: hs.deform(binding, vertices, surface, proj, out=out),
+                             args.repeats)
+        hs.set_num_threads(1)
+        t_deform_1 = median_of(lambda: hs.deform(binding, vertices, surface, proj, out=out),
+                               max(5, args.repeats // 3))
+        hs.set_num_threads(0)
+        traffic = n * (_core.DEFORM_BYTES_READ + _core.DEFORM_BYTES_WRITTEN)
+        src = np.ones(traffic // 2, np.uint8)
+        dst = np.empty_like(src)
+        _core._parallel_copy(src, dst)
+        t_copy = median_of(lambda: _core._parallel_copy(src, dst), args.repeats)
+        surface.refit(bind_grid)
+
+        mapped = f"{binding.mapped_count / n:.0%} mapped"
+        bind_target = "1M in ≤ 0.5 s" if n == 1_000_000 else ""
+        deform_target = "1M in ≤ 5 ms" if n == 1_000_000 else ""
+        rows += [
+            (f"bind, {n:,} vertices ({mapped})", f"{n:,}", fmt_time(PAPER_BIND_S * n), bind_target,
+             fmt_time(t_bind), fmt_time(t_bind / n), f"{PAPER_BIND_S * n / t_bind:,.0f}x"),
+            (f"deform, {n:,} vertices", f"{n:,}", fmt_time(PAPER_DEFORM_S * n), deform_target,
+             fmt_time(t_deform), fmt_time(t_deform / n), f"{PAPER_DEFORM_S * n / t_deform:,.0f}x"),
+            (f"deform, 1 thread", f"{n:,}", "", "", fmt_time(t_deform_1), fmt_time(t_deform_1 / n), ""),
+            (f"bandwidth bound: copy {traffic / 1e6:.1f} MB (all threads)", f"{n:,}", "", "",
+             fmt_time(t_copy), f"deform / copy = {t_deform / t_copy:.2f}x", "target ≤ 2.5x"),
+        ]
+
+    print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")
+    print(f"deform traffic per vertex: {_core.DEFORM_BYTES_READ} B read + "
+          f"{_core.DEFORM_BYTES_WRITTEN} B written\n")
+    header = ("stage", "vertices", "paper (SGI Indigo², 200 MHz)", "target", "HandSculpt",
+              "per vertex", "speed-up vs paper")
+    print("| " + " | ".join(header) + " |")
+    print("|" + "|".join("---" for _ in header) + "|")
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    main()
