@@ -1,6 +1,7 @@
 #include "handsculpt/binding.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <glm/geometric.hpp>
 #include <stdexcept>
@@ -109,7 +110,6 @@ void Binding::Validate() {
   projection = projection.mode == ProjectionMode::kCentral
                    ? Projection::Central(projection.center)
                    : Projection::Parallel(projection.direction);
-  patch.assign(n, kNoPatch);
   for (std::size_t i = 0; i < n; ++i) {
     if (mapped[i] > 1) fail("mapped: row " + std::to_string(i) + " is not 0 or 1");
     const float u = uv[2 * i], v = uv[2 * i + 1];
@@ -120,9 +120,52 @@ void Binding::Validate() {
     if (!(weight[i] >= 0.0f && weight[i] <= 1.0f)) {
       fail("weight: row " + std::to_string(i) + " is outside [0, 1]");
     }
+  }
+  Schedule();
+}
+
+void Binding::Schedule() {
+  const std::size_t n = size();
+  patch.assign(n, kNoPatch);
+  for (std::size_t i = 0; i < n; ++i) {
     if (mapped[i]) {
-      patch[i] = std::uint8_t(FindSpan(params_u, u) * kSpanCount + FindSpan(params_v, v));
+      patch[i] = std::uint8_t(FindSpan(params_u, uv[2 * i]) * kSpanCount +
+                              FindSpan(params_v, uv[2 * i + 1]));
     }
+  }
+  order.assign(n, 0);
+  runs.clear();
+  blocks.assign((n + kDeformBlock - 1) / kDeformBlock, BlockSchedule{});
+  for (std::size_t blk = 0; blk < blocks.size(); ++blk) {
+    const std::size_t base = blk * kDeformBlock;
+    const std::size_t len = std::min(kDeformBlock, n - base);
+    const std::uint8_t* p = patch.data() + base;
+    std::size_t natural_runs = 1;
+    for (std::size_t k = 1; k < len; ++k) natural_runs += p[k] != p[k - 1];
+    BlockSchedule& schedule = blocks[blk];
+    schedule.first_run = std::uint32_t(runs.size());
+    schedule.sorted = natural_runs > kMaxNaturalRuns;
+    std::uint16_t* ord = order.data() + base;
+    if (schedule.sorted) {
+      // A counting sort by patch (stable, so that each run keeps vertex order).
+      std::array<std::size_t, 257> start{};
+      for (std::size_t k = 0; k < len; ++k) ++start[p[k] + 1];
+      for (int c = 0; c < 256; ++c) start[c + 1] += start[c];
+      std::array<std::size_t, 256> fill{};
+      for (int c = 0; c < 256; ++c) fill[c] = start[c];
+      for (std::size_t k = 0; k < len; ++k) ord[fill[p[k]]++] = std::uint16_t(k);
+    } else {
+      for (std::size_t k = 0; k < len; ++k) ord[k] = std::uint16_t(k);
+    }
+    std::size_t k = 0;
+    while (k < len) {
+      const std::uint8_t c = p[ord[k]];
+      std::size_t end = k + 1;
+      while (end < len && p[ord[end]] == c) ++end;
+      runs.push_back(Run{std::uint16_t(k), std::uint16_t(end - k), c});
+      k = end;
+    }
+    schedule.run_count = std::uint32_t(runs.size() - schedule.first_run);
   }
 }
 
@@ -148,7 +191,6 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
   b.distance.assign(n, 0.0f);
   b.weight.assign(n, 0.0f);
   b.mapped.assign(n, 0);
-  b.patch.assign(n, kNoPatch);
   b.params_u = surface.params_u();
   b.params_v = surface.params_v();
   b.control_points = surface.control_points();
@@ -184,10 +226,10 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
       b.weight[i] = float(ApplyRamp(EdgeWeight(fu, b.params_u), options.ramp) *
                           ApplyRamp(EdgeWeight(fv, b.params_v), options.ramp));
       b.mapped[i] = 1;
-      b.patch[i] = std::uint8_t(FindSpan(b.params_u, fu) * kSpanCount + FindSpan(b.params_v, fv));
     }
   });
   for (std::size_t f : failures) b.refine_failures += f;
+  b.Schedule();
   return b;
 }
 

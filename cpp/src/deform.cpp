@@ -1,9 +1,11 @@
 // The per-frame kernel: equation (7) with the border weights, on flat float32 arrays.
 //
-// Work is cut into fixed blocks of vertices, and each block into runs of consecutive vertices that
-// map to the same patch (span pair) of the surface. A run evaluates one bicubic polynomial whose
-// 48 coefficients stay in registers, so the loop vectorises without gathers. Meshes keep nearby
-// vertices together, so runs are long; a shuffled mesh is still right, only slower.
+// Work follows the binding's schedule: fixed blocks of vertices, each cut into runs of vertices
+// that map to the same patch (span pair) of the surface. A run evaluates one bicubic polynomial
+// whose 48 coefficients stay in registers, so its loop vectorises without gathering coefficients.
+// Blocks whose vertex order keeps neighbours together (most meshes) are visited in vertex order;
+// blocks that change patch too often (a shuffled mesh) are visited in patch order through the
+// block-local index list, gathering vertex data instead.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -18,17 +20,18 @@
 // Run-time dispatch: AVX-512, AVX2 + FMA, and the x86-64 baseline.
 #define HS_KERNEL_CLONES \
   __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#define HS_INLINE inline __attribute__((always_inline))
 #else
 #define HS_KERNEL_CLONES
+#define HS_INLINE inline
 #endif
 
 namespace handsculpt {
 namespace {
 
-// Vertices per task. Fixed, so results never depend on the thread count.
-constexpr std::size_t kDeformBlock = 8192;
 // Below this squared length (in squared scene units) the direction P_c - S' is undefined and the
-// bind-time direction is used instead. Far below any meaningful distance, far above float32 underflow.
+// bind-time direction is used instead. Far below any meaningful distance, far above float32
+// underflow.
 constexpr float kMinDirectionLength2 = 1e-30f;
 
 struct PatchFrame {
@@ -36,8 +39,27 @@ struct PatchFrame {
   float u0, inv_du, v0, inv_dv;
 };
 
+// Block-local vertex indices of a run: consecutive, or through the block's patch order.
+struct Consecutive {
+  int begin;
+  HS_INLINE int operator()(int k) const { return begin + k; }
+};
+struct Listed {
+  const std::uint16_t* __restrict order;
+  HS_INLINE int operator()(int k) const { return order[k]; }
+};
+
+// Per-block views of the binding's arrays and of the mesh.
+struct BlockData {
+  const float* uv;
+  const float* distance;
+  const float* weight;
+  const float* rest;
+  float* out;
+};
+
 // S(s, t) of one axis: Horner in t for each power of s, then in s.
-inline float Horner(const float* c, int axis, float s, float t) {
+HS_INLINE float Horner(const float* c, int axis, float s, float t) {
   float r[4];
   for (int p = 0; p < 4; ++p) {
     const float* row = c + p * 12 + axis;
@@ -46,40 +68,44 @@ inline float Horner(const float* c, int axis, float s, float t) {
   return ((r[3] * s + r[2]) * s + r[1]) * s + r[0];
 }
 
-// Central mode on a run. Returns how many vertices had a degenerate direction (out then holds
-// S' for them, to be replaced by the caller).
-HS_KERNEL_CLONES
-int CentralRun(PatchFrame f, float cx, float cy, float cz, const float* __restrict uv,
-               const float* __restrict dist, const float* __restrict weight,
-               const float* __restrict rest, float* __restrict out, int count) {
+// Central mode on a run. Returns how many vertices had a degenerate direction (the caller
+// replaces their result).
+template <typename Index>
+HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
+                          const float* __restrict uv, const float* __restrict dist,
+                          const float* __restrict weight, const float* __restrict rest,
+                          float* __restrict out, Index index, int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
   int degenerate = 0;
-  for (int i = 0; i < count; ++i) {
+  for (int k = 0; k < count; ++k) {
+    const int i = index(k);
     const float s = (uv[2 * i] - f.u0) * f.inv_du;
     const float t = (uv[2 * i + 1] - f.v0) * f.inv_dv;
     const float sx = Horner(c, 0, s, t), sy = Horner(c, 1, s, t), sz = Horner(c, 2, s, t);
     const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
     const float len2 = dx * dx + dy * dy + dz * dz;
     const bool ok = len2 > kMinDirectionLength2;
-    const float k = ok ? dist[i] / std::sqrt(ok ? len2 : 1.0f) : 0.0f;
+    const float scale = ok ? dist[i] / std::sqrt(ok ? len2 : 1.0f) : 0.0f;
     degenerate += ok ? 0 : 1;
     const float w = weight[i];
     const float rx = rest[3 * i], ry = rest[3 * i + 1], rz = rest[3 * i + 2];
-    out[3 * i] = rx + w * (sx + k * dx - rx);
-    out[3 * i + 1] = ry + w * (sy + k * dy - ry);
-    out[3 * i + 2] = rz + w * (sz + k * dz - rz);
+    out[3 * i] = rx + w * (sx + scale * dx - rx);
+    out[3 * i + 1] = ry + w * (sy + scale * dy - ry);
+    out[3 * i + 2] = rz + w * (sz + scale * dz - rz);
   }
   return degenerate;
 }
 
 // Parallel mode on a run: V' = V + w Delta S (the table holds the patches of S' - S).
-HS_KERNEL_CLONES
-void ParallelRun(PatchFrame f, const float* __restrict uv, const float* __restrict weight,
-                 const float* __restrict rest, float* __restrict out, int count) {
+template <typename Index>
+HS_INLINE void ParallelBody(const PatchFrame& f, const float* __restrict uv,
+                            const float* __restrict weight, const float* __restrict rest,
+                            float* __restrict out, Index index, int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
-  for (int i = 0; i < count; ++i) {
+  for (int k = 0; k < count; ++k) {
+    const int i = index(k);
     const float s = (uv[2 * i] - f.u0) * f.inv_du;
     const float t = (uv[2 * i + 1] - f.v0) * f.inv_dv;
     const float w = weight[i];
@@ -89,28 +115,145 @@ void ParallelRun(PatchFrame f, const float* __restrict uv, const float* __restri
   }
 }
 
+HS_KERNEL_CLONES
+int CentralRun(const PatchFrame& f, const glm::vec3& center, const BlockData& d, int begin,
+               int count) {
+  return CentralBody(f, center.x, center.y, center.z, d.uv, d.distance, d.weight, d.rest, d.out,
+                     Consecutive{begin}, count);
+}
+
+HS_KERNEL_CLONES
+void ParallelRun(const PatchFrame& f, const BlockData& d, int begin, int count) {
+  ParallelBody(f, d.uv, d.weight, d.rest, d.out, Consecutive{begin}, count);
+}
+
+// Vertices per chunk of a listed run: its data is gathered into local arrays of this size.
+constexpr int kChunk = 128;
+
+// A listed run's vertex data, gathered into structure-of-arrays form.
+struct Gathered {
+  alignas(64) float u[kChunk], v[kChunk], distance[kChunk], weight[kChunk];
+  alignas(64) float rx[kChunk], ry[kChunk], rz[kChunk];
+  alignas(64) float ox[kChunk], oy[kChunk], oz[kChunk];
+};
+
+// Equation (7) with the border weight on gathered data: o = r + w (S + d [c - S]/|c - S| - r).
+HS_KERNEL_CLONES
+int CentralChunk(const PatchFrame& f, const glm::vec3& center, Gathered* __restrict g, int count) {
+  float c[kPatchFloats];
+  std::memcpy(c, f.coef, sizeof(c));
+  const float cx = center.x, cy = center.y, cz = center.z;
+  int degenerate = 0;
+  for (int k = 0; k < count; ++k) {
+    const float s = (g->u[k] - f.u0) * f.inv_du;
+    const float t = (g->v[k] - f.v0) * f.inv_dv;
+    const float sx = Horner(c, 0, s, t), sy = Horner(c, 1, s, t), sz = Horner(c, 2, s, t);
+    const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
+    const float len2 = dx * dx + dy * dy + dz * dz;
+    const bool ok = len2 > kMinDirectionLength2;
+    const float scale = ok ? g->distance[k] / std::sqrt(ok ? len2 : 1.0f) : 0.0f;
+    degenerate += ok ? 0 : 1;
+    const float w = g->weight[k];
+    g->ox[k] = g->rx[k] + w * (sx + scale * dx - g->rx[k]);
+    g->oy[k] = g->ry[k] + w * (sy + scale * dy - g->ry[k]);
+    g->oz[k] = g->rz[k] + w * (sz + scale * dz - g->rz[k]);
+  }
+  return degenerate;
+}
+
+// The parallel mode's w Delta S on gathered data.
+HS_KERNEL_CLONES
+void ParallelChunk(const PatchFrame& f, Gathered* __restrict g, int count) {
+  float c[kPatchFloats];
+  std::memcpy(c, f.coef, sizeof(c));
+  for (int k = 0; k < count; ++k) {
+    const float s = (g->u[k] - f.u0) * f.inv_du;
+    const float t = (g->v[k] - f.v0) * f.inv_dv;
+    const float w = g->weight[k];
+    g->ox[k] = g->rx[k] + w * Horner(c, 0, s, t);
+    g->oy[k] = g->ry[k] + w * Horner(c, 1, s, t);
+    g->oz[k] = g->rz[k] + w * Horner(c, 2, s, t);
+  }
+}
+
+// Pulls a block's data into cache in address order, before the listed runs visit it in patch
+// order: the hardware prefetchers follow a sequential sweep, not the random accesses after it.
+void PrefetchBlock(const BlockData& d, std::size_t count) {
+  constexpr std::size_t kLine = 64;
+  auto sweep = [](const void* begin, std::size_t bytes, auto touch) {
+    const char* p = static_cast<const char*>(begin);
+    for (std::size_t k = 0; k < bytes; k += kLine) touch(p + k);
+  };
+  auto read = [](const char* p) { __builtin_prefetch(p, 0, 3); };
+  auto write = [](const char* p) { __builtin_prefetch(p, 1, 3); };
+  sweep(d.uv, 2 * sizeof(float) * count, read);
+  sweep(d.distance, sizeof(float) * count, read);
+  sweep(d.weight, sizeof(float) * count, read);
+  sweep(d.rest, 3 * sizeof(float) * count, read);
+  sweep(d.out, 3 * sizeof(float) * count, write);
+}
+
+// A run visited through the block's patch order: gather, compute, scatter, chunk by chunk.
+// Returns how many vertices had a degenerate direction (central mode).
+int ListedRun(const PatchFrame& f, bool central, const glm::vec3& center, const BlockData& d,
+              const std::uint16_t* order, int count) {
+  Gathered g;
+  int degenerate = 0;
+  for (int start = 0; start < count; start += kChunk) {
+    const int m = std::min(kChunk, count - start);
+    const std::uint16_t* idx = order + start;
+    for (int k = 0; k < m; ++k) {
+      const int i = idx[k];
+      g.u[k] = d.uv[2 * i];
+      g.v[k] = d.uv[2 * i + 1];
+      g.distance[k] = d.distance[i];
+      g.weight[k] = d.weight[i];
+      g.rx[k] = d.rest[3 * i];
+      g.ry[k] = d.rest[3 * i + 1];
+      g.rz[k] = d.rest[3 * i + 2];
+    }
+    if (central) {
+      degenerate += CentralChunk(f, center, &g, m);
+    } else {
+      ParallelChunk(f, &g, m);
+    }
+    for (int k = 0; k < m; ++k) {
+      const int i = idx[k];
+      d.out[3 * i] = g.ox[k];
+      d.out[3 * i + 1] = g.oy[k];
+      d.out[3 * i + 2] = g.oz[k];
+    }
+  }
+  return degenerate;
+}
+
 // Replaces the degenerate directions of a central run by the bind-time direction at (u, v).
+template <typename Index>
 void FixDegenerate(const Binding& b, const HandSurface& surface, const PatchFrame& f,
-                   const glm::vec3& center, std::size_t begin, std::size_t end, const float* rest,
-                   float* out) {
-  for (std::size_t i = begin; i < end; ++i) {
-    const float s = (b.uv[2 * i] - f.u0) * f.inv_du;
-    const float t = (b.uv[2 * i + 1] - f.v0) * f.inv_dv;
+                   const glm::vec3& center, std::size_t base, const BlockData& d, Index index,
+                   int count) {
+  for (int k = 0; k < count; ++k) {
+    const int i = index(k);
+    const float s = (d.uv[2 * i] - f.u0) * f.inv_du;
+    const float t = (d.uv[2 * i + 1] - f.v0) * f.inv_dv;
     const glm::vec3 S(Horner(f.coef, 0, s, t), Horner(f.coef, 1, s, t), Horner(f.coef, 2, s, t));
-    const glm::vec3 d = center - S;
-    if (glm::dot(d, d) > kMinDirectionLength2) continue;
+    const glm::vec3 to_center = center - S;
+    if (glm::dot(to_center, to_center) > kMinDirectionLength2) continue;
     glm::dvec3 dir(0.0);  // stays zero only if the bind-time direction is undefined too
     if (b.projection.mode == ProjectionMode::kParallel) {
       dir = -b.projection.direction;  // towards P_c at infinity
     } else {
-      const glm::dvec3 s0 = surface.EvaluateNet(b.control_points, b.uv[2 * i], b.uv[2 * i + 1]);
-      const glm::dvec3 to_center = b.projection.center - s0;
-      const double len = glm::length(to_center);
-      if (len > 0.0) dir = to_center / len;
+      const std::size_t v = base + std::size_t(i);
+      const glm::dvec3 s0 = surface.EvaluateNet(b.control_points, b.uv[2 * v], b.uv[2 * v + 1]);
+      const glm::dvec3 back = b.projection.center - s0;
+      const double len = glm::length(back);
+      if (len > 0.0) dir = back / len;
     }
-    const glm::vec3 moved = S + b.distance[i] * glm::vec3(dir);
-    const float w = b.weight[i];
-    for (int a = 0; a < 3; ++a) out[3 * i + a] = rest[3 * i + a] + w * (moved[a] - rest[3 * i + a]);
+    const glm::vec3 moved = S + d.distance[i] * glm::vec3(dir);
+    const float w = d.weight[i];
+    for (int a = 0; a < 3; ++a) {
+      d.out[3 * i + a] = d.rest[3 * i + a] + w * (moved[a] - d.rest[3 * i + a]);
+    }
   }
 }
 
@@ -131,7 +274,8 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
     throw std::invalid_argument("out: must not overlap vertices (the rest positions)");
   }
   PatchTable table;
-  if (proj.mode == ProjectionMode::kCentral) {
+  const bool central = proj.mode == ProjectionMode::kCentral;
+  if (central) {
     surface.Patches(surface.control_points(), &table);
   } else {
     ControlNet delta;
@@ -144,31 +288,42 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
   const Parameters& pu = b.params_u;
   const Parameters& pv = b.params_v;
 
-  ParallelFor((n + kDeformBlock - 1) / kDeformBlock, [&](std::size_t task) {
-    const std::size_t block_end = std::min(n, (task + 1) * kDeformBlock);
-    std::size_t i = task * kDeformBlock;
-    while (i < block_end) {
-      const std::uint8_t patch = b.patch[i];
-      std::size_t j = i + 1;
-      while (j < block_end && b.patch[j] == patch) ++j;
-      const int count = int(j - i);
-      if (patch == kNoPatch) {
-        std::memcpy(out + 3 * i, vertices + 3 * i, sizeof(float) * 3 * count);
-      } else {
-        const int su = patch / kSpanCount, sv = patch % kSpanCount;
-        const PatchFrame f{table.data() + patch * kPatchFloats, float(pu[su]),
-                           float(1.0 / (pu[su + 1] - pu[su])), float(pv[sv]),
-                           float(1.0 / (pv[sv + 1] - pv[sv]))};
-        if (proj.mode == ProjectionMode::kCentral) {
-          const int bad = CentralRun(f, center.x, center.y, center.z, &b.uv[2 * i],
-                                     &b.distance[i], &b.weight[i], vertices + 3 * i, out + 3 * i,
-                                     count);
-          if (bad > 0) FixDegenerate(b, surface, f, center, i, j, vertices, out);
+  ParallelFor(b.blocks.size(), [&](std::size_t blk) {
+    const BlockSchedule& schedule = b.blocks[blk];
+    const std::size_t base = blk * kDeformBlock;
+    const BlockData d{b.uv.data() + 2 * base, b.distance.data() + base, b.weight.data() + base,
+                      vertices + 3 * base, out + 3 * base};
+    const std::uint16_t* order = b.order.data() + base;
+    if (schedule.sorted) PrefetchBlock(d, std::min(kDeformBlock, n - base));
+    for (std::uint32_t r = 0; r < schedule.run_count; ++r) {
+      const Run& run = b.runs[schedule.first_run + r];
+      const int count = run.count;
+      const std::uint16_t* listed = order + run.begin;
+      if (run.patch == kNoPatch) {
+        if (schedule.sorted) {
+          for (int k = 0; k < count; ++k) {
+            std::memcpy(d.out + 3 * listed[k], d.rest + 3 * listed[k], 3 * sizeof(float));
+          }
         } else {
-          ParallelRun(f, &b.uv[2 * i], &b.weight[i], vertices + 3 * i, out + 3 * i, count);
+          std::memcpy(d.out + 3 * run.begin, d.rest + 3 * run.begin, 3 * sizeof(float) * count);
         }
+        continue;
       }
-      i = j;
+      const int su = run.patch / kSpanCount, sv = run.patch % kSpanCount;
+      const PatchFrame f{table.data() + run.patch * kPatchFloats, float(pu[su]),
+                         float(1.0 / (pu[su + 1] - pu[su])), float(pv[sv]),
+                         float(1.0 / (pv[sv + 1] - pv[sv]))};
+      if (schedule.sorted) {
+        if (ListedRun(f, central, center, d, listed, count) > 0) {
+          FixDegenerate(b, surface, f, center, base, d, Listed{listed}, count);
+        }
+      } else if (central) {
+        if (CentralRun(f, center, d, run.begin, count) > 0) {
+          FixDegenerate(b, surface, f, center, base, d, Consecutive{run.begin}, count);
+        }
+      } else {
+        ParallelRun(f, d, run.begin, count);
+      }
     }
   });
 }

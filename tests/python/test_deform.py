@@ -354,3 +354,34 @@ def test_binding_views_are_read_only(surface, rng):
     for view in (b.uv, b.distance, b.weight, b.mapped):
         assert not view.flags.writeable
     assert b.mapped.dtype == np.bool_ and b.uv.dtype == np.float32
+
+
+@pytest.mark.parametrize("mode", ["central-front", "central-back", "parallel"])
+def test_vertex_order_does_not_change_the_result(surface, rng, mode):
+    # Coherent meshes run in vertex order, shuffled ones in patch order: both give the same shape.
+    proj = projections(surface)[mode]
+    vertices, _ = hs.sample.uv_sphere(30000, surface.palm_center + 60 * surface.palm_normal, 50.0)
+    perm = rng.permutation(len(vertices))
+    ordered = hs.bind(vertices, surface, proj)
+    shuffled = hs.bind(vertices[perm], surface, proj)
+    np.testing.assert_array_equal(shuffled.uv, ordered.uv[perm])
+    surface.refit(curved_grid7(0.9))
+    expected = hs.deform(ordered, vertices, surface, proj)[perm]
+    np.testing.assert_allclose(hs.deform(shuffled, vertices[perm], surface, proj), expected,
+                               atol=POSITION_TOL)
+
+
+def test_degenerate_directions_fall_back_in_shuffled_meshes_too(rng):
+    grid = flat_hand()
+    surface = hs.HandSurface(grid)
+    proj = hs.CentralProjection([0.0, 0.0, 100.0])
+    # Many vertices on the axis (all mapped to the palm centre), shuffled among others.
+    on_axis = np.column_stack([np.zeros(3000), np.zeros(3000), rng.uniform(5, 50, 3000)])
+    others = np.column_stack([rng.uniform(-30, 30, (9000, 2)), rng.uniform(5, 50, 9000)])
+    vertices = rng.permutation(np.vstack([on_axis, others])).astype(np.float32)
+    b = hs.bind(vertices, surface, proj, ramp="none")
+    surface.refit(grid + [0.0, 0.0, 100.0])
+    out = hs.deform(b, vertices, surface, proj)
+    assert np.isfinite(out).all()
+    axis = (vertices[:, 0] == 0) & (vertices[:, 1] == 0)
+    np.testing.assert_allclose(out[axis, 2], 100.0 + b.distance[axis], atol=POSITION_TOL)

@@ -28,13 +28,39 @@ struct BindOptions {
 // Marks an unmapped vertex in Binding::patch.
 inline constexpr std::uint8_t kNoPatch = 0xff;
 
+// Vertices per block of the deform schedule: a fixed size, so that results never depend on the
+// thread count, and small enough for 16-bit local indices and for a block's data to stay in L2.
+inline constexpr std::size_t kDeformBlock = 8192;
+// A block whose vertices change patch more often than this (on average every 64 vertices) is
+// visited in patch order instead of vertex order, so that its runs stay long enough to vectorise.
+inline constexpr std::size_t kMaxNaturalRuns = kDeformBlock / 64;
+
+// Consecutive vertices of a block (in its visiting order) that map to the same patch.
+struct Run {
+  std::uint16_t begin = 0;  // position in the block's visiting order
+  std::uint16_t count = 0;  // 1..kDeformBlock
+  std::uint8_t patch = kNoPatch;
+};
+
+// The deform kernel's schedule of one block: its runs, and whether it visits its vertices
+// through Binding::order (patch order) or in vertex order.
+struct BlockSchedule {
+  std::uint32_t first_run = 0;  // index into Binding::runs
+  std::uint32_t run_count = 0;
+  bool sorted = false;
+};
+
 // Per-vertex mapping of a mesh onto a hand surface, plus what deformation needs of bind time.
 struct Binding {
   std::vector<float> uv;            // (n, 2) surface parameters
   std::vector<float> distance;      // (n,) signed d: V = S(u, v) + d [P_c - S(u, v)]_I
   std::vector<float> weight;        // (n,) border weight in [0, 1]
   std::vector<std::uint8_t> mapped; // (n,) 1 where the ray met the hand
-  std::vector<std::uint8_t> patch;  // (n,) derived: span_u * 6 + span_v, or kNoPatch
+  // Derived from uv and mapped by Schedule(), never saved:
+  std::vector<std::uint8_t> patch;     // (n,) span_u * 6 + span_v, or kNoPatch
+  std::vector<std::uint16_t> order;    // (n,) per block, local indices in patch order
+  std::vector<Run> runs;               // every block's runs, block after block
+  std::vector<BlockSchedule> blocks;   // one per kDeformBlock vertices
 
   Parameters params_u{}, params_v{};  // the surface parameters the uv refer to
   ControlNet control_points{};        // the bind-pose control net (parallel mode and fallbacks)
@@ -45,9 +71,12 @@ struct Binding {
   std::size_t size() const { return distance.size(); }
   std::size_t mapped_count() const;
 
-  // Checks a binding restored from saved arrays (sizes, finiteness, ranges) and derives `patch`.
+  // Checks a binding restored from saved arrays (sizes, finiteness, ranges), then Schedule()s it.
   // Throws std::invalid_argument naming the offending field.
   void Validate();
+
+  // Derives patch, order, runs and blocks from uv and mapped (Bind and Validate call it).
+  void Schedule();
 };
 
 // Maps n vertices (xyz, flat) onto the hand. Threaded; results do not depend on the thread count.
