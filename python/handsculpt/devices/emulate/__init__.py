@@ -1,0 +1,31 @@
+"""Device emulators speaking the real protocols over pseudo-terminals, for tests and for trying
+the live path without hardware:
+
+    python -m handsculpt.devices.emulate cyberglove --link /tmp/glove
+    python -m handsculpt.devices.emulate fastrak --link /tmp/tracker
+    python -m handsculpt.devices.emulate flock --link /tmp/bird
+
+Each prints the port path to open, then serves until interrupted.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from .pty_port import PtyPort
+
+__all__ = ["PtyPort", "main"]
+
+# Emulator name -> module in this package with a main(argv) function.
+EMULATORS = {"cyberglove": "cyberglove", "fastrak": "fastrak", "flock": "flock"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in EMULATORS:
+        print(f"usage: python -m handsculpt.devices.emulate {{{','.join(EMULATORS)}}} [options]",
+              file=sys.stderr)
+        return 2
+    module = importlib.import_module(f".{EMULATORS[argv[0]]}", __name__)
+    return module.main(argv[1:])

@@ -1,0 +1,97 @@
+"""The device end of a pseudo-terminal, so emulated devices are opened like real serial ports.
+
+The driver under test opens `port.path` with pyserial (`serial.serial_for_url(path)`), exactly as a
+user opens /dev/ttyUSB0. With `link`, the path is a stable symlink to the pty, so that `unplug()`
+makes the port disappear and `replug()` brings it back under the same name, as a USB adapter does.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import termios
+import tty
+
+__all__ = ["PtyPort"]
+
+
+class PtyPort:
+    def __init__(self, link: str | None = None):
+        self._link = link
+        self._master = -1
+        self._slave = -1
+        self._open()
+
+    def _open(self) -> None:
+        self._master, self._slave = os.openpty()
+        # Raw mode on our own slave descriptor: no echo, no line editing, 8-bit clean. Keeping it
+        # open also keeps the master readable while no driver has the port open.
+        tty.setraw(self._slave, termios.TCSANOW)
+        os.set_blocking(self._master, False)
+        name = os.ttyname(self._slave)
+        if self._link:
+            tmp = self._link + ".new"
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(name, tmp)
+            os.replace(tmp, self._link)
+
+    @property
+    def path(self) -> str:
+        """The path a driver opens."""
+        return self._link or os.ttyname(self._slave)
+
+    @property
+    def plugged(self) -> bool:
+        return self._master >= 0
+
+    def read(self, size: int = 4096, timeout: float = 0.05) -> bytes:
+        """Bytes the driver wrote, waiting up to `timeout` seconds; b"" when none (or unplugged)."""
+        if self._master < 0:
+            return b""
+        ready, _, _ = select.select([self._master], [], [], timeout)
+        if not ready:
+            return b""
+        try:
+            return os.read(self._master, size)
+        except (BlockingIOError, OSError):
+            return b""
+
+    def write(self, data: bytes) -> None:
+        """Sends bytes to the driver (dropped while unplugged)."""
+        view = memoryview(data)
+        while self._master >= 0 and view:
+            try:
+                written = os.write(self._master, view)
+            except BlockingIOError:
+                select.select([], [self._master], [], 0.05)
+                continue
+            except OSError:
+                return
+            view = view[written:]
+
+    def unplug(self) -> None:
+        """The port disappears: the pty is closed and the link removed."""
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+        if self._link and os.path.lexists(self._link):
+            os.unlink(self._link)
+
+    def replug(self) -> None:
+        """A new pty behind the same link (a link is needed for the path to stay the same)."""
+        if self._master < 0:
+            self._open()
+
+    def close(self) -> None:
+        self.unplug()
+
+    def __enter__(self) -> "PtyPort":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
