@@ -45,15 +45,16 @@ py::array_t<double> NetArray(const ControlNet& net) {
 
 // A writable, C-contiguous float32 (n, 3) array given as `out`, never copied.
 float* OutBuffer(py::handle out, std::size_t n) {
-  const std::string expected = "out: expected a writable C-contiguous float32 array of shape (" +
-                               std::to_string(n) + ", 3)";
+  const std::string expected =
+      "out: expected a writable C-contiguous float32 array of shape (" + std::to_string(n) + ", 3)";
   if (!py::isinstance<py::array>(out)) throw std::invalid_argument(expected);
   py::array a = py::reinterpret_borrow<py::array>(out);
   const bool ok = a.dtype().is(py::dtype::of<float>()) && a.ndim() == 2 &&
                   a.shape(0) == py::ssize_t(n) && a.shape(1) == 3 &&
                   (a.flags() & py::array::c_style) && a.writeable();
-  if (!ok) throw std::invalid_argument(expected + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
-                                       " shape " + ShapeText(a));
+  if (!ok)
+    throw std::invalid_argument(expected + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
+                                " shape " + ShapeText(a));
   return static_cast<float*>(a.mutable_data());
 }
 
@@ -66,8 +67,7 @@ void BindBinding(py::module_& m) {
                                return p.mode == ProjectionMode::kCentral ? "central" : "parallel";
                              })
       .def_property_readonly("center", [](const Projection& p) { return ToArray(p.center); })
-      .def_property_readonly("direction",
-                             [](const Projection& p) { return ToArray(p.direction); });
+      .def_property_readonly("direction", [](const Projection& p) { return ToArray(p.direction); });
 
   py::class_<CentralProjection, Projection>(
       m, "CentralProjection",
@@ -158,14 +158,14 @@ void BindBinding(py::module_& m) {
           "(n,) bool: the vertex's ray met the hand.")
       .def_property_readonly("mapped_count", &Binding::mapped_count)
       .def_property_readonly("refined", [](const Binding& b) { return b.refined; })
-      .def_property_readonly("refine_failures",
-                             [](const Binding& b) { return b.refine_failures; },
-                             "Vertices left unmapped because Newton refinement did not converge.")
+      .def_property_readonly(
+          "refine_failures", [](const Binding& b) { return b.refine_failures; },
+          "Vertices left unmapped because Newton refinement did not converge.")
       .def_property_readonly("params_u", [](const Binding& b) { return ToArray(b.params_u); })
       .def_property_readonly("params_v", [](const Binding& b) { return ToArray(b.params_v); })
-      .def_property_readonly("control_points",
-                             [](const Binding& b) { return NetArray(b.control_points); },
-                             "(9, 9, 3) bind-pose control points.")
+      .def_property_readonly(
+          "control_points", [](const Binding& b) { return NetArray(b.control_points); },
+          "(9, 9, 3) bind-pose control points.")
       .def_property_readonly("projection",
                              [](const Binding& b) { return ProjectionObject(b.projection); })
       .def(
@@ -207,9 +207,8 @@ void BindBinding(py::module_& m) {
             b.mapped.assign(a_m.data(), a_m.data() + n);
             b.params_u = AsParameters(params_u, "params_u");
             b.params_v = AsParameters(params_v, "params_v");
-            b.control_points =
-                AsPoints<kControlSize * kControlSize>(control_points, "control_points",
-                                                      kControlSize);
+            b.control_points = AsPoints<kControlSize * kControlSize>(
+                control_points, "control_points", kControlSize);
             const std::string mode = py::str(projection_mode).cast<std::string>();
             if (mode == "central") {
               b.projection = Projection::Central(AsVec3(projection_center, "projection_center"));
@@ -227,9 +226,8 @@ void BindBinding(py::module_& m) {
           },
           py::arg("uv"), py::arg("distance"), py::arg("weight"), py::arg("mapped"),
           py::arg("params_u"), py::arg("params_v"), py::arg("control_points"),
-          py::arg("projection_mode"), py::arg("projection_center"),
-          py::arg("projection_direction"), py::arg("refined") = true,
-          py::arg("refine_failures") = 0,
+          py::arg("projection_mode"), py::arg("projection_center"), py::arg("projection_direction"),
+          py::arg("refined") = true, py::arg("refine_failures") = 0,
           "Restores a binding saved with to_arrays(), checking every field.")
       .def("__repr__", [](const Binding& b) {
         return "<Binding vertices=" + std::to_string(b.size()) +
@@ -238,8 +236,8 @@ void BindBinding(py::module_& m) {
 
   m.def(
       "bind",
-      [](py::handle vertices, const HandSurface& surface, const Projection& projection,
-         bool refine, const std::string& ramp) {
+      [](py::handle vertices, const HandSurface& surface, const Projection& projection, bool refine,
+         const std::string& ramp) {
         auto v = AsArray<float>(vertices, "vertices", {-1, 3});
         BindOptions options;
         options.refine = refine;

@@ -38,8 +38,8 @@ void BindSurface(py::module_& m) {
   m.def(
       "extend_grid",
       [](py::handle grid5, double border) {
-        return GridArray(ExtendGrid(AsPoints<kHandSize * kHandSize>(grid5, "grid5", kHandSize),
-                                    border));
+        return GridArray(
+            ExtendGrid(AsPoints<kHandSize * kHandSize>(grid5, "grid5", kHandSize), border));
       },
       py::arg("grid5"), py::arg("border"),
       "Extends a (5, 5, 3) hand grid to (7, 7, 3) by prolonging the last segment at each edge by "
@@ -66,8 +66,7 @@ void BindSurface(py::module_& m) {
       .def(py::init([](py::handle grid7, py::handle u, py::handle v) {
              const Parameters pu = u.is_none() ? UniformParameters() : AsParameters(u, "u");
              const Parameters pv = v.is_none() ? UniformParameters() : AsParameters(v, "v");
-             return HandSurface(AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize), pu,
-                                pv);
+             return HandSurface(AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize), pu, pv);
            }),
            py::arg("grid7"), py::arg("u") = py::none(), py::arg("v") = py::none())
       .def(
@@ -84,24 +83,21 @@ void BindSurface(py::module_& m) {
           },
           "(9, 9, 3) control points, [m, n] multiplying N_m(u) N_n(v); a read-only view that "
           "follows refit.")
+      .def_property_readonly("knots_u",
+                             [](py::object self) {
+                               return ReadOnlyView(self.cast<const HandSurface&>().knots_u().data(),
+                                                   {kKnotCount}, self);
+                             })
+      .def_property_readonly("knots_v",
+                             [](py::object self) {
+                               return ReadOnlyView(self.cast<const HandSurface&>().knots_v().data(),
+                                                   {kKnotCount}, self);
+                             })
+      .def_property_readonly("params_u", [](const HandSurface& s) { return ToArray(s.params_u()); })
+      .def_property_readonly("params_v", [](const HandSurface& s) { return ToArray(s.params_v()); })
       .def_property_readonly(
-          "knots_u",
-          [](py::object self) {
-            return ReadOnlyView(self.cast<const HandSurface&>().knots_u().data(), {kKnotCount},
-                                self);
-          })
-      .def_property_readonly(
-          "knots_v",
-          [](py::object self) {
-            return ReadOnlyView(self.cast<const HandSurface&>().knots_v().data(), {kKnotCount},
-                                self);
-          })
-      .def_property_readonly("params_u",
-                             [](const HandSurface& s) { return ToArray(s.params_u()); })
-      .def_property_readonly("params_v",
-                             [](const HandSurface& s) { return ToArray(s.params_v()); })
-      .def_property_readonly("grid", [](const HandSurface& s) { return GridArray(s.grid()); },
-                             "The (7, 7, 3) grid the surface interpolates.")
+          "grid", [](const HandSurface& s) { return GridArray(s.grid()); },
+          "The (7, 7, 3) grid the surface interpolates.")
       .def_property_readonly(
           "palm_uv",
           [](const HandSurface& s) {

@@ -145,6 +145,10 @@ CurveInterpolator::CurveInterpolator(const Parameters& p) : params_(p), knots_(M
 }
 
 void CurveInterpolator::Interpolate(const double* J, int js, double* E, int es, int dim) const {
+  if (dim < 1 || dim > kMaxDim) {
+    throw std::invalid_argument("dim: expected 1.." + std::to_string(kMaxDim) +
+                                " values per point, got " + std::to_string(dim));
+  }
   for (int d = 0; d < dim; ++d) {
     const double j0 = J[0 * js + d], j1 = J[1 * js + d];
     const double j5 = J[5 * js + d], j6 = J[6 * js + d];
@@ -154,7 +158,6 @@ void CurveInterpolator::Interpolate(const double* J, int js, double* E, int es, 
     E[7 * es + d] = j6 - (j6 - j5) / 3.0;
   }
   // Unknowns E_2..E_6; rows i = 1..5 of the collocation system.
-  constexpr int kMaxDim = 3;
   double rhs[5 * kMaxDim];
   for (int i = 1; i <= 5; ++i)
     for (int d = 0; d < dim; ++d) rhs[(i - 1) * dim + d] = J[i * js + d];

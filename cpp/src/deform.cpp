@@ -270,6 +270,10 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
         "surface: its parameters differ from the binding's; refit the bind-time surface to the "
         "new grid instead of making a new one");
   }
+  if (b.patch.size() != n || b.order.size() != n ||
+      b.blocks.size() != (n + kDeformBlock - 1) / kDeformBlock) {
+    throw std::invalid_argument("binding: not scheduled for its vertices (call Validate())");
+  }
   if (n > 0 && out < vertices + 3 * n && vertices < out + 3 * n) {
     throw std::invalid_argument("out: must not overlap vertices (the rest positions)");
   }

@@ -28,9 +28,8 @@ glm::dvec3 Outward(const Grid5& g, int ia, int ja, int ib, int jb) {
   const glm::dvec3 d = g[ia * kHandSize + ja] - g[ib * kHandSize + jb];
   const double len = glm::length(d);
   if (!(len > 0.0)) {
-    throw std::invalid_argument("grid5: points [" + std::to_string(ia) + ", " +
-                                std::to_string(ja) + "] and [" + std::to_string(ib) + ", " +
-                                std::to_string(jb) +
+    throw std::invalid_argument("grid5: points [" + std::to_string(ia) + ", " + std::to_string(ja) +
+                                "] and [" + std::to_string(ib) + ", " + std::to_string(jb) +
                                 "] coincide, so the border direction is undefined");
   }
   return d / len;

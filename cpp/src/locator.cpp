@@ -49,8 +49,7 @@ bool IntersectTriangle(const Ray& ray, const glm::dvec3& a, const glm::dvec3& b,
   const glm::dvec3 w = ray.origin + k * ray.direction - a;
   const double beta = glm::dot(glm::cross(w, e2), n) / nn;
   const double gamma = glm::dot(glm::cross(e1, w), n) / nn;
-  if (beta < -kEdgeTolerance || gamma < -kEdgeTolerance ||
-      beta + gamma > 1.0 + kEdgeTolerance) {
+  if (beta < -kEdgeTolerance || gamma < -kEdgeTolerance || beta + gamma > 1.0 + kEdgeTolerance) {
     return false;
   }
   *t = k;

@@ -20,6 +20,9 @@ int DefaultThreads() {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
+// True on a thread while it runs a task of the pool: a ParallelFor from inside a task runs inline.
+thread_local bool tls_in_task = false;
+
 class Pool {
  public:
   ~Pool() { Resize(0); }
@@ -32,10 +35,21 @@ class Pool {
   }
 
   void Run(std::size_t count, const std::function<void(std::size_t)>& fn) {
+    if (tls_in_task) {  // nested: this thread may hold job_mutex_ already
+      for (std::size_t t = 0; t < count; ++t) fn(t);
+      return;
+    }
     std::unique_lock<std::mutex> job_lock(job_mutex_, std::try_to_lock);
     const int helpers = std::min<std::size_t>(target_ - 1, count > 0 ? count - 1 : 0);
     if (!job_lock.owns_lock() || helpers <= 0) {
-      for (std::size_t t = 0; t < count; ++t) fn(t);
+      tls_in_task = true;
+      try {
+        for (std::size_t t = 0; t < count; ++t) fn(t);
+      } catch (...) {
+        tls_in_task = false;
+        throw;
+      }
+      tls_in_task = false;
       return;
     }
     if (int(workers_.size()) != target_ - 1) Resize(target_ - 1);
@@ -58,6 +72,10 @@ class Pool {
 
  private:
   void Work() {
+    tls_in_task = true;
+    struct Reset {
+      ~Reset() { tls_in_task = false; }
+    } reset;
     for (;;) {
       const std::size_t t = next_.fetch_add(1);
       if (t >= count_) return;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <random>
 #include <stdexcept>
@@ -281,7 +282,7 @@ TEST(BasisTest, PartitionOfUnityAndNonNegative) {
         d2sum += ders[2][j];
       }
       EXPECT_NEAR(sum, 1.0, kBasisTolerance) << "x=" << x;
-      EXPECT_NEAR(dsum, 0.0, 1e-9) << "x=" << x;  // derivatives reach ~1e2, sums cancel to ulps
+      EXPECT_NEAR(dsum, 0.0, 1e-9) << "x=" << x;   // derivatives reach ~1e2, sums cancel to ulps
       EXPECT_NEAR(d2sum, 0.0, 1e-7) << "x=" << x;  // second derivatives reach ~1e4
     }
   }
@@ -346,10 +347,10 @@ void ExpectKnotValues(const Parameters& p) {
   const Knots t = MakeKnots(p);
   for (int i = 1; i <= 5; ++i) {
     const int kk = i + 3;  // t[kk] = p[i]
-    const double first = std::pow(t[kk + 1] - t[kk], 2) /
-                         ((t[kk + 1] - t[kk - 2]) * (t[kk + 1] - t[kk - 1]));
-    const double last = std::pow(t[kk] - t[kk - 1], 2) /
-                        ((t[kk + 2] - t[kk - 1]) * (t[kk + 1] - t[kk - 1]));
+    const double first =
+        std::pow(t[kk + 1] - t[kk], 2) / ((t[kk + 1] - t[kk - 2]) * (t[kk + 1] - t[kk - 1]));
+    const double last =
+        std::pow(t[kk] - t[kk - 1], 2) / ((t[kk + 2] - t[kk - 1]) * (t[kk + 1] - t[kk - 1]));
     double ders[1][4];
     BasisDerivatives(t, i, p[i], 0, ders);
     EXPECT_NEAR(ders[0][0], first, kBasisTolerance) << "knot " << i;
@@ -512,6 +513,46 @@ TEST(CurveInterpolatorTest, ReproducesStraightLineExactly) {
       EXPECT_NEAR(SplineDerivative(p, t, control, 1, x, 2), 0.0, kInterpTolerance * 1e4);
     }
   }
+}
+
+// Interpolates 7 random points of `dim` values in one call and returns the largest difference
+// from interpolating each dimension alone.
+double WideInterpolationError(int dim) {
+  std::mt19937_64 rng(43);
+  std::uniform_real_distribution<double> value(-5.0, 5.0);
+  const Parameters p = RandomParameters(rng);
+  const CurveInterpolator interp(p);
+  double data[kGridSize * CurveInterpolator::kMaxDim];
+  double control[kControlSize * CurveInterpolator::kMaxDim];
+  for (double& d : data) d = value(rng);
+  interp.Interpolate(data, dim, control, dim, dim);
+  double worst = 0.0;
+  for (int c = 0; c < dim; ++c) {
+    double column[kGridSize], alone[kControlSize];
+    for (int i = 0; i < kGridSize; ++i) column[i] = data[i * dim + c];
+    interp.Interpolate(column, 1, alone, 1, 1);
+    for (int n = 0; n < kControlSize; ++n) {
+      worst = std::max(worst, std::abs(alone[n] - control[n * dim + c]));
+    }
+  }
+  return worst;
+}
+
+TEST(CurveInterpolatorTest, InterpolatesEveryDimensionUpToTheLimit) {
+  // Given data points of 1 to kMaxDim values, each dimension comes out as if interpolated alone.
+  for (int dim = 1; dim <= CurveInterpolator::kMaxDim; ++dim) {
+    EXPECT_LE(WideInterpolationError(dim), kInterpTolerance) << dim;
+  }
+}
+
+TEST(CurveInterpolatorTest, RejectsDimensionsBeyondTheLimit) {
+  // Given 4 or 0 values per point (beyond what the fixed buffers hold), the call throws
+  // instead of writing out of bounds.
+  const CurveInterpolator interp(Parameters{0.0, 1.0 / 6, 2.0 / 6, 0.5, 4.0 / 6, 5.0 / 6, 1.0});
+  double data[kGridSize * 4] = {};
+  double control[kControlSize * 4] = {};
+  EXPECT_THROW(interp.Interpolate(data, 4, control, 4, 4), std::invalid_argument);
+  EXPECT_THROW(interp.Interpolate(data, 1, control, 1, 0), std::invalid_argument);
 }
 
 TEST(CurveInterpolatorTest, IsLinearInTheData) {

@@ -4,12 +4,15 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <glm/geometric.hpp>
 #include <limits>
 #include <random>
 #include <set>
 #include <stdexcept>
+#include <string>
 
 #include "handsculpt/grid.hpp"
 #include "handsculpt/projection.hpp"
@@ -18,7 +21,8 @@
 namespace handsculpt {
 namespace {
 
-// Closed-form ray/triangle quantities agree to a few ulps of the scene size (order 100).
+// Ray parameters and hit points, as a fraction of the scene size (~100): round-off is ~1e-15
+// relative, random triangles' conditioning costs a few more digits.
 constexpr double kHitTolerance = 1e-9;
 // Barycentric coordinates are ratios of O(1) quantities.
 constexpr double kBaryTolerance = 1e-12;
@@ -26,6 +30,7 @@ constexpr double kBaryTolerance = 1e-12;
 constexpr int kRays = 4000;
 
 const double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
 
 glm::dvec3 RandomUnit(std::mt19937_64& rng) {
   std::normal_distribution<double> g(0.0, 1.0);
@@ -66,7 +71,7 @@ Grid7 CylinderGrid() {
   Grid7 g{};
   constexpr double kRadius = 80.0;
   for (int i = 0; i < kGridSize; ++i) {
-    const double theta = (i - 3) * (M_PI / 9.0);
+    const double theta = (i - 3) * (kPi / 9.0);
     for (int j = 0; j < kGridSize; ++j) {
       g[i * kGridSize + j] =
           glm::dvec3(kRadius * std::sin(theta), -15.0 + 20.0 * j, kRadius * (1 - std::cos(theta)));
@@ -104,11 +109,18 @@ glm::dvec3 RandomIn(const Box& b, std::mt19937_64& rng) {
 }
 
 // Checks that FirstHit agrees with the brute-force scan for kRays random rays of `proj` through
-// points of the grid's (enlarged) box, and that its hit is self-consistent. Returns the hits.
+// points of the grid's (enlarged) box, and that its hit is self-consistent. Returns how many rays
+// hit.
 int ExpectAgreesWithBruteForce(const Grid7& grid, const Parameters& u, const Parameters& v,
                                const Projection& proj, const glm::dvec3& palm_center,
-                               const glm::dvec3& palm_normal, std::uint64_t seed) {
+                               const glm::dvec3& palm_normal, std::uint64_t seed,
+                               bool expect_all_projected = true) {
   const HandLocator locator(grid, u, v, proj, palm_center, palm_normal);
+  if (expect_all_projected) {
+    // Every grid point lies well inside the projection's reach, so no triangle needs testing
+    // for every ray.
+    EXPECT_TRUE(locator.always_tested().empty()) << locator.always_tested().size();
+  }
   std::mt19937_64 rng(seed);
   const Box box = Bounds(grid, 0.15);
   const double scale = glm::length(box.hi - box.lo);
@@ -148,10 +160,10 @@ int ExpectAgreesWithBruteForce(const Grid7& grid, const Parameters& u, const Par
     EXPECT_LT(glm::length(on_triangle - (ray.origin + hit.t * ray.direction)),
               kHitTolerance * scale)
         << "ray " << r;
-    const double eu = b0 * u[c[0] / kGridSize] + hit.b1 * u[c[1] / kGridSize] +
-                      hit.b2 * u[c[2] / kGridSize];
-    const double ev = b0 * v[c[0] % kGridSize] + hit.b1 * v[c[1] % kGridSize] +
-                      hit.b2 * v[c[2] % kGridSize];
+    const double eu =
+        b0 * u[c[0] / kGridSize] + hit.b1 * u[c[1] / kGridSize] + hit.b2 * u[c[2] / kGridSize];
+    const double ev =
+        b0 * v[c[0] % kGridSize] + hit.b1 * v[c[1] % kGridSize] + hit.b2 * v[c[2] % kGridSize];
     EXPECT_NEAR(hit.u, eu, kBaryTolerance) << "ray " << r;
     EXPECT_NEAR(hit.v, ev, kBaryTolerance) << "ray " << r;
   }
@@ -288,7 +300,8 @@ TEST(Barycentric2DTest, RecoversConstructedWeights) {
   std::mt19937_64 rng(107);
   std::uniform_real_distribution<double> coord(-20.0, 20.0), weight(-1.0, 2.0);
   for (int trial = 0; trial < 200; ++trial) {
-    const glm::dvec2 a(coord(rng), coord(rng)), b(coord(rng), coord(rng)), c(coord(rng), coord(rng));
+    const glm::dvec2 a(coord(rng), coord(rng)), b(coord(rng), coord(rng)),
+        c(coord(rng), coord(rng));
     const double area2 = std::abs((b - a).x * (c - a).y - (b - a).y * (c - a).x);
     if (area2 < 10.0) continue;  // skip slivers, whose weights are ill-conditioned
     const double w1 = weight(rng), w2 = weight(rng);
@@ -385,6 +398,22 @@ TEST(HandLocatorTest, PerturbedGridsAgreeWithBruteForce) {
   }
 }
 
+TEST(HandLocatorTest, TrianglesBeyondTheCentreAreStillFound) {
+  // Given the cylinder (edges 40 above the palm) and P_c only 20 above the palm: the edge rows
+  // lie beyond P_c's plane, cannot be projected onto pi and are tested for every ray.
+  const Grid7 grid = CylinderGrid();
+  const Parameters u = UniformParameters(), v = UniformParameters();
+  const PalmFrame palm = Palm(grid, u, v);
+  const Projection proj = Projection::Central(palm.center + 20.0 * palm.normal);
+  const HandLocator locator(grid, u, v, proj, palm.center, palm.normal);
+  EXPECT_FALSE(locator.always_tested().empty());
+
+  // When casting random rays, then FirstHit still equals the brute-force scan.
+  const int hits = ExpectAgreesWithBruteForce(grid, u, v, proj, palm.center, palm.normal, 4000,
+                                              /*expect_all_projected=*/false);
+  EXPECT_GT(hits, kRays / 10);
+}
+
 TEST(HandLocatorTest, GridVerticesAreFoundWithTheirParameters) {
   // Given the cylinder grid and central projection from the palm side.
   const Grid7 grid = CylinderGrid();
@@ -413,10 +442,9 @@ TEST(HandLocatorTest, GridVerticesAreFoundWithTheirParameters) {
 Grid7 FoldedGrid() {
   Grid7 g{};
   for (int i = 0; i < kGridSize; ++i) {
-    const double theta = M_PI * i / 6.0;
+    const double theta = kPi * i / 6.0;
     for (int j = 0; j < kGridSize; ++j) {
-      g[i * kGridSize + j] =
-          glm::dvec3(40.0 * std::sin(theta), 15.0 * j, -40.0 * std::cos(theta));
+      g[i * kGridSize + j] = glm::dvec3(40.0 * std::sin(theta), 15.0 * j, -40.0 * std::cos(theta));
     }
   }
   return g;
@@ -438,11 +466,12 @@ TEST(HandLocatorTest, FoldedGridReturnsTheNearerLayer) {
       {Projection::Parallel({0.1, -0.1, -1.0}), false},
   };
   std::mt19937_64 rng(113);
-  std::uniform_real_distribution<double> x(4.0, 36.0), y(3.0, 87.0), z(-30.0, 30.0);
+  std::uniform_real_distribution<double> x(4.0, 36.0), y(10.0, 80.0), z(-30.0, 30.0);
   int k = 0;
   for (const Case& c : cases) {
     SCOPED_TRACE("case " + std::to_string(k++));
     const HandLocator locator(grid, u, v, c.proj, palm_center, palm_normal);
+    int both_layers = 0;
     for (int r = 0; r < 1000; ++r) {
       // When casting a ray through a point between the layers.
       Ray ray;
@@ -455,7 +484,21 @@ TEST(HandLocatorTest, FoldedGridReturnsTheNearerLayer) {
       const bool got = locator.FirstHit(ray, &hit);
       ASSERT_EQ(got, ref) << "ray " << r;
       if (!got) continue;
-      // Then the hit lies on the nearer layer and equals the brute-force first hit.
+      // Then the hit equals the brute-force first hit.
+      EXPECT_NEAR(hit.t, t_ref, kHitTolerance * 100) << "ray " << r;
+      // And where the ray crosses both layers (a tilted ray may pass beside one), the hit lies
+      // on the nearer one.
+      bool crosses[2] = {false, false};  // lower (quad rows 0..2), upper (quad rows 3..5)
+      for (int tri = 0; tri < kTriangleCount; ++tri) {
+        const auto corners = TriangleCorners(tri);
+        double t, b1, b2;
+        if (IntersectTriangle(ray, grid[corners[0]], grid[corners[1]], grid[corners[2]], &t, &b1,
+                              &b2)) {
+          crosses[tri / 2 / kSpanCount >= 3] = true;
+        }
+      }
+      if (!(crosses[0] && crosses[1])) continue;
+      ++both_layers;
       const glm::dvec3 point = ray.origin + hit.t * ray.direction;
       const int row = hit.triangle / 2 / kSpanCount;
       if (c.lower_first) {
@@ -465,8 +508,9 @@ TEST(HandLocatorTest, FoldedGridReturnsTheNearerLayer) {
         EXPECT_GT(point.z, 0.0) << "ray " << r;
         EXPECT_GE(row, 3) << "ray " << r;
       }
-      EXPECT_NEAR(hit.t, t_ref, kHitTolerance * 100) << "ray " << r;
     }
+    // Most rays cross both layers, so the nearer-layer check ran.
+    EXPECT_GT(both_layers, 500);
   }
 }
 
@@ -481,17 +525,15 @@ TEST(HandLocatorTest, ThrowsWhenProjectionCannotMapOntoThePalmPlane) {
   EXPECT_THROW(HandLocator(grid, u, v, Projection::Central(palm.center + 100.0 * in_plane),
                            palm.center, palm.normal),
                std::invalid_argument);
-  EXPECT_THROW(HandLocator(grid, u, v, Projection::Central(palm.center), palm.center,
-                           palm.normal),
+  EXPECT_THROW(HandLocator(grid, u, v, Projection::Central(palm.center), palm.center, palm.normal),
                std::invalid_argument);
   EXPECT_THROW(HandLocator(grid, u, v, Projection::Parallel(in_plane), palm.center, palm.normal),
                std::invalid_argument);
   // While points and directions off the plane are accepted.
   EXPECT_NO_THROW(HandLocator(grid, u, v, Projection::Central(palm.center + 100.0 * palm.normal),
                               palm.center, palm.normal));
-  EXPECT_NO_THROW(
-      HandLocator(grid, u, v, Projection::Parallel(in_plane + 0.1 * palm.normal), palm.center,
-                  palm.normal));
+  EXPECT_NO_THROW(HandLocator(grid, u, v, Projection::Parallel(in_plane + 0.1 * palm.normal),
+                              palm.center, palm.normal));
 }
 
 }  // namespace

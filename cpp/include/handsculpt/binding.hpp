@@ -52,15 +52,15 @@ struct BlockSchedule {
 
 // Per-vertex mapping of a mesh onto a hand surface, plus what deformation needs of bind time.
 struct Binding {
-  std::vector<float> uv;            // (n, 2) surface parameters
-  std::vector<float> distance;      // (n,) signed d: V = S(u, v) + d [P_c - S(u, v)]_I
-  std::vector<float> weight;        // (n,) border weight in [0, 1]
-  std::vector<std::uint8_t> mapped; // (n,) 1 where the ray met the hand
+  std::vector<float> uv;             // (n, 2) surface parameters
+  std::vector<float> distance;       // (n,) signed d: V = S(u, v) + d [P_c - S(u, v)]_I
+  std::vector<float> weight;         // (n,) border weight in [0, 1]
+  std::vector<std::uint8_t> mapped;  // (n,) 1 where the ray met the hand
   // Derived from uv and mapped by Schedule(), never saved:
-  std::vector<std::uint8_t> patch;     // (n,) span_u * 6 + span_v, or kNoPatch
-  std::vector<std::uint16_t> order;    // (n,) per block, local indices in patch order
-  std::vector<Run> runs;               // every block's runs, block after block
-  std::vector<BlockSchedule> blocks;   // one per kDeformBlock vertices
+  std::vector<std::uint8_t> patch;    // (n,) span_u * 6 + span_v, or kNoPatch
+  std::vector<std::uint16_t> order;   // (n,) per block, local indices in patch order
+  std::vector<Run> runs;              // every block's runs, block after block
+  std::vector<BlockSchedule> blocks;  // one per kDeformBlock vertices
 
   Parameters params_u{}, params_v{};  // the surface parameters the uv refer to
   ControlNet control_points{};        // the bind-pose control net (parallel mode and fallbacks)

@@ -64,8 +64,12 @@ class CurveInterpolator {
  public:
   explicit CurveInterpolator(const Parameters& p);
 
-  // data: 7 points of `dim` values with stride `data_stride` between points; control: 9 points
-  // with stride `control_stride`. Writes the control points.
+  // The most values per point Interpolate takes (the hand surface interpolates xyz).
+  static constexpr int kMaxDim = 3;
+
+  // data: 7 points of `dim` values (1..kMaxDim) with stride `data_stride` between points;
+  // control: 9 points with stride `control_stride`. Writes the control points. Throws
+  // std::invalid_argument for a dim outside 1..kMaxDim.
   void Interpolate(const double* data, int data_stride, double* control, int control_stride,
                    int dim) const;
 

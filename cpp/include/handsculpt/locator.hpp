@@ -21,15 +21,16 @@ namespace handsculpt {
 inline constexpr int kTriangleCount = kSpanCount * kSpanCount * 2;
 
 // The corners of triangle k = (i * 6 + j) * 2 + h as grid indices i * 7 + j:
-// h = 0: J(i,j), J(i,j+1), J(i+1,j+1); h = 1: J(i,j), J(i+1,j+1), J(i+1,j) (the paper's tri_{i,j,#}).
+// h = 0: J(i,j), J(i,j+1), J(i+1,j+1); h = 1: J(i,j), J(i+1,j+1), J(i+1,j) (the paper's
+// tri_{i,j,#}).
 std::array<int, 3> TriangleCorners(int triangle);
 
 // Where a ray meets a triangle of the hand model.
 struct TriangleHit {
   int triangle = -1;
-  double t = 0.0;       // ray parameter
-  double b1 = 0.0;      // barycentric weight of the second corner
-  double b2 = 0.0;      // barycentric weight of the third corner
+  double t = 0.0;           // ray parameter
+  double b1 = 0.0;          // barycentric weight of the second corner
+  double b2 = 0.0;          // barycentric weight of the third corner
   double u = 0.0, v = 0.0;  // surface parameters interpolated from the corners
 };
 
@@ -48,9 +49,8 @@ class HandLocator {
   // Builds the base mesh of `grid` (parameters u, v) for `proj`, with plane pi through
   // `palm_center` with normal `palm_normal` (unit). Throws std::invalid_argument when the
   // projection cannot map onto pi (a parallel direction lying in pi, P_c in pi).
-  HandLocator(const Grid7& grid, const Parameters& u, const Parameters& v,
-              const Projection& proj, const glm::dvec3& palm_center,
-              const glm::dvec3& palm_normal);
+  HandLocator(const Grid7& grid, const Parameters& u, const Parameters& v, const Projection& proj,
+              const glm::dvec3& palm_center, const glm::dvec3& palm_normal);
 
   // The first hit of the ray on the triangulated hand (smallest t >= ray.t_min).
   bool FirstHit(const Ray& ray, TriangleHit* hit) const;
@@ -59,8 +59,7 @@ class HandLocator {
   // central ray does not reach pi's side of P_c.
   bool ProjectRay(const Ray& ray, glm::dvec2* q) const;
 
-  // Number of triangles listed in bin (bx, by) and the bin counts, for tests.
-  int bins() const { return kBins; }
+  // Triangles that do not project onto pi and are tested for every ray.
   const std::vector<int>& always_tested() const { return always_; }
 
  private:
