@@ -14,6 +14,8 @@ import numpy as np
 
 import handsculpt as hs
 from handsculpt import _core, sample
+from handsculpt.devices.simulated import SimulatedGlove
+from handsculpt.hand import Calibration, HandModel
 
 PAPER_FIT_S = (5e-3, 10e-3)    # Table 1 text: 0.005 s to 0.01 s per fit (SGI Indigo2, 200 MHz)
 PAPER_BIND_S = 0.5e-3          # per vertex
@@ -61,6 +63,18 @@ def main() -> None:
     proj = hs.CentralProjection.from_palm(surface, 250.0)
     center = surface.palm_center + 60.0 * surface.palm_normal
 
+    # The live path: one glove record -> angles -> 5x5 grid -> 7x7 grid -> refit.
+    model, calibration = HandModel(), Calibration.default(22)
+    record = SimulatedGlove("grasp").raw_at(0.0)
+    def live():
+        grid5 = model.grid(calibration.angles(record))
+        surface.refit(hs.extend_grid(grid5, 20.0))
+    t_live = best_of(live, 2000)
+    # The hand model vectorised over a recording: 100k frames of raw bytes to grids.
+    frames = SimulatedGlove(sequence=[("flat", 1.0), ("fist", 1.0)]).raw_at(np.arange(100_000) / 100.0)
+    t_frames = best_of(lambda: model.grid(calibration.angles(frames)), 3)
+    surface.refit(bind_grid)
+
     fit_cpp = _core._time_refit(surface, frame_grid, 200_000)
     fit_py = best_of(lambda: surface.refit(frame_grid), 2000)
     surface.refit(bind_grid)
@@ -69,6 +83,9 @@ def main() -> None:
         ("fit (9x9 control points, C++)", "—", f"{fmt_time(PAPER_FIT_S[0])}–{fmt_time(PAPER_FIT_S[1])}",
          "≤ 5 µs", fmt_time(fit_cpp), "—", ""),
         ("fit through Python `refit()`", "—", "", "", fmt_time(fit_py), "—", ""),
+        ("live: glove record → 7x7 grid → refit", "—", "", "", fmt_time(t_live), "—", ""),
+        ("hand model: 100k recorded frames → grids", "—", "", "100k in < 1 s", fmt_time(t_frames),
+         f"{fmt_time(t_frames / len(frames))} / frame", ""),
     ]
     for n in args.sizes:
         vertices, _ = sample.uv_sphere(n, center, 55.0)

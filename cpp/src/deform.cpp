@@ -85,8 +85,10 @@ HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
     const float sx = Horner(c, 0, s, t), sy = Horner(c, 1, s, t), sz = Horner(c, 2, s, t);
     const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
     const float len2 = dx * dx + dy * dy + dz * dz;
+    // Branch-free, so that every target vectorises it: a degenerate direction gets scale 0.
     const bool ok = len2 > kMinDirectionLength2;
-    const float scale = ok ? dist[i] / std::sqrt(ok ? len2 : 1.0f) : 0.0f;
+    const float d = dist[i];
+    const float scale = (ok ? d : 0.0f) / std::sqrt(ok ? len2 : 1.0f);
     degenerate += ok ? 0 : 1;
     const float w = weight[i];
     const float rx = rest[3 * i], ry = rest[3 * i + 1], rz = rest[3 * i + 2];
@@ -151,7 +153,8 @@ int CentralChunk(const PatchFrame& f, const glm::vec3& center, Gathered* __restr
     const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
     const float len2 = dx * dx + dy * dy + dz * dz;
     const bool ok = len2 > kMinDirectionLength2;
-    const float scale = ok ? g->distance[k] / std::sqrt(ok ? len2 : 1.0f) : 0.0f;
+    const float d = g->distance[k];
+    const float scale = (ok ? d : 0.0f) / std::sqrt(ok ? len2 : 1.0f);
     degenerate += ok ? 0 : 1;
     const float w = g->weight[k];
     g->ox[k] = g->rx[k] + w * (sx + scale * dx - g->rx[k]);
