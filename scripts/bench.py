@@ -6,9 +6,11 @@ Run through scripts/bench. Prints one Markdown table; every figure is measured i
 from __future__ import annotations
 
 import argparse
+import tempfile
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -16,6 +18,7 @@ import handsculpt as hs
 from handsculpt import _core, sample
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel
+from handsculpt.logs import LogWriter, Replay
 
 PAPER_FIT_S = (5e-3, 10e-3)    # Table 1 text: 0.005 s to 0.01 s per fit (SGI Indigo2, 200 MHz)
 PAPER_BIND_S = 0.5e-3          # per vertex
@@ -75,6 +78,31 @@ def main() -> None:
     t_frames = best_of(lambda: model.grid(calibration.angles(frames)), 3)
     surface.refit(bind_grid)
 
+    # The batch path: a 10 s glove log read from disk, replayed at 30 fps onto a 100k mesh.
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = Path(tmp) / "session.hslog.gz"
+        glove = SimulatedGlove(sequence=[("flat", 2.0), ("grasp", 3.0), ("fist", 3.0), ("flat", 2.0)],
+                               loop=False)
+        with LogWriter(log_path, sensors=22, calibration=calibration.to_dict(),
+                       hand_model=model.to_dict()) as writer:
+            for t in np.arange(0.0, 10.0, 0.01):
+                writer.write(t, glove.raw_at(t))
+        mesh, _ = sample.uv_sphere(100_000, surface.palm_center + 60.0 * surface.palm_normal, 55.0)
+        batch_binding = hs.bind(mesh, surface, proj)
+        batch_out = np.empty_like(mesh)
+
+        def batch() -> int:
+            frames = 0
+            for _, grid5 in Replay(log_path).grids(30.0, model=model, calibration=calibration):
+                surface.refit(hs.extend_grid(grid5, 20.0))
+                hs.deform(batch_binding, mesh, surface, proj, out=batch_out)
+                frames += 1
+            return frames
+
+        batch_frames = batch()
+        t_batch = best_of(batch, 3)
+    surface.refit(bind_grid)
+
     fit_cpp = _core._time_refit(surface, frame_grid, 200_000)
     fit_py = best_of(lambda: surface.refit(frame_grid), 2000)
     surface.refit(bind_grid)
@@ -86,6 +114,8 @@ def main() -> None:
         ("live: glove record → 7x7 grid → refit", "—", "", "", fmt_time(t_live), "—", ""),
         ("hand model: 100k recorded frames → grids", "—", "", "100k in < 1 s", fmt_time(t_frames),
          f"{fmt_time(t_frames / len(frames))} / frame", ""),
+        (f"batch: 10 s log (.gz) → {batch_frames} frames at 30 fps, 100k-vertex mesh", "99,906", "",
+         "", fmt_time(t_batch), f"{batch_frames / t_batch:,.0f} frames/s", ""),
     ]
     for n in args.sizes:
         vertices, _ = sample.uv_sphere(n, center, 55.0)

@@ -276,3 +276,34 @@ def test_rig_turns_the_latest_glove_record_into_a_grid():
     assert frame.grid.shape == (5, 5, 3) and frame.tracker is None
     expected = model.grid(glove.calibration.angles(frame.glove.raw))
     np.testing.assert_allclose(frame.grid, expected)
+
+
+# --- replaying logs as hand grids -----------------------------------------------------------
+
+def test_replayed_log_grids_match_the_hand_model(tmp_path):
+    from handsculpt.logs import LogWriter, Replay
+
+    model = HandModel("left", 0.9)
+    cal = Calibration.default(22)
+    glove = SimulatedGlove(sequence=[("flat", 0.5), ("fist", 1.0)], loop=False, calibration=cal)
+    times = np.arange(0, 1.5, 0.01)
+    raw = glove.raw_at(times)
+    positions = np.column_stack([times, np.zeros_like(times), np.full_like(times, 3.0)])  # cm
+    quats = np.stack([quat_about([0, 0, 1], 60 * t) for t in times])
+    path = tmp_path / "session.hslog"
+    with LogWriter(path, sensors=22, units="cm", calibration=cal.to_dict(),
+                   hand_model=model.to_dict()) as writer:
+        for k, t in enumerate(times):
+            writer.write(t, raw[k], positions[k], quats[k])
+    replay = Replay(path)
+    # At the recorded instants the grids equal the hand model's, placed by the recorded pose.
+    grids = replay.grids_at(times[::10])
+    expected = model.grid(cal.angles(raw[::10]), positions[::10], quats[::10], units="cm")
+    np.testing.assert_allclose(grids, expected, atol=1e-9)
+    # The iterator gives the same at its own rate, and covers the whole log.
+    frames = list(replay.grids(rate_hz=10.0))
+    assert len(frames) == 15
+    np.testing.assert_allclose(frames[3][1], replay.grids_at([0.3])[0], atol=1e-12)
+    # Another hand model may be imposed on a log.
+    other = replay.grids_at([0.0], model=HandModel("right"))
+    assert not np.allclose(other, grids[:1])

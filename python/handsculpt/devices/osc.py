@@ -1,0 +1,409 @@
+"""Hand joints over the network as OSC (Open Sound Control) over UDP.
+
+`OscHand` is a `LiveSource` that listens on a UDP port (127.0.0.1:9400 unless told otherwise;
+9400 is StretchSense Hand Engine's default) and turns joint messages into `JointsSample`s.
+`OscSender` sends the same messages, for tests and for bridging other trackers into HandSculpt.
+`joints_to_grid` maps any supported layout onto HandSculpt's (5, 5, 3) hand grid.
+
+Address patterns (all arguments are OSC floats `f`; doubles `d` and integers `i` are accepted too)
+-------------------------------------------------------------------------------------------------
+``/handsculpt/joints <layout:s> x0 y0 z0 x1 y1 z1 ...``
+    One hand pose. ``layout`` is one of ``"mediapipe21"`` (21 points), ``"openxr26"`` (26 joints)
+    or ``"grid5x5"`` (25 points, the hand grid itself, row by row); 3 numbers per joint follow.
+``/handsculpt/joints/<layout> x0 y0 z0 ...``
+    The same without the layout argument, one address per layout
+    (``/handsculpt/joints/mediapipe21``, ``/handsculpt/joints/openxr26``,
+    ``/handsculpt/joints/grid5x5``).
+``/handsculpt/wrist x y z qw qx qy qz``
+    The wrist pose: a position and a rotation quaternion (w, x, y, z; normalised on arrival). It
+    does not make a `JointsSample`; it is kept on the side channel `OscHand.wrist`
+    (`latest()`, `drain()`, as `TrackerSample`s with station 0).
+
+Messages may arrive alone or inside OSC bundles (a sender can bundle joints and wrist so they arrive
+together); bundle time tags are ignored, every message is applied on arrival. A datagram that does
+not parse, an unknown address, an unknown layout, a wrong number of values, a non-numeric or a
+non-finite value, or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message, or
+one per datagram that does not parse at all) with the reason in `stats.last_error`; it never stops
+the reader.
+
+Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
+are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand
+model works in millimetres).
+
+Layouts and the grid
+--------------------
+The grid's rows are thumb, index, middle, ring, little; its columns run palm to fingertip:
+column 0 is the point 2/3 of the way from the wrist to the finger's base joint, then the base joint
+(the knuckle/MCP; for the thumb the CMC), then the next two joints (PIP, DIP; for the thumb MCP,
+IP), then the tip.
+
+- mediapipe21: 0 wrist; thumb 1 CMC, 2 MCP, 3 IP, 4 tip; index 5 MCP, 6 PIP, 7 DIP, 8 tip;
+  middle 9-12; ring 13-16; little 17-20. Each finger's four points are the grid's columns 1-4.
+- openxr26 (XR_EXT_hand_tracking order): 0 palm, 1 wrist; thumb 2 metacarpal, 3 proximal, 4 distal,
+  5 tip; index 6 metacarpal, 7 proximal, 8 intermediate, 9 distal, 10 tip; middle 11-15;
+  ring 16-20; little 21-25. An OpenXR joint sits at the proximal end of its bone, so a finger's
+  base joint (MCP) is its PROXIMAL joint and columns 1-4 are proximal, intermediate, distal, tip.
+  The thumb has no intermediate joint, and needs none: its THUMB_METACARPAL joint is the CMC, so
+  its columns 1-4 are metacarpal (CMC), proximal (MCP), distal (IP), tip, exactly as MediaPipe's
+  thumb. The palm joint and the four finger metacarpal joints (near the wrist) are not used.
+- grid5x5: the 25 grid points row by row, used as they are.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import socket
+import threading
+import time
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, osc_packet, udp_client
+
+from .base import JointsSample, LiveSource, TrackerSample
+
+__all__ = [
+    "ADDRESS_JOINTS",
+    "ADDRESS_WRIST",
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "LAYOUT_JOINTS",
+    "OscHand",
+    "OscSender",
+    "WristChannel",
+    "joints_to_grid",
+]
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 9400
+ADDRESS_JOINTS = "/handsculpt/joints"
+ADDRESS_WRIST = "/handsculpt/wrist"
+
+# Number of joints in each layout.
+LAYOUT_JOINTS = {"mediapipe21": 21, "openxr26": 26, "grid5x5": 25}
+
+# Column 0 of a grid row lies this far along the segment from the wrist to the finger's base joint.
+PALM_FRACTION = 2.0 / 3.0
+GRID_SHAPE = (5, 5, 3)
+
+# Per layout: the wrist index and, per finger (thumb..little), the joints of grid columns 1-4.
+_MEDIAPIPE_WRIST = 0
+_MEDIAPIPE_CHAINS = ((1, 2, 3, 4), (5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16),
+                     (17, 18, 19, 20))
+_OPENXR_WRIST = 1
+_OPENXR_CHAINS = ((2, 3, 4, 5), (7, 8, 9, 10), (12, 13, 14, 15), (17, 18, 19, 20), (22, 23, 24, 25))
+_CHAINS = {
+    "mediapipe21": (_MEDIAPIPE_WRIST, np.array(_MEDIAPIPE_CHAINS)),
+    "openxr26": (_OPENXR_WRIST, np.array(_OPENXR_CHAINS)),
+}
+
+# Largest UDP payload; a datagram is read whole or not at all.
+_MAX_DATAGRAM = 65536
+# How long one _read waits for a datagram, so stop() is noticed well within a second.
+_RECV_TIMEOUT = 0.1
+# Datagrams taken per _read after the first, without waiting, to keep up with bursts.
+_BURST = 64
+# Wrist poses kept on the side channel.
+_WRIST_BUFFER = 256
+# Quaternions shorter than this cannot be normalised.
+_MIN_QUAT_NORM = 1e-9
+
+
+def _check_layout(layout: str) -> int:
+    try:
+        return LAYOUT_JOINTS[layout]
+    except (KeyError, TypeError):
+        raise ValueError(f"layout: expected one of {sorted(LAYOUT_JOINTS)}, "
+                         f"got {layout!r}") from None
+
+
+def joints_to_grid(joints: Any, layout: str) -> np.ndarray:
+    """Maps joints in `layout` onto the (5, 5, 3) hand grid (see the module docstring).
+
+    `joints` is (..., k, 3) with k the layout's joint count (grid5x5 also takes (..., 5, 5, 3));
+    leading axes are frames and are kept: (..., k, 3) -> (..., 5, 5, 3), float64.
+    """
+    count = _check_layout(layout)
+    pts = np.asarray(joints, dtype=np.float64)
+    if layout == "grid5x5" and pts.shape[-3:] == GRID_SHAPE:
+        return pts.copy()
+    if pts.ndim < 2 or pts.shape[-2:] != (count, 3):
+        raise ValueError(f"joints for layout {layout!r}: expected shape (..., {count}, 3), "
+                         f"got {pts.shape}")
+    if layout == "grid5x5":
+        return pts.reshape(pts.shape[:-2] + GRID_SHAPE)
+    wrist_index, chains = _CHAINS[layout]
+    chain = pts[..., chains, :]                              # (..., 5, 4, 3)
+    wrist = pts[..., wrist_index, :][..., None, :]           # (..., 1, 3)
+    base = chain[..., 0, :]                                  # (..., 5, 3)
+    palm = wrist + PALM_FRACTION * (base - wrist)
+    return np.concatenate([palm[..., None, :], chain], axis=-2)
+
+
+class _Malformed(Exception):
+    """One message that cannot be used; its text goes to stats.last_error."""
+
+
+def _numbers(args: Sequence[Any], address: str) -> list[float]:
+    values = []
+    for position, arg in enumerate(args):
+        # bool is an int subclass; OSC T/F arguments are not coordinates.
+        if isinstance(arg, bool) or not isinstance(arg, (int, float)):
+            raise _Malformed(f"{address}: argument {position} is {type(arg).__name__}, "
+                             "expected a number")
+        value = float(arg)
+        if not math.isfinite(value):
+            raise _Malformed(f"{address}: argument {position} is {value}, expected a finite number")
+        values.append(value)
+    return values
+
+
+class WristChannel:
+    """The wrist poses an `OscHand` received: a bounded buffer with `latest()` and `drain()`.
+
+    It has the caller side of a LiveSource, so a `Recorder` can take it as its tracker.
+    """
+
+    def __init__(self, buffer_size: int = _WRIST_BUFFER):
+        self._lock = threading.Lock()
+        self._buffer: collections.deque = collections.deque(maxlen=buffer_size)
+        self._latest: TrackerSample | None = None
+
+    def _push(self, sample: TrackerSample) -> None:
+        with self._lock:
+            self._buffer.append(sample)
+            self._latest = sample
+
+    def latest(self) -> TrackerSample | None:
+        with self._lock:
+            return self._latest
+
+    def drain(self) -> list[TrackerSample]:
+        with self._lock:
+            items = list(self._buffer)
+            self._buffer.clear()
+        return items
+
+
+class OscHand(LiveSource):
+    """Hand joints from OSC over UDP; produces `JointsSample`s (see the module docstring).
+
+    host, port: where to listen; port 0 picks a free port (read it from `port` once
+    `wait_listening()` returned True). scale: multiplies every coordinate on arrival.
+    units: the units of the wrist positions (after scaling), copied into their TrackerSamples.
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, scale: float = 1.0,
+                 units: str = "cm", buffer_size: int = 256, reconnect: bool = True,
+                 name: str | None = None):
+        super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
+        if not math.isfinite(scale) or scale == 0.0:
+            raise ValueError(f"scale: expected a finite non-zero number, got {scale}")
+        self.host = host
+        self._requested_port = int(port)
+        self._bound_port: int | None = None
+        self.scale = float(scale)
+        self.units = units
+        self.wrist = WristChannel()
+        self._socket: socket.socket | None = None
+        self._listening = threading.Event()
+
+    @property
+    def port(self) -> int:
+        """The port listened on: the bound one once open, else the one asked for."""
+        return self._bound_port if self._bound_port is not None else self._requested_port
+
+    def wait_listening(self, timeout: float = 1.0) -> bool:
+        """Blocks until the socket is bound (True) or `timeout` seconds pass (False)."""
+        return self._listening.wait(timeout)
+
+    def latest_grid(self) -> np.ndarray | None:
+        """The newest sample mapped onto the (5, 5, 3) grid, or None before the first."""
+        sample = self.latest()
+        return None if sample is None else joints_to_grid(sample.joints, sample.layout)
+
+    # --- LiveSource -----------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            # Keep the port once it was chosen, so a reconnect does not move it.
+            sock.bind((self.host, self.port))
+        except OSError:
+            sock.close()
+            raise
+        sock.settimeout(_RECV_TIMEOUT)
+        self._socket = sock
+        self._bound_port = sock.getsockname()[1]
+        self._listening.set()
+
+    def _close(self) -> None:
+        self._listening.clear()
+        sock, self._socket = self._socket, None
+        if sock is not None:
+            sock.close()
+
+    def _read(self) -> Iterable[JointsSample]:
+        sock = self._socket
+        if sock is None:
+            raise OSError("socket closed")
+        try:
+            datagrams = [sock.recv(_MAX_DATAGRAM)]
+        except socket.timeout:
+            return []
+        # Take what else is already queued without waiting.
+        sock.setblocking(False)
+        try:
+            for _ in range(_BURST):
+                datagrams.append(sock.recv(_MAX_DATAGRAM))
+        except (BlockingIOError, InterruptedError):
+            pass
+        finally:
+            sock.settimeout(_RECV_TIMEOUT)
+        now = time.monotonic()
+        samples: list[JointsSample] = []
+        for dgram in datagrams:
+            samples.extend(self._parse_datagram(dgram, now))
+        return samples
+
+    # --- parsing --------------------------------------------------------------------------------
+
+    def _parse_datagram(self, dgram: bytes, now: float) -> list[JointsSample]:
+        try:
+            messages = [timed.message for timed in osc_packet.OscPacket(dgram).messages]
+        except Exception as exc:  # python-osc raises several types on garbage; all mean corrupt
+            self._reject(f"unparsable datagram of {len(dgram)} bytes: {exc}")
+            return []
+        samples = []
+        for message in messages:
+            try:
+                sample = self._parse_message(message, now)
+            except _Malformed as exc:
+                self._reject(str(exc))
+                continue
+            if sample is not None:
+                samples.append(sample)
+        return samples
+
+    def _reject(self, reason: str) -> None:
+        self._corrupt(1)
+        self._error(reason)
+
+    def _parse_message(self, message: osc_message.OscMessage, now: float) -> JointsSample | None:
+        address = message.address
+        args = message.params
+        if address == ADDRESS_WRIST:
+            self._parse_wrist(args, now)
+            return None
+        if address == ADDRESS_JOINTS:
+            if not args or not isinstance(args[0], str):
+                raise _Malformed(f"{address}: first argument must be the layout name "
+                                 f"{sorted(LAYOUT_JOINTS)}")
+            layout, args = args[0], args[1:]
+        elif address.startswith(ADDRESS_JOINTS + "/"):
+            layout = address[len(ADDRESS_JOINTS) + 1:]
+        else:
+            raise _Malformed(f"unknown address {address!r}")
+        if layout not in LAYOUT_JOINTS:
+            raise _Malformed(f"{address}: unknown layout {layout!r}, expected one of "
+                             f"{sorted(LAYOUT_JOINTS)}")
+        count = LAYOUT_JOINTS[layout]
+        if len(args) != 3 * count:
+            raise _Malformed(f"{address}: layout {layout} needs {3 * count} values "
+                             f"({count} joints x 3), got {len(args)}")
+        joints = np.array(_numbers(args, address), dtype=np.float64).reshape(count, 3)
+        if self.scale != 1.0:
+            joints *= self.scale
+        return JointsSample(time=now, joints=joints, layout=layout)
+
+    def _parse_wrist(self, args: Sequence[Any], now: float) -> None:
+        if len(args) != 7:
+            raise _Malformed(f"{ADDRESS_WRIST}: needs 7 values (x y z qw qx qy qz), "
+                             f"got {len(args)}")
+        values = np.array(_numbers(args, ADDRESS_WRIST), dtype=np.float64)
+        quat = values[3:]
+        norm = float(np.linalg.norm(quat))
+        if norm < _MIN_QUAT_NORM:
+            raise _Malformed(f"{ADDRESS_WRIST}: quaternion has zero length")
+        self.wrist._push(TrackerSample(time=now, station=0, position=values[:3] * self.scale,
+                                       orientation=quat / norm, units=self.units))
+
+
+class OscSender:
+    """Sends hand joints and wrist poses as OSC over UDP (python-osc's UDP client).
+
+    double: send 64-bit doubles (`d`) instead of the usual 32-bit floats (`f`).
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, double: bool = False):
+        self._client = udp_client.UDPClient(host, port)
+        self._type = "d" if double else "f"
+
+    def __enter__(self) -> "OscSender":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._client.close()
+
+    def _message(self, address: str, values: Iterable[float],
+                 prefix: Sequence[str] = ()) -> osc_message.OscMessage:
+        builder = osc_message_builder.OscMessageBuilder(address=address)
+        for text in prefix:
+            builder.add_arg(text, "s")
+        for value in values:
+            builder.add_arg(float(value), self._type)
+        return builder.build()
+
+    def _joints_message(self, joints: Any, layout: str,
+                        per_layout_address: bool) -> osc_message.OscMessage:
+        count = _check_layout(layout)
+        pts = np.asarray(joints, dtype=np.float64)
+        if layout == "grid5x5" and pts.shape == GRID_SHAPE:
+            pts = pts.reshape(count, 3)
+        if pts.shape != (count, 3):
+            raise ValueError(f"joints for layout {layout!r}: expected shape ({count}, 3), "
+                             f"got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("joints: expected finite values")
+        if per_layout_address:
+            return self._message(f"{ADDRESS_JOINTS}/{layout}", pts.ravel())
+        return self._message(ADDRESS_JOINTS, pts.ravel(), prefix=(layout,))
+
+    def _wrist_message(self, position: Any, orientation: Any) -> osc_message.OscMessage:
+        pos = np.asarray(position, dtype=np.float64)
+        quat = np.asarray(orientation, dtype=np.float64)
+        if pos.shape != (3,) or quat.shape != (4,):
+            raise ValueError(f"wrist: expected position (3,) and quaternion (4,) (w, x, y, z), "
+                             f"got {pos.shape} and {quat.shape}")
+        return self._message(ADDRESS_WRIST, np.concatenate([pos, quat]))
+
+    def send_joints(self, joints: Any, layout: str, *, wrist: tuple[Any, Any] | None = None,
+                    per_layout_address: bool = False) -> None:
+        """Sends one pose: `joints` (k, 3) in `layout`; with `wrist=(position, quaternion)` both go
+        in one bundle. per_layout_address: use /handsculpt/joints/<layout> instead of the layout
+        argument."""
+        message = self._joints_message(joints, layout, per_layout_address)
+        if wrist is None:
+            self._client.send(message)
+            return
+        bundle = osc_bundle_builder.OscBundleBuilder(osc_bundle_builder.IMMEDIATELY)
+        bundle.add_content(message)
+        bundle.add_content(self._wrist_message(*wrist))
+        self._client.send(bundle.build())
+
+    def send_grid(self, grid: Any, *, wrist: tuple[Any, Any] | None = None) -> None:
+        """Sends a (5, 5, 3) hand grid as layout grid5x5."""
+        self.send_joints(grid, "grid5x5", wrist=wrist)
+
+    def send_wrist(self, position: Any, orientation: Any) -> None:
+        """Sends a wrist pose: position (3,) and quaternion (w, x, y, z)."""
+        self._client.send(self._wrist_message(position, orientation))
+
+    def send_sample(self, sample: JointsSample, tracker: TrackerSample | None = None) -> None:
+        """Bridges another source: sends a JointsSample (and a wrist TrackerSample with it)."""
+        wrist = None if tracker is None else (tracker.position, tracker.orientation)
+        self.send_joints(sample.joints, sample.layout, wrist=wrist)
