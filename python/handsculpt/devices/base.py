@@ -155,10 +155,11 @@ class LiveSource:
             self._buffer.clear()
         return items
 
-    def wait_for_sample(self, timeout: float = 1.0) -> Any:
-        """Blocks until a sample newer than the current one arrives (tests and scripts)."""
+    def wait_for_sample(self, timeout: float = 1.0, after: int | None = None) -> Any:
+        """Blocks until more than `after` samples have arrived (default: as many as now, i.e. a
+        new one) and returns the latest, or None on time-out (tests and scripts)."""
         deadline = time.monotonic() + timeout
-        start = self.stats.samples
+        start = self.stats.samples if after is None else after
         while time.monotonic() < deadline:
             if self.stats.samples > start:
                 return self.latest()
