@@ -307,3 +307,20 @@ def test_replayed_log_grids_match_the_hand_model(tmp_path):
     # Another hand model may be imposed on a log.
     other = replay.grids_at([0.0], model=HandModel("right"))
     assert not np.allclose(other, grids[:1])
+
+
+def test_rig_maps_network_joints_onto_the_grid():
+    from handsculpt.devices.osc import OscHand, OscSender
+
+    grid = HandModel().grid(gesture_angles("pinch"))
+    hand = OscHand(port=0)
+    with Rig(hand) as rig:
+        assert hand.wait_listening(1.0)
+        with OscSender(port=hand.port, double=True) as sender:
+            deadline = time.monotonic() + 2.0
+            while hand.stats.samples == 0 and time.monotonic() < deadline:
+                sender.send_grid(grid)
+                time.sleep(0.02)
+        frame = rig.latest()
+    assert frame is not None and frame.tracker is None
+    np.testing.assert_allclose(frame.grid, grid)

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from ..hand import Calibration, HandModel
-from .base import GloveSample, LiveSource, TrackerSample
+from .base import GloveSample, JointsSample, LiveSource, TrackerSample
 
 __all__ = ["HandFrame", "Rig"]
 
@@ -18,7 +18,7 @@ class HandFrame:
 
     time: float
     grid: np.ndarray                      # (5, 5, 3) float64
-    glove: GloveSample
+    glove: GloveSample | JointsSample     # the hand record the grid came from
     tracker: TrackerSample | None = None
 
 
@@ -27,6 +27,9 @@ class Rig:
 
         with Rig(CyberGlove(port), Fastrak(port2)) as rig:
             frame = rig.latest()          # HandFrame or None before the first glove record
+
+    The hand source may also send joints (an `OscHand`): those are mapped onto the grid as they
+    are, already in the tracker's world, and need no calibration or wrist pose.
     """
 
     def __init__(self, glove: LiveSource, tracker: LiveSource | None = None, *,
@@ -73,8 +76,14 @@ class Rig:
                 pass
         return self.tracker.latest()
 
-    def frame(self, glove: GloveSample, pose: TrackerSample | None = None) -> HandFrame:
-        """The hand frame of one glove record and one wrist pose."""
+    def frame(self, glove: GloveSample | JointsSample,
+              pose: TrackerSample | None = None) -> HandFrame:
+        """The hand frame of one glove record (or joints sample) and one wrist pose."""
+        if isinstance(glove, JointsSample):
+            from .osc import joints_to_grid
+
+            return HandFrame(time=glove.time, grid=joints_to_grid(glove.joints, glove.layout),
+                             glove=glove, tracker=None)
         calibration = self._calibration_for(len(glove.raw))
         angles = calibration.angles(glove.raw)
         if pose is None:
