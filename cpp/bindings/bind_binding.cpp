@@ -255,21 +255,23 @@ void BindBinding(py::module_& m) {
   m.def(
       "deform",
       [](const Binding& binding, py::handle vertices, const HandSurface& surface,
-         const Projection& projection, py::object out) {
+         const Projection& projection, py::object out, bool offsets) {
         auto v = AsArray<float>(vertices, "vertices", {-1, 3});
         const std::size_t n = std::size_t(v.shape(0));
         if (out.is_none()) out = py::array_t<float>({py::ssize_t(n), py::ssize_t(3)});
         float* dst = OutBuffer(out, n);
         {
           py::gil_scoped_release release;
-          Deform(binding, v.data(), n, surface, projection, dst);
+          Deform(binding, v.data(), n, surface, projection, dst,
+                 offsets ? DeformOutput::kOffsets : DeformOutput::kPositions);
         }
         return out;
       },
       py::arg("binding"), py::arg("vertices"), py::arg("surface"), py::arg("projection"),
-      py::arg("out") = py::none(),
+      py::arg("out") = py::none(), py::arg("offsets") = false,
       "Deformed (n, 3) float32 positions of the rest vertices for the current surface "
-      "(equation 7 with the border weights). out= reuses a float32 (n, 3) buffer.");
+      "(equation 7 with the border weights). out= reuses a float32 (n, 3) buffer; offsets=True "
+      "writes the displacements from the rest positions instead (zero for unmapped vertices).");
 }
 
 }  // namespace handsculpt::bindings

@@ -56,6 +56,7 @@ struct BlockData {
   const float* weight;
   const float* rest;
   float* out;
+  float keep;  // 1: out = positions; 0: out = offsets from the rest positions
 };
 
 // S(s, t) of one axis: Horner in t for each power of s, then in s.
@@ -74,7 +75,7 @@ template <typename Index>
 HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
                           const float* __restrict uv, const float* __restrict dist,
                           const float* __restrict weight, const float* __restrict rest,
-                          float* __restrict out, Index index, int count) {
+                          float* __restrict out, float keep, Index index, int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
   int degenerate = 0;
@@ -92,9 +93,9 @@ HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
     degenerate += ok ? 0 : 1;
     const float w = weight[i];
     const float rx = rest[3 * i], ry = rest[3 * i + 1], rz = rest[3 * i + 2];
-    out[3 * i] = rx + w * (sx + scale * dx - rx);
-    out[3 * i + 1] = ry + w * (sy + scale * dy - ry);
-    out[3 * i + 2] = rz + w * (sz + scale * dz - rz);
+    out[3 * i] = keep * rx + w * (sx + scale * dx - rx);
+    out[3 * i + 1] = keep * ry + w * (sy + scale * dy - ry);
+    out[3 * i + 2] = keep * rz + w * (sz + scale * dz - rz);
   }
   return degenerate;
 }
@@ -103,7 +104,7 @@ HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
 template <typename Index>
 HS_INLINE void ParallelBody(const PatchFrame& f, const float* __restrict uv,
                             const float* __restrict weight, const float* __restrict rest,
-                            float* __restrict out, Index index, int count) {
+                            float* __restrict out, float keep, Index index, int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
   for (int k = 0; k < count; ++k) {
@@ -111,9 +112,9 @@ HS_INLINE void ParallelBody(const PatchFrame& f, const float* __restrict uv,
     const float s = (uv[2 * i] - f.u0) * f.inv_du;
     const float t = (uv[2 * i + 1] - f.v0) * f.inv_dv;
     const float w = weight[i];
-    out[3 * i] = rest[3 * i] + w * Horner(c, 0, s, t);
-    out[3 * i + 1] = rest[3 * i + 1] + w * Horner(c, 1, s, t);
-    out[3 * i + 2] = rest[3 * i + 2] + w * Horner(c, 2, s, t);
+    out[3 * i] = keep * rest[3 * i] + w * Horner(c, 0, s, t);
+    out[3 * i + 1] = keep * rest[3 * i + 1] + w * Horner(c, 1, s, t);
+    out[3 * i + 2] = keep * rest[3 * i + 2] + w * Horner(c, 2, s, t);
   }
 }
 
@@ -121,12 +122,12 @@ HS_KERNEL_CLONES
 int CentralRun(const PatchFrame& f, const glm::vec3& center, const BlockData& d, int begin,
                int count) {
   return CentralBody(f, center.x, center.y, center.z, d.uv, d.distance, d.weight, d.rest, d.out,
-                     Consecutive{begin}, count);
+                     d.keep, Consecutive{begin}, count);
 }
 
 HS_KERNEL_CLONES
 void ParallelRun(const PatchFrame& f, const BlockData& d, int begin, int count) {
-  ParallelBody(f, d.uv, d.weight, d.rest, d.out, Consecutive{begin}, count);
+  ParallelBody(f, d.uv, d.weight, d.rest, d.out, d.keep, Consecutive{begin}, count);
 }
 
 // Vertices per chunk of a listed run: its data is gathered into local arrays of this size.
@@ -141,7 +142,8 @@ struct Gathered {
 
 // Equation (7) with the border weight on gathered data: o = r + w (S + d [c - S]/|c - S| - r).
 HS_KERNEL_CLONES
-int CentralChunk(const PatchFrame& f, const glm::vec3& center, Gathered* __restrict g, int count) {
+int CentralChunk(const PatchFrame& f, const glm::vec3& center, float keep, Gathered* __restrict g,
+                 int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
   const float cx = center.x, cy = center.y, cz = center.z;
@@ -157,25 +159,25 @@ int CentralChunk(const PatchFrame& f, const glm::vec3& center, Gathered* __restr
     const float scale = (ok ? d : 0.0f) / std::sqrt(ok ? len2 : 1.0f);
     degenerate += ok ? 0 : 1;
     const float w = g->weight[k];
-    g->ox[k] = g->rx[k] + w * (sx + scale * dx - g->rx[k]);
-    g->oy[k] = g->ry[k] + w * (sy + scale * dy - g->ry[k]);
-    g->oz[k] = g->rz[k] + w * (sz + scale * dz - g->rz[k]);
+    g->ox[k] = keep * g->rx[k] + w * (sx + scale * dx - g->rx[k]);
+    g->oy[k] = keep * g->ry[k] + w * (sy + scale * dy - g->ry[k]);
+    g->oz[k] = keep * g->rz[k] + w * (sz + scale * dz - g->rz[k]);
   }
   return degenerate;
 }
 
 // The parallel mode's w Delta S on gathered data.
 HS_KERNEL_CLONES
-void ParallelChunk(const PatchFrame& f, Gathered* __restrict g, int count) {
+void ParallelChunk(const PatchFrame& f, float keep, Gathered* __restrict g, int count) {
   float c[kPatchFloats];
   std::memcpy(c, f.coef, sizeof(c));
   for (int k = 0; k < count; ++k) {
     const float s = (g->u[k] - f.u0) * f.inv_du;
     const float t = (g->v[k] - f.v0) * f.inv_dv;
     const float w = g->weight[k];
-    g->ox[k] = g->rx[k] + w * Horner(c, 0, s, t);
-    g->oy[k] = g->ry[k] + w * Horner(c, 1, s, t);
-    g->oz[k] = g->rz[k] + w * Horner(c, 2, s, t);
+    g->ox[k] = keep * g->rx[k] + w * Horner(c, 0, s, t);
+    g->oy[k] = keep * g->ry[k] + w * Horner(c, 1, s, t);
+    g->oz[k] = keep * g->rz[k] + w * Horner(c, 2, s, t);
   }
 }
 
@@ -216,9 +218,9 @@ int ListedRun(const PatchFrame& f, bool central, const glm::vec3& center, const 
       g.rz[k] = d.rest[3 * i + 2];
     }
     if (central) {
-      degenerate += CentralChunk(f, center, &g, m);
+      degenerate += CentralChunk(f, center, d.keep, &g, m);
     } else {
-      ParallelChunk(f, &g, m);
+      ParallelChunk(f, d.keep, &g, m);
     }
     for (int k = 0; k < m; ++k) {
       const int i = idx[k];
@@ -255,7 +257,7 @@ void FixDegenerate(const Binding& b, const HandSurface& surface, const PatchFram
     const glm::vec3 moved = S + d.distance[i] * glm::vec3(dir);
     const float w = d.weight[i];
     for (int a = 0; a < 3; ++a) {
-      d.out[3 * i + a] = d.rest[3 * i + a] + w * (moved[a] - d.rest[3 * i + a]);
+      d.out[3 * i + a] = d.keep * d.rest[3 * i + a] + w * (moved[a] - d.rest[3 * i + a]);
     }
   }
 }
@@ -263,7 +265,7 @@ void FixDegenerate(const Binding& b, const HandSurface& surface, const PatchFram
 }  // namespace
 
 void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSurface& surface,
-            const Projection& proj, float* out) {
+            const Projection& proj, float* out, DeformOutput output) {
   if (n != b.size()) {
     throw std::invalid_argument("vertices: the binding has " + std::to_string(b.size()) +
                                 " vertices, got " + std::to_string(n));
@@ -298,8 +300,9 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
   ParallelFor(b.blocks.size(), [&](std::size_t blk) {
     const BlockSchedule& schedule = b.blocks[blk];
     const std::size_t base = blk * kDeformBlock;
-    const BlockData d{b.uv.data() + 2 * base, b.distance.data() + base, b.weight.data() + base,
-                      vertices + 3 * base, out + 3 * base};
+    const BlockData d{b.uv.data() + 2 * base, b.distance.data() + base,
+                      b.weight.data() + base, vertices + 3 * base,
+                      out + 3 * base,         output == DeformOutput::kPositions ? 1.0f : 0.0f};
     const std::uint16_t* order = b.order.data() + base;
     if (schedule.sorted) PrefetchBlock(d, std::min(kDeformBlock, n - base));
     for (std::uint32_t r = 0; r < schedule.run_count; ++r) {
@@ -307,12 +310,10 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
       const int count = run.count;
       const std::uint16_t* listed = order + run.begin;
       if (run.patch == kNoPatch) {
-        if (schedule.sorted) {
-          for (int k = 0; k < count; ++k) {
-            std::memcpy(d.out + 3 * listed[k], d.rest + 3 * listed[k], 3 * sizeof(float));
-          }
-        } else {
-          std::memcpy(d.out + 3 * run.begin, d.rest + 3 * run.begin, 3 * sizeof(float) * count);
+        // Unmapped vertices stay: their position is the rest position, their offset zero.
+        for (int k = 0; k < count; ++k) {
+          const int i = schedule.sorted ? listed[k] : run.begin + k;
+          for (int a = 0; a < 3; ++a) d.out[3 * i + a] = d.keep * d.rest[3 * i + a];
         }
         continue;
       }

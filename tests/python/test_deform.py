@@ -385,3 +385,17 @@ def test_degenerate_directions_fall_back_in_shuffled_meshes_too(rng):
     assert np.isfinite(out).all()
     axis = (vertices[:, 0] == 0) & (vertices[:, 1] == 0)
     np.testing.assert_allclose(out[axis, 2], 100.0 + b.distance[axis], atol=POSITION_TOL)
+
+
+@pytest.mark.parametrize("mode", ["central-front", "central-back", "parallel"])
+def test_offsets_are_the_displacements_from_the_rest_positions(surface, rng, mode):
+    proj = projections(surface)[mode]
+    vertices, _ = hs.sample.uv_sphere(20000, surface.palm_center + 60 * surface.palm_normal, 50.0)
+    vertices[10000:] = rng.permutation(vertices[10000:])  # both visiting orders
+    b = hs.bind(vertices, surface, proj)
+    surface.refit(curved_grid7(0.8))
+    positions = hs.deform(b, vertices, surface, proj)
+    offsets = hs.deform(b, vertices, surface, proj, offsets=True)
+    np.testing.assert_allclose(vertices + offsets, positions, atol=POSITION_TOL)
+    np.testing.assert_array_equal(offsets[~b.mapped], 0.0)
+    assert np.abs(offsets[b.mapped]).max() > 1.0

@@ -84,12 +84,18 @@ struct Binding {
 Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
              const Projection& proj, const BindOptions& options = {});
 
-// Equation (7) with the border weights: writes n deformed vertices to out (n * 3 floats, which must
-// not overlap vertices). vertices are the rest positions the binding was made from; proj may differ
-// from the bind-time projection. Threaded, allocation-free, identical for any thread count.
-// Throws std::invalid_argument if n or the surface's parameters do not match the binding.
+// What Deform writes: the deformed positions, or their offsets from the rest positions (what a
+// mesh modifier adds to the undeformed mesh).
+enum class DeformOutput { kPositions, kOffsets };
+
+// Equation (7) with the border weights: writes n deformed vertices (or offsets) to out (n * 3
+// floats, which must not overlap vertices). vertices are the rest positions the binding was made
+// from; proj may differ from the bind-time projection. Threaded, allocation-free, identical for any
+// thread count. Throws std::invalid_argument if n or the surface's parameters do not match the
+// binding.
 void Deform(const Binding& binding, const float* vertices, std::size_t n,
-            const HandSurface& surface, const Projection& proj, float* out);
+            const HandSurface& surface, const Projection& proj, float* out,
+            DeformOutput output = DeformOutput::kPositions);
 
 // Bytes Deform reads and writes per vertex, for the memory-bandwidth comparison of the benchmark.
 inline constexpr std::size_t kDeformBytesRead = 2 * 4 + 4 + 4 + 1 + 3 * 4;
