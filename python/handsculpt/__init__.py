@@ -4,7 +4,7 @@ After Wong, Lau and Ma, "Virtual 3D Sculpturing with a Parametric Hand Surface".
 in the C++ module ``handsculpt._core``; this package re-exports it.
 """
 
-from . import sample
+from . import devices, hand, logs, sample
 from ._core import (
     Binding,
     CentralProjection,
@@ -34,6 +34,9 @@ __all__ = [
     "extend_grid",
     "get_num_threads",
     "set_num_threads",
+    "devices",
+    "hand",
+    "logs",
     "sample",
     "uniform_parameters",
 ]

@@ -39,6 +39,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .devices.rotations import quaternion_to_matrix
+
 __all__ = [
     "Calibration",
     "GESTURES",
@@ -307,17 +309,6 @@ def gesture_angles(name: str) -> np.ndarray:
 # Forward kinematics
 
 
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
 UNIT_MM = {"mm": 1.0, "cm": 10.0, "in": 25.4, "m": 1000.0}
 
 
@@ -468,9 +459,9 @@ class HandModel:
         mount = np.asarray(self.mount_position)
         if self.handedness == "left":
             mount = mount * [-1.0, 1.0, 1.0]
-        rm_t = _quat_to_matrix(np.asarray(self.mount_orientation)).T
+        rm_t = quaternion_to_matrix(np.asarray(self.mount_orientation)).T
         local = (points - mount) @ rm_t.T
-        r = _quat_to_matrix(q)
+        r = quaternion_to_matrix(q)
         flat = local.reshape(lead + (-1, 3))
         world = np.einsum("...ij,...kj->...ki", r, flat) + p[..., None, :]
         return world.reshape(points.shape)

@@ -70,6 +70,7 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from .devices.base import GloveSample, JointsSample, TrackerSample
+from .devices.rotations import IDENTITY, slerp
 
 __all__ = [
     "CsvColumns",
@@ -749,26 +750,6 @@ def _set_poses(log: GloveLog, poses: list[list[float] | None]) -> None:
 # Replay
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Spherical interpolation of (w, x, y, z) quaternions along the shorter arc; vectorised."""
-    q0 = np.asarray(q0, dtype=np.float64)
-    q1 = np.asarray(q1, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)[..., None]
-    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
-    # q and -q are the same rotation; flipping one takes the shorter way round.
-    q1 = np.where(dot < 0.0, -q1, q1)
-    dot = np.clip(np.abs(dot), 0.0, 1.0)
-    theta = np.arccos(dot)
-    sin_theta = np.sin(theta)
-    # Nearly equal rotations: the arc is a line to rounding, and sin_theta ~ 0 would blow up.
-    near = sin_theta < 1e-9
-    safe = np.where(near, 1.0, sin_theta)
-    w0 = np.where(near, 1.0 - u, np.sin((1.0 - u) * theta) / safe)
-    w1 = np.where(near, u, np.sin(u * theta) / safe)
-    q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 @dataclasses.dataclass(frozen=True)
 class ReplayFrame:
     """One replayed instant. From `Replay.at` the values are interpolated (raw is float64); from
@@ -869,9 +850,10 @@ class Replay:
         if log.position is not None:
             has0, has1 = log.has_pose[i0], log.has_pose[i1]
             position = lerp(np.nan_to_num(log.position))
-            orientation = _slerp(np.where(has0[:, None], log.orientation[i0], log.orientation[i1]),
-                                 np.where(has1[:, None], log.orientation[i1], log.orientation[i0]),
-                                 u)
+            # Rows where neither sample has a pose slerp identities; they become NaN below.
+            known = np.where(log.has_pose[:, None], log.orientation, IDENTITY)
+            orientation = slerp(np.where(has0[:, None], known[i0], known[i1]),
+                                np.where(has1[:, None], known[i1], known[i0]), u)
             # Hold the one pose there is; none when neither sample has one.
             only0, only1 = has0 & ~has1, has1 & ~has0
             position[only0] = log.position[i0[only0]]

@@ -3,6 +3,31 @@
 Every source is a `LiveSource`: a reader thread fills a bounded buffer; `latest()` never blocks.
 """
 
+from . import rotations
 from .base import GloveSample, JointsSample, LiveSource, SourceStats, TrackerSample
+from .cyberglove import CyberGlove, CyberGloveError, list_ports
+from .fastrak import Fastrak
+from .flock import FlockOfBirds
+from .osc import OscHand, OscSender, joints_to_grid
+from .rig import HandFrame, Rig
+from .simulated import SimulatedGlove
 
-__all__ = ["GloveSample", "JointsSample", "LiveSource", "SourceStats", "TrackerSample"]
+__all__ = [
+    "CyberGlove",
+    "CyberGloveError",
+    "Fastrak",
+    "FlockOfBirds",
+    "GloveSample",
+    "HandFrame",
+    "JointsSample",
+    "LiveSource",
+    "OscHand",
+    "OscSender",
+    "Rig",
+    "SimulatedGlove",
+    "SourceStats",
+    "TrackerSample",
+    "joints_to_grid",
+    "list_ports",
+    "rotations",
+]
