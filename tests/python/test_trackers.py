@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 import serial
 
+import handsculpt
+
 from handsculpt.devices import rotations as rot
 from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record
 from handsculpt.devices.emulate.flock import FlockEmulator, encode_words, quantize_words
@@ -24,7 +26,6 @@ from handsculpt.devices.emulate.pty_port import PtyPort
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds, decode_words
 
-PYTHON_DIR = Path(__file__).resolve().parents[2] / "python"
 C45 = math.sqrt(0.5)
 
 
@@ -623,8 +624,10 @@ def test_flock_rejects_bad_settings():
 @pytest.mark.parametrize("name, driver", [("fastrak", Fastrak), ("flock", FlockOfBirds)])
 def test_emulator_command_line_serves_until_interrupted(stack, tmp_path, name, driver):
     link = str(tmp_path / name)
+    # The child imports the same handsculpt as this process (installed, or the source tree).
+    package_root = str(Path(handsculpt.__file__).resolve().parent.parent)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(PYTHON_DIR), os.environ.get("PYTHONPATH", "")]))
+        p for p in (package_root, os.environ.get("PYTHONPATH")) if p))
     process = subprocess.Popen(
         [sys.executable, "-m", "handsculpt.devices.emulate", name, "--link", link],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
