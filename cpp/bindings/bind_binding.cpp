@@ -81,18 +81,22 @@ void BindBinding(py::module_& m) {
            py::arg("center"))
       .def_static(
           "from_palm",
-          [](const HandSurface& s, double distance) {
+          [](const HandSurface& s, double distance, double palm_sign) {
             if (!std::isfinite(distance)) {
               throw std::invalid_argument("distance: expected a finite number");
             }
+            if (palm_sign != 1.0 && palm_sign != -1.0) {
+              throw std::invalid_argument("palm_sign: expected 1 or -1");
+            }
             CentralProjection p;
             static_cast<Projection&>(p) =
-                Projection::Central(s.PalmCenter() + distance * s.PalmNormal());
+                Projection::Central(s.PalmCenter() + distance * palm_sign * s.PalmNormal());
             return p;
           },
-          py::arg("surface"), py::arg("distance"),
+          py::arg("surface"), py::arg("distance"), py::arg("palm_sign") = 1.0,
           "P_c on the palm normal at `distance` (d_c) from the palm centre: positive in front "
-          "of the palm, negative behind the hand.")
+          "of the palm, negative behind the hand. palm_sign (HandModel.palm_sign) turns the "
+          "surface normal S_u x S_v towards the palm: -1 for a right hand's grid.")
       .def("__repr__", [](const Projection& p) {
         return "<CentralProjection center=(" + std::to_string(p.center.x) + ", " +
                std::to_string(p.center.y) + ", " + std::to_string(p.center.z) + ")>";
@@ -109,16 +113,21 @@ void BindBinding(py::module_& m) {
            py::arg("direction"))
       .def_static(
           "from_palm",
-          [](const HandSurface& s) {
+          [](const HandSurface& s, double palm_sign) {
             const glm::dvec3 n = s.PalmNormal();
             if (n == glm::dvec3(0.0)) {
               throw std::invalid_argument("surface: no normal at the palm centre");
             }
+            if (palm_sign != 1.0 && palm_sign != -1.0) {
+              throw std::invalid_argument("palm_sign: expected 1 or -1");
+            }
             ParallelProjection p;
-            static_cast<Projection&>(p) = Projection::Parallel(-n);
+            static_cast<Projection&>(p) = Projection::Parallel(-palm_sign * n);
             return p;
           },
-          py::arg("surface"), "Rays travelling onto the palm, against its normal.")
+          py::arg("surface"), py::arg("palm_sign") = 1.0,
+          "Rays travelling onto the palm, against its normal (palm_sign as in "
+          "CentralProjection.from_palm).")
       .def("__repr__", [](const Projection& p) {
         return "<ParallelProjection direction=(" + std::to_string(p.direction.x) + ", " +
                std::to_string(p.direction.y) + ", " + std::to_string(p.direction.z) + ")>";

@@ -256,3 +256,14 @@ def test_thread_count_setting():
     assert hs.get_num_threads() == 3
     hs.set_num_threads(0)
     assert hs.get_num_threads() >= 1
+
+
+def test_from_palm_follows_the_palm_sign(surface):
+    front = hs.CentralProjection.from_palm(surface, 100.0, palm_sign=-1.0)
+    np.testing.assert_allclose(front.center, surface.palm_center - 100.0 * surface.palm_normal)
+    rays = hs.ParallelProjection.from_palm(surface, palm_sign=-1.0)
+    np.testing.assert_allclose(rays.direction, surface.palm_normal)
+    with pytest.raises(ValueError, match="palm_sign: expected 1 or -1"):
+        hs.CentralProjection.from_palm(surface, 100.0, palm_sign=0.5)
+    with pytest.raises(ValueError, match="palm_sign: expected 1 or -1"):
+        hs.ParallelProjection.from_palm(surface, palm_sign=2.0)
