@@ -1,0 +1,607 @@
+"""handsculpt.blender against the real bpy module: bind, deform through the Geometry Nodes
+modifier, save and reload, mismatches, the mapping view, baking, the armature and log sources.
+
+The expected results are computed here independently, in numpy and the core, from the objects'
+evaluated world matrices (the library computes its own from the transform channels)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+bmesh = pytest.importorskip("bmesh")
+
+import handsculpt as hs  # noqa: E402
+import handsculpt.blender as hsb  # noqa: E402
+from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
+from handsculpt.logs import LogWriter, Replay  # noqa: E402
+
+MODEL = HandModel()                       # a right hand: palm_sign -1
+FLAT = MODEL.grid(gesture_angles("flat"))
+CUP = MODEL.grid(gesture_angles("cup"))
+GRASP = MODEL.grid(gesture_angles("grasp"))
+# Where the test objects sit, in hand mm: over the palm, between the hand and P_c (250 mm).
+IN_FRONT_MM = np.array([0.0, 100.0, 55.0])
+
+
+# ---------------------------------------------------------------------------------------------
+# Fixtures and helpers
+
+
+@pytest.fixture
+def scene():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    hsb.clear_cache()
+    anchor = hsb.ensure_anchor()
+    anchor.location = (0.3, -0.2, 1.0)
+    anchor.rotation_euler = (0.3, -0.2, 1.1)
+    bpy.context.view_layer.update()
+    yield SimpleNamespace(anchor=anchor, scene=bpy.context.scene)
+    hsb.clear_cache()
+
+
+def hand_to_world(anchor, point_mm) -> tuple[float, float, float]:
+    m = np.array(anchor.matrix_world)
+    return tuple(m[:3, :3] @ point_mm + m[:3, 3])
+
+
+def add_sphere(anchor, segments=32, rings=16):
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=segments, ring_count=rings, radius=0.04,
+                                         location=hand_to_world(anchor, IN_FRONT_MM))
+    obj = bpy.context.active_object
+    obj.rotation_euler = (0.5, 0.1, -0.3)
+    obj.scale = (1.2, 0.8, 1.0)
+    bpy.context.view_layer.update()
+    return obj
+
+
+def add_suzanne(anchor):
+    bpy.ops.mesh.primitive_monkey_add(size=0.07, location=hand_to_world(anchor, IN_FRONT_MM))
+    obj = bpy.context.active_object
+    obj.rotation_euler = (1.2, 0.0, 0.4)
+    bpy.context.view_layer.update()
+    return obj
+
+
+ADDERS = {"sphere": add_sphere, "suzanne": add_suzanne}
+
+
+def rest_positions(obj) -> np.ndarray:
+    out = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+    obj.data.vertices.foreach_get("co", out)
+    return out.reshape(-1, 3)
+
+
+def evaluated_positions(obj) -> np.ndarray:
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        out = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", out)
+    finally:
+        evaluated.to_mesh_clear()
+    return out.reshape(-1, 3)
+
+
+def local_matrix(obj, anchor) -> np.ndarray:
+    bpy.context.view_layer.update()
+    return np.linalg.inv(np.array(obj.matrix_world)) @ np.array(anchor.matrix_world)
+
+
+def local_grid7(obj, anchor, grid5, border) -> np.ndarray:
+    m = local_matrix(obj, anchor)
+    return hs.extend_grid(grid5, border) @ m[:3, :3].T + m[:3, 3]
+
+
+def world_to_local(obj, point) -> np.ndarray:
+    m = np.linalg.inv(np.array(obj.matrix_world))
+    return m[:3, :3] @ np.asarray(point, dtype=np.float64) + m[:3, 3]
+
+
+def center_local(obj, anchor) -> np.ndarray:
+    bpy.context.view_layer.update()
+    return world_to_local(obj, np.array(hsb.find_center(anchor).matrix_world.translation))
+
+
+def reference(obj, anchor, settings, bind_grid, pose_grid, *, center=None, projection=None):
+    """(binding, offsets) computed independently in obj's local space."""
+    grid7 = local_grid7(obj, anchor, bind_grid, settings.border_mm)
+    params = hs.chord_parameters(grid7) if settings.parameterization == "chord" \
+        else hs.uniform_parameters()
+    surface = hs.HandSurface(grid7, *params)
+    if projection is None:
+        projection = hs.CentralProjection(center_local(obj, anchor))
+    rest = rest_positions(obj)
+    binding = hs.bind(rest, surface, projection, refine=settings.refine, ramp=settings.ramp)
+    surface.refit(local_grid7(obj, anchor, pose_grid, settings.border_mm))
+    deform_projection = projection if center is None else hs.CentralProjection(center)
+    offsets = hs.deform(binding, rest, surface, deform_projection, offsets=True)
+    return binding, offsets
+
+
+def assert_same_binding(a: hs.Binding, b: hs.Binding) -> None:
+    arrays_a, arrays_b = a.to_arrays(), b.to_arrays()
+    assert arrays_a.keys() == arrays_b.keys()
+    for key in arrays_a:
+        assert np.array_equal(arrays_a[key], arrays_b[key]), key
+
+
+def assert_binding_close(a: hs.Binding, b: hs.Binding) -> None:
+    """Bindings made from world matrices that agree to float32 rounding."""
+    assert np.array_equal(a.mapped, b.mapped)
+    np.testing.assert_allclose(a.uv, b.uv, atol=1e-5)
+    np.testing.assert_allclose(a.weight, b.weight, atol=1e-4)
+    np.testing.assert_allclose(a.distance, b.distance, atol=1e-4)
+    np.testing.assert_allclose(a.control_points, b.control_points, rtol=1e-5, atol=1e-6)
+
+
+def bound(scene, kind="sphere", settings=None):
+    obj = ADDERS[kind](scene.anchor)
+    settings = settings or hsb.BindSettings()
+    binding = hsb.bind_object(obj, scene.anchor, FLAT, settings, palm_sign=MODEL.palm_sign)
+    return obj, settings, binding
+
+
+# ---------------------------------------------------------------------------------------------
+# Package, settings, node group, modifier
+
+
+def test_import_handsculpt_does_not_import_blender():
+    code = ("import sys, handsculpt; "
+            "assert 'bpy' not in sys.modules and 'handsculpt.blender' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_settings_round_trip_and_validation():
+    settings = hsb.BindSettings(border_mm=12.5, ramp="smooth", refine=False,
+                                parameterization="uniform", mode="parallel",
+                                center_distance_mm=-120.0, strength=0.25)
+    assert hsb.BindSettings.from_dict(settings.to_dict()) == settings
+    assert hsb.BindSettings.from_dict({**settings.to_dict(), "future": 1}) == settings
+    for bad in ({"ramp": "cubic"}, {"mode": "fisheye"}, {"parameterization": "x"},
+                {"border_mm": -1.0}, {"strength": float("nan")}):
+        with pytest.raises(ValueError):
+            hsb.BindSettings(**bad)
+
+
+def test_node_group_built_once_and_rebuilt_when_stale(scene):
+    group = hsb.ensure_node_group()
+    assert group.name == hsb.NODE_GROUP_NAME and group.bl_idname == "GeometryNodeTree"
+    assert hsb.ensure_node_group() == group and len(bpy.data.node_groups) == 1
+    kinds = {n.bl_idname for n in group.nodes}
+    assert {"NodeGroupInput", "NodeGroupOutput", "GeometryNodeInputNamedAttribute",
+            "ShaderNodeVectorMath", "GeometryNodeSetPosition"} <= kinds
+    attribute = next(n for n in group.nodes if n.bl_idname == "GeometryNodeInputNamedAttribute")
+    assert attribute.data_type == "FLOAT_VECTOR"
+    assert attribute.inputs["Name"].default_value == hsb.ATTR_OFFSET
+    inputs = [i.name for i in group.interface.items_tree if i.in_out == "INPUT"]
+    assert inputs == ["Geometry", "Strength"]
+    # A damaged group (here: emptied by someone) is rebuilt in place, not duplicated.
+    group.nodes.clear()
+    assert hsb.ensure_node_group() == group and len(bpy.data.node_groups) == 1
+    assert any(n.bl_idname == "GeometryNodeSetPosition" for n in group.nodes)
+
+
+def test_modifier_goes_first_and_is_reused(scene):
+    obj = add_sphere(scene.anchor)
+    obj.modifiers.new("Displace", "DISPLACE")
+    mod = hsb.ensure_modifier(obj)
+    assert mod.type == "NODES" and mod.name == hsb.MODIFIER_NAME
+    assert obj.modifiers[0] == mod and mod.node_group == hsb.ensure_node_group()
+    assert hsb.ensure_modifier(obj) == mod and len(obj.modifiers) == 2
+    obj.modifiers.move(0, 1)
+    assert hsb.ensure_modifier(obj, first=False) == obj.modifiers[1]
+    hsb.set_strength(obj, 0.3)
+    assert hsb.get_strength(obj) == pytest.approx(0.3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Anchor, centre, preview
+
+
+def test_anchor_and_centre_placement(scene):
+    anchor = scene.anchor
+    assert hsb.ensure_anchor() == anchor
+    np.testing.assert_allclose(tuple(anchor.scale), (0.001,) * 3)
+    center = hsb.ensure_center(anchor)
+    assert center.parent == anchor and hsb.ensure_center(anchor) == center
+
+    grid7 = hs.extend_grid(CUP, 20.0)
+    surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+    palm = MODEL.palm_sign * np.asarray(surface.palm_normal)
+    assert palm[2] > 0.9                       # the right hand's palm faces +z in its frame
+    for distance in (250.0, -80.0):
+        settings = hsb.BindSettings(center_distance_mm=distance)
+        placed = hsb.place_center(anchor, CUP, settings, palm_sign=MODEL.palm_sign)
+        assert placed == center
+        np.testing.assert_allclose(tuple(center.location),
+                                   surface.palm_center + distance * palm, atol=1e-3)
+    parallel = hsb.BindSettings(mode="parallel")
+    hsb.place_center(anchor, CUP, parallel, palm_sign=MODEL.palm_sign)
+    np.testing.assert_allclose(tuple(center.location),
+                               surface.palm_center + hsb.PARALLEL_MARKER_MM * palm, atol=1e-3)
+
+
+def test_preview_follows_the_hand_in_place(scene):
+    settings = hsb.BindSettings()
+    preview = hsb.update_preview(scene.anchor, FLAT, settings, steps=10)
+    assert preview.parent == scene.anchor and preview.hide_render
+    mesh = preview.data
+    assert (len(mesh.vertices), len(mesh.polygons)) == (100, 81)
+
+    def positions():
+        out = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", out)
+        return out.reshape(-1, 3)
+
+    grid7 = hs.extend_grid(GRASP, settings.border_mm)
+    surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+    t = np.linspace(0.0, 1.0, 10)
+    uu, vv = np.meshgrid(t, t, indexing="ij")
+    expected = surface.evaluate(np.column_stack([uu.ravel(), vv.ravel()]))
+    assert hsb.update_preview(scene.anchor, GRASP, settings, steps=10) == preview
+    assert preview.data == mesh and len(bpy.data.meshes) == 1
+    np.testing.assert_allclose(positions(), expected, atol=1e-3)
+
+    hsb.update_preview(scene.anchor, GRASP, settings, steps=10, triangles=True)
+    assert len(mesh.vertices) == 149
+    assert sum(1 for p in mesh.polygons if p.loop_total == 3) == 72
+    np.testing.assert_allclose(positions()[100:], grid7.reshape(-1, 3), atol=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Bind and deform
+
+
+@pytest.mark.parametrize("kind", ["sphere", "suzanne"])
+def test_deform_matches_core_in_local_space(scene, kind):
+    obj, settings, binding = bound(scene, kind)
+    assert binding.mapped_count > 0.5 * len(binding)
+    expected_binding, expected = reference(obj, scene.anchor, settings, FLAT, GRASP)
+    assert_binding_close(binding, expected_binding)
+    assert_same_binding(binding, hsb.load_binding(obj))
+    np.testing.assert_array_equal(evaluated_positions(obj), rest_positions(obj))  # zero offsets
+
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP)
+    assert offsets.dtype == np.float32 and offsets.shape == expected.shape
+    scale = np.abs(expected).max()
+    assert scale > 0.005                      # the grasp really moves the object
+    np.testing.assert_allclose(offsets, expected, atol=1e-4 * scale)
+    np.testing.assert_allclose(evaluated_positions(obj), rest_positions(obj) + expected,
+                               atol=1e-4 * scale)
+    stored = np.empty(offsets.size, dtype=np.float32)
+    obj.data.attributes[hsb.ATTR_OFFSET].data.foreach_get("vector", stored)
+    np.testing.assert_array_equal(stored.reshape(-1, 3), offsets)
+
+
+def test_parallel_mode(scene):
+    settings = hsb.BindSettings(mode="parallel", border_mm=25.0, parameterization="uniform")
+    obj, _, binding = bound(scene, "sphere", settings)
+    assert binding.projection.mode == "parallel"
+    m = local_matrix(obj, scene.anchor)
+    grid7_mm = hs.extend_grid(FLAT, 25.0)
+    normal = hs.HandSurface(grid7_mm, *hs.uniform_parameters()).palm_normal
+    direction = m[:3, :3] @ (-MODEL.palm_sign * np.asarray(normal))
+    direction /= np.linalg.norm(direction)
+    np.testing.assert_allclose(binding.projection.direction, direction, atol=1e-6)
+    expected_binding, expected = reference(obj, scene.anchor, settings, FLAT, GRASP,
+                                           projection=hs.ParallelProjection(direction))
+    assert_binding_close(binding, expected_binding)
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP)
+    scale = np.abs(expected).max()
+    assert scale > 0.005
+    np.testing.assert_allclose(evaluated_positions(obj), rest_positions(obj) + expected,
+                               atol=1e-4 * scale)
+    np.testing.assert_allclose(offsets, expected, atol=1e-4 * scale)
+
+
+def test_moving_the_centre_changes_the_deformation_live(scene):
+    obj, settings, _ = bound(scene, "sphere")
+    bind_center = center_local(obj, scene.anchor)
+    first = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    center = hsb.find_center(scene.anchor)
+    center.location = (30.0, 60.0, 140.0)           # dragged closer: no depsgraph update yet
+    moved = hsb.deform_object(obj, scene.anchor, GRASP).copy()   # the buffer is reused
+    _, expected = reference(obj, scene.anchor, settings, FLAT, GRASP,
+                            projection=hs.CentralProjection(bind_center),
+                            center=center_local(obj, scene.anchor))
+    scale = np.abs(expected).max()
+    assert np.abs(moved - first).max() > 0.01 * scale
+    np.testing.assert_allclose(moved, expected, atol=1e-3 * scale)
+    # An explicit world-space centre overrides the Empty.
+    world = hand_to_world(scene.anchor, np.array([-20.0, 40.0, 180.0]))
+    explicit = hsb.deform_object(obj, scene.anchor, GRASP, center_world=world).copy()
+    assert np.abs(explicit - moved).max() > 0.01 * scale
+    center.location = (-20.0, 40.0, 180.0)
+    np.testing.assert_allclose(hsb.deform_object(obj, None, GRASP), explicit,   # bind's anchor
+                               atol=1e-4 * scale)
+
+
+def test_strength_half_halves_the_offsets(scene):
+    obj, _, _ = bound(scene, "suzanne")
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    rest = rest_positions(obj)
+    hsb.set_strength(obj, 0.5)
+    assert hsb.get_strength(obj) == pytest.approx(0.5)
+    np.testing.assert_allclose(evaluated_positions(obj), rest + 0.5 * offsets, atol=1e-6)
+    hsb.set_strength(obj, 1.0)
+    np.testing.assert_allclose(evaluated_positions(obj), rest + offsets, atol=1e-6)
+
+
+def test_disabled_modifier_gives_the_original_positions(scene):
+    obj, _, _ = bound(scene, "sphere")
+    hsb.deform_object(obj, scene.anchor, GRASP)
+    rest = rest_positions(obj)
+    assert np.abs(evaluated_positions(obj) - rest).max() > 1e-3
+    mod = hsb.find_modifier(obj)
+    mod.show_viewport = False
+    np.testing.assert_array_equal(evaluated_positions(obj), rest)
+    mod.show_viewport = True
+    assert np.abs(evaluated_positions(obj) - rest).max() > 1e-3
+
+
+def test_modifiers_after_ours_still_work(scene):
+    obj, _, _ = bound(scene, "sphere")
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    rest = rest_positions(obj)
+    displace = obj.modifiers.new("Displace", "DISPLACE")
+    displace.direction = "Z"
+    displace.strength = 0.2                      # no texture: (1 - mid level) * strength
+    displace.mid_level = 0.5
+    array = obj.modifiers.new("Array", "ARRAY")
+    array.use_relative_offset = False
+    array.use_constant_offset = True
+    array.constant_offset_displace = (1.0, 0.0, 0.0)
+    array.count = 2
+    assert obj.modifiers[0] == hsb.find_modifier(obj)
+    evaluated = evaluated_positions(obj)
+    n = len(rest)
+    assert len(evaluated) == 2 * n
+    deformed = rest + offsets + np.array([0.0, 0.0, 0.1], dtype=np.float32)
+    np.testing.assert_allclose(evaluated[:n], deformed, atol=1e-5)
+    np.testing.assert_allclose(evaluated[n:], deformed + [1.0, 0.0, 0.0], atol=1e-5)
+
+
+def test_deform_needs_no_per_vertex_python(scene):
+    obj = add_sphere(scene.anchor, segments=400, rings=200)    # 79,602 vertices
+    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
+    hsb.deform_object(obj, scene.anchor, CUP)
+    best = np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        hsb.deform_object(obj, scene.anchor, GRASP)
+        best = min(best, time.perf_counter() - start)
+    assert best < 0.05            # a Python loop over 80k vertices alone takes longer
+
+
+# ---------------------------------------------------------------------------------------------
+# Persistence and mismatches
+
+
+def test_save_and_reload_keeps_binding_and_result(scene, tmp_path):
+    obj, _, _ = bound(scene, "suzanne")
+    hsb.set_strength(obj, 0.7)
+    before = hsb.load_binding(obj).to_arrays()
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    evaluated = evaluated_positions(obj)
+    info = hsb.binding_info(obj)
+    path = tmp_path / "bound.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    hsb.clear_cache()
+    assert "Suzanne" not in bpy.data.objects
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    obj = bpy.data.objects["Suzanne"]
+    anchor = bpy.data.objects[info["anchor"]]
+    assert hsb.is_bound(obj) and hsb.binding_info(obj) == info
+    after = hsb.load_binding(obj).to_arrays()
+    assert before.keys() == after.keys()
+    for key in before:
+        assert np.array_equal(before[key], after[key]), key
+    assert hsb.get_strength(obj) == pytest.approx(0.7)
+    np.testing.assert_array_equal(evaluated_positions(obj), evaluated)   # offsets were saved
+    hsb.clear_cache()
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, GRASP), offsets)
+    np.testing.assert_array_equal(evaluated_positions(obj), evaluated)
+
+
+def test_vertex_count_change_raises_binding_mismatch(scene):
+    obj, _, _ = bound(scene, "sphere")
+    hsb.deform_object(obj, scene.anchor, GRASP)          # cached
+    bm = bmesh.new()
+    bm.from_mesh(obj.data)
+    bm.verts.new((0.0, 0.0, 2.0))
+    bm.to_mesh(obj.data)
+    bm.free()
+    with pytest.raises(hsb.BindingMismatch, match="re-bind"):
+        hsb.deform_object(obj, scene.anchor, GRASP)
+    with pytest.raises(hsb.BindingMismatch, match="vertices"):
+        hsb.load_binding(obj)
+    assert hsb.is_bound(obj)
+    # Re-binding fixes it.
+    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
+    assert hsb.deform_object(obj, scene.anchor, GRASP).shape == (len(obj.data.vertices), 3)
+
+
+def test_missing_attribute_and_unbound_objects_are_reported(scene):
+    obj, _, _ = bound(scene, "sphere")
+    obj.data.attributes.remove(obj.data.attributes[hsb.ATTR_UV])
+    hsb.clear_cache()
+    with pytest.raises(hsb.BindingMismatch, match=hsb.ATTR_UV):
+        hsb.deform_object(obj, scene.anchor, GRASP)
+    other = add_suzanne(scene.anchor)
+    assert not hsb.is_bound(other)
+    with pytest.raises(hsb.NotBoundError):
+        hsb.deform_object(other, scene.anchor, GRASP)
+
+
+def test_unbind_leaves_the_mesh_as_it_was(scene):
+    obj = add_sphere(scene.anchor)
+    rest = rest_positions(obj)
+    attributes = set(obj.data.attributes.keys())
+    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
+    hsb.deform_object(obj, scene.anchor, GRASP)
+    hsb.write_mapping_view(obj, True)
+    hsb.unbind_object(obj)
+    assert not hsb.is_bound(obj) and hsb.PROP_KEY not in obj.data
+    assert set(obj.data.attributes.keys()) == attributes
+    assert len(obj.modifiers) == 0 and hsb.NODE_GROUP_NAME not in bpy.data.node_groups
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    np.testing.assert_array_equal(evaluated_positions(obj), rest)
+
+
+# ---------------------------------------------------------------------------------------------
+# Mapping view, baking
+
+
+def test_mapping_view_colours(scene):
+    obj = add_sphere(scene.anchor)
+    obj.location = hand_to_world(scene.anchor, IN_FRONT_MM + [-45.0, 40.0, 0.0])  # off the edge
+    binding = hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(border_mm=30.0),
+                              palm_sign=MODEL.palm_sign)
+    attr = hsb.write_mapping_view(obj, True)
+    assert attr.name == hsb.ATTR_MAPPING and attr.data_type == "FLOAT_COLOR"
+    assert attr.domain == "POINT"
+    assert obj.data.color_attributes.active_color_name == hsb.ATTR_MAPPING
+    srgb = np.empty(len(binding) * 4, dtype=np.float32)
+    attr.data.foreach_get("color_srgb", srgb)
+    srgb = srgb.reshape(-1, 4)
+    uv, weight, mapped = binding.uv, binding.weight, binding.mapped
+    inner = mapped & (weight >= 1.0)
+    border = mapped & (weight < 1.0)
+    assert inner.any() and border.any() and (~mapped).any()
+    expected = (40.0 + 215.0 * np.column_stack([uv[:, 0], uv[:, 1],
+                                                1.0 - 0.5 * (uv[:, 0] + uv[:, 1])])) / 255.0
+    np.testing.assert_allclose(srgb[inner, :3], expected[inner], atol=1e-3)
+    np.testing.assert_allclose(srgb[border, :3], 1.0, atol=1e-4)
+    np.testing.assert_allclose(srgb[~mapped, :3], 128.0 / 255.0, atol=1e-3)
+    np.testing.assert_allclose(srgb[:, 3], 1.0)
+    assert hsb.write_mapping_view(obj, False) is None
+    assert hsb.ATTR_MAPPING not in obj.data.attributes
+
+
+def test_bake_shape_key_holds_the_evaluated_positions(scene):
+    obj, _, _ = bound(scene, "suzanne")
+    hsb.deform_object(obj, scene.anchor, GRASP)
+    hsb.set_strength(obj, 0.8)
+    evaluated = evaluated_positions(obj)
+    rest = rest_positions(obj)
+    obj.modifiers.new("Displace", "DISPLACE").strength = 0.3       # after ours: not baked
+    key = hsb.bake_shape_key(obj)
+    assert key.name == "HandSculpt"
+    blocks = obj.data.shape_keys.key_blocks
+    assert [k.name for k in blocks] == ["Basis", "HandSculpt"]
+
+    def key_positions(k):
+        out = np.empty(len(k.data) * 3, dtype=np.float32)
+        k.data.foreach_get("co", out)
+        return out.reshape(-1, 3)
+
+    np.testing.assert_array_equal(key_positions(blocks["Basis"]), rest)
+    np.testing.assert_allclose(key_positions(key), evaluated, atol=1e-6)
+    assert obj.modifiers["Displace"].show_viewport
+    assert hsb.bake_shape_key(obj) == obj.data.shape_keys.key_blocks["HandSculpt"]
+    assert len(obj.data.shape_keys.key_blocks) == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# Sources: armature, logs
+
+
+def build_rig(name_of, grid_mm, *, with_palm=True):
+    """An armature whose finger chains sit at the joints of grid_mm (metres, wrist at the
+    origin): chain row r has bones at columns 1..4; a hand bone at the wrist, and optionally a
+    palm bone per finger between them (their common parent stays the hand bone)."""
+    armature = bpy.data.armatures.new("Rig")
+    rig = bpy.data.objects.new("Rig", armature)
+    bpy.context.scene.collection.objects.link(rig)
+    bpy.context.view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode="EDIT")
+    hand = armature.edit_bones.new("hand.R")
+    hand.head, hand.tail = (0.0, 0.0, 0.0), (0.0, 0.03, 0.0)
+    joints = grid_mm / 1000.0
+    for row in range(5):
+        parent = hand
+        if with_palm:
+            palm = armature.edit_bones.new(f"palm.{row + 1:02d}.R")
+            palm.head, palm.tail = (0.0, 0.0, 0.0), tuple(joints[row, 1])
+            palm.parent = hand
+            parent = palm
+        for k in range(3):
+            bone = armature.edit_bones.new(name_of(row, k))
+            bone.head, bone.tail = tuple(joints[row, 1 + k]), tuple(joints[row, 2 + k])
+            bone.parent = parent
+            bone.use_connect = k > 0 or with_palm
+            parent = bone
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return rig
+
+
+RIGIFY = ("thumb", "f_index", "f_middle", "f_ring", "f_pinky")
+
+
+def test_armature_grid_from_rigify_names(scene):
+    rig = build_rig(lambda row, k: f"{RIGIFY[row]}.{k + 1:02d}.R", CUP)
+    rig.location = (0.3, -0.2, 1.0)              # the anchor's place: hand frame = rig frame
+    rig.rotation_euler = tuple(scene.anchor.rotation_euler)
+    grid = hsb.armature_grid(rig, scene.anchor)
+    np.testing.assert_allclose(grid, CUP, atol=1e-2)      # float32 bone positions, in mm
+    assert hsb.find_finger_chains(rig)[1] == ["f_index.01.R", "f_index.02.R", "f_index.03.R"]
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    np.testing.assert_allclose(hsb.armature_grid(rig, scene.anchor, depsgraph=depsgraph), grid,
+                               atol=1e-6)
+    # Moving the rig moves the grid with it, in anchor space.
+    rig.location = (0.3, -0.1, 1.0)
+    shifted = hsb.armature_grid(rig, scene.anchor)
+    m = np.array(scene.anchor.matrix_world)
+    np.testing.assert_allclose(shifted - grid, np.broadcast_to(
+        np.linalg.solve(m[:3, :3], [0.0, 0.1, 0.0]), grid.shape), atol=1e-2)
+
+
+def test_armature_grid_with_explicit_names(scene):
+    names = [[f"Finger{row}_{k}" for k in range(3)] for row in range(5)]
+    rig = build_rig(lambda row, k: names[row][k], GRASP, with_palm=False)
+    scene.anchor.location = (0.0, 0.0, 0.0)
+    scene.anchor.rotation_euler = (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="bone_names"):
+        hsb.armature_grid(rig, scene.anchor)
+    np.testing.assert_allclose(hsb.armature_grid(rig, scene.anchor, names), GRASP, atol=1e-2)
+    with pytest.raises(ValueError, match="Nope"):
+        hsb.armature_grid(rig, scene.anchor, [["Nope"] * 3] * 5)
+
+
+@pytest.fixture
+def replay(tmp_path):
+    path = tmp_path / "take.hslog"
+    with LogWriter(path, sensors=22, rate_hz=100.0) as writer:
+        for i in range(201):
+            t = i / 100.0
+            raw = np.clip(np.round(100 + 80 * np.sin(2.0 * t + np.arange(22))), 0, 255)
+            writer.write(t, raw)
+    return Replay(path)
+
+
+def test_log_grid_at_frame(scene, replay):
+    render = scene.scene.render
+    render.fps, render.fps_base = 24, 1.001
+    assert hsb.log_time(scene.scene, 24) == pytest.approx(1.001)
+    fps = render.fps / render.fps_base             # fps_base is stored as float32
+    for frame in (0, 17, 40.5):
+        t = frame / fps
+        grid = hsb.log_grid_at_frame(replay, scene.scene, frame)
+        assert grid.shape == (5, 5, 3)
+        np.testing.assert_array_equal(grid, replay.grids_at([t])[0])
+    assert not np.allclose(hsb.log_grid_at_frame(replay, scene.scene, 17),
+                           replay.grids_at([17 / 24])[0])
+    left = HandModel(handedness="left")
+    np.testing.assert_array_equal(
+        hsb.log_grid_at_frame(replay, scene.scene, 17, model=left, offset=0.25),
+        replay.grids_at([0.25 + 17 / fps], model=left)[0])
