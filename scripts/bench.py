@@ -58,6 +58,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=30, help="deform frames timed per size")
+    parser.add_argument("--blender-sizes", type=int, nargs="*", default=[100_000, 1_000_000],
+                        help="mesh sizes for the comparison inside Blender (none to skip)")
     args = parser.parse_args()
 
     bind_grid = hs.extend_grid(sample.grasp_grid(0.0), 20.0)
@@ -144,20 +146,25 @@ def main() -> None:
         deform_target = "1M in ≤ 5 ms" if n == 1_000_000 else ""
         rows += [
             (f"bind, {n:,} vertices ({mapped})", f"{n:,}", fmt_time(PAPER_BIND_S * n), bind_target,
-             fmt_time(t_bind), fmt_time(t_bind / n), f"{PAPER_BIND_S * n / t_bind:,.0f}x"),
+             fmt_time(t_bind), fmt_time(t_bind / n), f"{PAPER_BIND_S * n / t_bind:,.0f}x the paper"),
             (f"deform, {n:,} vertices", f"{n:,}", fmt_time(PAPER_DEFORM_S * n), deform_target,
-             fmt_time(t_deform), fmt_time(t_deform / n), f"{PAPER_DEFORM_S * n / t_deform:,.0f}x"),
+             fmt_time(t_deform), fmt_time(t_deform / n), f"{PAPER_DEFORM_S * n / t_deform:,.0f}x the paper"),
             (f"deform, 1 thread", f"{n:,}", "", "", fmt_time(t_deform_1), fmt_time(t_deform_1 / n), ""),
             (f"bandwidth bound: copy {traffic / 1e6:.1f} MB (all threads)", f"{n:,}", "", "",
              fmt_time(t_copy), f"deform / copy = {t_deform / t_copy:.2f}x", "target ≤ 2.5x"),
         ]
+
+    if args.blender_sizes:
+        import bench_blender
+
+        rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")
     print(f"deform traffic per vertex: {_core.DEFORM_BYTES_READ} B read + "
           f"{_core.DEFORM_BYTES_WRITTEN} B written\n")
     header = ("stage", "vertices", "paper (SGI Indigo², 200 MHz)", "target", "HandSculpt",
-              "per vertex", "speed-up vs paper")
+              "per vertex, or the alternative", "comparison")
     print("| " + " | ".join(header) + " |")
     print("|" + "|".join("---" for _ in header) + "|")
     for row in rows:

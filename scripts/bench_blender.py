@@ -1,0 +1,174 @@
+"""HandSculpt against what a Blender user would pick instead, inside real Blender (bpy).
+
+On the same meshes: our bind against Surface Deform's bind (its target a 7x7 grid mesh shaped
+like the hand), and one end-to-end frame (glove sample -> grid -> fit -> deform -> attribute
+write -> depsgraph evaluation) against Surface Deform's and a Lattice modifier's evaluation
+after their target moves. scripts/bench.py prints these rows in its table.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import handsculpt as hs
+from handsculpt import sample
+from handsculpt.devices.simulated import SimulatedGlove
+from handsculpt.hand import Calibration, HandModel
+
+MM = 0.001  # scene units (metres) per hand millimetre: the anchor's scale
+
+
+def _mesh_object(bpy, name, vertices, faces):
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
+    mesh.loops.add(faces.size)
+    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _grid_faces():
+    """The paper's 6x6x2 triangles over the 7x7 grid (quads of a curled hand are non-planar and
+    concave, which Surface Deform refuses to bind to)."""
+    idx = np.arange(49).reshape(7, 7)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
+    return np.vstack([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
+                      np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+
+
+def _quad_object(bpy, name, points):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(points.tolist(), [], _grid_faces().tolist())
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _only_visible(objects, visible):
+    for obj in objects:
+        obj.hide_viewport = obj is not visible
+
+
+def _evaluate(bpy, obj):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    # Reading the evaluated mesh makes sure the modifier stack really ran.
+    return obj.evaluated_get(depsgraph).data.vertices[0].co[0]
+
+
+def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
+    """Rows for scripts/bench.py's table: (stage, vertices, paper, target, HandSculpt, note,
+    comparison)."""
+    import bpy
+
+    import handsculpt.blender as hsb
+
+    model, calibration = HandModel(), Calibration.default(22)
+    glove = SimulatedGlove(sequence=[("flat", 1.0), ("grasp", 1.0)], loop=True)
+    poses = [calibration.angles(glove.raw_at(t)) for t in np.linspace(0.0, 2.0, 8, endpoint=False)]
+    grid_of = [model.grid(a) for a in poses]
+    settings = hsb.BindSettings(border_mm=20.0, center_distance_mm=250.0)
+    out = []
+    for n in sizes:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        hsb.clear_cache()
+        anchor = hsb.ensure_anchor()
+        anchor.scale = (MM, MM, MM)
+        bpy.context.view_layer.update()
+        surface = hs.HandSurface(hs.extend_grid(grid_of[0], settings.border_mm))
+        center = surface.palm_center + model.palm_sign * 60.0 * surface.palm_normal
+        vertices, faces = sample.uv_sphere(n, center * MM, 55.0 * MM)
+        n = len(vertices)
+        ours = _mesh_object(bpy, "ours", vertices, faces)
+        surf_obj = _mesh_object(bpy, "surface_deform", vertices, faces)
+        lat_obj = _mesh_object(bpy, "lattice", vertices, faces)
+        objects = [ours, surf_obj, lat_obj]
+
+        # Bind: ours, and Surface Deform's onto a 7x7 mesh of the hand grid (scene units).
+        _only_visible(objects, ours)
+        start = time.perf_counter()
+        hsb.bind_object(ours, anchor, grid_of[0], settings, palm_sign=model.palm_sign)
+        _evaluate(bpy, ours)
+        t_bind = time.perf_counter() - start
+
+        target = _quad_object(bpy, "hand_target", hs.extend_grid(grid_of[0], 20.0).reshape(-1, 3) * MM)
+        mod = surf_obj.modifiers.new("SurfaceDeform", "SURFACE_DEFORM")
+        mod.target = target
+        _only_visible(objects, surf_obj)
+        start = time.perf_counter()
+        with bpy.context.temp_override(object=surf_obj, active_object=surf_obj):
+            bpy.ops.object.surfacedeform_bind(modifier=mod.name)
+        _evaluate(bpy, surf_obj)
+        t_sd_bind = time.perf_counter() - start
+        if not mod.is_bound:
+            raise RuntimeError("Surface Deform did not bind; its timings would mean nothing")
+
+        # Frames: ours end to end; Surface Deform and Lattice after their target moves.
+        _only_visible(objects, ours)
+        times = []
+        for k in range(frames):
+            start = time.perf_counter()
+            grid5 = model.grid(calibration.angles(glove.raw_at(0.05 * k)))
+            hsb.deform_object(ours, anchor, grid5)
+            _evaluate(bpy, ours)
+            times.append(time.perf_counter() - start)
+        t_ours = float(np.median(times))
+
+        _only_visible(objects, surf_obj)
+        times = []
+        for k in range(frames):
+            points = hs.extend_grid(grid_of[k % len(grid_of)], 20.0).reshape(-1) * MM
+            start = time.perf_counter()
+            target.data.vertices.foreach_set("co", points.astype(np.float32))
+            target.data.update()
+            _evaluate(bpy, surf_obj)
+            times.append(time.perf_counter() - start)
+        t_sd = float(np.median(times))
+
+        lattice = bpy.data.lattices.new("hand_lattice")
+        lattice.points_u, lattice.points_v, lattice.points_w = 7, 7, 2
+        lat = bpy.data.objects.new("hand_lattice", lattice)
+        bpy.context.scene.collection.objects.link(lat)
+        lat.location = center * MM
+        lat.scale = (0.2, 0.25, 0.15)
+        lmod = lat_obj.modifiers.new("Lattice", "LATTICE")
+        lmod.object = lat
+        rest = np.empty(len(lattice.points) * 3, np.float32)
+        lattice.points.foreach_get("co", rest)
+        _only_visible(objects, lat_obj)
+        _evaluate(bpy, lat_obj)
+        rng = np.random.default_rng(0)
+        times = []
+        for k in range(frames):
+            moved = rest + rng.normal(scale=0.02, size=rest.shape).astype(np.float32)
+            start = time.perf_counter()
+            lattice.points.foreach_set("co_deform", moved)
+            lat.data.update_tag()
+            _evaluate(bpy, lat_obj)
+            times.append(time.perf_counter() - start)
+        t_lat = float(np.median(times))
+
+        target_frame = "≥ 90 updates/s" if n <= 100_000 else "faster than Surface Deform"
+        out += [
+            (f"Blender bind, {n:,} vertices", f"{n:,}", "", "", fmt(t_bind),
+             f"Surface Deform bind: {fmt(t_sd_bind)}", f"{t_sd_bind / t_bind:.1f}x faster"),
+            (f"Blender frame end to end, {n:,} vertices", f"{n:,}", "", target_frame,
+             f"{fmt(t_ours)} = {1.0 / t_ours:.0f} updates/s",
+             f"Surface Deform: {fmt(t_sd)}, Lattice: {fmt(t_lat)}",
+             f"{t_sd / t_ours:.1f}x vs Surface Deform, {t_lat / t_ours:.1f}x vs Lattice"),
+        ]
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return out
+
+
+if __name__ == "__main__":
+    for row in rows():
+        print(" | ".join(row))
