@@ -1,0 +1,172 @@
+"""The sidebar panel (3D Viewport, tab HandSculpt): source, hand, binding and status."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import live
+from .properties import CUSTOM_PORT, LIVE_SOURCES
+
+
+def _status_line(settings) -> str:
+    return (f"{settings.status_rate_hz:.0f} Hz · {settings.status_frame_ms:.1f} ms · "
+            f"{settings.status_mapped:,} mapped")
+
+
+class VIEW3D_PT_handsculpt(bpy.types.Panel):
+    """HandSculpt: the hand source, the clutch and the status line"""
+
+    bl_label = "HandSculpt"
+    bl_idname = "VIEW3D_PT_handsculpt"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "HandSculpt"
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "handsculpt")
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.handsculpt
+        layout.prop(settings, "source")
+
+        row = layout.row(align=True)
+        if settings.source in LIVE_SOURCES:
+            if live.connected(context.scene):
+                row.operator("handsculpt.disconnect", icon='CANCEL')
+            else:
+                row.operator("handsculpt.connect", icon='PLAY')
+        else:
+            row.operator("handsculpt.load_log", icon='FILEBROWSER')
+
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        row.operator("handsculpt.bind", icon='LINKED')
+        if settings.engaged:
+            row.operator("handsculpt.release", icon='PAUSE', depress=True)
+        else:
+            row.operator("handsculpt.engage", icon='HAND')
+
+        box = layout.box()
+        box.label(text=_status_line(settings), icon='INFO')
+        if settings.status_message:
+            box.label(text=settings.status_message)
+        for name, message in sorted(live.problems.items()):
+            warn = layout.box()
+            warn.alert = True
+            warn.label(text=message, icon='ERROR')
+            op = warn.operator("handsculpt.bind", text=f"Re-bind {name}", icon='FILE_REFRESH')
+            op.object_name = name
+
+
+class VIEW3D_PT_handsculpt_source(bpy.types.Panel):
+    bl_label = "Source"
+    bl_idname = "VIEW3D_PT_handsculpt_source"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "HandSculpt"
+    bl_parent_id = "VIEW3D_PT_handsculpt"
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "handsculpt")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = context.scene.handsculpt
+        source = settings.source
+        col = layout.column()
+        if source == 'SIMULATED':
+            col.prop(settings, "gesture")
+            col.prop(settings, "blend", slider=True)
+            col.prop(settings, "animate")
+        elif source == 'GLOVE':
+            col.prop(settings, "glove_port")
+            if settings.glove_port == CUSTOM_PORT:
+                col.prop(settings, "glove_port_text")
+            col.prop(settings, "glove_baud")
+            col.prop(settings, "calibration_path")
+            col.separator()
+            col.prop(settings, "tracker")
+            if settings.tracker != 'NONE':
+                col.prop(settings, "tracker_port")
+                if settings.tracker_port == CUSTOM_PORT:
+                    col.prop(settings, "tracker_port_text")
+                col.prop(settings, "tracker_baud")
+        elif source == 'OSC':
+            col.prop(settings, "osc_host")
+            col.prop(settings, "osc_port")
+        elif source == 'LOG':
+            col.prop(settings, "log_path")
+            col.prop(settings, "log_offset_s")
+        elif source == 'ARMATURE':
+            col.prop(settings, "armature")
+        if source in {'SIMULATED', 'GLOVE', 'ARMATURE'}:
+            col.prop(settings, "handedness")
+        if source in {'SIMULATED', 'GLOVE'}:
+            col.prop(settings, "hand_size")
+
+        if source in {'SIMULATED', 'GLOVE', 'OSC'}:
+            session = live.session()
+            row = layout.row(align=True)
+            if session is not None and session.recording:
+                row.operator("handsculpt.stop_recording", icon='SNAP_FACE')
+            else:
+                row.operator("handsculpt.record", icon='REC')
+            layout.prop(settings, "record_directory")
+
+
+class VIEW3D_PT_handsculpt_binding(bpy.types.Panel):
+    bl_label = "Binding"
+    bl_idname = "VIEW3D_PT_handsculpt_binding"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "HandSculpt"
+    bl_parent_id = "VIEW3D_PT_handsculpt"
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "handsculpt")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = context.scene.handsculpt
+        col = layout.column()
+        col.prop(settings, "mode")
+        sub = col.column()
+        sub.active = settings.mode == 'central'
+        sub.prop(settings, "center_distance_mm")
+        col.prop(settings, "strength")
+        col.separator()
+        col.prop(settings, "border_mm")
+        col.prop(settings, "ramp")
+        col.prop(settings, "refine")
+        col.prop(settings, "parameterization")
+        col.separator()
+        col.prop(settings, "mapping_view")
+        col.prop(settings, "preview")
+        sub = col.column()
+        sub.active = settings.preview
+        sub.prop(settings, "preview_triangles")
+        col.prop(settings, "anchor")
+        row = layout.row(align=True)
+        row.operator("handsculpt.unbind", icon='UNLINKED')
+        row.operator("handsculpt.bake_shape_key", icon='SHAPEKEY_DATA')
+
+
+classes = (VIEW3D_PT_handsculpt, VIEW3D_PT_handsculpt_source, VIEW3D_PT_handsculpt_binding)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,203 @@
+"""Live hand sources for the add-on, built from plain settings: no bpy in here.
+
+Each source runs its device on the library's reader threads; the add-on's timer asks for the newest
+hand frame on the main thread and never blocks. The simulated glove is a `SimulatedGlove` whose
+held pose follows the panel (a blend from a flat hand to a gesture), so it sends raw sensor bytes
+through the same calibration and hand model as a real CyberGlove.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from handsculpt.devices.rig import HandFrame, Rig
+from handsculpt.devices.simulated import SimulatedGlove
+from handsculpt.hand import Calibration, HandModel, gesture_angles
+
+__all__ = [
+    "LiveHand",
+    "PanelGlove",
+    "SourceConfig",
+    "blend_angles",
+    "open_source",
+    "simulated_grid",
+]
+
+# The simulated glove: a 22-sensor CyberGlove streaming at 100 Hz.
+SIMULATED_SENSORS = 22
+SIMULATED_RATE_HZ = 100.0
+# Seconds per step of the simulated glove's looping sequence (flat, gesture, flat).
+SEQUENCE_STEP_S = 1.0
+# Timer rate for sources without a nominal rate (OSC senders, rigs in the scene).
+DEFAULT_RATE_HZ = 60.0
+# The timer runs at the source's rate, within these bounds: faster than 120 Hz outruns the
+# viewport's redraw; slower than 10 Hz stops feeling live.
+MIN_RATE_HZ, MAX_RATE_HZ = 10.0, 120.0
+
+
+def blend_angles(gesture: str, blend: float) -> np.ndarray:
+    """22 joint angles from a flat hand (blend 0) to `gesture` (blend 1)."""
+    flat = gesture_angles("flat")
+    return flat + float(blend) * (gesture_angles(gesture) - flat)
+
+
+def simulated_grid(gesture: str, blend: float, model: HandModel | None = None,
+                   calibration: Calibration | None = None) -> np.ndarray:
+    """The (5, 5, 3) mm grid the simulated glove sends for this pose: through its raw bytes, the
+    calibration and the hand model, exactly as a `Rig` computes it from the glove's records."""
+    model = model or HandModel()
+    calibration = calibration or Calibration.default(SIMULATED_SENSORS)
+    raw = calibration.raw(blend_angles(gesture, blend))
+    return model.grid(calibration.angles(raw))
+
+
+class PanelGlove(SimulatedGlove):
+    """A simulated glove whose pose the panel sets: held (gesture and blend) or looping."""
+
+    def __init__(self, gesture: str = "flat", blend: float = 0.0, animate: bool = False, *,
+                 calibration: Calibration | None = None):
+        super().__init__(sequence=[("flat", SEQUENCE_STEP_S)], loop=True,
+                         sensors=SIMULATED_SENSORS, rate_hz=SIMULATED_RATE_HZ,
+                         calibration=calibration)
+        self._pose: np.ndarray | None = None
+        self.set_pose(gesture, blend, animate)
+
+    def set_pose(self, gesture: str, blend: float, animate: bool) -> None:
+        """Called on the main thread; the reader thread sees the new pose at its next record
+        (one reference assignment each, which is atomic in CPython)."""
+        if animate:
+            self.sequence = [("flat", SEQUENCE_STEP_S), (gesture, SEQUENCE_STEP_S),
+                             ("flat", SEQUENCE_STEP_S)]
+            self._pose = None
+        else:
+            self._pose = blend_angles(gesture, blend)
+
+    def angles_at(self, t) -> np.ndarray:
+        pose = self._pose
+        if pose is None:
+            return super().angles_at(t)
+        shape = np.shape(t)
+        return np.broadcast_to(pose, shape + pose.shape).copy()
+
+
+@dataclasses.dataclass
+class SourceConfig:
+    """What a live source needs, copied out of the scene's settings."""
+
+    kind: str                           # "SIMULATED", "GLOVE", "OSC"
+    handedness: str = "right"
+    hand_size: float = 1.0
+    calibration_path: str = ""
+    gesture: str = "flat"
+    blend: float = 0.0
+    animate: bool = False
+    glove_url: str = ""
+    glove_baud: int = 115200
+    tracker: str = "NONE"               # "NONE", "FASTRAK", "FLOCK"
+    tracker_url: str = ""
+    tracker_baud: int = 115200
+    osc_host: str = "127.0.0.1"
+    osc_port: int = 9400
+
+    def model(self) -> HandModel:
+        return HandModel(handedness=self.handedness, size=self.hand_size)
+
+    def calibration(self) -> Calibration | None:
+        return Calibration.load(self.calibration_path) if self.calibration_path else None
+
+
+class LiveHand:
+    """A started device (glove, optional tracker) and what the live loop asks of it."""
+
+    def __init__(self, kind: str, rig: Rig, nominal_rate_hz: float | None):
+        self.kind = kind
+        self.rig = rig
+        rate = nominal_rate_hz or DEFAULT_RATE_HZ
+        self.rate_hz = min(max(float(rate), MIN_RATE_HZ), MAX_RATE_HZ)
+
+    @property
+    def glove(self):
+        return self.rig.glove
+
+    @property
+    def tracker(self):
+        return self.rig.tracker
+
+    def start(self) -> "LiveHand":
+        self.rig.start()
+        return self
+
+    def stop(self) -> None:
+        self.rig.stop()
+
+    def poll(self, drain: bool = True) -> HandFrame | None:
+        """The newest hand frame, or None before the first record; never blocks.
+
+        drain: empty the buffers first (the samples in between are not needed live). A recorder
+        drains them itself, so while recording the loop only peeks at the newest.
+        """
+        if drain:
+            samples = self.rig.glove.drain()
+            if self.rig.tracker is not None:
+                self.rig.tracker.drain()
+            if samples:
+                return self.rig.frame(samples[-1], self.rig.latest_pose())
+        return self.rig.latest()
+
+    def stats(self):
+        return self.rig.glove.stats
+
+    def error(self) -> str | None:
+        """The last error either device reported, for the status line."""
+        for device in (self.rig.glove, self.rig.tracker):
+            if device is not None:
+                stats = device.stats
+                if not stats.connected and stats.last_error:
+                    return f"{device.name}: {stats.last_error}"
+        return None
+
+
+def open_source(config: SourceConfig) -> LiveHand:
+    """Builds and starts the source the config names. Raises ValueError for bad settings; device
+    errors (a port that does not open) arrive later as status, since the readers reconnect."""
+    model = config.model()
+    calibration = config.calibration()
+    if config.kind == "SIMULATED":
+        glove = PanelGlove(config.gesture, config.blend, config.animate, calibration=calibration)
+        hand = LiveHand(config.kind, Rig(glove, model=model, calibration=glove.calibration),
+                        SIMULATED_RATE_HZ)
+    elif config.kind == "GLOVE":
+        from handsculpt.devices.cyberglove import CyberGlove
+
+        if not config.glove_url:
+            raise ValueError("Glove port: choose a serial port or type a URL")
+        glove = CyberGlove(config.glove_url, int(config.glove_baud))
+        tracker = _tracker(config)
+        hand = LiveHand(config.kind, Rig(glove, tracker, model=model, calibration=calibration),
+                        glove.rate)
+    elif config.kind == "OSC":
+        from handsculpt.devices.osc import OscHand
+
+        hand = LiveHand(config.kind, Rig(OscHand(config.osc_host, int(config.osc_port))), None)
+    else:
+        raise ValueError(f"source: {config.kind!r} is not a live device")
+    return hand.start()
+
+
+def _tracker(config: SourceConfig) -> Any:
+    if config.tracker == "NONE":
+        return None
+    if not config.tracker_url:
+        raise ValueError("Tracker port: choose a serial port or type a URL")
+    if config.tracker == "FASTRAK":
+        from handsculpt.devices.fastrak import Fastrak
+
+        return Fastrak(config.tracker_url, int(config.tracker_baud))
+    if config.tracker == "FLOCK":
+        from handsculpt.devices.flock import FlockOfBirds
+
+        return FlockOfBirds(config.tracker_url, int(config.tracker_baud))
+    raise ValueError(f"tracker: {config.tracker!r} is not a known tracker")
