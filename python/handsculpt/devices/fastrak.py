@@ -29,6 +29,7 @@ import numpy as np
 import serial
 
 from .base import LiveSource, TrackerSample
+from .serial_util import PollClock, close_port
 from .rotations import euler_zyx_to_quaternion
 
 __all__ = ["Fastrak", "RecordLayout"]
@@ -195,13 +196,14 @@ class Fastrak(LiveSource):
         if poll_hz <= 0:
             raise ValueError(f"poll_hz: expected a positive rate, got {poll_hz}")
         self.poll_hz = float(poll_hz)
+        self._poll = PollClock(self.poll_hz)  # polls at poll_hz in the polled mode
         self.items = _check_items(items)
         self.select_stations = select_stations
         self.layout = RecordLayout(self.items, self.binary)
         self._serial: serial.SerialBase | None = None
         self._rx = bytearray()
         self._in_junk = False                 # inside a run of unframed bytes (counted once)
-        self._next_poll = 0.0
+        self._poll.reset()
         self._station_lock = threading.Lock()
         self._latest_by_station: dict[int, TrackerSample] = {}
         self.last_status: str | None = None   # the last non-error status record, as text
@@ -228,7 +230,7 @@ class Fastrak(LiveSource):
         self._serial = port
         self._rx.clear()
         self._in_junk = False
-        self._next_poll = 0.0
+        self._poll.reset()
 
     def _configure(self, port: serial.SerialBase) -> None:
         port.write(CMD_STOP_CONTINUOUS)
@@ -251,30 +253,15 @@ class Fastrak(LiveSource):
 
     def _close(self) -> None:
         port, self._serial = self._serial, None
-        if port is None:
-            return
-        if self.mode == "continuous":
-            try:                              # leave the device quiet for the next user
-                port.write(CMD_STOP_CONTINUOUS)
-                port.flush()
-            except Exception:
-                pass
-        try:
-            port.close()
-        except Exception:
-            pass
+        # Stopping the output leaves the device quiet for its next user.
+        close_port(port, CMD_STOP_CONTINUOUS if self.mode == "continuous" else None)
 
     def _read(self) -> list[TrackerSample]:
         port = self._serial
         if port is None:
             raise serial.SerialException("FASTRAK port is not open")
-        if self.mode == "polled":
-            now = time.monotonic()
-            if now >= self._next_poll:
-                port.write(CMD_POINT)
-                self._next_poll += 1.0 / self.poll_hz
-                if self._next_poll < now:          # late (or the first poll): no catching up
-                    self._next_poll = now + 1.0 / self.poll_hz
+        if self.mode == "polled" and self._poll.due():
+            port.write(CMD_POINT)
         chunk = port.read(max(1, port.in_waiting))
         if chunk:
             self._rx += chunk

@@ -24,6 +24,7 @@ import numpy as np
 import serial
 
 from .base import LiveSource, TrackerSample
+from .serial_util import PollClock, close_port
 from .rotations import euler_zyx_to_quaternion
 
 __all__ = ["FlockOfBirds", "RECORD_FORMATS", "decode_words"]
@@ -97,6 +98,7 @@ class FlockOfBirds(LiveSource):
         if poll_hz <= 0:
             raise ValueError(f"poll_hz: expected a positive rate, got {poll_hz}")
         self.poll_hz = float(poll_hz)
+        self._poll = PollClock(self.poll_hz)  # polls at poll_hz in the polled mode
         if not full_scale > 0:
             raise ValueError(f"full_scale: expected a positive range in inches (36 or 72), "
                              f"got {full_scale}")
@@ -106,7 +108,7 @@ class FlockOfBirds(LiveSource):
         self._serial: serial.SerialBase | None = None
         self._rx = bytearray()
         self._in_junk = False
-        self._next_poll = 0.0
+        self._poll.reset()
 
     @property
     def position_quantum(self) -> float:
@@ -134,34 +136,19 @@ class FlockOfBirds(LiveSource):
         self._serial = port
         self._rx.clear()
         self._in_junk = False
-        self._next_poll = 0.0
+        self._poll.reset()
 
     def _close(self) -> None:
         port, self._serial = self._serial, None
-        if port is None:
-            return
-        if self.mode == "stream":
-            try:                               # leave the bird quiet for the next user
-                port.write(CMD_POINT)
-                port.flush()
-            except Exception:
-                pass
-        try:
-            port.close()
-        except Exception:
-            pass
+        # Stopping the output leaves the device quiet for its next user.
+        close_port(port, CMD_POINT if self.mode == "stream" else None)
 
     def _read(self) -> list[TrackerSample]:
         port = self._serial
         if port is None:
             raise serial.SerialException("Flock of Birds port is not open")
-        if self.mode == "point":
-            now = time.monotonic()
-            if now >= self._next_poll:
-                port.write(CMD_POINT)
-                self._next_poll += 1.0 / self.poll_hz
-                if self._next_poll < now:
-                    self._next_poll = now + 1.0 / self.poll_hz
+        if self.mode == "point" and self._poll.due():
+            port.write(CMD_POINT)
         chunk = port.read(max(1, port.in_waiting))
         if chunk:
             self._rx += chunk
