@@ -155,9 +155,11 @@ def main() -> None:
         ]
 
     if args.blender_sizes:
+        import bench_batch
         import bench_blender
 
         rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
+        rows += bench_batch.rows(fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")

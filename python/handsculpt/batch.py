@@ -1,0 +1,905 @@
+"""Batch deformation: recorded glove logs -> point caches of a mesh, with no one at a screen.
+
+    handsculpt batch take1.hslog take2.hslog.gz --mesh apple.blend --object Apple --out caches/
+    handsculpt batch take.hslog --mesh bust.obj --anchor "0,0,0,0.001" --format pc2 ply blend
+
+Each log is one job: the mesh is loaded in Blender (bpy) from a .blend (object by name) or
+through Blender's importers (OBJ, PLY, STL, glTF/GLB, USD, Alembic), bound in the object's local
+space to the hand of the log at the bind time (the start of the range unless --bind-time says
+otherwise) exactly as the add-on binds (handsculpt.blender.bind_object: the anchor transform maps
+the hand's millimetres to the scene, P_c placed on the palm normal at d_c), and deformed at the
+frame times start, start + 1/fps, ... (the log resampled by Replay.grids_at) as the add-on
+deforms (refit in local space with the bind's parameters, the bind-time P_c). Frames stream to a
+PC2 point cache (local coordinates, what Blender's Mesh Cache modifier reads); optionally
+per-frame PLY, a .blend with the mesh and a Mesh Cache modifier, Alembic and USD through
+Blender's exporters.
+
+Interruption and resume: the cache is written to NAME.pc2.part with a JSON sidecar
+NAME.pc2.part.json saying how many frames are on disk (updated at least twice a second, after a
+flush and fsync); --resume truncates the .part to that count and carries on, so the finished file
+is byte-identical to an uninterrupted run's (every frame depends only on the bind and its own
+time). A finished job leaves NAME.json (settings fingerprint, frames, timings); --resume skips a
+job whose NAME.json matches. Jobs are independent and deterministic: results are identical for
+any --jobs and any kernel thread count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import struct
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "PC2Writer", "FORMATS",
+           "add_arguments", "frame_times", "load_mesh", "make_jobs", "read_pc2", "run_batch",
+           "run_job", "main"]
+
+FORMATS = ("pc2", "ply", "blend", "abc", "usd")
+# Frames whose grids are computed together; chunks start at multiples of this absolute frame
+# index, so that a resumed run computes every frame from exactly the same arrays.
+GRID_CHUNK = 256
+# The sidecar of a .part file is rewritten at least this often (seconds).
+SIDECAR_INTERVAL = 0.5
+# Test hook: a job stops dead (os._exit) after writing this many frames in this process.
+STOP_AFTER_ENV = "HANDSCULPT_BATCH_STOP_AFTER"
+STOP_EXIT_CODE = 75
+PC2_MAGIC = b"POINTCACHE2\0"
+PC2_HEADER = struct.Struct("<12siiffi")   # magic, version, points, start frame, sample rate, samples
+_FINGERPRINT_VERSION = 1
+
+# File suffix -> Blender import operators to try, newest first (Blender 4.2 to 5.0).
+IMPORTERS: dict[str, tuple[tuple[str, str], ...]] = {
+    ".obj": (("wm", "obj_import"), ("import_scene", "obj")),
+    ".ply": (("wm", "ply_import"), ("import_mesh", "ply")),
+    ".stl": (("wm", "stl_import"), ("import_mesh", "stl")),
+    ".gltf": (("import_scene", "gltf"),),
+    ".glb": (("import_scene", "gltf"),),
+    ".usd": (("wm", "usd_import"),),
+    ".usda": (("wm", "usd_import"),),
+    ".usdc": (("wm", "usd_import"),),
+    ".usdz": (("wm", "usd_import"),),
+    ".abc": (("wm", "alembic_import"),),
+}
+
+
+class BatchError(Exception):
+    """A job cannot go on; the message names the file and what is wrong."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings and jobs
+
+
+@dataclasses.dataclass
+class BatchSettings:
+    """What every job of a run shares. Times are log seconds (None: the log's first / last
+    sample; bind_time None: the start). anchor: (tx, ty, tz, scale) for the anchor Empty, or
+    None for the .blend's HandSculpt anchor (or a new default one: origin, mm -> scene units)."""
+
+    fps: float = 30.0
+    start: float | None = None
+    end: float | None = None
+    bind_time: float | None = None
+    mode: str = "central"
+    center_distance_mm: float = 250.0
+    border_mm: float = 20.0
+    ramp: str = "linear"
+    refine: bool = True
+    parameterization: str = "chord"
+    anchor: tuple[float, float, float, float] | None = None
+    object_name: str | None = None
+    formats: tuple[str, ...] = ("pc2",)
+
+    def __post_init__(self):
+        if not (math.isfinite(float(self.fps)) and float(self.fps) > 0):
+            raise ValueError(f"fps: expected a positive number, got {self.fps}")
+        self.fps = float(self.fps)
+        for name in ("start", "end", "bind_time"):
+            value = getattr(self, name)
+            if value is not None:
+                value = float(value)
+                if not math.isfinite(value):
+                    raise ValueError(f"{name}: expected a finite number, got {value}")
+                setattr(self, name, value)
+        if self.start is not None and self.end is not None and self.end < self.start:
+            raise ValueError(f"end ({self.end}) is before start ({self.start})")
+        formats = []
+        for f in self.formats:
+            if f not in FORMATS:
+                raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {f!r}")
+            if f not in formats:
+                formats.append(f)
+        if any(f in formats for f in ("blend", "abc", "usd")) and "pc2" not in formats:
+            formats.insert(0, "pc2")        # the .blend and the exporters play the PC2 back
+        if not formats:
+            formats = ["pc2"]
+        self.formats = tuple(formats)
+        if self.anchor is not None:
+            anchor = tuple(float(x) for x in self.anchor)
+            if len(anchor) != 4 or not all(math.isfinite(x) for x in anchor) or anchor[3] == 0:
+                raise ValueError(f"anchor: expected tx,ty,tz,scale (finite, scale not 0), got "
+                                 f"{self.anchor}")
+            self.anchor = anchor
+        self.bind_settings()                 # validates mode, ramp, parameterisation, numbers
+
+    def bind_settings(self):
+        from .blender._common import BindSettings  # noqa: PLC0415 (imports bpy)
+        return BindSettings(border_mm=self.border_mm, ramp=self.ramp, refine=self.refine,
+                            parameterization=self.parameterization, mode=self.mode,
+                            center_distance_mm=self.center_distance_mm)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["formats"] = list(self.formats)
+        d["anchor"] = None if self.anchor is None else list(self.anchor)
+        return d
+
+
+@dataclasses.dataclass
+class Job:
+    """One log deformed onto the mesh; outputs are out_dir / name + suffix."""
+
+    log: str
+    mesh: str
+    out_dir: str
+    name: str
+    settings: BatchSettings
+
+    def path(self, suffix: str) -> Path:
+        return Path(self.out_dir) / f"{self.name}{suffix}"
+
+
+@dataclasses.dataclass
+class JobResult:
+    name: str
+    log: str
+    ok: bool
+    error: str | None = None
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    frames: int = 0
+    frames_written: int = 0          # in this run (0 for a skipped, complete job)
+    vertices: int = 0
+    skipped: bool = False
+    resumed_from: int = 0
+    outputs: list[str] = dataclasses.field(default_factory=list)
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+def _log_stem(path: str) -> str:
+    name = Path(path).name
+    for suffix in (".gz", ".hslog", ".log", ".txt"):
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    return name or "log"
+
+
+def make_jobs(logs: Sequence[str | os.PathLike], mesh: str | os.PathLike,
+              out_dir: str | os.PathLike, settings: BatchSettings) -> list[Job]:
+    """One job per log, named after the log's file name (without .hslog / .gz); repeated names
+    get -2, -3, ..."""
+    jobs, seen = [], {}
+    for log in logs:
+        stem = _log_stem(str(log))
+        count = seen.get(stem, 0) + 1
+        seen[stem] = count
+        name = stem if count == 1 else f"{stem}-{count}"
+        jobs.append(Job(log=str(Path(log).absolute()), mesh=str(Path(mesh).absolute()),
+                        out_dir=str(Path(out_dir).absolute()), name=name, settings=settings))
+    return jobs
+
+
+def frame_times(start: float, end: float, fps: float) -> np.ndarray:
+    """start, start + 1/fps, ... up to end (inclusive up to rounding), as Replay.grids."""
+    count = max(int(math.floor((end - start) * fps + 1e-9)) + 1, 0)
+    return start + np.arange(count, dtype=np.float64) / fps
+
+
+# ---------------------------------------------------------------------------------------------
+# PC2
+
+
+class PC2Writer:
+    """A PC2 point cache written frame by frame: the 32-byte header (magic, version 1, points,
+    start frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
+    resume_frames > 0 reopens an existing file, keeps its first resume_frames frames (the header
+    must match) and truncates what comes after."""
+
+    def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
+                 sample_rate: float = 1.0, resume_frames: int = 0):
+        self.path = Path(path)
+        self.points, self.samples = int(points), int(samples)
+        self.header = PC2_HEADER.pack(PC2_MAGIC, 1, self.points, float(start_frame),
+                                      float(sample_rate), self.samples)
+        self.frame_bytes = 12 * self.points
+        self.frames = 0
+        if resume_frames > 0:
+            f = open(self.path, "r+b")
+            if f.read(PC2_HEADER.size) != self.header:
+                f.close()
+                raise BatchError(f"{self.path}: its header does not match this job")
+            self.frames = int(resume_frames)
+            f.truncate(PC2_HEADER.size + self.frames * self.frame_bytes)
+            f.seek(0, os.SEEK_END)
+        else:
+            f = open(self.path, "wb")
+            f.write(self.header)
+        self._file = f
+
+    def write(self, positions: np.ndarray) -> None:
+        if self.frames >= self.samples:
+            raise BatchError(f"{self.path}: all {self.samples} frames are already written")
+        data = np.ascontiguousarray(positions, dtype="<f4")
+        if data.shape != (self.points, 3):
+            raise ValueError(f"positions: expected ({self.points}, 3), got {data.shape}")
+        self._file.write(memoryview(data).cast("B"))
+        self.frames += 1
+
+    def sync(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self.sync()
+            self._file.close()
+
+
+def read_pc2(path: str | os.PathLike) -> tuple[dict[str, Any], np.ndarray]:
+    """(header fields, (samples, points, 3) float32 memory map) of a PC2 file."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        raw = f.read(PC2_HEADER.size)
+    if len(raw) < PC2_HEADER.size:
+        raise BatchError(f"{path}: too short for a PC2 header")
+    magic, version, points, start, rate, samples = PC2_HEADER.unpack(raw)
+    if magic != PC2_MAGIC:
+        raise BatchError(f"{path}: not a PC2 file (magic {magic!r})")
+    header = {"version": version, "points": points, "start_frame": start, "sample_rate": rate,
+              "samples": samples}
+    frames = np.memmap(path, dtype="<f4", mode="r", offset=PC2_HEADER.size,
+                       shape=(samples, points, 3))
+    return header, frames
+
+
+# ---------------------------------------------------------------------------------------------
+# Blender side
+
+
+def _operator(module: str, name: str):
+    import bpy  # noqa: PLC0415
+
+    op = getattr(getattr(bpy.ops, module), name)
+    try:
+        op.get_rna_type()
+    except KeyError:
+        return None
+    return op
+
+
+def load_mesh(path: str | os.PathLike, object_name: str | None = None):
+    """Loads the mesh into a fresh Blender session and returns the object: a .blend is opened
+    (the object named object_name, or its only mesh object), other files are imported into an
+    empty scene through the first import operator this Blender has. BatchError naming the file
+    and what went wrong."""
+    import bpy  # noqa: PLC0415
+
+    import handsculpt.blender as hsb  # noqa: PLC0415
+
+    path = Path(path)
+    hsb.clear_cache()
+    if not path.is_file():
+        raise BatchError(f"{path}: no such mesh file")
+    suffix = path.suffix.lower()
+    if suffix == ".blend":
+        try:
+            bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+        except RuntimeError as exc:
+            raise BatchError(f"{path}: Blender could not open it ({_clean(exc)})") from None
+        hsb.clear_cache()
+    else:
+        if suffix not in IMPORTERS:
+            raise BatchError(f"{path}: unknown mesh format {suffix!r} (expected .blend or one of "
+                             f"{', '.join(sorted(IMPORTERS))})")
+        ops = [op for op in (_operator(m, n) for m, n in IMPORTERS[suffix]) if op is not None]
+        if not ops:
+            raise BatchError(f"{path}: this Blender has no importer for {suffix} files")
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        hsb.clear_cache()
+        try:
+            result = ops[0](filepath=str(path))
+        except RuntimeError as exc:
+            raise BatchError(f"{path}: Blender could not import it ({_clean(exc)})") from None
+        if "FINISHED" not in result:
+            raise BatchError(f"{path}: Blender's importer did not finish ({sorted(result)})")
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    if object_name is not None:
+        obj = bpy.data.objects.get(object_name)
+        if obj is None or obj.type != "MESH":
+            names = ", ".join(sorted(o.name for o in meshes)) or "none"
+            what = "no object" if obj is None else f"a {obj.type} object, not a mesh,"
+            raise BatchError(f"{path}: {what} named {object_name!r} (mesh objects: {names})")
+    elif len(meshes) == 1:
+        obj = meshes[0]
+    elif not meshes:
+        raise BatchError(f"{path}: no mesh in the file (is it a valid {suffix} file?)")
+    else:
+        names = ", ".join(sorted(o.name for o in meshes))
+        raise BatchError(f"{path}: several mesh objects ({names}); pass --object NAME")
+    if len(obj.data.vertices) == 0:
+        raise BatchError(f"{path}: the mesh {obj.name!r} has no vertices")
+    if obj.name not in bpy.context.scene.objects:
+        bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _clean(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _find_anchor(obj):
+    """The anchor of a .blend: the one obj is bound to, else an Empty with the anchor role."""
+    import bpy  # noqa: PLC0415
+
+    import handsculpt.blender as hsb  # noqa: PLC0415
+    from handsculpt.blender.scene import ANCHOR_NAME  # noqa: PLC0415
+
+    if hsb.is_bound(obj):
+        name = str(hsb.binding_info(obj).get("anchor", ""))
+        anchor = bpy.data.objects.get(name)
+        if anchor is not None and anchor.type == "EMPTY":
+            return anchor
+    candidates = [o for o in bpy.data.objects
+                  if o.type == "EMPTY" and o.get(hsb.ROLE_KEY) == "anchor"]
+    named = bpy.data.objects.get(ANCHOR_NAME)
+    if named is not None and named.type == "EMPTY" and named not in candidates:
+        candidates.append(named)
+    return candidates[0] if candidates else None
+
+
+def _setup_anchor(obj, settings: BatchSettings):
+    import handsculpt.blender as hsb  # noqa: PLC0415
+
+    anchor = None if settings.anchor is not None else _find_anchor(obj)
+    if anchor is None:
+        anchor = hsb.ensure_anchor()
+        if settings.anchor is not None:
+            tx, ty, tz, scale = settings.anchor
+            anchor.parent = None
+            anchor.location = (tx, ty, tz)
+            anchor.rotation_mode = "XYZ"
+            anchor.rotation_euler = (0.0, 0.0, 0.0)
+            anchor.delta_location = anchor.delta_rotation_euler = (0.0, 0.0, 0.0)
+            anchor.delta_scale = (1.0, 1.0, 1.0)
+            anchor.scale = (scale, scale, scale)
+    return anchor
+
+
+def _triangles(mesh) -> np.ndarray:
+    mesh.calc_loop_triangles()
+    tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tris)
+    return tris.reshape(-1, 3)
+
+
+# ---------------------------------------------------------------------------------------------
+# One job
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _fingerprint(job: Job) -> dict[str, Any]:
+    """What a finished or partial output depends on; a resume only continues a matching one."""
+    mesh = Path(job.mesh)
+    stat = mesh.stat() if mesh.exists() else None
+    return {"version": _FINGERPRINT_VERSION, "log": job.log, "log_sha256": _sha256(job.log),
+            "mesh": job.mesh, "mesh_size": stat.st_size if stat else None,
+            "mesh_mtime_ns": stat.st_mtime_ns if stat else None,
+            "settings": job.settings.to_dict()}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _read_log(path: str):
+    """The log, with its warnings (a truncated log) returned as messages rather than raised."""
+    from .logs import read_log  # noqa: PLC0415
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        log = read_log(path)
+    return log, [str(w.message) for w in caught]
+
+
+def _outputs_exist(job: Job, manifest: dict) -> bool:
+    return all(Path(p).exists() for p in manifest.get("outputs", []))
+
+
+def run_job(job: Job, *, resume: bool = False,
+            progress: Callable[[str, int, int], None] | None = None) -> JobResult:
+    """Runs one job; never raises for a bad log or mesh (the result says what went wrong)."""
+    result = JobResult(name=job.name, log=job.log, ok=False)
+    try:
+        _run_job(job, resume, progress, result)
+        result.ok = True
+    except Exception as exc:  # noqa: BLE001: a job's failure is reported, the others go on
+        from .logs import LogFormatError  # noqa: PLC0415
+
+        if isinstance(exc, (BatchError, LogFormatError)):
+            result.error = str(exc)
+        elif isinstance(exc, OSError) and getattr(exc, "filename", None):
+            result.error = f"{exc.filename}: {exc.strerror or exc}"
+        else:
+            result.error = f"{job.log}: {type(exc).__name__}: {exc}"
+    return result
+
+
+def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
+    import handsculpt as hs  # noqa: PLC0415
+    from .logs import Replay  # noqa: PLC0415
+
+    settings = job.settings
+    out_dir = Path(job.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    timings = result.timings
+
+    # The log: read before Blender is touched, so a bad log fails fast.
+    if not Path(job.log).is_file():
+        raise BatchError(f"{job.log}: no such log file")
+    log, messages = _read_log(job.log)
+    result.warnings += messages
+    if len(log) == 0:
+        raise BatchError(f"{job.log}: the log has no samples")
+    replay = Replay(log)
+    model, calibration = replay.hand()
+    start = replay.start if settings.start is None else settings.start
+    end = replay.end if settings.end is None else settings.end
+    if end < start:
+        raise BatchError(f"{job.log}: the range {start} .. {end} s is empty")
+    times = frame_times(start, end, settings.fps)
+    result.frames = len(times)
+    fingerprint = _fingerprint(job)
+    fingerprint["frames"] = len(times)
+    manifest_path = job.path(".json")
+    if resume:
+        manifest = _read_json(manifest_path)
+        if manifest and manifest.get("complete") and manifest.get("fingerprint") == fingerprint \
+                and _outputs_exist(job, manifest):
+            result.skipped = True
+            result.outputs = list(manifest["outputs"])
+            result.vertices = int(manifest.get("vertices", 0))
+            if progress:
+                progress(job.name, len(times), len(times))
+            return
+    if manifest_path.exists():
+        manifest_path.unlink()
+    timings["log_s"] = time.perf_counter() - t0
+
+    # The mesh, the anchor and the bind, as the add-on does it.
+    t = time.perf_counter()
+    obj = load_mesh(job.mesh, settings.object_name)
+    timings["import_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    import handsculpt.blender as hsb  # noqa: PLC0415
+    from .blender._common import local_from_anchor, read_positions, transform_points  # noqa
+
+    anchor = _setup_anchor(obj, settings)
+    bind_settings = settings.bind_settings()
+    bind_time = start if settings.bind_time is None else settings.bind_time
+    bind_grid = replay.grids_at([bind_time], model=model, calibration=calibration)[0]
+    if hsb.is_bound(obj):
+        hsb.unbind_object(obj)
+    hsb.place_center(anchor, bind_grid, bind_settings, palm_sign=model.palm_sign)
+    try:
+        binding = hsb.bind_object(obj, anchor, bind_grid, bind_settings,
+                                  palm_sign=model.palm_sign)
+    except ValueError as exc:
+        raise BatchError(f"{job.mesh}: cannot bind {obj.name!r} to the hand of {job.log} at "
+                         f"{bind_time} s ({exc})") from None
+    mesh = obj.data
+    rest = read_positions(mesh)
+    n = len(rest)
+    result.vertices = n
+    matrix = local_from_anchor(obj, anchor)
+    projection_info = binding.projection
+    if projection_info.mode == "central":
+        projection = hs.CentralProjection(np.asarray(projection_info.center, dtype=np.float64))
+    else:
+        projection = hs.ParallelProjection(np.asarray(projection_info.direction,
+                                                      dtype=np.float64))
+    grid7 = transform_points(matrix, hs.extend_grid(bind_grid, settings.border_mm))
+    surface = hs.HandSurface(grid7, np.asarray(binding.params_u), np.asarray(binding.params_v))
+    faces = _triangles(mesh) if "ply" in settings.formats else None
+    timings["bind_s"] = time.perf_counter() - t
+
+    # Resume state.
+    pc2_path, part_path = job.path(".pc2"), job.path(".pc2.part")
+    sidecar_path = job.path(".pc2.part.json")
+    done = 0
+    if resume and part_path.exists():
+        sidecar = _read_json(sidecar_path)
+        size = part_path.stat().st_size
+        if sidecar and sidecar.get("fingerprint") == fingerprint and \
+                sidecar.get("vertices") == n:
+            done = min(int(sidecar.get("frames_done", 0)), len(times))
+            if size < PC2_HEADER.size + done * 12 * n:
+                done = max((size - PC2_HEADER.size) // (12 * n), 0)
+    result.resumed_from = done
+    ply_dir = job.path("_ply")
+    if "ply" in settings.formats:
+        ply_dir.mkdir(exist_ok=True)
+
+    # Frames: chunks of grids aligned to absolute frame indices, one frame in memory at a time.
+    stop_after = int(os.environ.get(STOP_AFTER_ENV, "0") or 0)
+    # PC2 start frame: the first frame's number on a timeline whose frame 0 is log time 0.
+    writer = PC2Writer(part_path, n, len(times), start_frame=start * settings.fps,
+                       sample_rate=1.0, resume_frames=done)
+    out = np.empty_like(rest)
+    border = settings.border_mm
+    t_frames = time.perf_counter()
+    t_write = 0.0
+    last_sync = time.monotonic()
+    written = 0
+
+    def checkpoint() -> None:
+        writer.sync()
+        _write_json(sidecar_path, {"fingerprint": fingerprint, "vertices": n,
+                                   "frames_done": writer.frames, "frames": len(times)})
+
+    try:
+        if done == 0:
+            checkpoint()
+        for chunk_start in range(done - done % GRID_CHUNK, len(times), GRID_CHUNK):
+            chunk = times[chunk_start:chunk_start + GRID_CHUNK]
+            grids = replay.grids_at(chunk, model=model, calibration=calibration)
+            for j in range(max(done - chunk_start, 0), len(chunk)):
+                surface.refit(transform_points(matrix, hs.extend_grid(grids[j], border)))
+                hs.deform(binding, rest, surface, projection, out=out)
+                tw = time.perf_counter()
+                writer.write(out)
+                if faces is not None:
+                    from .plyio import write_ply  # noqa: PLC0415
+                    write_ply(ply_dir / f"{job.name}_{chunk_start + j:05d}.ply", out, faces)
+                t_write += time.perf_counter() - tw
+                written += 1
+                now = time.monotonic()
+                if now - last_sync >= SIDECAR_INTERVAL or (stop_after and written == stop_after):
+                    checkpoint()
+                    last_sync = now
+                    if progress:
+                        progress(job.name, writer.frames, len(times))
+                if stop_after and written == stop_after:
+                    sys.stderr.flush()
+                    os._exit(STOP_EXIT_CODE)
+        writer.close()
+    finally:
+        writer.close()
+    result.frames_written = written
+    timings["frames_s"] = time.perf_counter() - t_frames
+    timings["write_s"] = t_write
+    os.replace(part_path, pc2_path)
+    sidecar_path.unlink(missing_ok=True)
+    if progress:
+        progress(job.name, len(times), len(times))
+    outputs = [str(pc2_path)]
+    if "ply" in settings.formats:
+        outputs.append(str(ply_dir))
+
+    # Blender outputs: the mesh with a Mesh Cache modifier playing the PC2.
+    t = time.perf_counter()
+    if any(f in settings.formats for f in ("blend", "abc", "usd")):
+        outputs += _blender_outputs(job, obj, pc2_path, len(times))
+    timings["export_s"] = time.perf_counter() - t
+    timings["total_s"] = time.perf_counter() - t0
+    result.outputs = outputs
+    _write_json(manifest_path, {"complete": True, "fingerprint": fingerprint, "vertices": n,
+                                "frames": len(times), "outputs": outputs, "timings": timings,
+                                "warnings": result.warnings})
+
+
+def _blender_outputs(job: Job, obj, pc2_path: Path, frames: int) -> list[str]:
+    import bpy  # noqa: PLC0415
+
+    import handsculpt.blender as hsb  # noqa: PLC0415
+
+    hsb.unbind_object(obj)               # the .blend plays the cache, not the live binding
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, max(frames, 1)
+    scene.render.fps = max(int(round(job.settings.fps)), 1)
+    scene.render.fps_base = scene.render.fps / job.settings.fps
+    mod = obj.modifiers.new("HandSculpt Cache", "MESH_CACHE")
+    mod.cache_format = "PC2"
+    mod.filepath = str(pc2_path)
+    mod.time_mode = "FRAME"
+    mod.play_mode = "SCENE"
+    mod.frame_start = 1.0                 # scene frame 1 plays the cache's first frame
+    mod.frame_scale = 1.0
+    mod.forward_axis, mod.up_axis = "POS_Y", "POS_Z"
+    outputs = []
+    fmts = job.settings.formats
+    for o in bpy.data.objects:
+        o.select_set(o == obj)
+    bpy.context.view_layer.objects.active = obj
+    if "abc" in fmts:
+        path = job.path(".abc")
+        _export(("wm", "alembic_export"), path, start=1, end=max(frames, 1), selected=True)
+        outputs.append(str(path))
+    if "usd" in fmts:
+        path = job.path(".usdc")
+        _export(("wm", "usd_export"), path, selected_objects_only=True, export_animation=True)
+        outputs.append(str(path))
+    if "blend" in fmts:
+        path = job.path(".blend")
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+        if pc2_path.parent == path.parent:
+            mod.filepath = "//" + pc2_path.name        # relative: the folder can move
+            bpy.ops.wm.save_mainfile(filepath=str(path))
+        outputs.append(str(path))
+    return outputs
+
+
+def _export(op_name: tuple[str, str], path: Path, **kwargs) -> None:
+    op = _operator(*op_name)
+    if op is None:
+        raise BatchError(f"{path}: this Blender has no {'.'.join(op_name)} exporter")
+    props = {p.identifier for p in op.get_rna_type().properties}
+    kwargs = {k: v for k, v in kwargs.items() if k in props}
+    try:
+        result = op(filepath=str(path), **kwargs)
+    except RuntimeError as exc:
+        raise BatchError(f"{path}: export failed ({_clean(exc)})") from None
+    if "FINISHED" not in result or not path.exists():
+        raise BatchError(f"{path}: export did not finish")
+
+
+# ---------------------------------------------------------------------------------------------
+# Many jobs
+
+
+class _Progress:
+    """One line on stderr: frames done of all, jobs done, rate (frames/s this run) and ETA."""
+
+    def __init__(self, jobs: Sequence[Job], stream=None, quiet: bool = False):
+        self.stream = stream if stream is not None else sys.stderr
+        self.quiet = quiet
+        self.done = {job.name: 0 for job in jobs}
+        self.total = {job.name: 0 for job in jobs}
+        self.initial: dict[str, int] = {}
+        self.jobs_done = 0
+        self.failed = 0
+        self.count = len(jobs)
+        self.t0 = time.monotonic()
+        self.last = 0.0
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, name: str, done: int, total: int) -> None:
+        self.initial.setdefault(name, done if done < total else 0)
+        self.done[name], self.total[name] = done, total
+        self.show()
+
+    def finish(self, result: JobResult) -> None:
+        self.jobs_done += 1
+        if not result.ok:
+            self.failed += 1
+        elif result.skipped:
+            self.initial[result.name] = result.frames
+            self.done[result.name] = self.total[result.name] = result.frames
+        self.show(force=True)
+
+    def line(self) -> str:
+        done, total = sum(self.done.values()), sum(self.total.values())
+        fresh = done - sum(self.initial.get(k, 0) for k in self.done)
+        elapsed = max(time.monotonic() - self.t0, 1e-9)
+        rate = fresh / elapsed
+        remaining = max(total - done, 0)
+        eta = f"{remaining / rate:.0f} s" if rate > 0 else "?"
+        failed = f", {self.failed} failed" if self.failed else ""
+        return (f"batch: {done}/{total or '?'} frames, {self.jobs_done}/{self.count} jobs"
+                f"{failed}, {rate:.1f} frames/s, ETA {eta}")
+
+    def show(self, force: bool = False) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < (0.2 if self.tty else 2.0):
+            return
+        self.last = now
+        end = "\r" if self.tty else "\n"
+        print(self.line(), end=end, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if not self.quiet and self.tty:
+            print(file=self.stream, flush=True)
+
+
+_QUEUE = None
+
+
+def _worker_init(queue, threads: int) -> None:
+    global _QUEUE
+    _QUEUE = queue
+    # A 'spawn' child starts with its parent's sys.path; where the parent had imported bpy,
+    # that holds Blender's scripts/modules, whose bpy package would shadow the bpy module.
+    if "bpy" not in sys.modules:
+        sys.path[:] = [p for p in sys.path
+                       if not os.path.isfile(os.path.join(p, "bpy", "__init__.py"))]
+    import handsculpt as hs  # noqa: PLC0415
+
+    hs.set_num_threads(threads)
+
+
+def _worker_progress(name: str, done: int, total: int) -> None:
+    if _QUEUE is not None:
+        _QUEUE.put((name, done, total))
+
+
+def _worker_run(job: Job, resume: bool) -> JobResult:
+    return run_job(job, resume=resume, progress=_worker_progress)
+
+
+def run_batch(jobs: Sequence[Job], *, n_jobs: int = 1, resume: bool = False, stream=None,
+              quiet: bool = False) -> list[JobResult]:
+    """Runs the jobs (n_jobs > 1: in that many 'spawn' worker processes, each with
+    cpu_count // n_jobs kernel threads), showing progress on stream (stderr). Results in job
+    order."""
+    bar = _Progress(jobs, stream, quiet)
+    results: dict[str, JobResult] = {}
+    if n_jobs <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            result = run_job(job, resume=resume, progress=bar.update)
+            results[job.name] = result
+            bar.finish(result)
+            _report(result, bar.stream, quiet)
+    else:
+        import multiprocessing as mp  # noqa: PLC0415
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa
+        from concurrent.futures.process import BrokenProcessPool  # noqa: PLC0415
+
+        ctx = mp.get_context("spawn")
+        queue = ctx.Queue()
+        workers = min(n_jobs, len(jobs))
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(queue, threads)) as pool:
+            futures = {pool.submit(_worker_run, job, resume): job for job in jobs}
+            pending = set(futures)
+            while pending:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                _drain(queue, bar)
+                for future in finished:
+                    job = futures[future]
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        result = JobResult(name=job.name, log=job.log, ok=False,
+                                           error=f"{job.log}: the worker process died")
+                    results[job.name] = result
+                    bar.finish(result)
+                    _report(result, bar.stream, quiet)
+            _drain(queue, bar)
+        queue.close()
+    bar.close()
+    return [results[job.name] for job in jobs]
+
+
+def _drain(queue, bar: _Progress) -> None:
+    import queue as queue_module  # noqa: PLC0415
+
+    while True:
+        try:
+            name, done, total = queue.get_nowait()
+        except (queue_module.Empty, OSError, ValueError):
+            return
+        bar.update(name, done, total)
+
+
+def _report(result: JobResult, stream, quiet: bool) -> None:
+    stream = stream if stream is not None else sys.stderr
+    for message in result.warnings:
+        print(f"warning: {message}", file=stream, flush=True)
+    if not result.ok:
+        print(f"error: {result.name}: {result.error}", file=stream, flush=True)
+    elif not quiet:
+        how = "already complete, skipped" if result.skipped else \
+            (f"resumed at frame {result.resumed_from}" if result.resumed_from else "done")
+        print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices, {how}: "
+              f"{', '.join(result.outputs)}", file=stream, flush=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def _anchor(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.replace(" ", "").split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected tx,ty,tz,scale, got {text!r}") from None
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(f"expected 4 numbers tx,ty,tz,scale, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("logs", nargs="+", metavar="LOG", help="glove logs (HSLOG, .gz too)")
+    parser.add_argument("--mesh", required=True, help=".blend, OBJ, PLY, STL, glTF/GLB, USD, "
+                        "Alembic")
+    parser.add_argument("--object", help="the mesh object's name (needed when the file has "
+                        "several)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--format", nargs="+", default=["pc2"], choices=FORMATS,
+                        help="outputs (default pc2; blend, abc and usd add the pc2 they play)")
+    parser.add_argument("--start", type=float, help="first frame's log time, s (default: the "
+                        "first sample)")
+    parser.add_argument("--end", type=float, help="last frame's log time, s (default: the last "
+                        "sample)")
+    parser.add_argument("--bind-time", type=float, help="log time of the bind pose, s "
+                        "(default: --start)")
+    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--mode", choices=("central", "parallel"), default="central")
+    parser.add_argument("--dc", type=float, default=250.0, help="d_c in mm, + in front of the "
+                        "palm, - behind the hand (default 250)")
+    parser.add_argument("--border", type=float, default=20.0, help="border ring, mm (default 20)")
+    parser.add_argument("--ramp", choices=("linear", "smooth", "none"), default="linear")
+    parser.add_argument("--no-refine", action="store_true", help="the paper's hit (no Newton)")
+    parser.add_argument("--parameterization", choices=("chord", "uniform"), default="chord")
+    parser.add_argument("--anchor", type=_anchor, help='"tx,ty,tz,scale": the anchor Empty '
+                        "(hand mm -> scene); default: the .blend's HandSculpt anchor, else the "
+                        "origin at 0.001 per mm")
+    parser.add_argument("--jobs", type=int, default=1, help="logs processed in parallel")
+    parser.add_argument("--resume", action="store_true", help="keep finished jobs and frames")
+    parser.add_argument("--quiet", action="store_true", help="errors and warnings only")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    try:
+        settings = BatchSettings(
+            fps=args.fps, start=args.start, end=args.end, bind_time=args.bind_time,
+            mode=args.mode, center_distance_mm=args.dc, border_mm=args.border, ramp=args.ramp,
+            refine=not args.no_refine, parameterization=args.parameterization,
+            anchor=args.anchor, object_name=args.object, formats=tuple(args.format))
+    except ValueError as exc:
+        print(f"handsculpt batch: error: {exc}", file=sys.stderr)
+        return 2
+    if args.jobs < 1:
+        print("handsculpt batch: error: --jobs: expected at least 1", file=sys.stderr)
+        return 2
+    jobs = make_jobs(args.logs, args.mesh, args.out, settings)
+    results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        print(f"handsculpt batch: {len(failed)} of {len(results)} jobs failed", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="handsculpt batch", description=__doc__.split("\n")[0])
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
