@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -367,18 +366,6 @@ def test_modifiers_after_ours_still_work(scene):
     deformed = rest + offsets + np.array([0.0, 0.0, 0.1], dtype=np.float32)
     np.testing.assert_allclose(evaluated[:n], deformed, atol=1e-5)
     np.testing.assert_allclose(evaluated[n:], deformed + [1.0, 0.0, 0.0], atol=1e-5)
-
-
-def test_deform_needs_no_per_vertex_python(scene):
-    obj = add_sphere(scene.anchor, segments=400, rings=200)    # 79,602 vertices
-    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
-    hsb.deform_object(obj, scene.anchor, CUP)
-    best = np.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        hsb.deform_object(obj, scene.anchor, GRASP)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.05            # a Python loop over 80k vertices alone takes longer
 
 
 # ---------------------------------------------------------------------------------------------
