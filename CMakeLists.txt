@@ -29,6 +29,7 @@ add_library(handsculpt_core STATIC
   cpp/src/binding.cpp
   cpp/src/deform.cpp
   cpp/src/parallel.cpp
+  cpp/src/earlier.cpp
 )
 add_library(handsculpt::core ALIAS handsculpt_core)
 target_include_directories(handsculpt_core PUBLIC
@@ -45,6 +46,7 @@ if(HANDSCULPT_PYTHON)
     cpp/bindings/module.cpp
     cpp/bindings/bind_surface.cpp
     cpp/bindings/bind_binding.cpp
+    cpp/bindings/bind_earlier.cpp
     WITH_SOABI)
   target_link_libraries(_core PRIVATE handsculpt::core pybind11::headers)
   install(TARGETS _core DESTINATION handsculpt)
@@ -57,7 +59,8 @@ if(HANDSCULPT_TESTS)
     tests/cpp/bspline_test.cpp
     tests/cpp/locator_test.cpp
     tests/cpp/surface_test.cpp
-    tests/cpp/deform_test.cpp)
+    tests/cpp/deform_test.cpp
+    tests/cpp/earlier_test.cpp)
   target_link_libraries(handsculpt_tests PRIVATE handsculpt::core GTest::gtest_main)
   include(GoogleTest)
   gtest_discover_tests(handsculpt_tests)

@@ -88,5 +88,6 @@ py::array_t<double> ToArray(const Parameters& p);
 // Module sections, one per topic.
 void BindSurface(py::module_& m);
 void BindBinding(py::module_& m);
+void BindEarlierMethod(py::module_& m);
 
 }  // namespace handsculpt::bindings

@@ -93,6 +93,7 @@ PYBIND11_MODULE(_core, m) {
 
   BindSurface(m);
   BindBinding(m);
+  BindEarlierMethod(m);
 
   // Benchmark helpers (scripts/bench): timings taken inside C++, free of Python call overhead.
   m.def(

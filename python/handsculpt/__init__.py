@@ -6,14 +6,18 @@ in the C++ module ``handsculpt._core``; this package re-exports it.
 
 from . import devices, hand, logs, sample
 from ._core import (
+    BezierHandSurface,
     Binding,
     CentralProjection,
+    EarlierBinding,
     HandSurface,
     ParallelProjection,
     Projection,
     bind,
+    bind_earlier,
     chord_parameters,
     deform,
+    deform_earlier,
     extend_grid,
     get_num_threads,
     set_num_threads,
@@ -23,14 +27,18 @@ from ._core import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "BezierHandSurface",
     "Binding",
     "CentralProjection",
+    "EarlierBinding",
     "HandSurface",
     "ParallelProjection",
     "Projection",
     "bind",
+    "bind_earlier",
     "chord_parameters",
     "deform",
+    "deform_earlier",
     "extend_grid",
     "get_num_threads",
     "set_num_threads",

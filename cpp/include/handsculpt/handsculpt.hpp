@@ -3,6 +3,7 @@
 
 #include "handsculpt/binding.hpp"
 #include "handsculpt/bspline.hpp"
+#include "handsculpt/earlier.hpp"
 #include "handsculpt/grid.hpp"
 #include "handsculpt/locator.hpp"
 #include "handsculpt/parallel.hpp"
