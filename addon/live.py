@@ -101,7 +101,8 @@ def bind_settings(settings) -> "hsb.BindSettings":
     return hsb.BindSettings(
         border_mm=settings.border_mm, ramp=settings.ramp, refine=settings.refine,
         parameterization=settings.parameterization, mode=settings.mode,
-        center_distance_mm=settings.center_distance_mm, strength=settings.strength)
+        center_distance_mm=settings.center_distance_mm, strength=settings.strength,
+        method=settings.method, alpha=settings.alpha)
 
 
 def hand_model(settings) -> HandModel:

@@ -137,16 +137,24 @@ class VIEW3D_PT_handsculpt_binding(bpy.types.Panel):
         layout.use_property_decorate = False
         settings = context.scene.handsculpt
         col = layout.column()
-        col.prop(settings, "mode")
+        col.prop(settings, "method")
+        earlier = settings.method == 'earlier'
+        if earlier:
+            col.prop(settings, "alpha", slider=True)
         sub = col.column()
-        sub.active = settings.mode == 'central'
+        sub.active = not earlier            # the earlier method has no projection centre
+        sub.prop(settings, "mode")
+        sub = sub.column()
+        sub.active = settings.mode == 'central' and not earlier
         sub.prop(settings, "center_distance_mm")
         col.prop(settings, "strength")
         col.separator()
         col.prop(settings, "border_mm")
-        col.prop(settings, "ramp")
-        col.prop(settings, "refine")
-        col.prop(settings, "parameterization")
+        sub = col.column()
+        sub.active = not earlier            # ray-method settings
+        sub.prop(settings, "ramp")
+        sub.prop(settings, "refine")
+        sub.prop(settings, "parameterization")
         col.separator()
         col.prop(settings, "mapping_view")
         col.prop(settings, "preview")

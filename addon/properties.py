@@ -1,8 +1,9 @@
 """The add-on's settings: one PropertyGroup on every scene (`scene.handsculpt`) and the add-on's
 preferences (default ports, units).
 
-Settings that shape the hand surface (border, ramp, refine, parameterisation) take effect at the
-next Bind or Engage; the projection centre (d_c, mode), strength and the mapping view act at once
+Settings that shape the hand surface (border, ramp, refine, parameterisation) and the method
+(the paper's ray projection or its earlier method, with alpha) take effect at the next Bind or
+Engage; the projection centre (d_c, mode), strength and the mapping view act at once
 on every object bound to the scene's anchor.
 """
 
@@ -66,6 +67,14 @@ PARAMETERIZATIONS = (
 MODES = (
     ("central", "Central", "Rays from the projection centre P_c through each vertex"),
     ("parallel", "Parallel", "P_c at infinity: rays along the palm normal"),
+)
+
+METHODS = (
+    ("ray", "Ray projection (paper)", "The paper's method: rays from the projection centre onto "
+     "the B-spline hand surface, with a fading border"),
+    ("earlier", "Earlier method (\u00a72)", "The authors' earlier method (paper \u00a72): a "
+     "Bezier hand surface, parallel projection onto the base plane of the flat hand, the normal "
+     "blended with alpha; no projection centre, no border fade"),
 )
 
 HANDEDNESS = (
@@ -236,6 +245,11 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                     "model in the preview", default=False)
 
     # Binding
+    method: EnumProperty(name="Method", description="How meshes are bound to the hand (at the "
+                         "next Bind or Engage)", items=METHODS, default="ray")
+    alpha: FloatProperty(name="Alpha", description="Earlier method: blend of the current surface "
+                         "normal (0) and the base plane's normal N0 (1)", min=0.0, max=1.0,
+                         default=0.5)
     border_mm: FloatProperty(name="Border", description="Width of the fading border ring around "
                              "the hand, in millimetres", min=0.0, soft_max=60.0, default=20.0)
     ramp: EnumProperty(name="Ramp", description="How the border ring fades out", items=RAMPS,

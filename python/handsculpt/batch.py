@@ -9,7 +9,10 @@ space to the hand of the log at the bind time (the start of the range unless --b
 otherwise) exactly as the add-on binds (handsculpt.blender.bind_object: the anchor transform maps
 the hand's millimetres to the scene, P_c placed on the palm normal at d_c), and deformed at the
 frame times start, start + 1/fps, ... (the log resampled by Replay.grids_at) as the add-on
-deforms (refit in local space with the bind's parameters, the bind-time P_c). Frames stream to a
+deforms (refit in local space with the bind's parameters, the bind-time P_c). --method earlier
+uses the paper's earlier method (§2, hs.bind_earlier / hs.deform_earlier on the same local 7x7
+grid, blending parameter --alpha; the projection settings --mode and --dc do not apply). Frames
+stream to a
 PC2 point cache (local coordinates, what Blender's Mesh Cache modifier reads); optionally
 per-frame PLY, a .blend with the mesh and a Mesh Cache modifier, Alembic and USD through
 Blender's exporters.
@@ -99,6 +102,8 @@ class BatchSettings:
     anchor: tuple[float, float, float, float] | None = None
     object_name: str | None = None
     formats: tuple[str, ...] = ("pc2",)
+    method: str = "ray"                 # "ray" (the paper's) or "earlier" (§2)
+    alpha: float = 0.5                  # earlier method: normal blend, 0..1
 
     def __post_init__(self):
         if not (math.isfinite(float(self.fps)) and float(self.fps) > 0):
@@ -130,13 +135,16 @@ class BatchSettings:
                 raise ValueError(f"anchor: expected tx,ty,tz,scale (finite, scale not 0), got "
                                  f"{self.anchor}")
             self.anchor = anchor
-        self.bind_settings()                 # validates mode, ramp, parameterisation, numbers
+        self.method = str(self.method)
+        self.alpha = float(self.alpha)
+        self.bind_settings()                 # validates mode, ramp, parameterisation, method, numbers
 
     def bind_settings(self):
         from .blender._common import BindSettings  # noqa: PLC0415 (imports bpy)
         return BindSettings(border_mm=self.border_mm, ramp=self.ramp, refine=self.refine,
                             parameterization=self.parameterization, mode=self.mode,
-                            center_distance_mm=self.center_distance_mm)
+                            center_distance_mm=self.center_distance_mm, method=self.method,
+                            alpha=self.alpha)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -515,7 +523,9 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     bind_grid = replay.grids_at([bind_time], model=model, calibration=calibration)[0]
     if hsb.is_bound(obj):
         hsb.unbind_object(obj)
-    hsb.place_center(anchor, bind_grid, bind_settings, palm_sign=model.palm_sign)
+    earlier = bind_settings.method == "earlier"
+    if not earlier:                      # the earlier method has no projection centre
+        hsb.place_center(anchor, bind_grid, bind_settings, palm_sign=model.palm_sign)
     try:
         binding = hsb.bind_object(obj, anchor, bind_grid, bind_settings,
                                   palm_sign=model.palm_sign)
@@ -527,14 +537,18 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     n = len(rest)
     result.vertices = n
     matrix = local_from_anchor(obj, anchor)
-    projection_info = binding.projection
-    if projection_info.mode == "central":
-        projection = hs.CentralProjection(np.asarray(projection_info.center, dtype=np.float64))
-    else:
-        projection = hs.ParallelProjection(np.asarray(projection_info.direction,
-                                                      dtype=np.float64))
-    grid7 = transform_points(matrix, hs.extend_grid(bind_grid, settings.border_mm))
-    surface = hs.HandSurface(grid7, np.asarray(binding.params_u), np.asarray(binding.params_v))
+    projection = surface = None          # the earlier method needs neither
+    if not earlier:
+        projection_info = binding.projection
+        if projection_info.mode == "central":
+            projection = hs.CentralProjection(np.asarray(projection_info.center,
+                                                         dtype=np.float64))
+        else:
+            projection = hs.ParallelProjection(np.asarray(projection_info.direction,
+                                                          dtype=np.float64))
+        grid7 = transform_points(matrix, hs.extend_grid(bind_grid, settings.border_mm))
+        surface = hs.HandSurface(grid7, np.asarray(binding.params_u),
+                                 np.asarray(binding.params_v))
     faces = _triangles(mesh) if "ply" in settings.formats else None
     timings["bind_s"] = time.perf_counter() - t
 
@@ -579,8 +593,13 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
             chunk = times[chunk_start:chunk_start + GRID_CHUNK]
             grids = replay.grids_at(chunk, model=model, calibration=calibration)
             for j in range(max(done - chunk_start, 0), len(chunk)):
-                surface.refit(transform_points(matrix, hs.extend_grid(grids[j], border)))
-                hs.deform(binding, rest, surface, projection, out=out)
+                grid_now = transform_points(matrix, hs.extend_grid(grids[j], border))
+                if earlier:
+                    hs.deform_earlier(binding, rest, grid_now, alpha=bind_settings.alpha,
+                                      out=out)
+                else:
+                    surface.refit(grid_now)
+                    hs.deform(binding, rest, surface, projection, out=out)
                 tw = time.perf_counter()
                 writer.write(out)
                 if faces is not None:
@@ -862,6 +881,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bind-time", type=float, help="log time of the bind pose, s "
                         "(default: --start)")
     parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--method", choices=("ray", "earlier"), default="ray",
+                        help="ray: the paper's method (default); earlier: its earlier method "
+                             "(paper §2; --mode and --dc do not apply)")
+    parser.add_argument("--alpha", type=float, default=0.5, help="earlier method: blend of the "
+                        "surface normal (0) and the base plane's normal (1) (default 0.5)")
     parser.add_argument("--mode", choices=("central", "parallel"), default="central")
     parser.add_argument("--dc", type=float, default=250.0, help="d_c in mm, + in front of the "
                         "palm, - behind the hand (default 250)")
@@ -883,7 +907,8 @@ def run_from_args(args: argparse.Namespace) -> int:
             fps=args.fps, start=args.start, end=args.end, bind_time=args.bind_time,
             mode=args.mode, center_distance_mm=args.dc, border_mm=args.border, ramp=args.ramp,
             refine=not args.no_refine, parameterization=args.parameterization,
-            anchor=args.anchor, object_name=args.object, formats=tuple(args.format))
+            anchor=args.anchor, object_name=args.object, formats=tuple(args.format),
+            method=args.method, alpha=args.alpha)
     except ValueError as exc:
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 2

@@ -943,3 +943,37 @@ def test_built_zip_installs_and_enables_with_its_own_wheels(tmp_path):
                                           "bake_shape_key", "connect", "disconnect", "record",
                                           "stop_recording", "load_log"]
     assert lines["BOUND"] == "True"
+
+
+# --- the earlier method (paper §2) ---------------------------------------------------------------
+
+@pytest.mark.parametrize("alpha", [0.5, 1.0])
+def test_bind_with_the_earlier_method(addon, scene, alpha):
+    settings = scene.handsculpt
+    assert settings.method == 'ray' and settings.alpha == pytest.approx(0.5)   # the defaults
+    settings.source, settings.gesture, settings.blend = 'SIMULATED', 'grasp', 0.0
+    settings.method, settings.alpha = 'earlier', alpha
+    obj = add_sphere()
+    rest = rest_positions(obj)
+    bind_selected()
+
+    anchor = settings.anchor
+    info = obj.data["handsculpt"]
+    assert info["method"] == "earlier" and info["settings"]["method"] == "earlier"
+    assert info["settings"]["alpha"] == pytest.approx(alpha)
+    matrix = np.linalg.inv(world(obj)) @ world(anchor)
+
+    def local_grid7(grid5):
+        return hs.extend_grid(grid5, BORDER_MM) @ matrix[:3, :3].T + matrix[:3, 3]
+
+    binding = hs.bind_earlier(rest, local_grid7(simulated_grid(0.0)))
+    assert settings.status_mapped == binding.mapped_count > 0
+    assert moved(evaluated_positions(obj), rest) < ATOL
+
+    settings.blend = 0.625
+    expected = hs.deform_earlier(binding, rest, local_grid7(simulated_grid(0.625)), alpha=alpha)
+    assert moved(expected, rest) > 0.002
+    np.testing.assert_allclose(evaluated_positions(obj), expected, atol=ATOL)
+    # Not the ray method's result.
+    ray = Oracle(obj, anchor, simulated_grid(0.0), rest).positions(simulated_grid(0.625))
+    assert moved(ray, expected) > 1e-4

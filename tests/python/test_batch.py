@@ -258,3 +258,43 @@ def test_truncated_log_and_broken_mesh(data, tmp_path):
     assert "'Nope'" in wrong[0].error
     proc = cli(data["take"], "--mesh", broken, "--out", tmp_path / "c")
     assert proc.returncode == 1 and str(broken) in proc.stderr
+
+
+def expected_earlier_frames(log_path: Path, rest: np.ndarray, alpha: float):
+    """The earlier method (paper §2) in the core, independently: bind in local (= world) space
+    to the hand at the first frame, then deform every frame with alpha."""
+    replay = Replay(log_path)
+    times = replay.start + np.arange(int(np.floor(replay.duration * FPS + 1e-9)) + 1) / FPS
+    grids = replay.grids_at(times)
+    binding = hs.bind_earlier(rest, hs.extend_grid(grids[0], BORDER) * MM)
+    frames = [hs.deform_earlier(binding, rest, hs.extend_grid(grid, BORDER) * MM, alpha=alpha)
+              for grid in grids]
+    return np.array(frames), binding
+
+
+def test_earlier_method_from_the_command_line(data, tmp_path):
+    args = (data["take"], "--mesh", data["mesh"], "--out", tmp_path)
+    proc = cli(*args, "--method", "earlier", "--alpha", "0.25", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    _, frames = batch.read_pc2(tmp_path / "take.pc2")
+    expected, binding = expected_earlier_frames(data["take"], data["vertices"], 0.25)
+    assert binding.mapped_count > len(data["vertices"]) // 4
+    np.testing.assert_allclose(frames, expected, atol=2e-6)
+    assert np.abs(frames[-1] - data["vertices"]).max() > 5e-3            # the grasp moved it
+    ray, _ = expected_frames(data["take"], data["vertices"])
+    assert np.abs(frames[-1] - ray[-1]).max() > 1e-4                    # not the ray method
+    # The method and alpha are part of the resume fingerprint: another alpha is redone.
+    again = cli(*args, "--method", "earlier", "--alpha", "0.25", "--resume")
+    assert again.returncode == 0 and "already complete" in again.stderr
+    other = cli(*args, "--method", "earlier", "--alpha", "1.0", "--resume")
+    assert other.returncode == 0 and "already complete" not in other.stderr
+    _, frames = batch.read_pc2(tmp_path / "take.pc2")
+    np.testing.assert_allclose(frames, expected_earlier_frames(data["take"], data["vertices"],
+                                                               1.0)[0], atol=2e-6)
+    ray_run = cli(*args, "--resume")
+    assert ray_run.returncode == 0 and "already complete" not in ray_run.stderr
+    np.testing.assert_allclose(batch.read_pc2(tmp_path / "take.pc2")[1], ray, atol=2e-6)
+    bad = cli(*args, "--method", "earlier", "--alpha", "2")
+    assert bad.returncode == 2 and "alpha" in bad.stderr
+    with pytest.raises(ValueError, match="method"):
+        batch.BatchSettings(method="bezier")

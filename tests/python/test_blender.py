@@ -592,3 +592,109 @@ def test_log_grid_at_frame(scene, replay):
     np.testing.assert_array_equal(
         hsb.log_grid_at_frame(replay, scene.scene, 17, model=left, offset=0.25),
         replay.grids_at([0.25 + 17 / fps], model=left)[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# The earlier method (paper §2), selectable with BindSettings.method
+
+
+def earlier_reference(obj, anchor, settings, bind_grid, pose_grid):
+    """(EarlierBinding, offsets) computed independently in obj's local space."""
+    rest = rest_positions(obj)
+    binding = hs.bind_earlier(rest, local_grid7(obj, anchor, bind_grid, settings.border_mm))
+    positions = hs.deform_earlier(binding, rest,
+                                  local_grid7(obj, anchor, pose_grid, settings.border_mm),
+                                  alpha=settings.alpha)
+    return binding, np.asarray(positions) - rest
+
+
+def test_earlier_settings_defaults_and_validation():
+    assert hsb.BindSettings().method == "ray" and hsb.BindSettings().alpha == 0.5
+    settings = hsb.BindSettings(method="earlier", alpha=0.25)
+    assert hsb.BindSettings.from_dict(settings.to_dict()) == settings
+    old = {k: v for k, v in settings.to_dict().items() if k not in ("method", "alpha")}
+    assert hsb.BindSettings.from_dict(old) == hsb.BindSettings()
+    for bad in ({"method": "bezier"}, {"alpha": -0.1}, {"alpha": 1.5},
+                {"alpha": float("nan")}):
+        with pytest.raises(ValueError):
+            hsb.BindSettings(**bad)
+
+
+def test_earlier_method_bind_and_deform_match_core(scene):
+    settings = hsb.BindSettings(method="earlier")
+    obj, _, binding = bound(scene, "sphere", settings)
+    assert isinstance(binding, hs.EarlierBinding)
+    assert binding.mapped_count > 0.5 * len(binding)
+    expected_binding, expected = earlier_reference(obj, scene.anchor, settings, FLAT, GRASP)
+    assert np.array_equal(binding.mapped, expected_binding.mapped)
+    np.testing.assert_allclose(binding.uv, expected_binding.uv, atol=1e-5)
+    np.testing.assert_allclose(binding.distance, expected_binding.distance, atol=1e-4)
+    loaded = hsb.load_binding(obj)
+    assert isinstance(loaded, hs.EarlierBinding)
+    for key, value in binding.to_arrays().items():
+        assert np.array_equal(value, loaded.to_arrays()[key]), key
+    info = hsb.binding_info(obj)
+    assert info["method"] == "earlier" and info["settings"]["method"] == "earlier"
+    np.testing.assert_array_equal(evaluated_positions(obj), rest_positions(obj))  # zero offsets
+
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP)
+    assert offsets.dtype == np.float32 and offsets.shape == expected.shape
+    scale = np.abs(expected).max()
+    assert scale > 0.005                      # the grasp really moves the object
+    np.testing.assert_allclose(offsets, expected, atol=1e-4 * scale)
+    np.testing.assert_allclose(evaluated_positions(obj), rest_positions(obj) + expected,
+                               atol=1e-4 * scale)
+    assert np.all(offsets[~binding.mapped] == 0.0)
+    # The ray method gives a different result on the same object and pose.
+    ray_obj, ray_settings, _ = bound(scene, "sphere")
+    ray_offsets = hsb.deform_object(ray_obj, scene.anchor, GRASP)
+    assert np.abs(ray_offsets - offsets).max() > 1e-3 * scale
+    # The projection centre is irrelevant to the earlier method.
+    moved = hsb.deform_object(obj, scene.anchor, GRASP, center_world=(5.0, -3.0, 2.0)).copy()
+    np.testing.assert_array_equal(moved, offsets)
+
+
+def test_earlier_method_alpha_is_honoured(scene):
+    results = {}
+    for alpha in (0.0, 1.0):
+        settings = hsb.BindSettings(method="earlier", alpha=alpha)
+        obj, _, _ = bound(scene, "sphere", settings)
+        offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+        _, expected = earlier_reference(obj, scene.anchor, settings, FLAT, GRASP)
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(offsets, expected, atol=1e-4 * scale)
+        results[alpha] = offsets
+    assert np.abs(results[0.0] - results[1.0]).max() > 1e-3 * np.abs(results[0.0]).max()
+
+
+def test_earlier_method_save_and_reload(scene, tmp_path):
+    settings = hsb.BindSettings(method="earlier", alpha=0.3)
+    obj, _, _ = bound(scene, "suzanne", settings)
+    before = hsb.load_binding(obj).to_arrays()
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    evaluated = evaluated_positions(obj)
+    info = hsb.binding_info(obj)
+    path = tmp_path / "earlier.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    hsb.clear_cache()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    obj = bpy.data.objects["Suzanne"]
+    anchor = bpy.data.objects[info["anchor"]]
+    assert hsb.binding_info(obj) == info
+    stored = hsb.BindSettings.from_dict(hsb.binding_info(obj)["settings"])
+    assert stored.method == "earlier" and stored.alpha == pytest.approx(0.3)
+    after = hsb.load_binding(obj)
+    assert isinstance(after, hs.EarlierBinding)
+    for key in before:
+        assert np.array_equal(before[key], after.to_arrays()[key]), key
+    np.testing.assert_array_equal(evaluated_positions(obj), evaluated)
+    hsb.clear_cache()
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, GRASP), offsets)
+
+
+def test_earlier_method_mapping_view(scene):
+    obj, _, binding = bound(scene, "sphere", hsb.BindSettings(method="earlier"))
+    attr = hsb.write_mapping_view(obj, True)
+    assert attr is not None and len(attr.data) == len(binding)

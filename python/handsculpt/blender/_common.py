@@ -31,6 +31,9 @@ BINDING_FORMAT = 1
 RAMPS = ("linear", "smooth", "none")
 PARAMETERIZATIONS = ("chord", "uniform")
 MODES = ("central", "parallel")
+# "ray": the paper's ray projection onto the B-spline hand surface; "earlier": the method of the
+# paper's §2 (Bezier surface, base plane, parallel projection, blended normal with alpha).
+METHODS = ("ray", "earlier")
 
 
 class BindingMismatch(ValueError):
@@ -53,18 +56,25 @@ class BindSettings:
     mode: str = "central"              # "central" (rays from P_c) or "parallel"
     center_distance_mm: float = 250.0  # d_c, signed: + in front of the palm, - behind the hand
     strength: float = 1.0              # the modifier's Strength input
+    # "ray" (the paper's method) or "earlier" (§2). The earlier method ignores ramp, refine,
+    # parameterization, mode and center_distance_mm: it has no border weights and projects
+    # every vertex along the base plane's normal, so the projection centre is irrelevant.
+    method: str = "ray"
+    alpha: float = 0.5                 # earlier method: blend of N'(u, v) (0) and N0 (1)
 
     def __post_init__(self):
-        for name in ("border_mm", "center_distance_mm", "strength"):
+        for name in ("border_mm", "center_distance_mm", "strength", "alpha"):
             value = float(getattr(self, name))
             if not math.isfinite(value):
                 raise ValueError(f"{name}: expected a finite number, got {value}")
             setattr(self, name, value)
         if self.border_mm < 0:
             raise ValueError(f"border_mm: expected >= 0, got {self.border_mm}")
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha: expected a number in [0, 1], got {self.alpha}")
         self.refine = bool(self.refine)
         for name, allowed in (("ramp", RAMPS), ("parameterization", PARAMETERIZATIONS),
-                              ("mode", MODES)):
+                              ("mode", MODES), ("method", METHODS)):
             value = str(getattr(self, name))
             if value not in allowed:
                 raise ValueError(f"{name}: expected one of {', '.join(allowed)}, got {value!r}")
@@ -75,7 +85,8 @@ class BindSettings:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "BindSettings":
-        """Reads the fields it knows and ignores others (files saved by later versions)."""
+        """Reads the fields it knows and ignores others (files saved by later versions); fields
+        missing (files saved before they existed, e.g. method and alpha) take their defaults."""
         if hasattr(data, "to_dict"):          # an IDPropertyGroup
             data = data.to_dict()
         known = {f.name for f in dataclasses.fields(cls)}

@@ -9,6 +9,15 @@ positions: deform_object only writes hs_offset, the mesh's own positions are nev
 Everything is in the object's local space: M = obj.matrix_world^-1 @ anchor.matrix_world maps
 the hand's millimetres to it, so the object may be moved, rotated or scaled freely (before bind,
 or between frames: the hand then moves relative to it).
+
+Two methods (BindSettings.method): "ray", the paper's ray projection onto the B-spline hand
+surface (the default), and "earlier", the method of the paper's §2 (hs.bind_earlier /
+hs.deform_earlier: a Bezier surface on the 7x7 grid, a base plane fitted to the bind grid,
+parallel projection along its normal, Q = H'(u, v) + d [(1 - alpha) N'(u, v) + alpha N0]_I).
+An earlier-method binding stores uv, distance and mapped in the same attributes (hs_weight is
+1 where mapped, 0 elsewhere: the method has no border weights) and the base plane in
+mesh["handsculpt"] with "method": "earlier". The projection centre (P_c, the centre Empty,
+center_world) is irrelevant to the earlier method and ignored.
 """
 
 from __future__ import annotations
@@ -19,8 +28,8 @@ import uuid
 import bpy
 import numpy as np
 
-from .. import Binding, CentralProjection, HandSurface, ParallelProjection, bind, deform, \
-    extend_grid
+from .. import Binding, CentralProjection, EarlierBinding, HandSurface, ParallelProjection, \
+    bind, bind_earlier, deform, deform_earlier, extend_grid
 from ._common import (ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_OFFSET, ATTR_UV,
                       ATTR_WEIGHT, BINDING_FORMAT, PROP_KEY, BindingMismatch, BindSettings,
                       NotBoundError, check_grid5, local_from_anchor, mesh_of, parameters,
@@ -38,6 +47,8 @@ _VERTEX_ARRAYS = {
     ATTR_MAPPED: ("BOOLEAN", "value", 1, np.bool_, "mapped"),
 }
 ALL_ATTRIBUTES = (ATTR_UV, ATTR_DISTANCE, ATTR_WEIGHT, ATTR_MAPPED, ATTR_OFFSET, ATTR_MAPPING)
+# The earlier method's plane vectors, stored in mesh[PROP_KEY] (EarlierBinding.to_arrays() keys).
+_EARLIER_PLANE = ("base_origin", "base_normal", "rect_origin", "axis_u", "axis_v")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -57,6 +68,8 @@ class _Entry:
     rest: np.ndarray               # (n, 3) float32, re-read every frame
     offsets: np.ndarray            # (n, 3) float32, the output buffer
     surface: HandSurface | None = None
+    method: str = "ray"            # "ray" (binding is a Binding) or "earlier" (an EarlierBinding)
+    positions: np.ndarray | None = None  # earlier method: (n, 3) float32 deformed positions
 
 
 _CACHE: dict[tuple[str, str], _Entry] = {}
@@ -123,12 +136,29 @@ def _read_vertex_arrays(obj, mesh, count: int) -> dict[str, np.ndarray]:
     return arrays
 
 
-def load_binding(obj) -> Binding:
-    """The binding stored in obj's mesh. BindingMismatch when the mesh's vertex count changed
-    since bind or the stored data is missing or damaged; NotBoundError when there is none."""
+def _stored_method(prop) -> str:
+    return str(prop.get("method", "ray"))
+
+
+def load_binding(obj) -> Binding | EarlierBinding:
+    """The binding stored in obj's mesh: a Binding (method "ray") or an EarlierBinding (method
+    "earlier"). BindingMismatch when the mesh's vertex count changed since bind or the stored
+    data is missing or damaged; NotBoundError when there is none."""
     mesh, prop = _prop(obj)
     count = _check_count(obj, mesh, prop)
     arrays = _read_vertex_arrays(obj, mesh, count)
+    method = _stored_method(prop)
+    if method not in ("ray", "earlier"):
+        raise _mismatch(obj, f"its binding uses an unknown method {method!r}")
+    if method == "earlier":
+        try:
+            return EarlierBinding.from_arrays(
+                uv=arrays["uv"], distance=arrays["distance"], mapped=arrays["mapped"],
+                **{key: np.asarray(prop[key], dtype=np.float64) for key in _EARLIER_PLANE})
+        except KeyError as exc:
+            raise _mismatch(obj, f"its binding data is incomplete (no {exc.args[0]})") from None
+        except ValueError as exc:
+            raise _mismatch(obj, f"its binding data is damaged ({exc})") from None
     try:
         return Binding.from_arrays(
             **arrays,
@@ -177,7 +207,14 @@ def _to_local(obj, point_world: np.ndarray) -> np.ndarray:
     return transform_points(np.linalg.inv(world_matrix(obj)), point_world)
 
 
-def _new_entry(binding: Binding, settings: BindSettings, count: int) -> _Entry:
+def _new_entry(binding, settings: BindSettings, count: int) -> _Entry:
+    if isinstance(binding, EarlierBinding):
+        empty = np.zeros(3, dtype=np.float64)
+        return _Entry(binding=binding, settings=settings, mode="earlier", direction=empty,
+                      bind_center=empty, params_u=empty[:0], params_v=empty[:0], count=count,
+                      rest=np.empty((count, 3), dtype=np.float32),
+                      offsets=np.zeros((count, 3), dtype=np.float32), method="earlier",
+                      positions=np.empty((count, 3), dtype=np.float32))
     projection = binding.projection
     return _Entry(binding=binding, settings=settings, mode=projection.mode,
                   direction=np.asarray(projection.direction, dtype=np.float64),
@@ -199,7 +236,11 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     palm (palm_sign turns S_u x S_v towards the palm, as HandModel.palm_sign). Stores the
     binding in the mesh (attributes and mesh[PROP_KEY]), adds the modifier (at the top of the
     stack when it is new), sets its Strength and zeroes the offsets. Refuses a mesh in edit
-    mode (its vertex data is not current there)."""
+    mode (its vertex data is not current there).
+
+    settings.method "earlier" binds with the paper's §2 method instead (hs.bind_earlier on the
+    same local 7x7 grid) and returns an EarlierBinding; the projection centre is not used (nor
+    placed) then, nor palm_sign (the base normal is oriented by the core)."""
     settings = settings or BindSettings()
     mesh = mesh_of(obj)
     if mesh.is_editmode:
@@ -208,6 +249,8 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     matrix = local_from_anchor(obj, anchor)
     grid7_mm = extend_grid(grid5, settings.border_mm)
     grid7 = transform_points(matrix, grid7_mm)
+    if settings.method == "earlier":
+        return _bind_earlier(obj, mesh, anchor, settings, matrix, grid7, palm_sign)
     u, v = parameters(grid7, settings.parameterization)
     surface = HandSurface(grid7, u, v)
 
@@ -262,6 +305,42 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     return binding
 
 
+def _bind_earlier(obj, mesh, anchor, settings: BindSettings, matrix: np.ndarray,
+                  grid7: np.ndarray, palm_sign: float) -> EarlierBinding:
+    rest = read_positions(mesh)
+    binding = bind_earlier(rest, grid7)
+    arrays = binding.to_arrays()
+    mapped = np.asarray(arrays["mapped"], dtype=bool)
+    first = find_modifier(obj) is None
+    _write_vertex_arrays(mesh, {"uv": arrays["uv"], "distance": arrays["distance"],
+                                "weight": mapped.astype(np.float32), "mapped": mapped})
+    _write_offsets(mesh, np.zeros((len(rest), 3), dtype=np.float32))
+    prop = {
+        "format": BINDING_FORMAT,
+        "method": "earlier",
+        "binding_id": uuid.uuid4().hex,
+        "vertex_count": len(rest),
+        "mapped_count": int(binding.mapped_count),
+        "anchor": anchor.name,
+        "palm_sign": float(palm_sign),
+        "settings": settings.to_dict(),
+        "bind_matrix": matrix.reshape(-1),
+        "bind_grid": grid7.reshape(-1),
+    }
+    for key in _EARLIER_PLANE:
+        prop[key] = np.asarray(arrays[key], dtype=np.float64).reshape(3)
+    mesh[PROP_KEY] = prop
+    ensure_modifier(obj, first=first)
+    set_strength(obj, settings.strength)
+    if mesh.attributes.get(ATTR_MAPPING) is not None:
+        write_mapping_view(obj, True, binding)
+
+    _forget(obj.name)
+    _CACHE[(obj.name, mesh[PROP_KEY]["binding_id"])] = _new_entry(binding, settings, len(rest))
+    tag_mesh(mesh)
+    return binding
+
+
 def unbind_object(obj) -> None:
     """Removes the binding: the attributes (and the mapping view), mesh[PROP_KEY] and the
     modifier (and the node group once nothing uses it). The mesh's positions were never changed
@@ -296,6 +375,8 @@ def _entry(obj) -> _Entry:
     if entry is None:
         binding = load_binding(obj)            # BindingMismatch when the mesh changed
         settings = BindSettings.from_dict(prop.get("settings", {}))
+        if isinstance(binding, EarlierBinding) and settings.method != "earlier":
+            settings = dataclasses.replace(settings, method="earlier")
         _forget(obj.name)
         entry = _new_entry(binding, settings, len(binding))
         _CACHE[key] = entry
@@ -311,7 +392,11 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     world-space point) if given, else the anchor's centre Empty, else the bind-time centre. Returns the (n, 3) float32 offsets (local units,
     before Strength): a cached buffer the next call overwrites. A mesh in edit mode is left
     alone (its attribute writes would be lost) and the last offsets are returned.
-    BindingMismatch when the vertex count changed since bind."""
+    BindingMismatch when the vertex count changed since bind.
+
+    An earlier-method binding deforms with hs.deform_earlier on the current local grid and the
+    bind's alpha, the offsets being the deformed positions minus the rest positions;
+    center_world is ignored there."""
     entry = _entry(obj)
     mesh = obj.data
     if mesh.is_editmode:
@@ -328,6 +413,14 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     grid5 = check_grid5(grid5_mm)
     grid7 = transform_points(local_from_anchor(obj, anchor),
                              extend_grid(grid5, entry.settings.border_mm))
+    if entry.method == "earlier":
+        read_positions(mesh, entry.rest)
+        deform_earlier(entry.binding, entry.rest, grid7, entry.settings.alpha,
+                       out=entry.positions)
+        np.subtract(entry.positions, entry.rest, out=entry.offsets)
+        _write_offsets(mesh, entry.offsets)
+        tag_mesh(mesh)
+        return entry.offsets
     if entry.surface is None:
         entry.surface = HandSurface(grid7, entry.params_u, entry.params_v)
     else:
@@ -375,7 +468,7 @@ def mapping_colors(uv: np.ndarray, weight: np.ndarray, mapped: np.ndarray) -> np
     return rgba
 
 
-def write_mapping_view(obj, enabled: bool, binding: Binding | None = None):
+def write_mapping_view(obj, enabled: bool, binding=None):
     """The mapping view: enabled writes the FLOAT_COLOR point attribute hs_mapping (colours of
     mapping_colors, stored linear) and makes it the active colour attribute; disabled removes
     it. Returns the attribute or None."""
@@ -385,7 +478,11 @@ def write_mapping_view(obj, enabled: bool, binding: Binding | None = None):
         tag_mesh(mesh)
         return None
     binding = binding or load_binding(obj)
-    rgba = mapping_colors(binding.uv, binding.weight, binding.mapped)
+    # The earlier method has no border weights: every mapped vertex has weight 1.
+    weight = getattr(binding, "weight", None)
+    if weight is None:
+        weight = np.asarray(binding.mapped, dtype=np.float32)
+    rgba = mapping_colors(binding.uv, weight, binding.mapped)
     rgba[:, :3] = _srgb_to_linear(rgba[:, :3])
     attr = point_attribute(mesh, ATTR_MAPPING, "FLOAT_COLOR")
     attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).reshape(-1))
