@@ -160,9 +160,7 @@ void BindBinding(py::module_& m) {
           "mapped",
           [](py::object self) {
             const Binding& b = self.cast<const Binding&>();
-            py::array a(py::dtype("bool"), {py::ssize_t(b.size())}, b.mapped.data(), self);
-            py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
-            return a;
+            return ReadOnlyBoolView(b.mapped.data(), b.size(), self);
           },
           "(n,) bool: the vertex's ray met the hand.")
       .def_property_readonly("mapped_count", &Binding::mapped_count)

@@ -107,9 +107,7 @@ void BindEarlierMethod(py::module_& m) {
           "mapped",
           [](py::object self) {
             const EarlierBinding& b = self.cast<const EarlierBinding&>();
-            py::array a(py::dtype("bool"), {py::ssize_t(b.size())}, b.mapped.data(), self);
-            py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
-            return a;
+            return ReadOnlyBoolView(b.mapped.data(), b.size(), self);
           },
           "(n,) bool: the vertex projects into the parameter rectangle.")
       .def_property_readonly("mapped_count", &EarlierBinding::mapped_count)

@@ -82,6 +82,13 @@ py::array ReadOnlyView(const T* data, std::initializer_list<py::ssize_t> shape, 
   return a;
 }
 
+// A read-only numpy bool view of n bytes (0 or 1) owned by `owner`.
+inline py::array ReadOnlyBoolView(const std::uint8_t* data, std::size_t n, py::handle owner) {
+  py::array a(py::dtype("bool"), {py::ssize_t(n)}, data, owner);
+  py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return a;
+}
+
 py::array_t<double> ToArray(const glm::dvec3& v);
 py::array_t<double> ToArray(const Parameters& p);
 
