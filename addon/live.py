@@ -236,32 +236,6 @@ def _update_mapped(scene) -> None:
     scene.handsculpt.status_mapped = sum(mapped_count(o) for o in bound_objects(scene))
 
 
-def commit_shape(obj) -> None:
-    """Writes the shape the modifier shows now (rest + Strength x offsets) into the mesh's
-    positions, so that the next bind starts from it (the clutch). A no-op while the offsets are
-    zero; undo restores the positions."""
-    mesh = obj.data
-    attr = mesh.attributes.get(hsb.ATTR_OFFSET)
-    mod = hsb.find_modifier(obj)
-    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_VECTOR" or \
-            mod is None or mod.node_group is None or not mod.show_viewport:
-        return                                # the offsets are not what the viewport shows
-    n = len(mesh.vertices)
-    offsets = np.empty(n * 3, dtype=np.float32)
-    attr.data.foreach_get("vector", offsets)
-    if not offsets.any():
-        return
-    positions = np.empty(n * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", positions)
-    positions += np.float32(hsb.get_strength(obj)) * offsets
-    mesh.vertices.foreach_set("co", positions)
-    keys = mesh.shape_keys
-    if keys is not None and len(keys.key_blocks):
-        # With shape keys the reference key, not the mesh, feeds the modifiers.
-        keys.reference_key.data.foreach_set("co", positions)
-    mesh.update()
-
-
 def _bind_all(scene, objects, grid, *, commit: bool) -> int:
     settings = scene.handsculpt
     anchor = ensure_anchor(scene)
@@ -270,9 +244,9 @@ def _bind_all(scene, objects, grid, *, commit: bool) -> int:
     hsb.place_center(anchor, grid, config, palm_sign=sign)
     mapped = 0
     for obj in objects:
-        if commit and hsb.is_bound(obj):
-            commit_shape(obj)
-        binding = hsb.bind_object(obj, anchor, grid, config, palm_sign=sign)
+        # Engage binds from the shape shown now (kept beside the mesh data, not in it).
+        binding = hsb.bind_object(obj, anchor, grid, config, palm_sign=sign,
+                                  from_shown_shape=commit)
         mapped += int(np.count_nonzero(binding.mapped))
         problems.pop(obj.name, None)
         hsb.write_mapping_view(obj, settings.mapping_view)
@@ -306,8 +280,9 @@ def unbind(scene, objects) -> int:
 
 
 def engage(scene) -> int:
-    """The clutch: every object on the anchor keeps the shape it has now (committed into its
-    mesh) and is bound again at the hand pose now, then follows the hand."""
+    """The clutch: every object on the anchor keeps the shape it shows now (as the modifier's
+    frozen displacement; the mesh data stays untouched) and is bound again at the hand pose now,
+    then follows the hand."""
     objects = bound_objects(scene)
     if not objects:
         raise ValueError("nothing is bound to this scene's hand (Bind first)")

@@ -515,6 +515,8 @@ def test_clutch_release_freezes_engage_continues(addon, scene):
     assert settings.engaged
     # Engaging binds the frozen shape at the pose now: nothing jumps...
     np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=ATOL)
+    # ...and the mesh data itself is still the rest shape (the modifier carries the rest).
+    np.testing.assert_array_equal(rest_positions(obj), rest)
     # ...and the hand sculpts on from there.
     settings.blend = 0.875
     oracle = Oracle(obj, settings.anchor, simulated_grid(1.0), frozen)

@@ -698,3 +698,25 @@ def test_earlier_method_mapping_view(scene):
     obj, _, binding = bound(scene, "sphere", hsb.BindSettings(method="earlier"))
     attr = hsb.write_mapping_view(obj, True)
     assert attr is not None and len(attr.data) == len(binding)
+
+
+def test_binding_from_the_shown_shape_keeps_the_mesh_data(scene):
+    # The clutch's Engage: bind again from what the modifier shows, without writing the mesh.
+    obj = add_sphere(scene.anchor)
+    rest = rest_positions(obj)
+    settings = hsb.BindSettings(strength=0.5)
+    hsb.bind_object(obj, scene.anchor, FLAT, settings, palm_sign=MODEL.palm_sign)
+    hsb.deform_object(obj, scene.anchor, CUP)
+    shown = evaluated_positions(obj)
+    assert np.abs(shown - rest).max() > 1e-3
+    hsb.bind_object(obj, scene.anchor, CUP, settings, palm_sign=MODEL.palm_sign,
+                    from_shown_shape=True)
+    np.testing.assert_array_equal(rest_positions(obj), rest)          # mesh data untouched
+    np.testing.assert_allclose(evaluated_positions(obj), shown, atol=1e-6)  # nothing jumps
+    # The hand sculpts on from the frozen shape: Strength scales only the new displacement.
+    offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    np.testing.assert_allclose(evaluated_positions(obj), shown + 0.5 * offsets, atol=1e-5)
+    # A plain bind starts from the mesh's own shape again.
+    hsb.bind_object(obj, scene.anchor, FLAT, settings, palm_sign=MODEL.palm_sign)
+    assert obj.data.attributes.get(hsb.ATTR_BASE) is None
+    np.testing.assert_allclose(evaluated_positions(obj), rest, atol=1e-6)

@@ -19,7 +19,7 @@ is mesh data: it is saved with the .blend and follows undo.
 Blender 4.2 to 5.x: the API paths that changed are feature-detected (see nodes.py).
 """
 
-from ._common import (ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_OFFSET, ATTR_UV,
+from ._common import (ATTR_BASE, ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_OFFSET, ATTR_UV,
                       ATTR_WEIGHT, MODIFIER_NAME, NODE_GROUP_NAME, PROP_KEY, ROLE_KEY,
                       BindingMismatch, BindSettings, NotBoundError, local_from_anchor,
                       world_matrix)
@@ -33,7 +33,7 @@ from .sources import (armature_grid, default_bone_names, find_finger_chains, log
                       log_time)
 
 __all__ = [
-    "ATTR_DISTANCE", "ATTR_MAPPED", "ATTR_MAPPING", "ATTR_OFFSET", "ATTR_UV", "ATTR_WEIGHT",
+    "ATTR_BASE", "ATTR_DISTANCE", "ATTR_MAPPED", "ATTR_MAPPING", "ATTR_OFFSET", "ATTR_UV", "ATTR_WEIGHT",
     "MODIFIER_NAME", "NODE_GROUP_NAME", "PARALLEL_MARKER_MM", "PROP_KEY", "ROLE_KEY",
     "BindSettings", "BindingMismatch", "NotBoundError",
     "armature_grid", "bake_shape_key", "bind_object", "binding_info", "center_location",

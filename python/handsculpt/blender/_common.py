@@ -18,6 +18,9 @@ ATTR_WEIGHT = "hs_weight"      # FLOAT: border weight in [0, 1]
 ATTR_MAPPED = "hs_mapped"      # BOOLEAN: the vertex's ray met the hand
 ATTR_OFFSET = "hs_offset"      # FLOAT_VECTOR: displacement the modifier applies (local units)
 ATTR_MAPPING = "hs_mapping"    # FLOAT_COLOR: the mapping view (optional)
+# FLOAT_VECTOR: the shape frozen by the clutch, as a displacement from the mesh's own positions
+# (added unscaled; the binding's rest shape is the mesh plus this). Absent until an Engage.
+ATTR_BASE = "hs_base"
 
 MODIFIER_NAME = "HandSculpt"
 NODE_GROUP_NAME = "HandSculpt Deform"

@@ -30,12 +30,13 @@ import numpy as np
 
 from .. import Binding, CentralProjection, EarlierBinding, HandSurface, ParallelProjection, \
     bind, bind_earlier, deform, deform_earlier, extend_grid
-from ._common import (ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_OFFSET, ATTR_UV,
+from ._common import (ATTR_BASE, ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_OFFSET, ATTR_UV,
                       ATTR_WEIGHT, BINDING_FORMAT, PROP_KEY, BindingMismatch, BindSettings,
                       NotBoundError, check_grid5, local_from_anchor, mesh_of, parameters,
                       point_attribute, read_positions, remove_attribute, tag_mesh,
                       transform_points, world_matrix)
-from .nodes import (GROUP_VERSION_KEY, ensure_modifier, find_modifier, set_strength)
+from .nodes import (GROUP_VERSION_KEY, ensure_modifier, find_modifier, get_strength,
+                    set_strength)
 from .scene import PLACED_KEY, find_center, place_center
 
 # The per-vertex binding arrays: attribute name -> (Blender type, foreach property, width,
@@ -46,7 +47,8 @@ _VERTEX_ARRAYS = {
     ATTR_WEIGHT: ("FLOAT", "value", 1, np.float32, "weight"),
     ATTR_MAPPED: ("BOOLEAN", "value", 1, np.bool_, "mapped"),
 }
-ALL_ATTRIBUTES = (ATTR_UV, ATTR_DISTANCE, ATTR_WEIGHT, ATTR_MAPPED, ATTR_OFFSET, ATTR_MAPPING)
+ALL_ATTRIBUTES = (ATTR_UV, ATTR_DISTANCE, ATTR_WEIGHT, ATTR_MAPPED, ATTR_OFFSET, ATTR_MAPPING,
+                  ATTR_BASE)
 # The earlier method's plane vectors, stored in mesh[PROP_KEY] (EarlierBinding.to_arrays() keys).
 _EARLIER_PLANE = ("base_origin", "base_normal", "rect_origin", "axis_u", "axis_v")
 
@@ -225,8 +227,42 @@ def _new_entry(binding, settings: BindSettings, count: int) -> _Entry:
                   offsets=np.zeros((count, 3), dtype=np.float32))
 
 
+def _read_vector(mesh, name: str) -> np.ndarray | None:
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_VECTOR":
+        return None
+    values = np.empty((len(mesh.vertices), 3), dtype=np.float32)
+    attr.data.foreach_get("vector", values.reshape(-1))
+    return values
+
+
+def _bound_rest(mesh, out: np.ndarray | None = None) -> np.ndarray:
+    """The shape a binding starts from: the mesh's own positions plus the clutch's frozen
+    displacement hs_base where there is one."""
+    rest = read_positions(mesh, out)
+    base = _read_vector(mesh, ATTR_BASE)
+    if base is not None:
+        rest += base
+    return rest
+
+
+def _freeze_shown_shape(obj, mesh) -> None:
+    """The clutch: folds what the modifier shows now (Strength x hs_offset) into hs_base, the
+    unscaled displacement the next binding starts from. The mesh's positions are not touched."""
+    base = _read_vector(mesh, ATTR_BASE)
+    offsets = _read_vector(mesh, ATTR_OFFSET)
+    mod = find_modifier(obj)
+    if offsets is not None and mod is not None and mod.node_group is not None and \
+            mod.show_viewport:
+        shown = np.float32(get_strength(obj)) * offsets
+        base = shown if base is None else base + shown
+    if base is not None and base.any():
+        point_attribute(mesh, ATTR_BASE, "FLOAT_VECTOR").data.foreach_set("vector",
+                                                                          base.reshape(-1))
+
+
 def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
-                palm_sign: float = 1.0) -> Binding:
+                palm_sign: float = 1.0, *, from_shown_shape: bool = False) -> Binding:
     """Binds obj's mesh to the hand surface of grid5_mm (hand mm, the anchor's space).
 
     In obj's local space: the 7x7 grid extend_grid(grid5_mm, border_mm) through M, its
@@ -240,11 +276,20 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
 
     settings.method "earlier" binds with the paper's §2 method instead (hs.bind_earlier on the
     same local 7x7 grid) and returns an EarlierBinding; the projection centre is not used (nor
-    placed) then, nor palm_sign (the base normal is oriented by the core)."""
+    placed) then, nor palm_sign (the base normal is oriented by the core).
+
+    from_shown_shape (the clutch's Engage) binds from the shape the modifier shows now instead
+    of the mesh's own: that shape is kept as the unscaled displacement hs_base, which the
+    modifier adds, so the mesh data itself stays untouched. A plain bind starts from the mesh's
+    own positions again (and drops hs_base)."""
     settings = settings or BindSettings()
     mesh = mesh_of(obj)
     if mesh.is_editmode:
         raise ValueError(f"{obj.name}: leave edit mode before binding")
+    if from_shown_shape and is_bound(obj):
+        _freeze_shown_shape(obj, mesh)
+    elif not from_shown_shape:
+        remove_attribute(mesh, ATTR_BASE)
     grid5 = check_grid5(grid5_mm)
     matrix = local_from_anchor(obj, anchor)
     grid7_mm = extend_grid(grid5, settings.border_mm)
@@ -265,7 +310,7 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
         direction = matrix[:3, :3] @ towards_palm
         projection = ParallelProjection(direction / np.linalg.norm(direction))
 
-    rest = read_positions(mesh)
+    rest = _bound_rest(mesh)
     binding = bind(rest, surface, projection, refine=settings.refine, ramp=settings.ramp)
     arrays = binding.to_arrays()
 
@@ -307,7 +352,7 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
 
 def _bind_earlier(obj, mesh, anchor, settings: BindSettings, matrix: np.ndarray,
                   grid7: np.ndarray, palm_sign: float) -> EarlierBinding:
-    rest = read_positions(mesh)
+    rest = _bound_rest(mesh)
     binding = bind_earlier(rest, grid7)
     arrays = binding.to_arrays()
     mapped = np.asarray(arrays["mapped"], dtype=bool)
@@ -414,7 +459,7 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     grid7 = transform_points(local_from_anchor(obj, anchor),
                              extend_grid(grid5, entry.settings.border_mm))
     if entry.method == "earlier":
-        read_positions(mesh, entry.rest)
+        _bound_rest(mesh, entry.rest)
         deform_earlier(entry.binding, entry.rest, grid7, entry.settings.alpha,
                        out=entry.positions)
         np.subtract(entry.positions, entry.rest, out=entry.offsets)
@@ -431,7 +476,7 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         projection = CentralProjection(center)
     else:
         projection = ParallelProjection(entry.direction)
-    read_positions(mesh, entry.rest)
+    _bound_rest(mesh, entry.rest)
     deform(entry.binding, entry.rest, entry.surface, projection, out=entry.offsets,
            offsets=True)
     _write_offsets(mesh, entry.offsets)

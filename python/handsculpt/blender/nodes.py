@@ -1,7 +1,8 @@
 """The Geometry Nodes group and the modifier that apply the offsets.
 
 The group: Group Input (Geometry, Strength) -> Named Attribute "hs_offset" (vector) -> Vector
-Math Scale by Strength -> Set Position (Offset) -> Group Output. The API paths that differ
+Math Scale by Strength, plus Named Attribute "hs_base" (the clutch's frozen shape, zero where the
+mesh has none) -> Set Position (Offset) -> Group Output. The API paths that differ
 between Blender 4.2 and 5.x are feature-detected, not version-checked:
 
 - modifier inputs: ``mod[identifier]`` (ID properties, 4.2 to 5.1) or
@@ -14,12 +15,12 @@ from __future__ import annotations
 
 import bpy
 
-from ._common import ATTR_OFFSET, MODIFIER_NAME, NODE_GROUP_NAME
+from ._common import ATTR_BASE, ATTR_OFFSET, MODIFIER_NAME, NODE_GROUP_NAME
 
 # Custom property on our node group: the version of its layout. A group with another (or no)
 # version is rebuilt in place, so files made by older versions get the current graph.
 GROUP_VERSION_KEY = "handsculpt_node_group"
-GROUP_VERSION = 1
+GROUP_VERSION = 2  # 2: adds the unscaled hs_base
 STRENGTH = "Strength"
 GEOMETRY = "Geometry"
 
@@ -88,6 +89,13 @@ def _build(group) -> None:
     scale = nodes.new("ShaderNodeVectorMath")
     scale.operation = "SCALE"
     scale.location = (-350.0, -150.0)
+    base = nodes.new("GeometryNodeInputNamedAttribute")
+    base.data_type = "FLOAT_VECTOR"
+    base.location = (-600.0, -400.0)
+    _socket(base.inputs, "Name").default_value = ATTR_BASE
+    add = nodes.new("ShaderNodeVectorMath")
+    add.operation = "ADD"
+    add.location = (-250.0, -300.0)
     set_position = nodes.new("GeometryNodeSetPosition")
     set_position.location = (-100.0, 0.0)
     group_out = nodes.new("NodeGroupOutput")
@@ -96,7 +104,9 @@ def _build(group) -> None:
     links.new(_socket(group_in.outputs, GEOMETRY), _socket(set_position.inputs, GEOMETRY))
     links.new(_socket(attribute.outputs, "Attribute", "VECTOR"), scale.inputs[0])
     links.new(_socket(group_in.outputs, STRENGTH), _socket(scale.inputs, "Scale"))
-    links.new(_socket(scale.outputs, "Vector"), _socket(set_position.inputs, "Offset"))
+    links.new(_socket(scale.outputs, "Vector"), add.inputs[0])
+    links.new(_socket(base.outputs, "Attribute", "VECTOR"), add.inputs[1])
+    links.new(_socket(add.outputs, "Vector"), _socket(set_position.inputs, "Offset"))
     links.new(_socket(set_position.outputs, GEOMETRY), _socket(group_out.inputs, GEOMETRY))
     group[GROUP_VERSION_KEY] = GROUP_VERSION
 
