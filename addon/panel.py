@@ -60,9 +60,9 @@ class VIEW3D_PT_handsculpt(bpy.types.Panel):
             op.object_name = name
 
 
-class VIEW3D_PT_handsculpt_source(bpy.types.Panel):
-    bl_label = "Source"
-    bl_idname = "VIEW3D_PT_handsculpt_source"
+class _SubPanel:
+    """What the HandSculpt tab's sub-panels share: where they live, and when they show."""
+
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
     bl_category = "HandSculpt"
@@ -71,6 +71,11 @@ class VIEW3D_PT_handsculpt_source(bpy.types.Panel):
     @classmethod
     def poll(cls, context):
         return context.scene is not None and hasattr(context.scene, "handsculpt")
+
+
+class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
+    bl_label = "Source"
+    bl_idname = "VIEW3D_PT_handsculpt_source"
 
     def draw(self, context):
         layout = self.layout
@@ -119,17 +124,9 @@ class VIEW3D_PT_handsculpt_source(bpy.types.Panel):
             layout.prop(settings, "record_directory")
 
 
-class VIEW3D_PT_handsculpt_binding(bpy.types.Panel):
+class VIEW3D_PT_handsculpt_binding(_SubPanel, bpy.types.Panel):
     bl_label = "Binding"
     bl_idname = "VIEW3D_PT_handsculpt_binding"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "HandSculpt"
-    bl_parent_id = "VIEW3D_PT_handsculpt"
-
-    @classmethod
-    def poll(cls, context):
-        return context.scene is not None and hasattr(context.scene, "handsculpt")
 
     def draw(self, context):
         layout = self.layout

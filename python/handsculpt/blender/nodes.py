@@ -62,6 +62,15 @@ def _socket(sockets, name: str, socket_type: str | None = None):
     raise LookupError(f"no socket {name!r} among {[s.name for s in sockets]}")
 
 
+def _vector_attribute(nodes, name: str, location: tuple[float, float]):
+    """A Named Attribute node reading the point vector attribute `name`."""
+    node = nodes.new("GeometryNodeInputNamedAttribute")
+    node.data_type = "FLOAT_VECTOR"
+    node.location = location
+    _socket(node.inputs, "Name").default_value = name
+    return node
+
+
 def _build(group) -> None:
     if not hasattr(group, "interface"):
         raise RuntimeError("this Blender has no node-group interface API (Blender 4.0+ needed)")
@@ -82,17 +91,11 @@ def _build(group) -> None:
     nodes, links = group.nodes, group.links
     group_in = nodes.new("NodeGroupInput")
     group_in.location = (-600.0, 0.0)
-    attribute = nodes.new("GeometryNodeInputNamedAttribute")
-    attribute.data_type = "FLOAT_VECTOR"
-    attribute.location = (-600.0, -200.0)
-    _socket(attribute.inputs, "Name").default_value = ATTR_OFFSET
+    attribute = _vector_attribute(nodes, ATTR_OFFSET, (-600.0, -200.0))
     scale = nodes.new("ShaderNodeVectorMath")
     scale.operation = "SCALE"
     scale.location = (-350.0, -150.0)
-    base = nodes.new("GeometryNodeInputNamedAttribute")
-    base.data_type = "FLOAT_VECTOR"
-    base.location = (-600.0, -400.0)
-    _socket(base.inputs, "Name").default_value = ATTR_BASE
+    base = _vector_attribute(nodes, ATTR_BASE, (-600.0, -400.0))
     add = nodes.new("ShaderNodeVectorMath")
     add.operation = "ADD"
     add.location = (-250.0, -300.0)
