@@ -31,6 +31,7 @@ import serial
 import serial.tools.list_ports
 
 from .base import GloveSample, LiveSource
+from .ports import check_port, list_ports
 
 __all__ = [
     "CyberGlove",
@@ -134,11 +135,6 @@ def period_words(rate_hz: float) -> tuple[int, int]:
     w2 = max(1, math.ceil(total / MAX_PERIOD_WORD))
     w1 = min(MAX_PERIOD_WORD, max(1, round(total / w2)))
     return w1, w2
-
-
-def list_ports() -> list[tuple[str, str]]:
-    """Serial ports on this machine as (device, description), sorted by device."""
-    return sorted((port.device, port.description) for port in serial.tools.list_ports.comports())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -258,6 +254,7 @@ class CyberGlove(LiveSource):
                  rate: float | None = 100.0, timestamp: bool = False, status: bool = True,
                  timeout: float = 0.5, restart: bool = False, restart_timeout: float = 3.0,
                  buffer_size: int = 256, reconnect: bool = True, name: str | None = None):
+        url = check_port(url, what="url")
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
         if not (isinstance(baudrate, int) and baudrate > 0):

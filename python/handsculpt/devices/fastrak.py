@@ -29,6 +29,7 @@ import numpy as np
 import serial
 
 from .base import LiveSource, TrackerSample
+from .ports import check_port
 from .serial_util import PollClock, close_port
 from .rotations import euler_zyx_to_quaternion
 
@@ -176,7 +177,7 @@ class Fastrak(LiveSource):
                  select_stations: bool = True, buffer_size: int = 256, reconnect: bool = True,
                  name: str | None = None):
         super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
-        self.url = url
+        self.url = check_port(url, what="url")
         if baudrate <= 0:
             raise ValueError(f"baudrate: expected a positive rate, got {baudrate}")
         self.baudrate = int(baudrate)

@@ -24,6 +24,7 @@ import numpy as np
 import serial
 
 from .base import LiveSource, TrackerSample
+from .ports import check_port
 from .serial_util import PollClock, close_port
 from .rotations import euler_zyx_to_quaternion
 
@@ -84,7 +85,7 @@ class FlockOfBirds(LiveSource):
                  station: int = 1, rts: bool | None = False, buffer_size: int = 256,
                  reconnect: bool = True, name: str | None = None):
         super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
-        self.url = url
+        self.url = check_port(url, what="url")
         if baudrate <= 0:
             raise ValueError(f"baudrate: expected a positive rate, got {baudrate}")
         self.baudrate = int(baudrate)
