@@ -21,6 +21,7 @@ from bpy.props import (
     PointerProperty,
     StringProperty,
 )
+from handsculpt.devices.ports import default_port, example_port, list_ports
 
 # --- the choices -----------------------------------------------------------------------------
 
@@ -113,12 +114,10 @@ def _port_items(self, context):
         items = [(CUSTOM_PORT, "Custom", "The port or URL typed below (socket://, rfc2217://)",
                   "GREASEPENCIL", 0)]
         try:
-            from serial.tools import list_ports
-
-            for port in sorted(list_ports.comports(), key=lambda p: p.device):
-                number = (zlib.crc32(port.device.encode()) & 0x7FFFFFFF) or 1
-                items.append((port.device, port.device, port.description or port.device,
-                              "PLUGIN", number))
+            # COMn on Windows, /dev/cu.* on macOS, /dev/tty* on Linux, in natural order.
+            for device, description in list_ports():
+                number = (zlib.crc32(device.encode()) & 0x7FFFFFFF) or 1
+                items.append((device, device, description, "PLUGIN", number))
         except Exception:  # no pyserial or no port listing on this system: custom text only
             pass
         _ports_cache.update(time=now, items=items)
@@ -203,7 +202,7 @@ class HandSculptSettings(bpy.types.PropertyGroup):
     glove_port: EnumProperty(name="Glove Port", description="The glove's serial port",
                              items=_port_items)
     glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
-                                    "(/dev/ttyUSB0, socket://host:port, rfc2217://host:port)",
+                                    f"({example_port(0)}, socket://host:port, rfc2217://host:port)",
                                     default="")
     glove_baud: IntProperty(name="Baud Rate", description="The glove's serial speed",
                             min=300, max=4_000_000, default=115200)
@@ -293,9 +292,11 @@ class HandSculptPreferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
     glove_port: StringProperty(name="Glove Port", description="Port or URL new scenes use for "
-                               "the glove", default="/dev/ttyUSB0")
+                               f"the glove, e.g. {example_port(0)}",
+                               default=default_port(0))
     tracker_port: StringProperty(name="Tracker Port", description="Port or URL new scenes use "
-                                 "for the tracker", default="/dev/ttyUSB1")
+                                 f"for the tracker, e.g. {example_port(1)}",
+                                 default=default_port(1))
     baud_rate: IntProperty(name="Baud Rate", description="Serial speed new scenes use",
                            min=300, max=4_000_000, default=115200)
     osc_port: IntProperty(name="OSC Port", description="UDP port new scenes listen on", min=0,

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from handsculpt.devices.ports import check_port
 from handsculpt.devices.rig import HandFrame, Rig
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
@@ -172,9 +173,12 @@ def open_source(config: SourceConfig) -> LiveHand:
     elif config.kind == "GLOVE":
         from handsculpt.devices.cyberglove import CyberGlove
 
-        if not config.glove_url:
+        if not config.glove_url.strip():
             raise ValueError("Glove port: choose a serial port or type a URL")
-        glove = CyberGlove(config.glove_url, int(config.glove_baud))
+        # A port name of another system (COM3 on Linux, /dev/ttyUSB0 on Windows) fails here, with
+        # what the names look like on this one, instead of as a port that never opens.
+        glove = CyberGlove(check_port(config.glove_url, what="Glove port"),
+                           int(config.glove_baud))
         tracker = _tracker(config)
         hand = LiveHand(config.kind, Rig(glove, tracker, model=model, calibration=calibration),
                         glove.rate)
@@ -190,14 +194,15 @@ def open_source(config: SourceConfig) -> LiveHand:
 def _tracker(config: SourceConfig) -> Any:
     if config.tracker == "NONE":
         return None
-    if not config.tracker_url:
+    if not config.tracker_url.strip():
         raise ValueError("Tracker port: choose a serial port or type a URL")
+    url = check_port(config.tracker_url, what="Tracker port")
     if config.tracker == "FASTRAK":
         from handsculpt.devices.fastrak import Fastrak
 
-        return Fastrak(config.tracker_url, int(config.tracker_baud))
+        return Fastrak(url, int(config.tracker_baud))
     if config.tracker == "FLOCK":
         from handsculpt.devices.flock import FlockOfBirds
 
-        return FlockOfBirds(config.tracker_url, int(config.tracker_baud))
+        return FlockOfBirds(url, int(config.tracker_baud))
     raise ValueError(f"tracker: {config.tracker!r} is not a known tracker")
