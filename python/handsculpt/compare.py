@@ -118,7 +118,7 @@ def _bernstein3(t: np.ndarray) -> np.ndarray:
 def teapot_mesh(segments: int) -> tuple[np.ndarray, np.ndarray]:
     """The Utah teapot's 32 bicubic patches, each sampled on a segments x segments grid, split
     into triangles and welded: (vertices (n, 3) float64 in the data's units, z up; faces)."""
-    data = json.loads((DATA / "teapot.json").read_text())
+    data = json.loads((DATA / "teapot.json").read_text(encoding="utf-8"))
     points = np.asarray(data["vertices"] if "vertices" in data else data["points"], np.float64)
     patches = np.asarray(data["patches"], np.int64) - 1
     t = np.linspace(0.0, 1.0, segments + 1)
@@ -536,7 +536,7 @@ def write_summary(path: Path, summary: list[dict], meshes: list[Mesh], notes: li
         f, s, m = head_to_head(summary, "earlier a=0.5", method)
         lines.append(f"| {method} | {f} | {s} | {m} |")
     lines += ["", "## Verdict", "", verdict]
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8", newline="\n")
 
 
 def table1_text(ours: dict[str, dict], threads: int) -> str:
@@ -624,7 +624,7 @@ def run(out: Path, quick: bool = False, frames: int | None = None, docs: Path | 
             timings[(mesh.key, motion)] = t
             print(f"{mesh.key} ({len(mesh.vertices)} vertices) {motion}: {len(r)} rows",
                   file=stream)
-    with open(out / "results.csv", "w", newline="") as fh:
+    with open(out / "results.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
         w.writeheader()
         for r in rows:
@@ -632,13 +632,13 @@ def run(out: Path, quick: bool = False, frames: int | None = None, docs: Path | 
     summary = summarise(rows)
     verdict = verdict_text(summary)
     write_summary(out / "summary.md", summary, meshes, notes, verdict, frames)
-    (out / "verdict.md").write_text(verdict)
+    (out / "verdict.md").write_text(verdict, encoding="utf-8", newline="\n")
 
     ours = {m.key: time_table1(m, model, 2 if quick else 7) for m in meshes
             if m.key in PAPER_TABLE1}
     table1 = table1_text(ours, hs.get_num_threads())
-    (out / "table1.md").write_text(table1)
-    (out / "table1.json").write_text(json.dumps(ours, indent=1))
+    (out / "table1.md").write_text(table1, encoding="utf-8", newline="\n")
+    (out / "table1.json").write_text(json.dumps(ours, indent=1), encoding="utf-8", newline="\n")
 
     plots = []
     mesh_keys = [m.key for m in meshes]

@@ -679,7 +679,8 @@ def run(out: Path, config: Config, render: bool = True, docs: Path | None = None
     }
     if render:
         summary["contact_sheet"] = {"file": "contact-sheet.png", "size": list(size)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8",
+                                      newline="\n")
     return summary
 
 

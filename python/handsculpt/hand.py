@@ -253,12 +253,15 @@ class Calibration:
         return cls(np.asarray(gain, np.float64), np.asarray(offset, np.float64), tables)
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        # UTF-8 and LF on every system (text mode would write CRLF on Windows).
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n", encoding="utf-8",
+                              newline="\n")
 
     @classmethod
     def load(cls, path: str | Path) -> "Calibration":
         try:
-            data = json.loads(Path(path).read_text())
+            # utf-8-sig: Windows tools (PowerShell 5, Notepad before 2019) may add a BOM.
+            data = json.loads(Path(path).read_text(encoding="utf-8-sig"))
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}: not a calibration JSON file ({exc})") from None
         try:

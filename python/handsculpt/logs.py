@@ -4,7 +4,9 @@ written by other glove software.
 The log format, "HSLOG 1"
 =========================
 A log is UTF-8 text, one record per line, lines ended by LF. A path ending in ``.gz`` is written
-gzip-compressed; the reader recognises gzip by its magic bytes, whatever the name.
+gzip-compressed; the reader recognises gzip by its magic bytes, whatever the name. The writer
+writes bytes, so a log is the same file on every system; the reader also takes CRLF line ends and
+a UTF-8 byte order mark, as a log saved by a Windows editor has them.
 
 Line 1, the header: the magic ``#handsculpt-log``, one space, then one JSON object on the same
 line::
@@ -593,7 +595,8 @@ def _gunzip(data: bytes, path: Any, on_error: str) -> tuple[bytes, str | None]:
 
 
 def _parse_header(line: bytes, path: Any) -> dict:
-    text = line.decode("utf-8", errors="replace").rstrip("\r")
+    # utf-8-sig: a BOM, as some Windows editors write, is not part of the magic.
+    text = line.decode("utf-8-sig", errors="replace").rstrip("\r")
     if not text.startswith(MAGIC + " "):
         raise LogFormatError(path, 1, f"not a HandSculpt log: expected the header "
                              f"{MAGIC!r} followed by JSON, got {text[:40]!r}")
