@@ -3,14 +3,15 @@
 The driver under test opens `port.path` with pyserial (`serial.serial_for_url(path)`), exactly as a
 user opens /dev/ttyUSB0. With `link`, the path is a stable symlink to the pty, so that `unplug()`
 makes the port disappear and `replug()` brings it back under the same name, as a USB adapter does.
+
+Pseudo-terminals are POSIX (Linux, macOS): on Windows this module imports, but opening a port
+raises OSError; a virtual COM pair (com0com) or a socket:// URL serves there instead.
 """
 
 from __future__ import annotations
 
 import os
 import select
-import termios
-import tty
 
 __all__ = ["PtyPort"]
 
@@ -23,6 +24,12 @@ class PtyPort:
         self._open()
 
     def _open(self) -> None:
+        try:
+            import termios  # noqa: PLC0415  (POSIX only: imported when a port is opened)
+            import tty  # noqa: PLC0415
+        except ImportError as exc:
+            raise OSError(f"emulated serial ports need POSIX pseudo-terminals, which this "
+                          f"system lacks ({exc}); use a virtual COM pair or socket://") from None
         self._master, self._slave = os.openpty()
         # Raw mode on our own slave descriptor: no echo, no line editing, 8-bit clean. Keeping it
         # open also keeps the master readable while no driver has the port open.
