@@ -3,7 +3,10 @@
 On the same meshes: our bind against Surface Deform's bind (its target a 7x7 grid mesh shaped
 like the hand), and one end-to-end frame (glove sample -> grid -> fit -> deform -> attribute
 write -> depsgraph evaluation) against Surface Deform's and a Lattice modifier's evaluation
-after their target moves. scripts/bench.py prints these rows in its table.
+after their target moves; and the same frame beside the Geometry Nodes floor: a minimal modifier
+(Named Attribute -> Set Position Offset) on the same mesh, fed a precomputed offset array with
+foreach_set each frame, the frames of the two alternating. scripts/bench.py prints these rows in
+its table.
 """
 
 from __future__ import annotations
@@ -52,9 +55,30 @@ def _quad_object(bpy, name, points):
     return obj
 
 
-def _only_visible(objects, visible):
+def _only_visible(objects, *visible):
     for obj in objects:
-        obj.hide_viewport = obj is not visible
+        obj.hide_viewport = obj not in visible
+
+
+def _floor_object(bpy, name, vertices, faces):
+    """The Geometry Nodes floor: the same mesh under a minimal modifier, Named Attribute
+    "offset" (FLOAT_VECTOR) -> Set Position Offset. Returns the object and its attribute."""
+    obj = _mesh_object(bpy, name, vertices, faces)
+    group = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    group.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    group.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    group_in = group.nodes.new("NodeGroupInput")
+    group_out = group.nodes.new("NodeGroupOutput")
+    attribute = group.nodes.new("GeometryNodeInputNamedAttribute")
+    attribute.data_type = "FLOAT_VECTOR"
+    attribute.inputs["Name"].default_value = "offset"
+    set_position = group.nodes.new("GeometryNodeSetPosition")
+    vector = next(s for s in attribute.outputs if s.name == "Attribute" and s.type == "VECTOR")
+    group.links.new(group_in.outputs[0], set_position.inputs["Geometry"])
+    group.links.new(vector, set_position.inputs["Offset"])
+    group.links.new(set_position.outputs["Geometry"], group_out.inputs[0])
+    obj.modifiers.new("floor", "NODES").node_group = group
+    return obj, obj.data.attributes.new("offset", "FLOAT_VECTOR", "POINT")
 
 
 def _evaluate(bpy, obj):
@@ -62,6 +86,34 @@ def _evaluate(bpy, obj):
     depsgraph.update()
     # Reading the evaluated mesh makes sure the modifier stack really ran.
     return obj.evaluated_get(depsgraph).data.vertices[0].co[0]
+
+
+def _ours_against_floor(bpy, hsb, ours, anchor, floor, attr, frame_grid, rounds):
+    """Median frame times (ours end to end, the floor), one frame of each per round, which one
+    goes first alternating, so that the machine's noise hits both alike. The floor writes a
+    precomputed offset array (ours from the first grid) with foreach_set, tags its mesh as ours
+    is tagged, then the same _evaluate."""
+    from handsculpt.blender._common import tag_mesh
+
+    offsets = hsb.deform_object(ours, anchor, frame_grid(0)).reshape(-1).copy()
+    _evaluate(bpy, ours)
+
+    def ours_frame(k):
+        hsb.deform_object(ours, anchor, frame_grid(k))
+        _evaluate(bpy, ours)
+
+    def floor_frame(_k):
+        attr.data.foreach_set("vector", offsets)
+        tag_mesh(floor.data)
+        _evaluate(bpy, floor)
+
+    times = {ours_frame: [], floor_frame: []}
+    for k in range(rounds):
+        for frame in (ours_frame, floor_frame) if k % 2 == 0 else (floor_frame, ours_frame):
+            start = time.perf_counter()
+            frame(k)
+            times[frame].append(time.perf_counter() - start)
+    return float(np.median(times[ours_frame])), float(np.median(times[floor_frame]))
 
 
 def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
@@ -90,7 +142,8 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
         ours = _mesh_object(bpy, "ours", vertices, faces)
         surf_obj = _mesh_object(bpy, "surface_deform", vertices, faces)
         lat_obj = _mesh_object(bpy, "lattice", vertices, faces)
-        objects = [ours, surf_obj, lat_obj]
+        floor, floor_attr = _floor_object(bpy, "floor", vertices, faces)
+        objects = [ours, surf_obj, lat_obj, floor]
 
         # Bind: ours, and Surface Deform's onto a 7x7 mesh of the hand grid (scene units).
         _only_visible(objects, ours)
@@ -111,16 +164,12 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
         if not mod.is_bound:
             raise RuntimeError("Surface Deform did not bind; its timings would mean nothing")
 
-        # Frames: ours end to end; Surface Deform and Lattice after their target moves.
-        _only_visible(objects, ours)
-        times = []
-        for k in range(frames):
-            start = time.perf_counter()
-            grid5 = model.grid(calibration.angles(glove.raw_at(0.05 * k)))
-            hsb.deform_object(ours, anchor, grid5)
-            _evaluate(bpy, ours)
-            times.append(time.perf_counter() - start)
-        t_ours = float(np.median(times))
+        # Frames: ours end to end, alternating with the Geometry Nodes floor; Surface Deform
+        # and Lattice after their target moves.
+        _only_visible(objects, ours, floor)
+        t_ours, t_floor = _ours_against_floor(
+            bpy, hsb, ours, anchor, floor, floor_attr,
+            lambda k: model.grid(calibration.angles(glove.raw_at(0.05 * k))), 2 * frames)
 
         _only_visible(objects, surf_obj)
         times = []
@@ -157,6 +206,7 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
         t_lat = float(np.median(times))
 
         target_frame = "≥ 90 updates/s" if n <= 100_000 else "faster than Surface Deform"
+        floor_target = 1.8 if n <= 100_000 else 1.3
         out += [
             (f"Blender bind, {n:,} vertices", f"{n:,}", "", "", fmt(t_bind),
              f"Surface Deform bind: {fmt(t_sd_bind)}", f"{t_sd_bind / t_bind:.1f}x faster"),
@@ -164,11 +214,17 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
              f"{fmt(t_ours)} = {1.0 / t_ours:.0f} updates/s",
              f"Surface Deform: {fmt(t_sd)}, Lattice: {fmt(t_lat)}",
              f"{t_sd / t_ours:.1f}x vs Surface Deform, {t_lat / t_ours:.1f}x vs Lattice"),
+            (f"Blender frame against the Geometry Nodes floor, {n:,} vertices", f"{n:,}", "",
+             f"≤ {floor_target:.1f}x the floor", fmt(t_ours),
+             f"floor (Named Attribute → Set Position, foreach_set): {fmt(t_floor)}",
+             f"{t_ours / t_floor:.2f}x the floor"),
         ]
     bpy.ops.wm.read_factory_settings(use_empty=True)
     return out
 
 
 if __name__ == "__main__":
-    for row in rows():
+    from bench import fmt_time
+
+    for row in rows(fmt=fmt_time):
         print(" | ".join(row))
