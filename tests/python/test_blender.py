@@ -181,7 +181,8 @@ def test_node_group_built_once_and_rebuilt_when_stale(scene):
     assert attribute.data_type == "FLOAT_VECTOR"
     assert attribute.inputs["Name"].default_value == hsb.ATTR_OFFSET
     inputs = [i.name for i in group.interface.items_tree if i.in_out == "INPUT"]
-    assert inputs == ["Geometry", "Strength"]
+    assert inputs == ["Geometry", "Strength", "Frozen Shape"]
+    assert kinds >= {"GeometryNodeSwitch"}
     # A damaged group (here: emptied by someone) is rebuilt in place, not duplicated.
     group.nodes.clear()
     assert hsb.ensure_node_group() == group and len(bpy.data.node_groups) == 1
@@ -199,6 +200,114 @@ def test_modifier_goes_first_and_is_reused(scene):
     assert hsb.ensure_modifier(obj, first=False) == obj.modifiers[1]
     hsb.set_strength(obj, 0.3)
     assert hsb.get_strength(obj) == pytest.approx(0.3)
+
+
+def build_v2_group(group) -> None:
+    """The node group as version 2 of the add-on built it (files saved before the plain
+    branch): Strength x hs_offset + hs_base -> Set Position, one Strength input."""
+    group.nodes.clear()
+    group.interface.clear()
+    group.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    group.interface.new_socket(name="Strength", in_out="INPUT",
+                               socket_type="NodeSocketFloat").default_value = 1.0
+    group.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    nodes, links = group.nodes, group.links
+    group_in, group_out = nodes.new("NodeGroupInput"), nodes.new("NodeGroupOutput")
+
+    def attribute(name):
+        node = nodes.new("GeometryNodeInputNamedAttribute")
+        node.data_type = "FLOAT_VECTOR"
+        node.inputs["Name"].default_value = name
+        return next(o for o in node.outputs if o.name == "Attribute" and o.enabled)
+
+    scale, add = nodes.new("ShaderNodeVectorMath"), nodes.new("ShaderNodeVectorMath")
+    scale.operation, add.operation = "SCALE", "ADD"
+    set_position = nodes.new("GeometryNodeSetPosition")
+    links.new(group_in.outputs["Geometry"], set_position.inputs["Geometry"])
+    links.new(attribute(hsb.ATTR_OFFSET), scale.inputs[0])
+    links.new(group_in.outputs["Strength"], scale.inputs["Scale"])
+    links.new(scale.outputs["Vector"], add.inputs[0])
+    links.new(attribute(hsb.ATTR_BASE), add.inputs[1])
+    links.new(add.outputs["Vector"], set_position.inputs["Offset"])
+    links.new(set_position.outputs["Geometry"], group_out.inputs["Geometry"])
+    group["handsculpt_node_group"] = 2
+
+
+def frozen_input(obj) -> bool:
+    mod = hsb.find_modifier(obj)
+    item = next(i for i in mod.node_group.interface.items_tree
+                if i.in_out == "INPUT" and i.name == "Frozen Shape")
+    return bool(mod.get(item.identifier, item.default_value))
+
+
+def test_version_2_files_are_upgraded_in_place_and_deform_the_same(scene, tmp_path):
+    # Two objects under a version 2 group: one with a frozen shape and Strength 0.7, one plain.
+    frozen, _, _ = bound(scene, "suzanne", hsb.BindSettings(strength=0.7))
+    hsb.deform_object(frozen, scene.anchor, CUP)
+    hsb.bind_object(frozen, scene.anchor, CUP, hsb.BindSettings(strength=0.7),
+                    palm_sign=MODEL.palm_sign, from_shown_shape=True)
+    plain, _, _ = bound(scene, "sphere")
+    group = hsb.find_modifier(plain).node_group
+    build_v2_group(group)
+    hsb.set_strength(frozen, 0.7)
+    hsb.set_strength(plain, 1.0)
+    offsets = {o.name: hsb.deform_object(o, scene.anchor, GRASP).copy() for o in (frozen, plain)}
+    base = np.empty(len(frozen.data.vertices) * 3, dtype=np.float32)
+    frozen.data.attributes[hsb.ATTR_BASE].data.foreach_get("vector", base)
+    np.testing.assert_allclose(evaluated_positions(frozen), rest_positions(frozen)
+                               + 0.7 * offsets[frozen.name] + base.reshape(-1, 3), atol=1e-6)
+    shown = {o.name: evaluated_positions(o) for o in (frozen, plain)}
+    names = frozen.name, plain.name, scene.anchor.name
+    path = tmp_path / "v2.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    hsb.clear_cache()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    frozen, plain, anchor = (bpy.data.objects[name] for name in names)
+    group = hsb.find_modifier(plain).node_group
+    assert group.get("handsculpt_node_group") == 2           # opening alone changes nothing
+    for obj in (frozen, plain):
+        np.testing.assert_array_equal(evaluated_positions(obj), shown[obj.name])
+    # The first frame upgrades the group in place: same datablock, Strength kept.
+    for obj in (frozen, plain):
+        np.testing.assert_array_equal(hsb.deform_object(obj, anchor, GRASP), offsets[obj.name])
+    assert group.get("handsculpt_node_group") == 3
+    assert list(bpy.data.node_groups) == [group]
+    assert hsb.find_modifier(frozen).node_group == group
+    assert hsb.get_strength(frozen) == pytest.approx(0.7)
+    assert hsb.get_strength(plain) == pytest.approx(1.0)
+    assert frozen_input(frozen) and not frozen_input(plain)
+    for obj in (frozen, plain):
+        np.testing.assert_allclose(evaluated_positions(obj), shown[obj.name], atol=1e-6)
+
+
+def test_frozen_shape_input_follows_hs_base(scene):
+    obj = add_sphere(scene.anchor)
+    rest = rest_positions(obj)
+    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
+    offsets = hsb.deform_object(obj, scene.anchor, CUP).copy()
+    assert not frozen_input(obj)                              # Strength 1, no hs_base: plain
+    plain = evaluated_positions(obj)
+    np.testing.assert_allclose(plain, rest + offsets, atol=1e-6)
+    mod = hsb.find_modifier(obj)
+    identifier = next(i.identifier for i in mod.node_group.interface.items_tree
+                      if i.in_out == "INPUT" and i.name == "Frozen Shape")
+    mod[identifier] = True                                    # the general branch: same result
+    obj.update_tag(refresh={"DATA"})
+    np.testing.assert_array_equal(evaluated_positions(obj), plain)
+    # Engage at Strength 1: the frozen shape must be added, so the general branch is taken.
+    hsb.bind_object(obj, scene.anchor, CUP, hsb.BindSettings(), palm_sign=MODEL.palm_sign,
+                    from_shown_shape=True)
+    assert frozen_input(obj)
+    np.testing.assert_allclose(evaluated_positions(obj), plain, atol=1e-6)
+    more = hsb.deform_object(obj, scene.anchor, GRASP).copy()
+    assert frozen_input(obj)
+    np.testing.assert_allclose(evaluated_positions(obj), plain + more, atol=1e-5)
+    # A plain bind drops hs_base: back to the plain branch and the mesh's own shape.
+    hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
+    assert not frozen_input(obj)
+    np.testing.assert_allclose(evaluated_positions(obj), rest, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------

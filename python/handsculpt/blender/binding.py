@@ -36,7 +36,7 @@ from ._common import (ATTR_BASE, ATTR_DISTANCE, ATTR_MAPPED, ATTR_MAPPING, ATTR_
                       point_attribute, read_positions, remove_attribute, tag_mesh,
                       transform_points, world_matrix)
 from .nodes import (GROUP_VERSION_KEY, ensure_modifier, find_modifier, get_strength,
-                    set_strength)
+                    set_strength, sync_frozen, upgrade_modifier)
 from .scene import PLACED_KEY, find_center, place_center
 
 # The per-vertex binding arrays: attribute name -> (Blender type, foreach property, width,
@@ -227,9 +227,17 @@ def _new_entry(binding, settings: BindSettings, count: int) -> _Entry:
                   offsets=np.zeros((count, 3), dtype=np.float32))
 
 
-def _read_vector(mesh, name: str) -> np.ndarray | None:
+def _vector_attribute(mesh, name: str):
+    """The POINT FLOAT_VECTOR attribute `name`, or None."""
     attr = mesh.attributes.get(name)
     if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT_VECTOR":
+        return None
+    return attr
+
+
+def _read_vector(mesh, name: str) -> np.ndarray | None:
+    attr = _vector_attribute(mesh, name)
+    if attr is None:
         return None
     values = np.empty((len(mesh.vertices), 3), dtype=np.float32)
     attr.data.foreach_get("vector", values.reshape(-1))
@@ -339,6 +347,7 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     }
     ensure_modifier(obj, first=first)
     set_strength(obj, settings.strength)
+    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
     if mesh.attributes.get(ATTR_MAPPING) is not None:
         write_mapping_view(obj, True, binding)
 
@@ -377,6 +386,7 @@ def _bind_earlier(obj, mesh, anchor, settings: BindSettings, matrix: np.ndarray,
     mesh[PROP_KEY] = prop
     ensure_modifier(obj, first=first)
     set_strength(obj, settings.strength)
+    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
     if mesh.attributes.get(ATTR_MAPPING) is not None:
         write_mapping_view(obj, True, binding)
 
@@ -423,6 +433,7 @@ def _entry(obj) -> _Entry:
         if isinstance(binding, EarlierBinding) and settings.method != "earlier":
             settings = dataclasses.replace(settings, method="earlier")
         _forget(obj.name)
+        upgrade_modifier(obj)                  # a file saved by an older version
         entry = _new_entry(binding, settings, len(binding))
         _CACHE[key] = entry
     return entry
@@ -463,8 +474,7 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         deform_earlier(entry.binding, entry.rest, grid7, entry.settings.alpha,
                        out=entry.positions)
         np.subtract(entry.positions, entry.rest, out=entry.offsets)
-        _write_offsets(mesh, entry.offsets)
-        tag_mesh(mesh)
+        _write_frame(obj, mesh, entry.offsets)
         return entry.offsets
     if entry.surface is None:
         entry.surface = HandSurface(grid7, entry.params_u, entry.params_v)
@@ -479,9 +489,16 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     _bound_rest(mesh, entry.rest)
     deform(entry.binding, entry.rest, entry.surface, projection, out=entry.offsets,
            offsets=True)
-    _write_offsets(mesh, entry.offsets)
-    tag_mesh(mesh)
+    _write_frame(obj, mesh, entry.offsets)
     return entry.offsets
+
+
+def _write_frame(obj, mesh, offsets: np.ndarray) -> None:
+    """A frame's offsets to hs_offset, the modifier's Frozen Shape input in step with hs_base
+    (it picks the plain node branch), and the tag that makes the depsgraph take them up."""
+    _write_offsets(mesh, offsets)
+    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
+    tag_mesh(mesh)
 
 
 def reset_offsets(obj) -> None:
