@@ -30,14 +30,35 @@ add_library(handsculpt_core STATIC
   cpp/src/deform.cpp
   cpp/src/parallel.cpp
   cpp/src/earlier.cpp
+  cpp/src/kernels/dispatch.cpp
 )
 add_library(handsculpt::core ALIAS handsculpt_core)
 target_include_directories(handsculpt_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>)
 target_link_libraries(handsculpt_core PUBLIC glm::glm Threads::Threads)
-# Portable baseline (any x86-64); the hot kernels carry their own run-time dispatched clones.
-# -fno-math-errno lets sqrt vectorise (errno is never read).
-target_compile_options(handsculpt_core PRIVATE -O3 -fno-math-errno -Wall -Wextra -Wpedantic)
+# Portable baseline (any x86-64); the hot kernels are compiled once more per wider instruction set
+# and chosen at run time (cpp/src/kernels). -fno-math-errno lets sqrt vectorise (errno is never
+# read).
+set(_handsculpt_flags -O3 -fno-math-errno -Wall -Wextra -Wpedantic)
+target_compile_options(handsculpt_core PRIVATE ${_handsculpt_flags})
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  set(_handsculpt_isas v4 v3 baseline)
+else()
+  set(_handsculpt_isas baseline)
+endif()
+foreach(isa IN LISTS _handsculpt_isas)
+  add_library(handsculpt_kernels_${isa} OBJECT cpp/src/kernels/kernels.cpp)
+  target_compile_definitions(handsculpt_kernels_${isa} PRIVATE HS_KERNEL_NS=${isa})
+  target_compile_options(handsculpt_kernels_${isa} PRIVATE ${_handsculpt_flags})
+  if(NOT isa STREQUAL "baseline")
+    if(HANDSCULPT_ZIG)  # zig's clang spells the CPU models with underscores
+      target_compile_options(handsculpt_kernels_${isa} PRIVATE -march=x86_64_${isa})
+    else()
+      target_compile_options(handsculpt_kernels_${isa} PRIVATE -march=x86-64-${isa})
+    endif()
+  endif()
+  target_sources(handsculpt_core PRIVATE $<TARGET_OBJECTS:handsculpt_kernels_${isa}>)
+endforeach()
 
 if(HANDSCULPT_PYTHON)
   find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)

@@ -91,6 +91,10 @@ PYBIND11_MODULE(_core, m) {
       "Sets the threads the kernels use; n <= 0 restores the default (all cores, or "
       "HANDSCULPT_NUM_THREADS).");
 
+  m.def("kernel_isa", &KernelIsa,
+        "The instruction set the deform kernels run on: 'v4' (AVX-512), 'v3' (AVX2 + FMA) or "
+        "'baseline'; chosen at run time, capped by the environment variable HANDSCULPT_ISA.");
+
   BindSurface(m);
   BindBinding(m);
   BindEarlierMethod(m);

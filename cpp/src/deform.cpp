@@ -15,171 +15,28 @@
 
 #include "handsculpt/binding.hpp"
 #include "handsculpt/parallel.hpp"
-
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-// Run-time dispatch: AVX-512, AVX2 + FMA, and the x86-64 baseline.
-#define HS_KERNEL_CLONES \
-  __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
-#define HS_INLINE inline __attribute__((always_inline))
-#else
-#define HS_KERNEL_CLONES
-#define HS_INLINE inline
-#endif
+#include "kernels/kernels.hpp"
 
 namespace handsculpt {
 namespace {
 
-// Below this squared length (in squared scene units) the direction P_c - S' is undefined and the
-// bind-time direction is used instead. Far below any meaningful distance, far above float32
-// underflow.
-constexpr float kMinDirectionLength2 = 1e-30f;
-
-struct PatchFrame {
-  const float* coef;  // 48 coefficients, (p * 4 + q) * 3 + axis
-  float u0, inv_du, v0, inv_dv;
-};
+using kernels::BlockData;
+using kernels::Gathered;
+using kernels::Horner;
+using kernels::kChunk;
+using kernels::kMinDirectionLength2;
+using kernels::PatchFrame;
+static_assert(kernels::kPatchFloats == kPatchFloats, "kernels.hpp and surface.hpp disagree");
 
 // Block-local vertex indices of a run: consecutive, or through the block's patch order.
 struct Consecutive {
   int begin;
-  HS_INLINE int operator()(int k) const { return begin + k; }
+  int operator()(int k) const { return begin + k; }
 };
 struct Listed {
   const std::uint16_t* __restrict order;
-  HS_INLINE int operator()(int k) const { return order[k]; }
+  int operator()(int k) const { return order[k]; }
 };
-
-// Per-block views of the binding's arrays and of the mesh.
-struct BlockData {
-  const float* uv;
-  const float* distance;
-  const float* weight;
-  const float* rest;
-  float* out;
-  float keep;  // 1: out = positions; 0: out = offsets from the rest positions
-};
-
-// S(s, t) of one axis: Horner in t for each power of s, then in s.
-HS_INLINE float Horner(const float* c, int axis, float s, float t) {
-  float r[4];
-  for (int p = 0; p < 4; ++p) {
-    const float* row = c + p * 12 + axis;
-    r[p] = ((row[9] * t + row[6]) * t + row[3]) * t + row[0];
-  }
-  return ((r[3] * s + r[2]) * s + r[1]) * s + r[0];
-}
-
-// Central mode on a run. Returns how many vertices had a degenerate direction (the caller
-// replaces their result).
-template <typename Index>
-HS_INLINE int CentralBody(const PatchFrame& f, float cx, float cy, float cz,
-                          const float* __restrict uv, const float* __restrict dist,
-                          const float* __restrict weight, const float* __restrict rest,
-                          float* __restrict out, float keep, Index index, int count) {
-  float c[kPatchFloats];
-  std::memcpy(c, f.coef, sizeof(c));
-  int degenerate = 0;
-  for (int k = 0; k < count; ++k) {
-    const int i = index(k);
-    const float s = (uv[2 * i] - f.u0) * f.inv_du;
-    const float t = (uv[2 * i + 1] - f.v0) * f.inv_dv;
-    const float sx = Horner(c, 0, s, t), sy = Horner(c, 1, s, t), sz = Horner(c, 2, s, t);
-    const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
-    const float len2 = dx * dx + dy * dy + dz * dz;
-    // Branch-free, so that every target vectorises it: a degenerate direction gets scale 0.
-    const bool ok = len2 > kMinDirectionLength2;
-    const float d = dist[i];
-    const float scale = (ok ? d : 0.0f) / std::sqrt(ok ? len2 : 1.0f);
-    degenerate += ok ? 0 : 1;
-    const float w = weight[i];
-    const float rx = rest[3 * i], ry = rest[3 * i + 1], rz = rest[3 * i + 2];
-    out[3 * i] = keep * rx + w * (sx + scale * dx - rx);
-    out[3 * i + 1] = keep * ry + w * (sy + scale * dy - ry);
-    out[3 * i + 2] = keep * rz + w * (sz + scale * dz - rz);
-  }
-  return degenerate;
-}
-
-// Parallel mode on a run: V' = V + w Delta S (the table holds the patches of S' - S).
-template <typename Index>
-HS_INLINE void ParallelBody(const PatchFrame& f, const float* __restrict uv,
-                            const float* __restrict weight, const float* __restrict rest,
-                            float* __restrict out, float keep, Index index, int count) {
-  float c[kPatchFloats];
-  std::memcpy(c, f.coef, sizeof(c));
-  for (int k = 0; k < count; ++k) {
-    const int i = index(k);
-    const float s = (uv[2 * i] - f.u0) * f.inv_du;
-    const float t = (uv[2 * i + 1] - f.v0) * f.inv_dv;
-    const float w = weight[i];
-    out[3 * i] = keep * rest[3 * i] + w * Horner(c, 0, s, t);
-    out[3 * i + 1] = keep * rest[3 * i + 1] + w * Horner(c, 1, s, t);
-    out[3 * i + 2] = keep * rest[3 * i + 2] + w * Horner(c, 2, s, t);
-  }
-}
-
-HS_KERNEL_CLONES
-int CentralRun(const PatchFrame& f, const glm::vec3& center, const BlockData& d, int begin,
-               int count) {
-  return CentralBody(f, center.x, center.y, center.z, d.uv, d.distance, d.weight, d.rest, d.out,
-                     d.keep, Consecutive{begin}, count);
-}
-
-HS_KERNEL_CLONES
-void ParallelRun(const PatchFrame& f, const BlockData& d, int begin, int count) {
-  ParallelBody(f, d.uv, d.weight, d.rest, d.out, d.keep, Consecutive{begin}, count);
-}
-
-// Vertices per chunk of a listed run: its data is gathered into local arrays of this size.
-constexpr int kChunk = 128;
-
-// A listed run's vertex data, gathered into structure-of-arrays form.
-struct Gathered {
-  alignas(64) float u[kChunk], v[kChunk], distance[kChunk], weight[kChunk];
-  alignas(64) float rx[kChunk], ry[kChunk], rz[kChunk];
-  alignas(64) float ox[kChunk], oy[kChunk], oz[kChunk];
-};
-
-// Equation (7) with the border weight on gathered data: o = r + w (S + d [c - S]/|c - S| - r).
-HS_KERNEL_CLONES
-int CentralChunk(const PatchFrame& f, const glm::vec3& center, float keep, Gathered* __restrict g,
-                 int count) {
-  float c[kPatchFloats];
-  std::memcpy(c, f.coef, sizeof(c));
-  const float cx = center.x, cy = center.y, cz = center.z;
-  int degenerate = 0;
-  for (int k = 0; k < count; ++k) {
-    const float s = (g->u[k] - f.u0) * f.inv_du;
-    const float t = (g->v[k] - f.v0) * f.inv_dv;
-    const float sx = Horner(c, 0, s, t), sy = Horner(c, 1, s, t), sz = Horner(c, 2, s, t);
-    const float dx = cx - sx, dy = cy - sy, dz = cz - sz;
-    const float len2 = dx * dx + dy * dy + dz * dz;
-    const bool ok = len2 > kMinDirectionLength2;
-    const float d = g->distance[k];
-    const float scale = (ok ? d : 0.0f) / std::sqrt(ok ? len2 : 1.0f);
-    degenerate += ok ? 0 : 1;
-    const float w = g->weight[k];
-    g->ox[k] = keep * g->rx[k] + w * (sx + scale * dx - g->rx[k]);
-    g->oy[k] = keep * g->ry[k] + w * (sy + scale * dy - g->ry[k]);
-    g->oz[k] = keep * g->rz[k] + w * (sz + scale * dz - g->rz[k]);
-  }
-  return degenerate;
-}
-
-// The parallel mode's w Delta S on gathered data.
-HS_KERNEL_CLONES
-void ParallelChunk(const PatchFrame& f, float keep, Gathered* __restrict g, int count) {
-  float c[kPatchFloats];
-  std::memcpy(c, f.coef, sizeof(c));
-  for (int k = 0; k < count; ++k) {
-    const float s = (g->u[k] - f.u0) * f.inv_du;
-    const float t = (g->v[k] - f.v0) * f.inv_dv;
-    const float w = g->weight[k];
-    g->ox[k] = keep * g->rx[k] + w * Horner(c, 0, s, t);
-    g->oy[k] = keep * g->ry[k] + w * Horner(c, 1, s, t);
-    g->oz[k] = keep * g->rz[k] + w * Horner(c, 2, s, t);
-  }
-}
 
 // Pulls a block's data into cache in address order, before the listed runs visit it in patch
 // order: the hardware prefetchers follow a sequential sweep, not the random accesses after it.
@@ -200,8 +57,8 @@ void PrefetchBlock(const BlockData& d, std::size_t count) {
 
 // A run visited through the block's patch order: gather, compute, scatter, chunk by chunk.
 // Returns how many vertices had a degenerate direction (central mode).
-int ListedRun(const PatchFrame& f, bool central, const glm::vec3& center, const BlockData& d,
-              const std::uint16_t* order, int count) {
+int ListedRun(const kernels::Table& kern, const PatchFrame& f, bool central, kernels::Center center,
+              const BlockData& d, const std::uint16_t* order, int count) {
   Gathered g;
   int degenerate = 0;
   for (int start = 0; start < count; start += kChunk) {
@@ -218,9 +75,9 @@ int ListedRun(const PatchFrame& f, bool central, const glm::vec3& center, const 
       g.rz[k] = d.rest[3 * i + 2];
     }
     if (central) {
-      degenerate += CentralChunk(f, center, d.keep, &g, m);
+      degenerate += kern.central_chunk(f, center, d.keep, &g, m);
     } else {
-      ParallelChunk(f, d.keep, &g, m);
+      kern.parallel_chunk(f, d.keep, &g, m);
     }
     for (int k = 0; k < m; ++k) {
       const int i = idx[k];
@@ -264,6 +121,8 @@ void FixDegenerate(const Binding& b, const HandSurface& surface, const PatchFram
 
 }  // namespace
 
+const char* KernelIsa() { return kernels::Best().isa; }
+
 void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSurface& surface,
             const Projection& proj, float* out, DeformOutput output) {
   if (n != b.size()) {
@@ -294,6 +153,8 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
     surface.Patches(delta, &table);
   }
   const glm::vec3 center(proj.center);
+  const kernels::Center c{center.x, center.y, center.z};
+  const kernels::Table& kern = kernels::Best();
   const Parameters& pu = b.params_u;
   const Parameters& pv = b.params_v;
 
@@ -322,15 +183,15 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
                          float(1.0 / (pu[su + 1] - pu[su])), float(pv[sv]),
                          float(1.0 / (pv[sv + 1] - pv[sv]))};
       if (schedule.sorted) {
-        if (ListedRun(f, central, center, d, listed, count) > 0) {
+        if (ListedRun(kern, f, central, c, d, listed, count) > 0) {
           FixDegenerate(b, surface, f, center, base, d, Listed{listed}, count);
         }
       } else if (central) {
-        if (CentralRun(f, center, d, run.begin, count) > 0) {
+        if (kern.central_run(f, c, d, run.begin, count) > 0) {
           FixDegenerate(b, surface, f, center, base, d, Consecutive{run.begin}, count);
         }
       } else {
-        ParallelRun(f, d, run.begin, count);
+        kern.parallel_run(f, d, run.begin, count);
       }
     }
   });

@@ -20,6 +20,7 @@ from ._core import (
     deform_earlier,
     extend_grid,
     get_num_threads,
+    kernel_isa,
     set_num_threads,
     uniform_parameters,
 )
@@ -41,6 +42,7 @@ __all__ = [
     "deform_earlier",
     "extend_grid",
     "get_num_threads",
+    "kernel_isa",
     "set_num_threads",
     "devices",
     "hand",

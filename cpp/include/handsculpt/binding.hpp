@@ -88,6 +88,10 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
 // mesh modifier adds to the undeformed mesh).
 enum class DeformOutput { kPositions, kOffsets };
 
+// The instruction set Deform's kernels run on, chosen once at run time: "v4" (AVX-512), "v3"
+// (AVX2 + FMA) or "baseline"; the environment variable HANDSCULPT_ISA caps it.
+const char* KernelIsa();
+
 // Equation (7) with the border weights: writes n deformed vertices (or offsets) to out (n * 3
 // floats, which must not overlap vertices). vertices are the rest positions the binding was made
 // from; proj may differ from the bind-time projection. Threaded, allocation-free, identical for any
