@@ -1,0 +1,246 @@
+"""Builds the Blender extension zips: one per Python that Blender embeds (see TARGETS).
+
+Run by scripts/build-extension, which sets up both environments first. For each target:
+
+1. the project's wheel (compiled core included) with that environment's Python and build tools
+   (cmake/zig-toolchain.cmake: glibc 2.28, static libc++);
+2. `auditwheel repair` tags it manylinux_2_28 after checking what it links (nothing to graft:
+   the core needs only glibc), and the check below reads the symbol versions it needs;
+3. the wheels of the pure-Python dependencies (pyserial, python-osc) at the tested versions;
+4. addon/ and the wheels staged, the manifest's `wheels`, `platforms` and version range filled
+   in, the zip built by Blender's own extension tool and validated by the validators of the
+   oldest and of the newest Blender the project is tested with (bl_pkg's blender_ext.py, which
+   the bpy module ships), or, where none can be found, by the same checks in Python
+   (extension_checks.py).
+
+Zip names say what they cover: dist/handsculpt-<version>-blender<range>-<platform>.zip.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import extension_checks  # noqa: E402  (scripts/ is not a package)
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    python: str                  # the CPython Blender embeds
+    venv: str                    # the environment scripts/setup makes for it
+    blender_min: str             # first Blender release embedding it (manifest: inclusive)
+    blender_max: str | None      # first release that does not (manifest: exclusive)
+    label: str                   # what the zip's name says it covers
+
+    @property
+    def tag(self) -> str:
+        return "cp" + self.python.replace(".", "")
+
+
+TARGETS = {
+    "3.11": Target("3.11", ".venv", "4.2.0", "5.1.0", "blender4.2-5.0"),
+    "3.13": Target("3.13", ".venv-3.13", "5.1.0", None, "blender5.1-and-later"),
+}
+# Linux wheels must load on glibc 2.28 (RHEL 8, Debian 10+, Ubuntu 18.10+: Blender's own floor).
+MANYLINUX = "manylinux_2_28"
+MAX_GLIBC = (2, 28)
+MAX_GLIBCXX = (3, 4, 25)
+DEPENDENCIES = ("pyserial", "python-osc")
+MARKER = "# BUILD-EXTENSION: wheels and platforms"
+
+
+def fail(message: str) -> None:
+    print(f"build-extension: {message}", file=sys.stderr)
+    sys.exit(1)
+
+
+def say(message: str) -> None:
+    print(f"build-extension: {message}", flush=True)
+
+
+def run(*cmd, quiet: bool = False, **kw) -> subprocess.CompletedProcess:
+    """Runs cmd, failing the build if it fails; quiet: its output is shown only then."""
+    args = [str(c) for c in cmd]
+    if not quiet:
+        return subprocess.run(args, check=True, **kw)
+    done = subprocess.run(args, capture_output=True, text=True, **kw)
+    if done.returncode != 0:
+        fail(f"{' '.join(args)} failed ({done.returncode}):\n{done.stdout}{done.stderr}")
+    return done
+
+
+def python_of(target: Target) -> Path:
+    python = ROOT / target.venv / "bin" / "python"
+    if not python.exists():
+        fail(f"no {python}; run scripts/setup {target.python} first")
+    return python
+
+
+def build_wheel(target: Target, work: Path) -> Path:
+    python = python_of(target)
+    raw, repaired = work / "raw", work / "wheels"
+    for d in (raw, repaired):
+        shutil.rmtree(d, ignore_errors=True)
+        d.mkdir(parents=True)
+    say(f"building the handsculpt wheel for CPython {target.python}")
+    run(python, "-m", "pip", "wheel", "-q", "--disable-pip-version-check", "--no-deps",
+        "--no-build-isolation", "-w", raw, ROOT)
+    (wheel,) = raw.glob("handsculpt-*.whl")
+    if sys.platform.startswith("linux"):
+        say(f"auditwheel: {wheel.name} -> {MANYLINUX}")
+        run(python, "-m", "auditwheel", "repair", "--plat", f"{MANYLINUX}_x86_64",
+            "-w", repaired, wheel, quiet=True,
+            env=dict(os.environ, PATH=f"{python.parent}{os.pathsep}{os.environ.get('PATH', '')}"))
+        (wheel,) = repaired.glob("handsculpt-*.whl")
+        extension_checks.check_linux_wheel(python, wheel, MANYLINUX, MAX_GLIBC, MAX_GLIBCXX)
+    else:
+        shutil.copy2(wheel, repaired / wheel.name)
+        wheel = repaired / wheel.name
+    if f"-{target.tag}-{target.tag}-" not in wheel.name:
+        fail(f"{wheel.name}: expected a {target.tag} wheel")
+    return wheel
+
+
+def fetch_dependencies(target: Target, into: Path) -> list[Path]:
+    python = python_of(target)
+    version_of = "import sys, importlib.metadata as m; print(m.version(sys.argv[1]))"
+    pins = [f"{name}=={subprocess.check_output([python, '-c', version_of, name], text=True).strip()}"
+            for name in DEPENDENCIES]
+    run(python, "-m", "pip", "download", "-q", "--disable-pip-version-check", "--no-deps",
+        "--only-binary=:all:", "--python-version", target.python, "--implementation", "py",
+        "--abi", "none", "--platform", "any", "-d", into, *pins)
+    return sorted(into.glob("*.whl"))
+
+
+def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str) -> dict:
+    shutil.rmtree(stage_dir, ignore_errors=True)
+    addon = ROOT / "addon"
+    for path in sorted(addon.rglob("*")):
+        rel = path.relative_to(addon)
+        if path.is_dir() or "__pycache__" in rel.parts or path.suffix == ".pyc" or \
+                any(p.startswith(".") for p in rel.parts):
+            continue
+        dest = stage_dir / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, dest)
+    (stage_dir / "wheels").mkdir()
+    for wheel in wheels:
+        shutil.copy2(wheel, stage_dir / "wheels" / wheel.name)
+
+    manifest_path = stage_dir / "blender_manifest.toml"
+    text = manifest_path.read_text(encoding="utf-8")
+    manifest = tomllib.loads(text)
+    if manifest.get("version") != version:
+        fail(f"addon/blender_manifest.toml has version {manifest.get('version')!r}, "
+             f"pyproject.toml {version!r}: make them agree")
+    if MARKER not in text:
+        fail(f"addon/blender_manifest.toml lacks the line {MARKER!r} where wheels go")
+    if re.search(r"^(wheels|platforms|blender_version_max)\s*=", text, flags=re.M):
+        fail("addon/blender_manifest.toml sets wheels, platforms or blender_version_max: "
+             "leave them to the build")
+    names = sorted(w.name for w in wheels)
+    platforms = extension_checks.blender_platforms(names)
+    if not platforms:
+        fail(f"no Blender platform for the wheels {names}")
+    generated = ["wheels = [", *[f'  "./wheels/{n}",' for n in names], "]",
+                 "platforms = [" + ", ".join(json.dumps(p) for p in platforms) + "]"]
+    if target.blender_max:
+        generated.append(f'blender_version_max = "{target.blender_max}"')
+    text = text.replace(MARKER, "\n".join(generated))
+    text, count = re.subn(r'^blender_version_min\s*=.*$',
+                          f'blender_version_min = "{target.blender_min}"', text, flags=re.M)
+    if count != 1:
+        fail("addon/blender_manifest.toml: expected one blender_version_min line")
+    manifest_path.write_text(text, encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def blender_ext_tool(python: Path) -> tuple[str, str | None, str] | None:
+    """Blender's extension CLI and its tag list, from the bpy module of `python`."""
+    code = ("import bpy, os; s = bpy.utils.system_resource('SCRIPTS'); "
+            "print(os.path.join(s, 'addons_core', 'bl_pkg', 'cli', 'blender_ext.py')); "
+            "print(os.path.join(s, 'modules', '_bpy_internal', 'extensions', 'tags.py')); "
+            "print(bpy.app.version_string)")
+    out = subprocess.run([python, "-c", code], capture_output=True, text=True)
+    lines = [line for line in out.stdout.splitlines() if line.strip()]
+    if out.returncode != 0 or len(lines) < 3 or not os.path.isfile(lines[-3]):
+        return None
+    tags = lines[-2] if os.path.isfile(lines[-2]) else None
+    return lines[-3], tags, lines[-1]
+
+
+def validators() -> list[tuple[Path, str, str | None, str]]:
+    """(python, blender_ext.py, tags.py, Blender version) of every environment's bpy, oldest
+    Blender first."""
+    found = []
+    for target in TARGETS.values():
+        python = ROOT / target.venv / "bin" / "python"
+        tool = blender_ext_tool(python) if python.exists() else None
+        if tool is not None:
+            found.append((python, *tool))
+    return sorted(found, key=lambda v: tuple(int(x) for x in re.findall(r"\d+", v[3])[:3]))
+
+
+def build_zip(stage_dir: Path, zip_path: Path) -> None:
+    tools = [] if os.environ.get("BUILD_EXTENSION_VALIDATOR") == "python" else validators()
+    if zip_path.exists():
+        zip_path.unlink()
+    if tools:
+        python, tool, tags, blender = tools[-1]          # the newest Blender builds it
+        say(f"building {zip_path.name} with Blender {blender}'s extension tool")
+        tag_args = [f"--valid-tags={tags}"] if tags else []
+        run(python, tool, "build", "--source-dir", stage_dir, "--output-filepath", zip_path,
+            *tag_args, quiet=True)
+        for python, tool, tags, blender in (tools[0], tools[-1]) if len(tools) > 1 else tools:
+            say(f"validating {zip_path.name} with Blender {blender}'s validator")
+            tag_args = [f"--valid-tags={tags}"] if tags else []
+            run(python, tool, "validate", zip_path, *tag_args, quiet=True)
+    else:
+        say("Blender's extension validator is not available here (no bpy module with "
+            "Blender's scripts): zipping, then running the validator's checks in Python")
+        extension_checks.write_zip(stage_dir, zip_path)
+    errors = extension_checks.check_zip(zip_path)
+    if errors:
+        fail(f"{zip_path.name} is not valid:\n  " + "\n  ".join(errors))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("pythons", nargs="*", default=list(TARGETS), choices=list(TARGETS),
+                        help="the Pythons to build for (default: all)")
+    args = parser.parse_args()
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    dist = ROOT / "dist"
+    dist.mkdir(exist_ok=True)
+    for name in args.pythons:
+        target = TARGETS[name]
+        work = ROOT / "build" / "extension" / target.tag
+        wheel = build_wheel(target, work)
+        deps = fetch_dependencies(target, work / "wheels")
+        wheels = sorted({wheel, *deps})
+        stage_dir = work / "handsculpt"
+        manifest = stage(target, wheels, stage_dir, version)
+        suffix = "-".join(p.replace("-", "_") for p in manifest["platforms"])
+        zip_path = dist / f"handsculpt-{version}-{target.label}-{suffix}.zip"
+        build_zip(stage_dir, zip_path)
+        span = f"{target.blender_min} to before {target.blender_max}" if target.blender_max \
+            else f"{target.blender_min} and later"
+        say(f"{zip_path.relative_to(ROOT)} ({zip_path.stat().st_size / 1e6:.1f} MB): Blender "
+            f"{span} (CPython {target.python}), {', '.join(manifest['platforms'])}; wheels "
+            f"{', '.join(w.name for w in wheels)}")
+    say("install a zip in Blender with Edit > Preferences > Get Extensions > Install from Disk")
+
+
+if __name__ == "__main__":
+    main()
