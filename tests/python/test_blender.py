@@ -509,6 +509,69 @@ def test_save_and_reload_keeps_binding_and_result(scene, tmp_path):
     np.testing.assert_array_equal(evaluated_positions(obj), evaluated)
 
 
+def fresh_offsets(obj, anchor, grid5) -> np.ndarray:
+    """deform_object's offsets from a rest shape read from the mesh now."""
+    hsb.clear_cache()
+    return hsb.deform_object(obj, anchor, grid5).copy()
+
+
+def move_vertices(obj, delta) -> None:
+    positions = rest_positions(obj) + np.asarray(delta, dtype=np.float32)
+    obj.data.vertices.foreach_set("co", positions.reshape(-1))
+
+
+def test_cached_rest_shape_follows_edits_of_the_mesh(scene):
+    obj, _, _ = bound(scene, "sphere")
+    anchor = scene.anchor
+    before = hsb.deform_object(obj, anchor, GRASP).copy()
+    evaluated_positions(obj)                           # a depsgraph update with our own tag
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, GRASP), before)
+
+    # A script moves the vertices; a depsgraph update follows.
+    evaluated_positions(obj)
+    move_vertices(obj, (0.0, 0.0, 0.01))
+    evaluated_positions(obj)
+    edited = hsb.deform_object(obj, anchor, GRASP).copy()
+    assert np.abs(edited - before).max() > 1e-3
+    np.testing.assert_array_equal(edited, fresh_offsets(obj, anchor, GRASP))
+
+    # Edit mode: the depsgraph updates while the mesh is edited, as the viewport makes it do.
+    evaluated_positions(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.transform.translate(value=(0.01, 0.0, 0.0))
+    evaluated_positions(obj)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    moved = hsb.deform_object(obj, anchor, GRASP).copy()
+    assert np.abs(moved - edited).max() > 1e-3
+    np.testing.assert_array_equal(moved, fresh_offsets(obj, anchor, GRASP))
+
+    # Sculpt mode (or any other mode): the rest shape is read every frame.
+    evaluated_positions(obj)
+    bpy.ops.object.mode_set(mode="SCULPT")
+    move_vertices(obj, (0.0, 0.01, 0.0))
+    sculpted = hsb.deform_object(obj, anchor, GRASP).copy()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert np.abs(sculpted - moved).max() > 1e-3
+    np.testing.assert_array_equal(sculpted, fresh_offsets(obj, anchor, GRASP))
+
+    # A change that reaches the depsgraph in the same update as our frame is taken up within
+    # REST_REFRESH_FRAMES frames.
+    evaluated_positions(obj)
+    hsb.deform_object(obj, anchor, GRASP)
+    move_vertices(obj, (0.0, 0.0, -0.01))
+    frames = [hsb.deform_object(obj, anchor, GRASP).copy()
+              for _ in range(binding_module().REST_REFRESH_FRAMES + 1)
+              if evaluated_positions(obj) is not None]
+    np.testing.assert_array_equal(frames[-1], fresh_offsets(obj, anchor, GRASP))
+
+
+def binding_module():
+    import handsculpt.blender.binding as module
+    return module
+
+
 def test_vertex_count_change_raises_binding_mismatch(scene):
     obj, _, _ = bound(scene, "sphere")
     hsb.deform_object(obj, scene.anchor, GRASP)          # cached

@@ -27,6 +27,7 @@ import uuid
 
 import bpy
 import numpy as np
+from bpy.app.handlers import persistent
 
 from .. import Binding, CentralProjection, EarlierBinding, HandSurface, ParallelProjection, \
     bind, bind_earlier, deform, deform_earlier, extend_grid
@@ -67,19 +68,62 @@ class _Entry:
     params_u: np.ndarray
     params_v: np.ndarray
     count: int
-    rest: np.ndarray               # (n, 3) float32, re-read every frame
+    rest: np.ndarray               # (n, 3) float32, the mesh's positions + hs_base (_rest)
     offsets: np.ndarray            # (n, 3) float32, the output buffer
     surface: HandSurface | None = None
     method: str = "ray"            # "ray" (binding is a Binding) or "earlier" (an EarlierBinding)
     positions: np.ndarray | None = None  # earlier method: (n, 3) float32 deformed positions
+    rest_valid: bool = False       # rest still matches the mesh (see _rest)
+    rest_age: int = 0              # frames since rest was read
+    frozen: bool = False           # the mesh had an hs_base when rest was read
+    synced_frozen: bool | None = None  # what the modifier's Frozen Shape input was set to
 
 
 _CACHE: dict[tuple[str, str], _Entry] = {}
 
+# The rest shape is read from the mesh (foreach_get, which also makes Blender copy the position
+# array it shares with the evaluated mesh) only when it may have changed: on a new entry, while
+# the object is in another mode than Object mode, after a depsgraph update that changed the
+# mesh's geometry when we had not tagged it ourselves (an edit, undo, a script or operator),
+# and at the latest every REST_REFRESH_FRAMES frames (for a change that reached the depsgraph
+# in the same update as one of our frames). clear_cache() forgets it too.
+REST_REFRESH_FRAMES = 30
+_TAGGED: set[str] = set()          # meshes we tagged since the last depsgraph update
+
 
 def clear_cache() -> None:
-    """Forgets every cached binding and surface (they are reloaded from the mesh on demand)."""
+    """Forgets every cached binding, surface and rest shape (they are reloaded from the mesh on
+    demand). Call it after changing a bound mesh's positions from a script when no depsgraph
+    update runs before the next deform_object."""
     _CACHE.clear()
+
+
+def _tag(mesh) -> None:
+    _TAGGED.add(mesh.name)
+    tag_mesh(mesh)
+
+
+@persistent
+def _on_depsgraph_update(_scene, depsgraph) -> None:
+    """Marks the cached rest shapes stale whose mesh changed by other hands than ours."""
+    if not _CACHE:
+        _TAGGED.clear()
+        return
+    changed = {update.id.original.name for update in depsgraph.updates
+               if update.is_updated_geometry and isinstance(update.id, bpy.types.Mesh)}
+    for (obj_name, _), entry in _CACHE.items():
+        obj = bpy.data.objects.get(obj_name)
+        if obj is None or obj.mode != "OBJECT" or obj.data is None or \
+                (obj.data.name in changed and obj.data.name not in _TAGGED):
+            entry.rest_valid = False
+    _TAGGED.clear()
+
+
+def _watch_depsgraph() -> None:
+    handlers = bpy.app.handlers.depsgraph_update_post
+    if not any(getattr(h, "__name__", "") == _on_depsgraph_update.__name__ and
+               getattr(h, "__module__", "") == __name__ for h in handlers):
+        handlers.append(_on_depsgraph_update)
 
 
 def _forget(name: str) -> None:
@@ -244,14 +288,31 @@ def _read_vector(mesh, name: str) -> np.ndarray | None:
     return values
 
 
-def _bound_rest(mesh, out: np.ndarray | None = None) -> np.ndarray:
+def _bound_rest(mesh, out: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
     """The shape a binding starts from: the mesh's own positions plus the clutch's frozen
-    displacement hs_base where there is one."""
+    displacement hs_base where there is one; and whether there is one."""
     rest = read_positions(mesh, out)
     base = _read_vector(mesh, ATTR_BASE)
     if base is not None:
         rest += base
+    return rest, base is not None
+
+
+def _rest(obj, mesh, entry: _Entry) -> np.ndarray:
+    """entry.rest, the binding's rest shape (_bound_rest), read again when it may be stale."""
+    if entry.rest_valid and entry.rest_age < REST_REFRESH_FRAMES and obj.mode == "OBJECT":
+        entry.rest_age += 1
+        return entry.rest
+    rest, frozen = _bound_rest(mesh, entry.rest)
+    _remember_rest(entry, obj, frozen)
     return rest
+
+
+def _remember_rest(entry: _Entry, obj, frozen: bool) -> None:
+    entry.frozen = frozen
+    entry.rest_age = 0
+    entry.rest_valid = obj.mode == "OBJECT"
+    _watch_depsgraph()
 
 
 def _freeze_shown_shape(obj, mesh) -> None:
@@ -318,7 +379,7 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
         direction = matrix[:3, :3] @ towards_palm
         projection = ParallelProjection(direction / np.linalg.norm(direction))
 
-    rest = _bound_rest(mesh)
+    rest, frozen = _bound_rest(mesh)
     binding = bind(rest, surface, projection, refine=settings.refine, ramp=settings.ramp)
     arrays = binding.to_arrays()
 
@@ -347,21 +408,24 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     }
     ensure_modifier(obj, first=first)
     set_strength(obj, settings.strength)
-    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
+    sync_frozen(obj, frozen)
     if mesh.attributes.get(ATTR_MAPPING) is not None:
         write_mapping_view(obj, True, binding)
 
     _forget(obj.name)
     entry = _new_entry(binding, settings, len(rest))
     entry.surface = surface
+    entry.rest[:] = rest
+    _remember_rest(entry, obj, frozen)
+    entry.synced_frozen = frozen
     _CACHE[(obj.name, mesh[PROP_KEY]["binding_id"])] = entry
-    tag_mesh(mesh)
+    _tag(mesh)
     return binding
 
 
 def _bind_earlier(obj, mesh, anchor, settings: BindSettings, matrix: np.ndarray,
                   grid7: np.ndarray, palm_sign: float) -> EarlierBinding:
-    rest = _bound_rest(mesh)
+    rest, frozen = _bound_rest(mesh)
     binding = bind_earlier(rest, grid7)
     arrays = binding.to_arrays()
     mapped = np.asarray(arrays["mapped"], dtype=bool)
@@ -386,13 +450,17 @@ def _bind_earlier(obj, mesh, anchor, settings: BindSettings, matrix: np.ndarray,
     mesh[PROP_KEY] = prop
     ensure_modifier(obj, first=first)
     set_strength(obj, settings.strength)
-    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
+    sync_frozen(obj, frozen)
     if mesh.attributes.get(ATTR_MAPPING) is not None:
         write_mapping_view(obj, True, binding)
 
     _forget(obj.name)
-    _CACHE[(obj.name, mesh[PROP_KEY]["binding_id"])] = _new_entry(binding, settings, len(rest))
-    tag_mesh(mesh)
+    entry = _new_entry(binding, settings, len(rest))
+    entry.rest[:] = rest
+    _remember_rest(entry, obj, frozen)
+    entry.synced_frozen = frozen
+    _CACHE[(obj.name, mesh[PROP_KEY]["binding_id"])] = entry
+    _tag(mesh)
     return binding
 
 
@@ -448,7 +516,9 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     world-space point) if given, else the anchor's centre Empty, else the bind-time centre. Returns the (n, 3) float32 offsets (local units,
     before Strength): a cached buffer the next call overwrites. A mesh in edit mode is left
     alone (its attribute writes would be lost) and the last offsets are returned.
-    BindingMismatch when the vertex count changed since bind.
+    BindingMismatch when the vertex count changed since bind. The rest shape (the mesh's
+    positions plus hs_base) is cached between frames and read again when the mesh may have
+    changed (see _rest; clear_cache() forces it).
 
     An earlier-method binding deforms with hs.deform_earlier on the current local grid and the
     bind's alpha, the offsets being the deformed positions minus the rest positions;
@@ -467,14 +537,14 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         raise _mismatch(obj, f"the mesh has {len(mesh.vertices)} vertices but had "
                              f"{entry.count} when it was bound")
     grid5 = check_grid5(grid5_mm)
-    grid7 = transform_points(local_from_anchor(obj, anchor),
+    to_local = np.linalg.inv(world_matrix(obj))       # world -> obj's local space
+    grid7 = transform_points(to_local @ world_matrix(anchor),
                              extend_grid(grid5, entry.settings.border_mm))
     if entry.method == "earlier":
-        _bound_rest(mesh, entry.rest)
-        deform_earlier(entry.binding, entry.rest, grid7, entry.settings.alpha,
-                       out=entry.positions)
-        np.subtract(entry.positions, entry.rest, out=entry.offsets)
-        _write_frame(obj, mesh, entry.offsets)
+        rest = _rest(obj, mesh, entry)
+        deform_earlier(entry.binding, rest, grid7, entry.settings.alpha, out=entry.positions)
+        np.subtract(entry.positions, rest, out=entry.offsets)
+        _write_frame(obj, mesh, entry)
         return entry.offsets
     if entry.surface is None:
         entry.surface = HandSurface(grid7, entry.params_u, entry.params_v)
@@ -482,23 +552,24 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         entry.surface.refit(grid7)
     if entry.mode == "central":
         point = _center_world(anchor, center_world)
-        center = entry.bind_center if point is None else _to_local(obj, point)
+        center = entry.bind_center if point is None else transform_points(to_local, point)
         projection = CentralProjection(center)
     else:
         projection = ParallelProjection(entry.direction)
-    _bound_rest(mesh, entry.rest)
-    deform(entry.binding, entry.rest, entry.surface, projection, out=entry.offsets,
-           offsets=True)
-    _write_frame(obj, mesh, entry.offsets)
+    deform(entry.binding, _rest(obj, mesh, entry), entry.surface, projection,
+           out=entry.offsets, offsets=True)
+    _write_frame(obj, mesh, entry)
     return entry.offsets
 
 
-def _write_frame(obj, mesh, offsets: np.ndarray) -> None:
+def _write_frame(obj, mesh, entry: _Entry) -> None:
     """A frame's offsets to hs_offset, the modifier's Frozen Shape input in step with hs_base
     (it picks the plain node branch), and the tag that makes the depsgraph take them up."""
-    _write_offsets(mesh, offsets)
-    sync_frozen(obj, _vector_attribute(mesh, ATTR_BASE) is not None)
-    tag_mesh(mesh)
+    _write_offsets(mesh, entry.offsets)
+    if entry.synced_frozen is not entry.frozen:
+        sync_frozen(obj, entry.frozen)
+        entry.synced_frozen = entry.frozen
+    _tag(mesh)
 
 
 def reset_offsets(obj) -> None:
@@ -506,7 +577,7 @@ def reset_offsets(obj) -> None:
     entry = _entry(obj)
     entry.offsets.fill(0.0)
     _write_offsets(obj.data, entry.offsets)
-    tag_mesh(obj.data)
+    _tag(obj.data)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -537,7 +608,7 @@ def write_mapping_view(obj, enabled: bool, binding=None):
     mesh = mesh_of(obj)
     if not enabled:
         remove_attribute(mesh, ATTR_MAPPING)
-        tag_mesh(mesh)
+        _tag(mesh)
         return None
     binding = binding or load_binding(obj)
     # The earlier method has no border weights: every mapped vertex has weight 1.
@@ -553,7 +624,7 @@ def write_mapping_view(obj, enabled: bool, binding=None):
         colors.active_color_name = ATTR_MAPPING
     else:
         colors.active_color = colors[ATTR_MAPPING]
-    tag_mesh(mesh)
+    _tag(mesh)
     return mesh.attributes[ATTR_MAPPING]
 
 
