@@ -22,6 +22,7 @@ center_world) is irrelevant to the earlier method and ignored.
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import uuid
 
@@ -119,11 +120,25 @@ def _on_depsgraph_update(_scene, depsgraph) -> None:
     _TAGGED.clear()
 
 
+def _ours(handler) -> bool:
+    return getattr(handler, "__name__", "") == _on_depsgraph_update.__name__ and \
+        getattr(handler, "__module__", "") == __name__
+
+
 def _watch_depsgraph() -> None:
     handlers = bpy.app.handlers.depsgraph_update_post
-    if not any(getattr(h, "__name__", "") == _on_depsgraph_update.__name__ and
-               getattr(h, "__module__", "") == __name__ for h in handlers):
+    if not any(_ours(h) for h in handlers):
         handlers.append(_on_depsgraph_update)
+        atexit.register(_unwatch_depsgraph)
+
+
+def _unwatch_depsgraph() -> None:
+    """Removes the handler before the interpreter goes: bpy as a module before 5.0 crashes at
+    exit when a Python handler is still registered."""
+    atexit.unregister(_unwatch_depsgraph)
+    handlers = bpy.app.handlers.depsgraph_update_post
+    for handler in [h for h in handlers if _ours(h)]:
+        handlers.remove(handler)
 
 
 def _forget(name: str) -> None:
