@@ -42,6 +42,9 @@ class Target:
     blender_min: str             # first Blender release embedding it (manifest: inclusive)
     blender_max: str | None      # first release that does not (manifest: exclusive)
     label: str                   # what the zip's name says it covers
+    # The bpy releases its zip is installed into by the tests (scripts/blender-versions): the
+    # first release it claims, each LTS, the newest.
+    tested: tuple[str, ...] = ()
 
     @property
     def tag(self) -> str:
@@ -49,8 +52,10 @@ class Target:
 
 
 TARGETS = {
-    "3.11": Target("3.11", ".venv", "4.2.0", "5.1.0", "blender4.2-5.0"),
-    "3.13": Target("3.13", ".venv-3.13", "5.1.0", None, "blender5.1-and-later"),
+    "3.11": Target("3.11", ".venv", "4.2.0", "5.1.0", "blender4.2-5.0",
+                   ("4.2.0", "4.2.23", "4.5.17", "5.0.1")),
+    "3.13": Target("3.13", ".venv-3.13", "5.1.0", None, "blender5.1-and-later",
+                   ("5.1.2", "5.2.4", "5.3.1")),
 }
 # Linux wheels must load on glibc 2.28 (RHEL 8, Debian 10+, Ubuntu 18.10+: Blender's own floor).
 MANYLINUX = "manylinux_2_28"
@@ -115,7 +120,8 @@ def build_wheel(target: Target, work: Path) -> Path:
 def fetch_dependencies(target: Target, into: Path) -> list[Path]:
     python = python_of(target)
     version_of = "import sys, importlib.metadata as m; print(m.version(sys.argv[1]))"
-    pins = [f"{name}=={subprocess.check_output([python, '-c', version_of, name], text=True).strip()}"
+    pins = [name + "==" + subprocess.check_output([python, "-c", version_of, name],
+                                                  text=True).strip()
             for name in DEPENDENCIES]
     run(python, "-m", "pip", "download", "-q", "--disable-pip-version-check", "--no-deps",
         "--only-binary=:all:", "--python-version", target.python, "--implementation", "py",
@@ -219,7 +225,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("pythons", nargs="*", default=list(TARGETS), choices=list(TARGETS),
                         help="the Pythons to build for (default: all)")
+    parser.add_argument("--tested", action="store_true",
+                        help="print the bpy releases the zips of these Pythons are tested on")
     args = parser.parse_args()
+    if args.tested:
+        for name in args.pythons:
+            print("\n".join(TARGETS[name].tested))
+        return
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     dist = ROOT / "dist"
     dist.mkdir(exist_ok=True)

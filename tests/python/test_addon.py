@@ -2,8 +2,7 @@
 
 The add-on is enabled the way a developer runs it from the source tree: addon/ linked as
 "handsculpt" into a local extension repository in a temporary folder, with the handsculpt package
-on sys.path. The built zip is installed by Blender's own extension operators in a separate process
-that sees nothing but bpy and numpy, so that the add-on must import the wheels it bundles.
+on sys.path. The built zips are installed into each Blender release in test_extension_zips.py.
 
 Expected positions come from the core directly (handsculpt.bind / deform on the mesh's rest
 positions, in the object's local space), never from the add-on or its library.
@@ -13,10 +12,8 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -870,81 +867,6 @@ def test_armature_source_live_and_on_the_timeline(addon, scene):
     grid20 = rig_grid_mm(rig, anchor)
     assert moved(grid20, grid0) > 5.0
     np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid20), atol=ATOL)
-
-
-# --- the built extension -------------------------------------------------------------------------
-
-def _zip_path() -> Path:
-    import tomllib
-
-    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
-    return ROOT / "dist" / f"handsculpt-{version}-linux_x64.zip"
-
-
-def _stale(zip_path: Path) -> bool:
-    if not zip_path.exists():
-        return True
-    sources = [*ADDON_DIR.rglob("*.py"), ADDON_DIR / "blender_manifest.toml",
-               *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
-               ROOT / "CMakeLists.txt", ROOT / "pyproject.toml",
-               ROOT / "scripts" / "build-extension"]
-    newest = max(p.stat().st_mtime for p in sources)
-    return zip_path.stat().st_mtime < newest
-
-
-INSTALL_SCRIPT = textwrap.dedent("""
-    import os, sys
-    import bpy
-    prefs = bpy.context.preferences
-    assert bpy.ops.preferences.extension_repo_add(
-        name="zip", type='LOCAL', use_custom_directory=True,
-        custom_directory=os.environ["HS_REPO"]) == {'FINISHED'}
-    repo = prefs.extensions.repos[-1]
-    result = bpy.ops.extensions.package_install_files(
-        filepath=os.environ["HS_ZIP"], repo=repo.module, enable_on_install=True)
-    assert result == {'FINISHED'}, result
-    name = "bl_ext." + repo.module + ".handsculpt"
-    assert name in prefs.addons, list(prefs.addons.keys())
-    import handsculpt
-    print("LIBRARY", handsculpt.__file__)
-    ops = [n for n in ("bind", "unbind", "engage", "release", "bake_shape_key", "connect",
-                       "disconnect", "record", "stop_recording", "load_log")
-           if hasattr(bpy.types, "HANDSCULPT_OT_" + n)]
-    print("OPERATORS", " ".join(ops))
-    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.035, location=(0.005, 0.085, 0.05))
-    assert bpy.ops.handsculpt.bind() == {'FINISHED'}
-    bpy.context.scene.handsculpt.blend = 0.625
-    print("BOUND", "HandSculpt" in bpy.context.active_object.modifiers)
-""")
-
-
-def test_built_zip_installs_and_enables_with_its_own_wheels(tmp_path):
-    zip_path = _zip_path()
-    if _stale(zip_path):
-        subprocess.run([str(ROOT / "scripts" / "build-extension")], check=True,
-                       capture_output=True, text=True, timeout=600)
-    assert zip_path.exists()
-    # A Python that sees bpy and numpy (what Blender itself has) and nothing else of .venv.
-    packages = Path(np.__file__).resolve().parent.parent      # bpy's site-packages
-    isolated = tmp_path / "site"
-    isolated.mkdir()
-    for name in ("bpy", "numpy", "numpy.libs"):
-        if (packages / name).exists():
-            (isolated / name).symlink_to(packages / name)
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(tmp_path),
-           "PYTHONPATH": str(isolated), "HS_ZIP": str(zip_path), "HS_REPO": str(tmp_path / "repo"),
-           "BLENDER_USER_EXTENSIONS": str(tmp_path / "extensions"),
-           "BLENDER_USER_CONFIG": str(tmp_path / "config")}
-    done = subprocess.run([sys.executable, "-S", "-c", INSTALL_SCRIPT], env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    lines = dict(line.split(" ", 1) for line in done.stdout.splitlines()
-                 if line.split(" ", 1)[0] in {"LIBRARY", "OPERATORS", "BOUND"})
-    assert lines["LIBRARY"].startswith(str(tmp_path / "extensions")), lines["LIBRARY"]
-    assert lines["OPERATORS"].split() == ["bind", "unbind", "engage", "release",
-                                          "bake_shape_key", "connect", "disconnect", "record",
-                                          "stop_recording", "load_log"]
-    assert lines["BOUND"] == "True"
 
 
 # --- the earlier method (paper §2) ---------------------------------------------------------------

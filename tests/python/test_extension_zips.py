@@ -1,0 +1,185 @@
+"""The built extension zips (scripts/build-extension) installed into real Blender releases.
+
+Each zip is installed by Blender's own extension operators into every bpy release it claims that
+the running Python can load (scripts/build_extension.py's TARGETS: the first release, each LTS,
+the newest), each in a separate process whose sys.path holds that bpy and what it requires, and
+nothing of this environment, so that the add-on must import the wheels it bundles. The install
+must enable the add-on, bind a mesh and deform it, and print no traceback or error.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import textwrap
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import build_extension  # noqa: E402
+import extension_checks  # noqa: E402
+
+PYTHON = f"{sys.version_info.major}.{sys.version_info.minor}"
+TARGET = build_extension.TARGETS.get(PYTHON)
+pytestmark = pytest.mark.skipif(TARGET is None, reason=f"no extension target for Python {PYTHON}")
+VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+OTHER = next((t for t in build_extension.TARGETS.values() if t.python != PYTHON), None)
+
+# What counts as an error on stderr: a traceback, an exception, an error line of Blender's.
+ERROR_LINE = re.compile(r"Traceback|Error|Exception|No module named|error:", re.IGNORECASE)
+
+
+def _sources() -> list[Path]:
+    return [*(ROOT / "addon").rglob("*.py"), ROOT / "addon" / "blender_manifest.toml",
+            *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
+            ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").glob("*"),
+            ROOT / "scripts" / "build-extension", ROOT / "scripts" / "build_extension.py",
+            ROOT / "scripts" / "extension_checks.py"]
+
+
+def built_zip(target) -> Path:
+    """target's zip in dist/, (re)built when older than the sources."""
+    found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-*.zip"))
+    newest = max(p.stat().st_mtime for p in _sources())
+    if len(found) != 1 or found[0].stat().st_mtime < newest:
+        done = subprocess.run([str(ROOT / "scripts" / "build-extension"), target.python],
+                              capture_output=True, text=True, timeout=1200)
+        assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+        found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-*.zip"))
+    assert len(found) == 1, found
+    return found[0]
+
+
+def blender_site(release: str) -> Path:
+    """build/blender/bpy-<release>: that bpy and its requirements (scripts/blender-versions)."""
+    done = subprocess.run([str(ROOT / "scripts" / "blender-versions"), PYTHON, release],
+                          capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    site = ROOT / "build" / "blender" / f"bpy-{release}"
+    assert (site / "bpy").is_dir()
+    return site
+
+
+INSTALL_SCRIPT = textwrap.dedent("""
+    import os, sys
+    sys.path.insert(0, os.environ["HS_SITE"])
+    import bpy
+    import numpy as np
+    print("BLENDER", bpy.app.version_string)
+    prefs = bpy.context.preferences
+    assert bpy.ops.preferences.extension_repo_add(
+        name="zip", type='LOCAL', use_custom_directory=True,
+        custom_directory=os.environ["HS_REPO"]) == {'FINISHED'}
+    repo = prefs.extensions.repos[-1]
+    result = bpy.ops.extensions.package_install_files(
+        filepath=os.environ["HS_ZIP"], repo=repo.module, enable_on_install=True)
+    assert result == {'FINISHED'}, result
+    name = "bl_ext." + repo.module + ".handsculpt"
+    assert name in prefs.addons, list(prefs.addons.keys())
+    import handsculpt
+    print("LIBRARY", handsculpt.__file__)
+    print("CORE", handsculpt._core.__file__)
+    ops = [n for n in ("bind", "unbind", "engage", "release", "bake_shape_key", "connect",
+                       "disconnect", "record", "stop_recording", "load_log")
+           if hasattr(bpy.types, "HANDSCULPT_OT_" + n)]
+    print("OPERATORS", " ".join(ops))
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.035, location=(0.005, 0.085, 0.05))
+    obj = bpy.context.active_object
+    rest = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", rest)
+    assert bpy.ops.handsculpt.bind() == {'FINISHED'}
+    print("BOUND", "HandSculpt" in obj.modifiers)
+
+    def evaluated():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        mesh = obj.evaluated_get(depsgraph).data
+        out = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", out)
+        return out.reshape(-1, 3)
+
+    at_bind = evaluated()
+    bpy.context.scene.handsculpt.blend = 0.625
+    bpy.context.view_layer.update()
+    moved = evaluated()
+    print("BIND_POSE_ERROR", float(np.abs(at_bind - rest.reshape(-1, 3)).max()))
+    print("DEFORMED", float(np.linalg.norm(moved - at_bind, axis=1).max()),
+          bool(np.isfinite(moved).all()))
+    bpy.ops.preferences.addon_disable(module=name)
+    print("DISABLED", name not in prefs.addons)
+    # bpy as a module before 5.0 fails at interpreter exit once any Python-defined operator has
+    # run (4.2: a crash in bpy_class_free, 4.5: a hang; reproduced with a ten-line operator and
+    # no HandSculpt; Blender itself quits through WM_exit and is not affected): end here.
+    if bpy.app.version < (5, 0, 0):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+""")
+
+
+def install(zip_path: Path, site: Path, tmp_path: Path) -> subprocess.CompletedProcess:
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "HS_SITE": str(site),
+           "HS_ZIP": str(zip_path), "HS_REPO": str(tmp_path / "repo"),
+           "BLENDER_USER_EXTENSIONS": str(tmp_path / "extensions"),
+           "BLENDER_USER_CONFIG": str(tmp_path / "config"),
+           "BLENDER_USER_SCRIPTS": str(tmp_path / "scripts")}
+    # -S -s -E: no site-packages of this environment, no user site, no PYTHON* variables.
+    return subprocess.run([sys.executable, "-S", "-s", "-E", "-c", INSTALL_SCRIPT], env=env,
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+
+
+def test_zip_holds_only_its_own_pythons_wheels_and_claims_its_range():
+    zip_path = built_zip(TARGET)
+    assert extension_checks.check_zip(zip_path) == []
+    with zipfile.ZipFile(zip_path) as zf:
+        manifest = tomllib.loads(zf.read("blender_manifest.toml").decode())
+        wheels = [n for n in zf.namelist() if n.endswith(".whl")]
+    ours = [w for w in wheels if "/handsculpt-" in w]
+    assert len(ours) == 1 and f"-{TARGET.tag}-{TARGET.tag}-" in ours[0]
+    assert "manylinux_2_28_x86_64" in ours[0] or sys.platform != "linux"
+    assert all(w.endswith("-none-any.whl") for w in wheels if w not in ours)
+    assert manifest["blender_version_min"] == TARGET.blender_min
+    assert manifest.get("blender_version_max") == TARGET.blender_max
+    assert manifest["platforms"] == extension_checks.blender_platforms(wheels)
+
+
+@pytest.mark.parametrize("release", TARGET.tested if TARGET else [])
+def test_zip_installs_enables_binds_and_deforms(release, tmp_path):
+    zip_path = built_zip(TARGET)
+    done = install(zip_path, blender_site(release), tmp_path)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    errors = [line for line in done.stderr.splitlines() if ERROR_LINE.search(line)]
+    assert errors == [], done.stderr[-3000:]
+    lines = dict(line.split(" ", 1) for line in done.stdout.splitlines()
+                 if line.split(" ", 1)[0] in {"BLENDER", "LIBRARY", "CORE", "OPERATORS", "BOUND",
+                                              "BIND_POSE_ERROR", "DEFORMED", "DISABLED"})
+    assert lines["BLENDER"].startswith(release), lines["BLENDER"]
+    for key in ("LIBRARY", "CORE"):
+        assert lines[key].startswith(str(tmp_path / "extensions")), lines[key]
+    assert lines["OPERATORS"].split() == ["bind", "unbind", "engage", "release",
+                                          "bake_shape_key", "connect", "disconnect", "record",
+                                          "stop_recording", "load_log"]
+    assert lines["BOUND"].split()[0] == "True"
+    assert float(lines["BIND_POSE_ERROR"]) < 1e-5          # metres: the bind pose is the rest
+    moved, finite = lines["DEFORMED"].split()
+    assert finite == "True" and float(moved) > 1e-3       # the grasp moves it by millimetres
+    assert lines["DISABLED"] == "True"
+
+
+def test_the_other_pythons_zip_is_refused_by_its_version_range(tmp_path):
+    """A zip never installs where its wheel cannot load: the other Python's zip is refused by
+    the newest release this Python runs, through blender_version_min / _max, with a message."""
+    if OTHER is None:
+        pytest.skip("one target only")
+    zip_path = built_zip(OTHER)
+    done = install(zip_path, blender_site(TARGET.tested[-1]), tmp_path)
+    assert done.returncode != 0
+    assert re.search(r"Blender version|incompatible|not compatible", done.stdout + done.stderr,
+                     re.IGNORECASE), done.stdout[-2000:] + done.stderr[-2000:]
+    assert not (tmp_path / "extensions").exists() or \
+        not any((tmp_path / "extensions").rglob("_core*"))
