@@ -237,7 +237,9 @@ def frozen_input(obj) -> bool:
     mod = hsb.find_modifier(obj)
     item = next(i for i in mod.node_group.interface.items_tree
                 if i.in_out == "INPUT" and i.name == "Frozen Shape")
-    return bool(mod.get(item.identifier, item.default_value))
+    from handsculpt.blender import nodes     # inputs are ID properties before 5.2, not after
+
+    return bool(nodes._get_input(mod, item.identifier))
 
 
 def test_version_2_files_are_upgraded_in_place_and_deform_the_same(scene, tmp_path):
@@ -293,7 +295,9 @@ def test_frozen_shape_input_follows_hs_base(scene):
     mod = hsb.find_modifier(obj)
     identifier = next(i.identifier for i in mod.node_group.interface.items_tree
                       if i.in_out == "INPUT" and i.name == "Frozen Shape")
-    mod[identifier] = True                                    # the general branch: same result
+    from handsculpt.blender import nodes
+
+    nodes._set_input(mod, identifier, True)                   # the general branch: same result
     obj.update_tag(refresh={"DATA"})
     np.testing.assert_array_equal(evaluated_positions(obj), plain)
     # Engage at Strength 1: the frozen shape must be added, so the general branch is taken.
@@ -516,8 +520,11 @@ def fresh_offsets(obj, anchor, grid5) -> np.ndarray:
 
 
 def move_vertices(obj, delta) -> None:
+    """What a script does: new positions, then tags the mesh (Blender 5.x tags it on foreach_set
+    already; 4.2 does not, and without the tag not even the modifier stack sees the change)."""
     positions = rest_positions(obj) + np.asarray(delta, dtype=np.float32)
     obj.data.vertices.foreach_set("co", positions.reshape(-1))
+    obj.data.update()
 
 
 def test_cached_rest_shape_follows_edits_of_the_mesh(scene):
