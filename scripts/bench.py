@@ -6,6 +6,9 @@ Run through scripts/bench. Prints one Markdown table; every figure is measured i
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 import tempfile
 import os
 import platform
@@ -52,6 +55,25 @@ def fmt_time(seconds: float) -> str:
     if seconds < 1.0:
         return f"{seconds * 1e3:.2f} ms"
     return f"{seconds:.2f} s"
+
+
+def other_blender_rows(sizes) -> list[tuple[str, ...]]:
+    """The Blender rows again under the other Python's environment (its own Blender release:
+    .venv runs CPython 3.11 and the oldest Blender, .venv-3.13 the newest), when set up."""
+    root = Path(__file__).resolve().parent.parent
+    here = Path(sys.prefix).resolve()
+    others = [root / v for v in (".venv", ".venv-3.13") if (root / v).resolve() != here]
+    out = []
+    for venv in others:
+        python = venv / "bin" / "python"
+        if not python.exists():
+            continue
+        done = subprocess.run([str(python), str(root / "scripts" / "bench_blender.py"), "--json",
+                               "--sizes", *map(str, sizes)], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"bench_blender.py under {python} failed:\n{done.stderr[-2000:]}")
+        out += [tuple(row) for row in json.loads(done.stdout.splitlines()[-1])]
+    return out
 
 
 def main() -> None:
@@ -159,6 +181,7 @@ def main() -> None:
         import bench_blender
 
         rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
+        rows += other_blender_rows(args.blender_sizes)
         rows += bench_batch.rows(fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "

@@ -205,16 +205,17 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
             times.append(time.perf_counter() - start)
         t_lat = float(np.median(times))
 
+        blender = f"Blender {bpy.app.version_string.split()[0]}"
         target_frame = "≥ 90 updates/s" if n <= 100_000 else "faster than Surface Deform"
         floor_target = 1.8 if n <= 100_000 else 1.3
         out += [
-            (f"Blender bind, {n:,} vertices", f"{n:,}", "", "", fmt(t_bind),
+            (f"{blender} bind, {n:,} vertices", f"{n:,}", "", "", fmt(t_bind),
              f"Surface Deform bind: {fmt(t_sd_bind)}", f"{t_sd_bind / t_bind:.1f}x faster"),
-            (f"Blender frame end to end, {n:,} vertices", f"{n:,}", "", target_frame,
+            (f"{blender} frame end to end, {n:,} vertices", f"{n:,}", "", target_frame,
              f"{fmt(t_ours)} = {1.0 / t_ours:.0f} updates/s",
              f"Surface Deform: {fmt(t_sd)}, Lattice: {fmt(t_lat)}",
              f"{t_sd / t_ours:.1f}x vs Surface Deform, {t_lat / t_ours:.1f}x vs Lattice"),
-            (f"Blender frame against the Geometry Nodes floor, {n:,} vertices", f"{n:,}", "",
+            (f"{blender} frame against the Geometry Nodes floor, {n:,} vertices", f"{n:,}", "",
              f"≤ {floor_target:.1f}x the floor", fmt(t_ours),
              f"floor (Named Attribute → Set Position, foreach_set): {fmt(t_floor)}",
              f"{t_ours / t_floor:.2f}x the floor"),
@@ -224,7 +225,18 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
 
 
 if __name__ == "__main__":
+    import argparse
+    import json
+
     from bench import fmt_time
 
-    for row in rows(fmt=fmt_time):
-        print(" | ".join(row))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
+    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    args = parser.parse_args()
+    table = rows(args.sizes, fmt=fmt_time)
+    if args.json:
+        print(json.dumps(table))
+    else:
+        for row in table:
+            print(" | ".join(row))
