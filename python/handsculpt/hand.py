@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Sequence
 
@@ -357,6 +358,8 @@ class HandModel:
         MCP joints (the paper deduces the palm centre from the wrist and these joints).
         """
         a = expand_angles(angles)
+        if a.ndim == 1:                       # one frame (the live path): plain floats
+            return self._joints_one(a)
         lead = a.shape[:-1]
         grid = np.zeros(lead + (5, 5, 3))
         z_axis = np.broadcast_to([0.0, 0.0, 1.0], lead + (3,))
@@ -425,6 +428,73 @@ class HandModel:
             mirror = np.array([-1.0, 1.0, 1.0])
             grid, palm_center = grid * mirror, palm_center * mirror
         return {"grid": grid, "wrist": wrist, "palm_center": palm_center}
+
+    def _joints_one(self, a: np.ndarray) -> dict[str, np.ndarray]:
+        """joints() of one frame of 22 angles with Python floats: the same model, without the
+        per-call cost of some three hundred small numpy operations (about 10x faster for one
+        frame; test_hand.py compares both on random poses)."""
+        d = [math.radians(x) for x in a.tolist()]
+        s = self.size
+        rows = [None] * 5
+        arch = d[19]
+        yaw = {"middle": 0.0, "index": d[10], "ring": -d[14], "little": -(d[14] + d[18])}
+        flex = {"index": (4, 5, 6), "middle": (7, 8, 9), "ring": (11, 12, 13),
+                "little": (15, 16, 17)}
+        for row, finger in enumerate(FINGERS[1:], start=1):
+            meta, prox, mid, dist = (s * L for L in BONES_MM[finger])
+            phi = math.radians(_METACARPAL_ANGLE[finger])
+            knuckle = (s * _METACARPAL_BASE_X[finger] + meta * math.sin(phi),
+                       meta * math.cos(phi), 0.0)
+            psi = yaw[finger]
+            forward, palmar = (math.sin(psi), math.cos(psi), 0.0), (0.0, 0.0, 1.0)
+            if _ARCH_SHARE[finger]:
+                c, n = math.cos(_ARCH_SHARE[finger] * arch), math.sin(_ARCH_SHARE[finger] * arch)
+                knuckle, forward, palmar = ((x * c + z * n, y, -x * n + z * c)
+                                            for x, y, z in (knuckle, forward, palmar))
+            points = [tuple(FIRST_JOINT_FRACTION * k for k in knuckle), knuckle]
+            alpha, point = 0.0, knuckle
+            for col, (joint, length) in enumerate(zip(flex[finger], (prox, mid, dist)), start=2):
+                alpha += d[joint]
+                if col == 4:
+                    length += s * FINGERTIP_TISSUE_MM
+                ca, sa = math.cos(alpha), math.sin(alpha)
+                point = tuple(p + length * (ca * f + sa * q)
+                              for p, f, q in zip(point, forward, palmar))
+                points.append(point)
+            rows[row] = points
+
+        meta, prox, _, dist = (s * L for L in BONES_MM["thumb"])
+        cmc = tuple(s * float(x) for x in _THUMB_CMC)
+        rest = math.radians(_THUMB_REST_ANGLE)
+        m0 = (math.sin(rest), math.cos(rest), 0.0)
+        bend0 = (-math.cos(rest), math.sin(rest), 0.0)
+        ca, sa = math.cos(d[3]), math.sin(d[3])
+        m = (ca * m0[0], ca * m0[1], sa)
+        lift = (m[1] * bend0[2] - m[2] * bend0[1], m[2] * bend0[0] - m[0] * bend0[2],
+                m[0] * bend0[1] - m[1] * bend0[0])
+        side = 1.0 if lift[2] + 1e-12 > 0 else (-1.0 if lift[2] + 1e-12 < 0 else 0.0)
+        lift = tuple(side * x for x in lift)
+        dot = sum(b * x for b, x in zip(bend0, m))
+        b_in = tuple(b - dot * x for b, x in zip(bend0, m))
+        b_in = tuple(x / math.sqrt(sum(y * y for y in b_in)) for x in b_in)
+        lift = tuple(x / math.sqrt(sum(y * y for y in lift)) for x in lift)
+        cr, sr = math.cos(d[0]), math.sin(d[0])
+        bend = tuple(cr * b + sr * x for b, x in zip(b_in, lift))
+        mcp = tuple(c + meta * x for c, x in zip(cmc, m))
+        t1, t2 = d[1], d[1] + d[2]
+        ip = tuple(p + prox * (math.cos(t1) * x + math.sin(t1) * b)
+                   for p, x, b in zip(mcp, m, bend))
+        tip_length = dist + s * FINGERTIP_TISSUE_MM
+        tip = tuple(p + tip_length * (math.cos(t2) * x + math.sin(t2) * b)
+                    for p, x, b in zip(ip, m, bend))
+        rows[0] = [tuple(FIRST_JOINT_FRACTION * c for c in cmc), cmc, mcp, ip, tip]
+
+        grid = np.array(rows, dtype=np.float64)
+        palm_center = 0.5 * grid[1:, 1, :].mean(axis=0)
+        if self.handedness == "left":
+            mirror = np.array([-1.0, 1.0, 1.0])
+            grid, palm_center = grid * mirror, palm_center * mirror
+        return {"grid": grid, "wrist": np.zeros(3), "palm_center": palm_center}
 
     def grid(self, angles, position=None, orientation=None, units: str = "mm") -> np.ndarray:
         """(..., 5, 5, 3) hand grid in mm: in the hand frame, or placed by the tracker's pose

@@ -105,6 +105,24 @@ def test_grids_are_vectorised_over_frames():
         np.testing.assert_allclose(batch[k], model.grid(frames[k]))
 
 
+@pytest.mark.parametrize("handedness", ["right", "left"])
+@pytest.mark.parametrize("sensors", [18, 22])
+def test_one_frame_path_is_the_vectorised_model(handedness, sensors):
+    """joints() of a single frame takes a plain-float path (the live loop's): it must give what
+    the vectorised path gives for the same frame, over poses well beyond the joints' ranges."""
+    rng = np.random.default_rng(sensors)
+    model = HandModel(handedness=handedness, size=0.93)
+    angles = rng.uniform(-120.0, 150.0, size=(300, sensors))
+    angles[:5] = 0.0                                # the flat hand (zero cross products)
+    batch = model.joints(angles)
+    for k in range(len(angles)):
+        one = model.joints(angles[k])
+        assert set(one) == set(batch)
+        for key, value in one.items():
+            assert value.shape == batch[key].shape[1:]
+            np.testing.assert_allclose(value, batch[key][k], rtol=0, atol=1e-9)
+
+
 def test_palm_sign_turns_the_surface_normal_out_of_the_palm():
     for handedness in ("right", "left"):
         model = HandModel(handedness)
