@@ -39,10 +39,23 @@ target_link_libraries(handsculpt_core PUBLIC glm::glm Threads::Threads)
 # Portable baseline (any x86-64); the hot kernels are compiled once more per wider instruction set
 # and chosen at run time (cpp/src/kernels). -fno-math-errno lets sqrt vectorise (errno is never
 # read).
-set(_handsculpt_flags -O3 -fno-math-errno -Wall -Wextra -Wpedantic)
+if(MSVC)
+  set(_handsculpt_flags /O2 /W4)
+else()
+  set(_handsculpt_flags -O3 -fno-math-errno -Wall -Wextra -Wpedantic)
+endif()
 target_compile_options(handsculpt_core PRIVATE ${_handsculpt_flags})
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+# The target's architecture: CMAKE_OSX_ARCHITECTURES where set (macOS builds one per wheel; a
+# universal2 build gets the baseline only), else the processor CMake reports.
+if(CMAKE_OSX_ARCHITECTURES)
+  set(_handsculpt_arch "${CMAKE_OSX_ARCHITECTURES}")
+else()
+  set(_handsculpt_arch "${CMAKE_SYSTEM_PROCESSOR}")
+endif()
+if(_handsculpt_arch MATCHES "^(x86_64|AMD64|amd64)$")
   set(_handsculpt_isas v4 v3 baseline)
+  # dispatch.cpp offers the wide kernels only when they are built.
+  target_compile_definitions(handsculpt_core PRIVATE HANDSCULPT_WIDE_KERNELS=1)
 else()
   set(_handsculpt_isas baseline)
 endif()
@@ -51,7 +64,13 @@ foreach(isa IN LISTS _handsculpt_isas)
   target_compile_definitions(handsculpt_kernels_${isa} PRIVATE HS_KERNEL_NS=${isa})
   target_compile_options(handsculpt_kernels_${isa} PRIVATE ${_handsculpt_flags})
   if(NOT isa STREQUAL "baseline")
-    if(HANDSCULPT_ZIG)  # zig's clang spells the CPU models with underscores
+    if(MSVC)  # not built here (docs/platforms.md): the nearest /arch levels
+      if(isa STREQUAL "v4")
+        target_compile_options(handsculpt_kernels_${isa} PRIVATE /arch:AVX512)
+      else()
+        target_compile_options(handsculpt_kernels_${isa} PRIVATE /arch:AVX2)
+      endif()
+    elseif(HANDSCULPT_ZIG)  # zig's clang spells the CPU models with underscores
       target_compile_options(handsculpt_kernels_${isa} PRIVATE -march=x86_64_${isa})
     else()
       target_compile_options(handsculpt_kernels_${isa} PRIVATE -march=x86-64-${isa})

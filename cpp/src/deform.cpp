@@ -46,8 +46,13 @@ void PrefetchBlock(const BlockData& d, std::size_t count) {
     const char* p = static_cast<const char*>(begin);
     for (std::size_t k = 0; k < bytes; k += kLine) touch(p + k);
   };
+#if defined(__GNUC__) || defined(__clang__)
   auto read = [](const char* p) { __builtin_prefetch(p, 0, 3); };
   auto write = [](const char* p) { __builtin_prefetch(p, 1, 3); };
+#else  // MSVC and others: a plain load brings the line in as well
+  auto read = [](const char* p) { static_cast<void>(*static_cast<const volatile char*>(p)); };
+  auto write = read;
+#endif
   sweep(d.uv, 2 * sizeof(float) * count, read);
   sweep(d.distance, sizeof(float) * count, read);
   sweep(d.weight, sizeof(float) * count, read);

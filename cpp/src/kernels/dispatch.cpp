@@ -4,7 +4,8 @@
 
 #include "kernels.hpp"
 
-#if defined(__x86_64__) || defined(_M_X64)
+// The build defines HANDSCULPT_WIDE_KERNELS where it compiled the v4 and v3 copies (x86-64).
+#if (defined(__x86_64__) || defined(_M_X64)) && defined(HANDSCULPT_WIDE_KERNELS)
 #define HS_X86_64 1
 #if defined(_MSC_VER)
 #include <immintrin.h>
