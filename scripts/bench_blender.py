@@ -166,10 +166,13 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
 
         # Frames: ours end to end, alternating with the Geometry Nodes floor; Surface Deform
         # and Lattice after their target moves.
+        # The glove's records are made before the clock starts (a real glove delivers them);
+        # the frame starts from a record: record -> angles -> grid -> ...
         _only_visible(objects, ours, floor)
+        records = [glove.raw_at(0.05 * k) for k in range(2 * frames)]
         t_ours, t_floor = _ours_against_floor(
             bpy, hsb, ours, anchor, floor, floor_attr,
-            lambda k: model.grid(calibration.angles(glove.raw_at(0.05 * k))), 2 * frames)
+            lambda k: model.grid(calibration.angles(records[k])), 2 * frames)
 
         _only_visible(objects, surf_obj)
         times = []
