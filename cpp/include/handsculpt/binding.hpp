@@ -31,9 +31,9 @@ inline constexpr std::uint8_t kNoPatch = 0xff;
 // Vertices per block of the deform schedule: a fixed size, so that results never depend on the
 // thread count, and small enough for 16-bit local indices and for a block's data to stay in L2.
 inline constexpr std::size_t kDeformBlock = 8192;
-// A block whose vertices change patch more often than this (on average every 64 vertices) is
+// A block whose vertices change patch more often than this (on average every 32 vertices) is
 // visited in patch order instead of vertex order, so that its runs stay long enough to vectorise.
-inline constexpr std::size_t kMaxNaturalRuns = kDeformBlock / 64;
+inline constexpr std::size_t kMaxNaturalRuns = kDeformBlock / 32;
 
 // Consecutive vertices of a block (in its visiting order) that map to the same patch.
 struct Run {

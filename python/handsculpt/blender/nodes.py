@@ -121,25 +121,18 @@ def _build(group) -> None:
     geometry = _socket(group_in.outputs, GEOMETRY)
     strength = _socket(group_in.outputs, STRENGTH)
 
-    # Plain branch: hs_offset as it is.
-    plain = _node(nodes, "GeometryNodeSetPosition", (-200.0, 200.0))
-    links.new(geometry, _socket(plain.inputs, GEOMETRY))
-    links.new(offset, _socket(plain.inputs, "Offset"))
-
-    # General branch: Strength x hs_offset + hs_base.
+    # General offset: Strength x hs_offset + hs_base.
     scale = _node(nodes, "ShaderNodeVectorMath", (-550.0, -250.0), operation="SCALE")
     base = _vector_attribute(nodes, ATTR_BASE, (-800.0, -450.0))
     add = _node(nodes, "ShaderNodeVectorMath", (-350.0, -350.0), operation="ADD")
-    general = _node(nodes, "GeometryNodeSetPosition", (-200.0, -150.0))
     links.new(offset, scale.inputs[0])
     links.new(strength, _socket(scale.inputs, "Scale"))
     links.new(_socket(scale.outputs, "Vector"), add.inputs[0])
     links.new(_socket(base.outputs, "Attribute", "VECTOR"), add.inputs[1])
-    links.new(geometry, _socket(general.inputs, GEOMETRY))
-    links.new(_socket(add.outputs, "Vector"), _socket(general.inputs, "Offset"))
 
-    # Plain when Strength == 1 exactly and no frozen shape (single values: only the chosen
-    # branch is evaluated).
+    # hs_offset as it is when Strength == 1 exactly and there is no frozen shape. The switch is
+    # on the offset field, with a single-value condition: only the chosen field is evaluated,
+    # and the geometry goes to one Set Position, which can then work on it in place.
     unit = _node(nodes, "FunctionNodeCompare", (-550.0, 350.0), data_type="FLOAT",
                  operation="EQUAL")
     links.new(strength, unit.inputs[0])
@@ -148,12 +141,15 @@ def _build(group) -> None:
     take_plain = _node(nodes, "FunctionNodeBooleanMath", (-350.0, 350.0), operation="NIMPLY")
     links.new(_socket(unit.outputs, "Result"), take_plain.inputs[0])
     links.new(_socket(group_in.outputs, FROZEN), take_plain.inputs[1])
-    switch = _node(nodes, "GeometryNodeSwitch", (0.0, 0.0), input_type="GEOMETRY")
+    switch = _node(nodes, "GeometryNodeSwitch", (-150.0, 0.0), input_type="VECTOR")
     links.new(take_plain.outputs[0], _socket(switch.inputs, "Switch"))
-    links.new(_socket(general.outputs, GEOMETRY), _socket(switch.inputs, "False"))
-    links.new(_socket(plain.outputs, GEOMETRY), _socket(switch.inputs, "True"))
+    links.new(_socket(add.outputs, "Vector"), _socket(switch.inputs, "False"))
+    links.new(offset, _socket(switch.inputs, "True"))
+    set_position = _node(nodes, "GeometryNodeSetPosition", (0.0, 0.0))
+    links.new(geometry, _socket(set_position.inputs, GEOMETRY))
+    links.new(_socket(switch.outputs, "Output"), _socket(set_position.inputs, "Offset"))
     group_out = _node(nodes, "NodeGroupOutput", (200.0, 0.0))
-    links.new(_socket(switch.outputs, "Output"), _socket(group_out.inputs, GEOMETRY))
+    links.new(_socket(set_position.outputs, GEOMETRY), _socket(group_out.inputs, GEOMETRY))
     group[GROUP_VERSION_KEY] = GROUP_VERSION
 
 
