@@ -93,6 +93,8 @@ _METACARPAL_BASE_X = {"index": 10.0, "middle": 0.0, "ring": -9.0, "little": -17.
 _METACARPAL_ANGLE = {"index": 8.0, "middle": 0.0, "ring": -8.0, "little": -16.0}
 # Share of the palm arch each finger's metacarpal takes (the arch cups the ulnar side).
 _ARCH_SHARE = {"index": 0.0, "middle": 0.0, "ring": 0.5, "little": 1.0}
+# Each finger's first flexion sensor (MCP; PIP and DIP follow), in the 22-sensor order.
+_FLEX_SENSORS = {"index": 4, "middle": 7, "ring": 11, "little": 15}
 # The thumb's carpometacarpal joint (mm, right hand) and its metacarpal's rest direction.
 _THUMB_CMC = np.array([22.0, 14.0, 0.0])
 _THUMB_REST_ANGLE = 45.0  # degrees from +y towards the thumb side, in the palm plane
@@ -433,63 +435,69 @@ class HandModel:
         """joints() of one frame of 22 angles with Python floats: the same model, without the
         per-call cost of some three hundred small numpy operations (about 10x faster for one
         frame; test_hand.py compares both on random poses)."""
-        d = [math.radians(x) for x in a.tolist()]
+        sin, cos, rad = math.sin, math.cos, math.radians
+        d = [rad(x) for x in a.tolist()]
         s = self.size
-        rows = [None] * 5
+        out = [0.0] * 75                       # (5, 5, 3), row-major
         arch = d[19]
         yaw = {"middle": 0.0, "index": d[10], "ring": -d[14], "little": -(d[14] + d[18])}
-        flex = {"index": (4, 5, 6), "middle": (7, 8, 9), "ring": (11, 12, 13),
-                "little": (15, 16, 17)}
         for row, finger in enumerate(FINGERS[1:], start=1):
             meta, prox, mid, dist = (s * L for L in BONES_MM[finger])
-            phi = math.radians(_METACARPAL_ANGLE[finger])
-            knuckle = (s * _METACARPAL_BASE_X[finger] + meta * math.sin(phi),
-                       meta * math.cos(phi), 0.0)
+            phi = rad(_METACARPAL_ANGLE[finger])
+            kx, ky, kz = s * _METACARPAL_BASE_X[finger] + meta * sin(phi), meta * cos(phi), 0.0
             psi = yaw[finger]
-            forward, palmar = (math.sin(psi), math.cos(psi), 0.0), (0.0, 0.0, 1.0)
-            if _ARCH_SHARE[finger]:
-                c, n = math.cos(_ARCH_SHARE[finger] * arch), math.sin(_ARCH_SHARE[finger] * arch)
-                knuckle, forward, palmar = ((x * c + z * n, y, -x * n + z * c)
-                                            for x, y, z in (knuckle, forward, palmar))
-            points = [tuple(FIRST_JOINT_FRACTION * k for k in knuckle), knuckle]
-            alpha, point = 0.0, knuckle
-            for col, (joint, length) in enumerate(zip(flex[finger], (prox, mid, dist)), start=2):
-                alpha += d[joint]
-                if col == 4:
-                    length += s * FINGERTIP_TISSUE_MM
-                ca, sa = math.cos(alpha), math.sin(alpha)
-                point = tuple(p + length * (ca * f + sa * q)
-                              for p, f, q in zip(point, forward, palmar))
-                points.append(point)
-            rows[row] = points
+            fx, fy, fz = sin(psi), cos(psi), 0.0
+            px, py, pz = 0.0, 0.0, 1.0
+            share = _ARCH_SHARE[finger]
+            if share:
+                c, n = cos(share * arch), sin(share * arch)
+                kx, kz = kx * c + kz * n, -kx * n + kz * c
+                fx, fz = fx * c + fz * n, -fx * n + fz * c
+                px, pz = px * c + pz * n, -px * n + pz * c
+            k = row * 15
+            out[k:k + 6] = (FIRST_JOINT_FRACTION * kx, FIRST_JOINT_FRACTION * ky,
+                            FIRST_JOINT_FRACTION * kz, kx, ky, kz)
+            alpha, x, y, z = 0.0, kx, ky, kz
+            first = _FLEX_SENSORS[finger]
+            for col, length in ((2, prox), (3, mid), (4, dist + s * FINGERTIP_TISSUE_MM)):
+                alpha += d[first + col - 2]
+                ca, sa = cos(alpha), sin(alpha)
+                x += length * (ca * fx + sa * px)
+                y += length * (ca * fy + sa * py)
+                z += length * (ca * fz + sa * pz)
+                out[k + 3 * col:k + 3 * col + 3] = (x, y, z)
 
         meta, prox, _, dist = (s * L for L in BONES_MM["thumb"])
-        cmc = tuple(s * float(x) for x in _THUMB_CMC)
-        rest = math.radians(_THUMB_REST_ANGLE)
-        m0 = (math.sin(rest), math.cos(rest), 0.0)
-        bend0 = (-math.cos(rest), math.sin(rest), 0.0)
-        ca, sa = math.cos(d[3]), math.sin(d[3])
-        m = (ca * m0[0], ca * m0[1], sa)
-        lift = (m[1] * bend0[2] - m[2] * bend0[1], m[2] * bend0[0] - m[0] * bend0[2],
-                m[0] * bend0[1] - m[1] * bend0[0])
-        side = 1.0 if lift[2] + 1e-12 > 0 else (-1.0 if lift[2] + 1e-12 < 0 else 0.0)
-        lift = tuple(side * x for x in lift)
-        dot = sum(b * x for b, x in zip(bend0, m))
-        b_in = tuple(b - dot * x for b, x in zip(bend0, m))
-        b_in = tuple(x / math.sqrt(sum(y * y for y in b_in)) for x in b_in)
-        lift = tuple(x / math.sqrt(sum(y * y for y in lift)) for x in lift)
-        cr, sr = math.cos(d[0]), math.sin(d[0])
-        bend = tuple(cr * b + sr * x for b, x in zip(b_in, lift))
-        mcp = tuple(c + meta * x for c, x in zip(cmc, m))
+        cx, cy, cz = (s * float(v) for v in _THUMB_CMC)
+        rest = rad(_THUMB_REST_ANGLE)
+        m0x, m0y = sin(rest), cos(rest)
+        b0x, b0y = -cos(rest), sin(rest)
+        ca, sa = cos(d[3]), sin(d[3])
+        mx, my, mz = ca * m0x, ca * m0y, sa
+        # lift = m x bend0 (bend0 has no z), turned out of the palm; b_in = bend0 without m.
+        lx, ly, lz = -mz * b0y, mz * b0x, mx * b0y - my * b0x
+        side = 1.0 if lz + 1e-12 > 0 else (-1.0 if lz + 1e-12 < 0 else 0.0)
+        lx, ly, lz = side * lx, side * ly, side * lz
+        dot = b0x * mx + b0y * my
+        bx, by, bz = b0x - dot * mx, b0y - dot * my, -dot * mz
+        norm = math.sqrt(bx * bx + by * by + bz * bz)
+        bx, by, bz = bx / norm, by / norm, bz / norm
+        norm = math.sqrt(lx * lx + ly * ly + lz * lz)
+        lx, ly, lz = lx / norm, ly / norm, lz / norm
+        cr, sr = cos(d[0]), sin(d[0])
+        ex, ey, ez = cr * bx + sr * lx, cr * by + sr * ly, cr * bz + sr * lz   # the bend
+        ux, uy, uz = cx + meta * mx, cy + meta * my, cz + meta * mz            # MCP
         t1, t2 = d[1], d[1] + d[2]
-        ip = tuple(p + prox * (math.cos(t1) * x + math.sin(t1) * b)
-                   for p, x, b in zip(mcp, m, bend))
-        tip_length = dist + s * FINGERTIP_TISSUE_MM
-        tip = tuple(p + tip_length * (math.cos(t2) * x + math.sin(t2) * b)
-                    for p, x, b in zip(ip, m, bend))
-        rows[0] = [tuple(FIRST_JOINT_FRACTION * c for c in cmc), cmc, mcp, ip, tip]
+        c1, s1, c2, s2 = cos(t1), sin(t1), cos(t2), sin(t2)
+        ix, iy, iz = (ux + prox * (c1 * mx + s1 * ex), uy + prox * (c1 * my + s1 * ey),
+                      uz + prox * (c1 * mz + s1 * ez))
+        tip = dist + s * FINGERTIP_TISSUE_MM
+        out[0:15] = (FIRST_JOINT_FRACTION * cx, FIRST_JOINT_FRACTION * cy,
+                     FIRST_JOINT_FRACTION * cz, cx, cy, cz, ux, uy, uz, ix, iy, iz,
+                     ix + tip * (c2 * mx + s2 * ex), iy + tip * (c2 * my + s2 * ey),
+                     iz + tip * (c2 * mz + s2 * ez))
 
-        grid = np.array(rows, dtype=np.float64)
+        grid = np.array(out, dtype=np.float64).reshape(5, 5, 3)
         palm_center = 0.5 * grid[1:, 1, :].mean(axis=0)
         if self.handedness == "left":
             mirror = np.array([-1.0, 1.0, 1.0])
