@@ -169,10 +169,11 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
         # The glove's records are made before the clock starts (a real glove delivers them);
         # the frame starts from a record: record -> angles -> grid -> ...
         _only_visible(objects, ours, floor)
-        records = [glove.raw_at(0.05 * k) for k in range(2 * frames)]
+        rounds = 10 * frames if n <= 100_000 else 4 * frames   # the floor ratio: many rounds
+        records = [glove.raw_at(0.05 * k) for k in range(rounds)]
         t_ours, t_floor = _ours_against_floor(
             bpy, hsb, ours, anchor, floor, floor_attr,
-            lambda k: model.grid(calibration.angles(records[k])), 2 * frames)
+            lambda k: model.grid(calibration.angles(records[k])), rounds)
 
         _only_visible(objects, surf_obj)
         times = []
