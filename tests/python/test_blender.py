@@ -189,6 +189,30 @@ def test_node_group_built_once_and_rebuilt_when_stale(scene):
     assert any(n.bl_idname == "GeometryNodeSetPosition" for n in group.nodes)
 
 
+def test_find_center_follows_renames_reparenting_and_removal(scene):
+    """find_center remembers the centre's name between calls; it must still answer what a walk
+    of the anchor's children answers when that object is renamed, moved away or deleted."""
+    anchor = scene.anchor
+    center = hsb.ensure_center(anchor)
+    assert hsb.find_center(anchor) == center
+    center.name = "Renamed Centre"
+    assert hsb.find_center(anchor) == center
+    # Another object takes the remembered name: not the anchor's child, so not the centre.
+    impostor = bpy.data.objects.new("Renamed Centre", None)
+    center.name = "Moved Centre"
+    impostor.name = "Renamed Centre"
+    assert impostor.name == "Renamed Centre"
+    assert hsb.find_center(anchor) == center
+    center.parent = None
+    assert hsb.find_center(anchor) is None
+    center.parent = anchor
+    assert hsb.find_center(anchor) == center
+    bpy.data.objects.remove(center)
+    assert hsb.find_center(anchor) is None
+    fresh = hsb.ensure_center(anchor)
+    assert fresh.name in bpy.data.objects and hsb.find_center(anchor) == fresh
+
+
 def test_modifier_goes_first_and_is_reused(scene):
     obj = add_sphere(scene.anchor)
     obj.modifiers.new("Displace", "DISPLACE")

@@ -26,9 +26,23 @@ LAYOUT_KEY = "handsculpt_layout"
 PARALLEL_MARKER_MM = 1000.0
 
 
+# (anchor name, role) -> the name of the child last found with it. Object.children walks every
+# object in the file, and the live loop asks for the centre every frame: the name is checked
+# first (still there, still the anchor's child, still that role), the walk is the fallback.
+_ROLE_CHILD: dict[tuple[str, str], str] = {}
+
+
 def _child_with_role(anchor, role: str):
+    key = (anchor.name, role)
+    name = _ROLE_CHILD.get(key)
+    if name is not None:
+        child = bpy.data.objects.get(name)
+        if child is not None and child.parent == anchor and child.get(ROLE_KEY) == role:
+            return child
+        del _ROLE_CHILD[key]
     for child in anchor.children:
         if child.get(ROLE_KEY) == role:
+            _ROLE_CHILD[key] = child.name
             return child
     return None
 
