@@ -439,6 +439,7 @@ class HandModel:
         d = [rad(x) for x in a.tolist()]
         s = self.size
         out = [0.0] * 75                       # (5, 5, 3), row-major
+        mcp_sum = [0.0, 0.0, 0.0]              # the four finger MCP joints (palm centre)
         arch = d[19]
         yaw = {"middle": 0.0, "index": d[10], "ring": -d[14], "little": -(d[14] + d[18])}
         for row, finger in enumerate(FINGERS[1:], start=1):
@@ -455,6 +456,9 @@ class HandModel:
                 fx, fz = fx * c + fz * n, -fx * n + fz * c
                 px, pz = px * c + pz * n, -px * n + pz * c
             k = row * 15
+            mcp_sum[0] += kx
+            mcp_sum[1] += ky
+            mcp_sum[2] += kz
             out[k:k + 6] = (FIRST_JOINT_FRACTION * kx, FIRST_JOINT_FRACTION * ky,
                             FIRST_JOINT_FRACTION * kz, kx, ky, kz)
             alpha, x, y, z = 0.0, kx, ky, kz
@@ -497,11 +501,11 @@ class HandModel:
                      ix + tip * (c2 * mx + s2 * ex), iy + tip * (c2 * my + s2 * ey),
                      iz + tip * (c2 * mz + s2 * ez))
 
-        grid = np.array(out, dtype=np.float64).reshape(5, 5, 3)
-        palm_center = 0.5 * grid[1:, 1, :].mean(axis=0)
         if self.handedness == "left":
-            mirror = np.array([-1.0, 1.0, 1.0])
-            grid, palm_center = grid * mirror, palm_center * mirror
+            out[0::3] = [-x for x in out[0::3]]
+            mcp_sum[0] = -mcp_sum[0]
+        grid = np.array(out, dtype=np.float64).reshape(5, 5, 3)
+        palm_center = np.array([0.125 * x for x in mcp_sum])
         return {"grid": grid, "wrist": np.zeros(3), "palm_center": palm_center}
 
     def grid(self, angles, position=None, orientation=None, units: str = "mm") -> np.ndarray:
