@@ -1,6 +1,8 @@
 // Bindings: hand grid, parameters, hand surface.
 #include <pybind11/stl.h>
 
+#include <cmath>
+
 #include "convert.hpp"
 
 namespace handsculpt::bindings {
@@ -75,6 +77,32 @@ void BindSurface(py::module_& m) {
             s.Refit(AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize));
           },
           py::arg("grid7"), "Refits to a new (7, 7, 3) grid with the same parameters.")
+      .def(
+          "refit_hand",
+          [](HandSurface& s, py::handle grid5, double border, py::handle matrix) {
+            auto g = AsArray<double>(grid5, "grid5", {kHandSize, kHandSize, 3});
+            CheckFinite(g.data(), std::size_t(g.size()), "grid5");
+            auto m = AsArray<double>(matrix, "matrix", {4, 4});
+            CheckFinite(m.data(), 16, "matrix");
+            if (!std::isfinite(border) || border < 0) {
+              throw std::invalid_argument("border: expected a finite length >= 0");
+            }
+            Grid7 grid7 = ExtendGrid(AsPoints<kHandSize * kHandSize>(grid5, "grid5", kHandSize),
+                                     border);
+            const double* r = m.data();  // row-major: p' = M[:3, :3] p + M[:3, 3]
+            for (glm::dvec3& p : grid7) {
+              const glm::dvec3 q = p;
+              for (int i = 0; i < 3; ++i) {
+                p[i] = r[4 * i] * q.x + r[4 * i + 1] * q.y + r[4 * i + 2] * q.z + r[4 * i + 3];
+              }
+            }
+            CheckFinite(&grid7[0].x, 3 * grid7.size(), "grid7 (placed)");
+            s.Refit(grid7);
+          },
+          py::arg("grid5"), py::arg("border"), py::arg("matrix"),
+          "Refits to a (5, 5, 3) hand grid extended by `border` (extend_grid) and placed by the "
+          "(4, 4) affine `matrix` (rows: p' = M[:3, :3] p + M[:3, 3]): the live path's "
+          "extend, transform and refit in one call.")
       .def_property_readonly(
           "control_points",
           [](py::object self) {

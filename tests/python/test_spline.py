@@ -7,6 +7,7 @@ import pytest
 from scipy.interpolate import bisplev, make_interp_spline
 
 import handsculpt as hs
+from handsculpt import sample
 from conftest import random_grid7
 
 # Double precision fits agree with scipy to rounding; the scale of the data is ~100.
@@ -151,3 +152,32 @@ def test_uniform_and_chord_parameters():
     cu, cv = hs.chord_parameters(grid)
     np.testing.assert_allclose(cu, rows / rows[-1], atol=1e-15)
     np.testing.assert_allclose(cv, np.arange(7) / 6, atol=1e-15)
+
+
+def test_refit_hand_is_extend_place_and_refit_in_one_call(rng):
+    """The live path's one call against its three steps in Python: extend_grid, the affine
+    placement (rows: p' = M[:3, :3] p + M[:3, 3]), refit."""
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    matrix = np.eye(4)
+    matrix[:3, :3] = q * 0.001
+    matrix[:3, 3] = rng.normal(size=3)
+    grid5 = sample.grasp_grid(0.3)
+    placed = hs.extend_grid(grid5, 12.0) @ matrix[:3, :3].T + matrix[:3, 3]
+    surface = hs.HandSurface(placed, *hs.chord_parameters(placed))
+    expected = hs.HandSurface(placed, *hs.chord_parameters(placed))
+    moved = sample.grasp_grid(0.9)
+    expected.refit(hs.extend_grid(moved, 12.0) @ matrix[:3, :3].T + matrix[:3, 3])
+    surface.refit_hand(moved, 12.0, matrix)
+    np.testing.assert_allclose(surface.control_points, expected.control_points, rtol=0, atol=1e-12)
+    assert np.abs(np.asarray(surface.control_points) -
+                  np.asarray(hs.HandSurface(placed, *hs.chord_parameters(placed))
+                             .control_points)).max() > 1e-3     # the hand really moved
+    before = np.array(surface.control_points)
+    for grid, border, m, what in ((np.full((5, 5, 3), np.nan), 12.0, matrix, "grid5"),
+                                  (np.zeros((4, 5, 3)), 12.0, matrix, "grid5"),
+                                  (moved, 12.0, np.full((4, 4), np.inf), "matrix"),
+                                  (moved, 12.0, np.eye(3), "matrix"),
+                                  (moved, -1.0, matrix, "border")):
+        with pytest.raises(ValueError, match=what):
+            surface.refit_hand(grid, border, m)
+    np.testing.assert_array_equal(surface.control_points, before)    # a refused call changes nothing

@@ -551,10 +551,19 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         _forget(obj.name)
         raise _mismatch(obj, f"the mesh has {len(mesh.vertices)} vertices but had "
                              f"{entry.count} when it was bound")
-    grid5 = check_grid5(grid5_mm)
     to_local = np.linalg.inv(world_matrix(obj))       # world -> obj's local space
-    grid7 = transform_points(to_local @ world_matrix(anchor),
-                             extend_grid(grid5, entry.settings.border_mm))
+    placement = to_local @ world_matrix(anchor)       # hand mm -> obj's local space
+    if entry.method != "earlier" and entry.surface is not None:
+        # The live path: extend, place and refit in one call (it checks the grid too).
+        try:
+            entry.surface.refit_hand(grid5_mm, entry.settings.border_mm, placement)
+        except (TypeError, ValueError):
+            check_grid5(grid5_mm)                     # a bad grid: the other paths' message
+            raise
+        grid7 = None
+    else:
+        grid7 = transform_points(placement,
+                                 extend_grid(check_grid5(grid5_mm), entry.settings.border_mm))
     if entry.method == "earlier":
         rest = _rest(obj, mesh, entry)
         deform_earlier(entry.binding, rest, grid7, entry.settings.alpha, out=entry.positions)
@@ -563,8 +572,6 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
         return entry.offsets
     if entry.surface is None:
         entry.surface = HandSurface(grid7, entry.params_u, entry.params_v)
-    else:
-        entry.surface.refit(grid7)
     if entry.mode == "central":
         point = _center_world(anchor, center_world)
         center = entry.bind_center if point is None else transform_points(to_local, point)
