@@ -349,6 +349,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, name):
             child.kill()
         child.stdout.close()
     assert child.returncode == -signal.SIGKILL
+    # The kill may cut the child's last line short: only that one may be incomplete.
+    if printed and len(printed[-1]) != 2:
+        printed.pop()
     written_at = {int(i): float(t) for i, t in printed}
     assert len(written_at) > CHILD_RATE_HZ * RECORD_FOR * 0.5, "the child wrote too little to judge"
 
