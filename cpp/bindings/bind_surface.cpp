@@ -80,15 +80,15 @@ void BindSurface(py::module_& m) {
       .def(
           "refit_hand",
           [](HandSurface& s, py::handle grid5, double border, py::handle matrix) {
-            auto g = AsArray<double>(grid5, "grid5", {kHandSize, kHandSize, 3});
-            CheckFinite(g.data(), std::size_t(g.size()), "grid5");
+            static_assert(sizeof(glm::dvec3) == 3 * sizeof(double), "points as flat doubles");
+            const Grid5 g = AsPoints<kHandSize * kHandSize>(grid5, "grid5", kHandSize);
+            CheckFinite(&g[0].x, 3 * g.size(), "grid5");
             auto m = AsArray<double>(matrix, "matrix", {4, 4});
             CheckFinite(m.data(), 16, "matrix");
             if (!std::isfinite(border) || border < 0) {
               throw std::invalid_argument("border: expected a finite length >= 0");
             }
-            Grid7 grid7 = ExtendGrid(AsPoints<kHandSize * kHandSize>(grid5, "grid5", kHandSize),
-                                     border);
+            Grid7 grid7 = ExtendGrid(g, border);
             const double* r = m.data();  // row-major: p' = M[:3, :3] p + M[:3, 3]
             for (glm::dvec3& p : grid7) {
               const glm::dvec3 q = p;

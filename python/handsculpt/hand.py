@@ -369,7 +369,6 @@ class HandModel:
         arch = a[..., 19]
         yaw = {"middle": np.zeros(lead), "index": a[..., 10], "ring": -a[..., 14],
                "little": -(a[..., 14] + a[..., 18])}
-        flex = {"index": (4, 5, 6), "middle": (7, 8, 9), "ring": (11, 12, 13), "little": (15, 16, 17)}
         for row, finger in enumerate(FINGERS[1:], start=1):
             meta, prox, mid, dist = (s * L for L in BONES_MM[finger])
             phi = np.radians(_METACARPAL_ANGLE[finger])
@@ -388,7 +387,9 @@ class HandModel:
             point = knuckle
             grid[..., row, 0, :] = FIRST_JOINT_FRACTION * knuckle
             grid[..., row, 1, :] = knuckle
-            for col, (joint, length) in enumerate(zip(flex[finger], (prox, mid, dist)), start=2):
+            first = _FLEX_SENSORS[finger]
+            for col, (joint, length) in enumerate(zip(range(first, first + 3), (prox, mid, dist)),
+                                                  start=2):
                 alpha = alpha + np.radians(a[..., joint])
                 if col == 4:
                     length = length + s * FINGERTIP_TISSUE_MM
