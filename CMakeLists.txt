@@ -26,6 +26,7 @@ add_library(handsculpt_core STATIC
   cpp/src/surface.cpp
   cpp/src/projection.cpp
   cpp/src/locator.cpp
+  cpp/src/exact_hit.cpp
   cpp/src/binding.cpp
   cpp/src/deform.cpp
   cpp/src/parallel.cpp

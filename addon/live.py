@@ -232,8 +232,22 @@ def mapped_count(obj) -> int:
     return 0 if prop is None else int(prop.get("mapped_count", 0))
 
 
+def binding_counts(obj) -> tuple[int, int, int]:
+    """(mapped, fallback, unmapped) vertices of obj's stored binding (zeros if unbound); the
+    fallback ones are mapped, by the nearest hit instead of the exact one."""
+    prop = obj.data.get(hsb.PROP_KEY) if obj.type == "MESH" else None
+    if prop is None:
+        return 0, 0, 0
+    mapped = int(prop.get("mapped_count", 0))
+    return mapped, int(prop.get("fallback_count", 0)), int(prop.get("vertex_count", 0)) - mapped
+
+
 def _update_mapped(scene) -> None:
-    scene.handsculpt.status_mapped = sum(mapped_count(o) for o in bound_objects(scene))
+    counts = [binding_counts(o) for o in bound_objects(scene)]
+    settings = scene.handsculpt
+    settings.status_mapped = sum(c[0] for c in counts)
+    settings.status_fallback = sum(c[1] for c in counts)
+    settings.status_unmapped = sum(c[2] for c in counts)
 
 
 def _bind_all(scene, objects, grid, *, commit: bool) -> int:

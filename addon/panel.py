@@ -9,8 +9,10 @@ from .properties import CUSTOM_PORT, LIVE_SOURCES
 
 
 def _status_line(settings) -> str:
+    exact = settings.status_mapped - settings.status_fallback
     return (f"{settings.status_rate_hz:.0f} Hz · {settings.status_frame_ms:.1f} ms · "
-            f"{settings.status_mapped:,} mapped")
+            f"{settings.status_mapped:,} mapped ({exact:,} exact, "
+            f"{settings.status_fallback:,} fallback) · {settings.status_unmapped:,} unmapped")
 
 
 class VIEW3D_PT_handsculpt(bpy.types.Panel):

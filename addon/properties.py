@@ -282,6 +282,12 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                    "written offsets", default=0.0)
     status_mapped: IntProperty(name="Mapped", description="Vertices mapped onto the hand, over "
                                "every bound object", default=0)
+    status_fallback: IntProperty(name="Fallback", description="Mapped vertices whose exact hit "
+                                 "on the hand surface failed (a grazing ray, or the surface's "
+                                 "edge): they follow the nearest hit, with a rest correction",
+                                 default=0)
+    status_unmapped: IntProperty(name="Unmapped", description="Vertices whose ray meets no part "
+                                 "of the hand: they stay where they are", default=0)
     status_message: StringProperty(name="Status", description="The last message of the live loop",
                                    default="")
 

@@ -2,6 +2,8 @@
 #include <pybind11/stl.h>
 
 #include <cstring>
+#include <limits>
+#include <utility>
 
 #include "convert.hpp"
 
@@ -58,9 +60,98 @@ float* OutBuffer(py::handle out, std::size_t n) {
   return static_cast<float*>(a.mutable_data());
 }
 
+// The length the four per-vertex arrays share; raises naming the one that differs (the one
+// outvoted by the others, or the first that disagrees with uv).
+py::ssize_t CommonLength(std::initializer_list<std::pair<const char*, py::ssize_t>> fields) {
+  py::ssize_t n = fields.begin()->second;
+  int best = 0;
+  for (const auto& [name, len] : fields) {
+    int votes = 0;
+    for (const auto& other : fields) votes += other.second == len;
+    if (votes > best) {
+      best = votes;
+      n = len;
+    }
+  }
+  for (const auto& [name, len] : fields) {
+    if (len != n) {
+      throw std::invalid_argument(std::string(name) + ": has " + std::to_string(len) +
+                                  " rows, the other per-vertex arrays " + std::to_string(n));
+    }
+  }
+  return n;
+}
+
+// A 1-D mask of booleans, or of integers that are all 0 or 1 (never wrapped or truncated).
+py::array_t<std::uint8_t> AsMask(py::handle obj, const char* name) {
+  py::object numpy = py::module_::import("numpy");
+  py::array a = numpy.attr("asarray")(obj);
+  const char kind = a.dtype().kind();
+  if (kind == 'i' || kind == 'u') {
+    py::object bad = numpy.attr("logical_and")(a.attr("__ne__")(0), a.attr("__ne__")(1));
+    if (bad.attr("any")().cast<bool>()) {
+      const py::ssize_t row = numpy.attr("argmax")(bad).cast<py::ssize_t>();
+      throw std::invalid_argument(std::string(name) + ": row " + std::to_string(row) + " is " +
+                                  py::str(a.attr("ravel")()[py::int_(row)]).cast<std::string>() +
+                                  ", expected booleans (or the integers 0 and 1)");
+    }
+  } else if (kind != 'b') {
+    throw std::invalid_argument(std::string(name) + ": expected booleans (or the integers 0 and "
+                                "1), got dtype " + py::str(a.dtype()).cast<std::string>());
+  }
+  return AsArray<std::uint8_t>(a, name, {-1});
+}
+
+// A 1-D array of vertex indices: integers in [0, 2^32), never wrapped.
+py::array_t<std::uint32_t> AsIndices(py::handle obj, const char* name) {
+  py::object numpy = py::module_::import("numpy");
+  py::array a = numpy.attr("asarray")(obj);
+  const char kind = a.dtype().kind();
+  if (kind != 'i' && kind != 'u') {
+    throw std::invalid_argument(std::string(name) + ": expected integers, got dtype " +
+                                py::str(a.dtype()).cast<std::string>());
+  }
+  if (a.size() > 0 && (numpy.attr("min")(a).cast<double>() < 0.0 ||
+                       numpy.attr("max")(a).cast<double>() > 4294967295.0)) {
+    throw std::invalid_argument(std::string(name) + ": expected vertex indices in [0, 2^32)");
+  }
+  return AsArray<std::uint32_t>(a, name, {-1});
+}
+
+// A count: an integer >= 0 (a Python int or a numpy integer scalar).
+std::size_t AsCount(py::handle obj, const char* name) {
+  py::object numpy = py::module_::import("numpy");
+  py::array a = numpy.attr("asarray")(obj);
+  const char kind = a.dtype().kind();
+  if (a.ndim() != 0 || (kind != 'i' && kind != 'u') || a.attr("item")().cast<py::int_>() < py::int_(0)) {
+    throw std::invalid_argument(std::string(name) + ": expected a count (an integer >= 0), got " +
+                                py::str(obj).cast<std::string>());
+  }
+  return a.attr("item")().cast<std::size_t>();
+}
+
+// Below this distance from the hand surface (relative to the hand's size) P_c is "near" it.
+constexpr double kNearCenter = 0.05;
+
+void WarnIfCenterIsNear(const Binding& b, const HandSurface& surface) {
+  const double scale = HandScale(surface.grid());
+  if (!(b.center_clearance < kNearCenter * scale)) return;
+  const std::string text =
+      "P_c is " + ShortNumber(b.center_clearance) + " from the hand surface (" +
+      ShortNumber(100.0 * b.center_clearance / scale) +
+      "% of the hand's size, below 5%): rays from it meet the hand at grazing angles, so "
+      "vertices there follow it with a large gain; the bind pose stays exact (" +
+      std::to_string(b.correction_index.size()) + " rest corrections)";
+  py::object warning = py::module_::import("handsculpt._core").attr("ProjectionWarning");
+  if (PyErr_WarnEx(warning.ptr(), text.c_str(), 2) != 0) throw py::error_already_set();
+}
+
 }  // namespace
 
 void BindBinding(py::module_& m) {
+  m.attr("ProjectionWarning") = py::reinterpret_steal<py::object>(PyErr_NewException(
+      "handsculpt._core.ProjectionWarning", PyExc_UserWarning, nullptr));
+
   py::class_<Projection>(m, "Projection", "A projection mode (paper §5.2).")
       .def_property_readonly("mode",
                              [](const Projection& p) {
@@ -166,8 +257,52 @@ void BindBinding(py::module_& m) {
       .def_property_readonly("mapped_count", &Binding::mapped_count)
       .def_property_readonly("refined", [](const Binding& b) { return b.refined; })
       .def_property_readonly(
-          "refine_failures", [](const Binding& b) { return b.refine_failures; },
-          "Vertices left unmapped because Newton refinement did not converge.")
+          "exact_count",
+          [](const Binding& b) { return b.refined ? b.mapped_count() - b.fallback_count() : 0; },
+          "Mapped vertices whose (u, v) is the exact first hit of their ray on the spline surface "
+          "(refined bindings; 0 for the paper's method).")
+      .def_property_readonly(
+          "fallback_index",
+          [](py::object self) {
+            const Binding& b = self.cast<const Binding&>();
+            return ReadOnlyView(b.fallback_index.data(), {py::ssize_t(b.fallback_index.size())},
+                                self);
+          },
+          "(k,) uint32 vertices mapped by the fallback (see fallback_count), increasing.")
+      .def_property_readonly(
+          "fallback_count", &Binding::fallback_count,
+          "Mapped vertices of a refined binding whose exact hit failed (the ray grazes the "
+          "surface, or meets only the paper's triangles): mapped by the nearest tessellation or "
+          "triangle hit, with a rest correction in the central mode.")
+      .def_property_readonly(
+          "refine_failures", &Binding::fallback_count,
+          "The same as fallback_count (the name of HandSculpt 0.1, whose failures stayed "
+          "unmapped).")
+      .def_property_readonly(
+          "unmapped_count", [](const Binding& b) { return b.size() - b.mapped_count(); },
+          "Vertices whose ray meets neither the hand's triangles nor its surface: they stay.")
+      .def_property_readonly(
+          "center_clearance", [](const Binding& b) { return b.center_clearance; },
+          "Distance from P_c to the bind-time hand surface (central refined bindings, within "
+          "the tessellation's chord error; inf otherwise or when unknown).")
+      .def_property_readonly(
+          "correction_index",
+          [](py::object self) {
+            const Binding& b = self.cast<const Binding&>();
+            return ReadOnlyView(b.correction_index.data(),
+                                {py::ssize_t(b.correction_index.size())}, self);
+          },
+          "(k,) uint32 vertices with a rest correction, increasing (read-only view).")
+      .def_property_readonly(
+          "correction",
+          [](py::object self) {
+            const Binding& b = self.cast<const Binding&>();
+            return ReadOnlyView(b.correction.data(), {py::ssize_t(b.correction_index.size()), 3},
+                                self);
+          },
+          "(k, 3) float32 rest corrections, added to those vertices' deformed positions in the "
+          "central mode so that the bind pose gives them back exactly: such a vertex moves by "
+          "w (V'(hand) - V'(bind hand)) (read-only view).")
       .def_property_readonly("params_u", [](const Binding& b) { return ToArray(b.params_u); })
       .def_property_readonly("params_v", [](const Binding& b) { return ToArray(b.params_v); })
       .def_property_readonly(
@@ -192,7 +327,10 @@ void BindBinding(py::module_& m) {
             d["projection_center"] = ToArray(b.projection.center);
             d["projection_direction"] = ToArray(b.projection.direction);
             d["refined"] = py::module_::import("numpy").attr("array")(b.refined);
-            d["refine_failures"] = py::module_::import("numpy").attr("array")(b.refine_failures);
+            d["refine_failures"] = py::module_::import("numpy").attr("array")(b.fallback_count());
+            d["fallback_index"] = Copy(b.fallback_index, {py::ssize_t(b.fallback_index.size())});
+            d["correction_index"] = Copy(b.correction_index, {py::ssize_t(b.correction_index.size())});
+            d["correction"] = Copy(b.correction, {py::ssize_t(b.correction_index.size()), 3});
             return d;
           },
           "The binding as a dict of numpy arrays (for saving); Binding.from_arrays restores it.")
@@ -201,13 +339,17 @@ void BindBinding(py::module_& m) {
           [](py::handle uv, py::handle distance, py::handle weight, py::handle mapped,
              py::handle params_u, py::handle params_v, py::handle control_points,
              py::handle projection_mode, py::handle projection_center,
-             py::handle projection_direction, bool refined, std::size_t refine_failures) {
+             py::handle projection_direction, bool refined, py::handle refine_failures,
+             py::handle correction_index, py::handle correction, py::handle fallback_index) {
             Binding b;
+            auto a_uv = AsArray<float>(uv, "uv", {-1, 2});
             auto d = AsArray<float>(distance, "distance", {-1});
-            const py::ssize_t n = d.shape(0);
-            auto a_uv = AsArray<float>(uv, "uv", {n, 2});
-            auto a_w = AsArray<float>(weight, "weight", {n});
-            auto a_m = AsArray<std::uint8_t>(mapped, "mapped", {n});
+            auto a_w = AsArray<float>(weight, "weight", {-1});
+            auto a_m = AsMask(mapped, "mapped");
+            const py::ssize_t n = CommonLength({{"uv", a_uv.shape(0)},
+                                                {"distance", d.shape(0)},
+                                                {"weight", a_w.shape(0)},
+                                                {"mapped", a_m.shape(0)}});
             b.distance.assign(d.data(), d.data() + n);
             b.uv.assign(a_uv.data(), a_uv.data() + 2 * n);
             b.weight.assign(a_w.data(), a_w.data() + n);
@@ -227,7 +369,19 @@ void BindBinding(py::module_& m) {
                   "projection_mode: expected 'central' or 'parallel', got '" + mode + "'");
             }
             b.refined = refined;
-            b.refine_failures = refine_failures;
+            AsCount(refine_failures, "refine_failures");  // 0.1's count: those stayed unmapped
+            if (!fallback_index.is_none()) {
+              auto index = AsIndices(fallback_index, "fallback_index");
+              b.fallback_index.assign(index.data(), index.data() + index.shape(0));
+            }
+            b.center_clearance = std::numeric_limits<double>::infinity();
+            if (!correction_index.is_none() || !correction.is_none()) {
+              auto index = AsIndices(correction_index, "correction_index");
+              const py::ssize_t k = index.shape(0);
+              auto values = AsArray<float>(correction, "correction", {k, 3});
+              b.correction_index.assign(index.data(), index.data() + k);
+              b.correction.assign(values.data(), values.data() + 3 * k);
+            }
             b.Validate();
             return b;
           },
@@ -235,7 +389,11 @@ void BindBinding(py::module_& m) {
           py::arg("params_u"), py::arg("params_v"), py::arg("control_points"),
           py::arg("projection_mode"), py::arg("projection_center"), py::arg("projection_direction"),
           py::arg("refined") = true, py::arg("refine_failures") = 0,
-          "Restores a binding saved with to_arrays(), checking every field.")
+          py::arg("correction_index") = py::none(), py::arg("correction") = py::none(),
+          py::arg("fallback_index") = py::none(),
+          "Restores a binding saved with to_arrays(), checking every field (dtypes, shapes, "
+          "ranges). correction_index, correction and fallback_index may be left out for "
+          "bindings saved by HandSculpt 0.1, whose refine_failures (a count) stayed unmapped.")
       .def("__repr__", [](const Binding& b) {
         return "<Binding vertices=" + std::to_string(b.size()) +
                " mapped=" + std::to_string(b.mapped_count()) + ">";
@@ -250,8 +408,13 @@ void BindBinding(py::module_& m) {
         options.refine = refine;
         options.ramp = AsRamp(ramp);
         const std::size_t n = std::size_t(v.shape(0));
-        py::gil_scoped_release release;
-        return Bind(v.data(), n, surface, projection, options);
+        Binding b;
+        {
+          py::gil_scoped_release release;
+          b = Bind(v.data(), n, surface, projection, options);
+        }
+        WarnIfCenterIsNear(b, surface);
+        return b;
       },
       py::arg("vertices"), py::arg("surface"), py::arg("projection"), py::arg("refine") = true,
       py::arg("ramp") = "linear",

@@ -9,6 +9,7 @@
 #include <initializer_list>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "handsculpt/handsculpt.hpp"
 
@@ -19,6 +20,10 @@ namespace py = pybind11;
 // A shape with -1 for "any size", e.g. {-1, 3}.
 std::string ShapeText(std::initializer_list<py::ssize_t> shape);
 std::string ShapeText(const py::array& a);
+
+// Raises naming `name` and the first offending row if a wider float array holds finite values
+// beyond float32's range (they would become inf).
+void CheckFloat32Range(py::handle array, const char* name);
 
 // obj as a C-contiguous array of T with the given shape, converting the dtype if it can.
 // Throws std::invalid_argument (Python ValueError) naming `name` otherwise.
@@ -36,6 +41,9 @@ py::array_t<T, py::array::c_style> AsArray(py::handle obj, const char* name,
         throw std::invalid_argument(std::string(name) + ": expected numbers of shape " +
                                     ShapeText(shape) + ", got dtype " +
                                     py::str(py::cast<py::array>(arr).dtype()).cast<std::string>());
+      }
+      if constexpr (std::is_same_v<T, float>) {
+        if (kind == 'f' && py::cast<py::array>(arr).itemsize() > 4) CheckFloat32Range(arr, name);
       }
       a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(arr);
     } catch (const py::error_already_set& e) {

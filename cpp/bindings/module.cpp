@@ -5,9 +5,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <sstream>
 
 #include "convert.hpp"
+#include "handsculpt/limits.hpp"
 
 namespace handsculpt::bindings {
 
@@ -47,6 +49,23 @@ void CheckFinite(const double* data, std::size_t n, const char* name) {
                                   " is not finite");
     }
   }
+}
+
+void CheckFloat32Range(py::handle array, const char* name) {
+  py::object numpy = py::module_::import("numpy");
+  py::object a = numpy.attr("asarray")(array);
+  py::object big = numpy.attr("logical_and")(numpy.attr("isfinite")(a),
+                                             numpy.attr("abs")(a).attr("__gt__")(
+                                                 double(std::numeric_limits<float>::max())));
+  if (!big.attr("any")().cast<bool>()) return;
+  const py::ssize_t flat = big.attr("argmax")().cast<py::ssize_t>();
+  const py::ssize_t row = a.attr("ndim").cast<int>() > 1
+                              ? flat / (a.attr("size").cast<py::ssize_t>() /
+                                        py::cast<py::array>(a).shape(0))
+                              : flat;
+  const double value = a.attr("ravel")()[py::int_(flat)].cast<double>();
+  throw std::invalid_argument(std::string(name) + ": row " + std::to_string(row) + " holds " +
+                              ShortNumber(value) + ", beyond float32's range (+-3.4e38)");
 }
 
 Parameters AsParameters(py::handle obj, const char* name) {

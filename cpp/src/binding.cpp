@@ -4,9 +4,12 @@
 #include <array>
 #include <cmath>
 #include <glm/geometric.hpp>
+#include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
+#include "handsculpt/exact_hit.hpp"
 #include "handsculpt/locator.hpp"
 #include "handsculpt/parallel.hpp"
 
@@ -15,58 +18,6 @@ namespace {
 
 // Vertices per task of the bind kernel.
 constexpr std::size_t kBindBlock = 2048;
-// Newton iterations allowed: from the triangle hit it converges quadratically in 3 to 5 steps;
-// more means the ray leaves the surface's domain or grazes it.
-constexpr int kMaxNewtonSteps = 16;
-// Residual |S(u, v) - ray(t)| accepted as on the ray, relative to the hand's size: a few hundred
-// double-precision ulps, far below the float32 resolution of the stored binding.
-constexpr double kNewtonTolerance = 1e-12;
-// A Newton Jacobian whose determinant is below this (relative to |S_u| |S_v|) is singular: the ray
-// grazes the surface.
-constexpr double kSingularJacobian = 1e-12;
-
-double HandScale(const Grid7& grid) {
-  glm::dvec3 lo = grid[0], hi = grid[0];
-  for (const glm::dvec3& p : grid) {
-    lo = glm::min(lo, p);
-    hi = glm::max(hi, p);
-  }
-  return std::max(glm::length(hi - lo), 1e-300);
-}
-
-// Solves S(u, v) = ray(t) by Newton's method from the triangle hit; false if it does not converge
-// inside the parameter domain.
-bool RefineHit(const HandSurface& surface, const Ray& ray, double tolerance, double* u, double* v,
-               double* t) {
-  double uu = *u, vv = *v, tt = *t;
-  for (int step = 0; step <= kMaxNewtonSteps; ++step) {
-    glm::dvec3 s, su, sv;
-    surface.EvaluateFrame(uu, vv, &s, &su, &sv);
-    const glm::dvec3 f = s - (ray.origin + tt * ray.direction);
-    if (glm::length(f) <= tolerance) {
-      if (!(tt >= ray.t_min)) return false;
-      *u = uu;
-      *v = vv;
-      *t = tt;
-      return true;
-    }
-    if (step == kMaxNewtonSteps) break;
-    // J [du dv dt]^T = -f with J = [S_u  S_v  -D], by Cramer's rule.
-    const glm::dvec3 c3 = -ray.direction;
-    const double det = glm::dot(su, glm::cross(sv, c3));
-    if (!(std::abs(det) > kSingularJacobian * glm::length(su) * glm::length(sv))) return false;
-    const glm::dvec3 r = -f;
-    const double du = glm::dot(r, glm::cross(sv, c3)) / det;
-    const double dv = glm::dot(su, glm::cross(r, c3)) / det;
-    const double dt = glm::dot(su, glm::cross(sv, r)) / det;
-    uu = std::clamp(uu + du, 0.0, 1.0);
-    vv = std::clamp(vv + dv, 0.0, 1.0);
-    tt += dt;
-    if (!std::isfinite(tt)) return false;
-  }
-  return false;
-}
-
 // The linear border ramp in one direction: 1 inside, falling to 0 at the outer edge.
 double EdgeWeight(double x, const Parameters& p) {
   if (x < p[1]) return x / p[1];
@@ -121,6 +72,35 @@ void Binding::Validate() {
       fail("weight: row " + std::to_string(i) + " is outside [0, 1]");
     }
   }
+  if (correction.size() != 3 * correction_index.size()) {
+    fail("correction: expected shape (" + std::to_string(correction_index.size()) +
+         ", 3), one row per correction_index");
+  }
+  for (std::size_t k = 0; k < correction_index.size(); ++k) {
+    const std::uint32_t i = correction_index[k];
+    if (i >= n || (k > 0 && !(i > correction_index[k - 1]))) {
+      fail("correction_index: row " + std::to_string(k) +
+           " is not a vertex index above the previous one (expected strictly increasing "
+           "indices below " + std::to_string(n) + ")");
+    }
+    if (!mapped[i]) {
+      fail("correction_index: row " + std::to_string(k) + " names unmapped vertex " +
+           std::to_string(i));
+    }
+    for (int a = 0; a < 3; ++a) {
+      if (!std::isfinite(correction[3 * k + a])) {
+        fail("correction: row " + std::to_string(k) + " is not finite");
+      }
+    }
+  }
+  for (std::size_t k = 0; k < fallback_index.size(); ++k) {
+    const std::uint32_t i = fallback_index[k];
+    if (i >= n || (k > 0 && !(i > fallback_index[k - 1])) || !mapped[i]) {
+      fail("fallback_index: row " + std::to_string(k) +
+           " is not a mapped vertex above the previous one (expected strictly increasing "
+           "indices of mapped vertices below " + std::to_string(n) + ")");
+    }
+  }
   Schedule();
 }
 
@@ -167,10 +147,59 @@ void Binding::Schedule() {
     }
     schedule.run_count = std::uint32_t(runs.size() - schedule.first_run);
   }
+  block_corrections.assign(blocks.size() + 1, 0);
+  std::size_t k = 0;
+  for (std::size_t blk = 0; blk < blocks.size(); ++blk) {
+    block_corrections[blk] = std::uint32_t(k);
+    const std::size_t end = (blk + 1) * kDeformBlock;
+    while (k < correction_index.size() && correction_index[k] < end) ++k;
+  }
+  block_corrections[blocks.size()] = std::uint32_t(k);
 }
+
+namespace {
+
+// Adds the rest corrections of a refined central binding: deforms at the bind pose with the
+// kernels themselves and keeps, for each mapped vertex that is not given back to within the
+// tolerance (and for every approximate one), what it lacks.
+void AddCorrections(Binding* b, const float* vertices, std::size_t n, const HandSurface& surface,
+                    const Projection& proj, const std::vector<std::uint8_t>& approximate) {
+  glm::dvec3 lo(std::numeric_limits<double>::infinity()), hi = -lo;
+  double largest = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const glm::dvec3 p(vertices[3 * i], vertices[3 * i + 1], vertices[3 * i + 2]);
+    lo = glm::min(lo, p);
+    hi = glm::max(hi, p);
+    largest = std::max({largest, std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+  }
+  const double size = n > 0 ? glm::length(hi - lo) : 0.0;
+  // The float32 resolution of the coordinates: a correction cannot do better than that.
+  const double resolution = 4.0 * double(std::numeric_limits<float>::epsilon()) * largest;
+  const double tolerance = std::max(kRestTolerance * size, resolution);
+  b->Schedule();
+  std::vector<float> rest_pose(3 * n);
+  Deform(*b, vertices, n, surface, proj, rest_pose.data(), DeformOutput::kPositions);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!b->mapped[i]) continue;
+    float c[3];
+    double worst = 0.0;
+    for (int a = 0; a < 3; ++a) {
+      c[a] = vertices[3 * i + a] - rest_pose[3 * i + a];
+      worst = std::max(worst, std::abs(double(c[a])));
+    }
+    if (!(worst > tolerance) && !approximate[i]) continue;
+    b->correction_index.push_back(std::uint32_t(i));
+    b->correction.insert(b->correction.end(), c, c + 3);
+  }
+}
+
+}  // namespace
 
 Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
              const Projection& proj, const BindOptions& options) {
+  if (n > std::size_t(std::numeric_limits<std::uint32_t>::max())) {
+    throw std::invalid_argument("vertices: more than 2^32 - 1 rows");
+  }
   for (std::size_t i = 0; i < 3 * n; ++i) {
     if (!std::isfinite(vertices[i])) {
       throw std::invalid_argument("vertices: row " + std::to_string(i / 3) + " is not finite");
@@ -182,9 +211,10 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
         "surface: the hand is degenerate (no normal at the palm centre), so the plane of the "
         "two-pass projection is undefined");
   }
+  const glm::dvec3 palm_center = surface.PalmCenter();
   const HandLocator locator(surface.grid(), surface.params_u(), surface.params_v(), proj,
-                            surface.PalmCenter(), palm_normal);
-  const double tolerance = kNewtonTolerance * HandScale(surface.grid());
+                            palm_center, palm_normal);
+  const bool central = proj.mode == ProjectionMode::kCentral;
 
   Binding b;
   b.uv.assign(2 * n, 0.0f);
@@ -196,28 +226,49 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
   b.control_points = surface.control_points();
   b.projection = proj;
   b.refined = options.refine;
+  b.center_clearance = std::numeric_limits<double>::infinity();
+
+  std::optional<SurfaceTracer> tracer;
+  if (options.refine) {
+    tracer.emplace(surface, proj, palm_center, palm_normal);
+    if (central) b.center_clearance = tracer->Clearance(proj.center);
+  }
+  std::vector<std::uint8_t> approximate(options.refine ? n : 0, 0);
 
   const std::size_t tasks = (n + kBindBlock - 1) / kBindBlock;
-  std::vector<std::size_t> failures(tasks, 0);
   ParallelFor(tasks, [&](std::size_t task) {
     const std::size_t end = std::min(n, (task + 1) * kBindBlock);
     for (std::size_t i = task * kBindBlock; i < end; ++i) {
       const glm::dvec3 vertex(vertices[3 * i], vertices[3 * i + 1], vertices[3 * i + 2]);
       Ray ray;
       double t_vertex;
-      TriangleHit hit;
-      if (!RayThrough(proj, vertex, &ray, &t_vertex) || !locator.FirstHit(ray, &hit)) continue;
-      double u = hit.u, v = hit.v, t = hit.t, d;
+      if (!RayThrough(proj, vertex, &ray, &t_vertex)) continue;
+      double u, v, d;
       if (options.refine) {
-        if (!RefineHit(surface, ray, tolerance, &u, &v, &t)) {
-          ++failures[task];
-          continue;
+        SurfaceHit hit = tracer->FirstHit(ray);
+        if (hit.kind == HitKind::kNone) {
+          // Off the tessellation (its chords cut inside the paper's near the border, say): the
+          // paper's triangle hit, exact if a root lies there, approximate otherwise.
+          TriangleHit paper;
+          if (!locator.FirstHit(ray, &paper)) continue;
+          hit = {HitKind::kApproximate, paper.u, paper.v, paper.t};
+          double uu = hit.u, vv = hit.v, tt = hit.t;
+          if (SolveOnRay(surface, ray, tracer->tolerance(), &uu, &vv, &tt)) {
+            hit = {HitKind::kExact, uu, vv, tt};
+          }
         }
-        d = t - t_vertex;  // S(u, v) is on the ray, so V = S + d [P_c - S]_I exactly
+        approximate[i] = hit.kind == HitKind::kApproximate;
+        u = hit.u;
+        v = hit.v;
+        d = hit.t - t_vertex;  // exact hits: S(u, v) is on the ray, so V = S + d [P_c - S]_I
       } else {
+        TriangleHit hit;
+        if (!locator.FirstHit(ray, &hit)) continue;
+        u = hit.u;
+        v = hit.v;
         // Equation (8), signed: positive where the vertex lies between P_c and the hand.
         const double len = glm::length(vertex - surface.Evaluate(u, v));
-        d = (t >= t_vertex) ? len : -len;
+        d = (hit.t >= t_vertex) ? len : -len;
       }
       const float fu = float(u), fv = float(v);
       b.uv[2 * i] = fu;
@@ -228,7 +279,14 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
       b.mapped[i] = 1;
     }
   });
-  for (std::size_t f : failures) b.refine_failures += f;
+  if (options.refine) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (approximate[i]) b.fallback_index.push_back(std::uint32_t(i));
+    }
+    // The parallel mode's kernel adds Delta S to the rest position, which is exact at the bind
+    // pose by construction; the central mode's rebuilds V from S and d, so it needs them.
+    if (central) AddCorrections(&b, vertices, n, surface, proj, approximate);
+  }
   b.Schedule();
   return b;
 }

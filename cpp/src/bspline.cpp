@@ -4,6 +4,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "handsculpt/limits.hpp"
+
 namespace handsculpt {
 
 void ValidateParameters(const Parameters& p, const char* name) {
@@ -22,6 +24,13 @@ void ValidateParameters(const Parameters& p, const char* name) {
       throw std::invalid_argument(std::string(name) + ": parameters must strictly increase, but [" +
                                   std::to_string(i - 1) + "] = " + std::to_string(p[i - 1]) +
                                   " >= [" + std::to_string(i) + "] = " + std::to_string(p[i]));
+    }
+    if (p[i] - p[i - 1] < kMinParameterStep) {
+      throw std::invalid_argument(
+          std::string(name) + ": parameters [" + std::to_string(i - 1) + "] and [" +
+          std::to_string(i) + "] are " + ShortNumber(p[i] - p[i - 1]) +
+          " apart, less than the 0.0001 accepted (a binding stores u and v in float32, which "
+          "cannot tell the points of so narrow a span apart)");
     }
   }
 }

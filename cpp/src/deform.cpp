@@ -7,8 +7,10 @@
 // blocks that change patch too often (a shuffled mesh) are visited in patch order through the
 // block-local index list, gathering vertex data instead.
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <glm/geometric.hpp>
 #include <stdexcept>
 #include <string>
@@ -163,14 +165,20 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
   const Parameters& pu = b.params_u;
   const Parameters& pv = b.params_v;
 
+  // The rest corrections rebuild the bind pose of the central mode's formula; the parallel mode's
+  // adds Delta S to the rest position and needs none.
+  const bool corrected = central && !b.correction_index.empty();
+  std::atomic<std::size_t> first_bad_block{std::numeric_limits<std::size_t>::max()};
+
   ParallelFor(b.blocks.size(), [&](std::size_t blk) {
     const BlockSchedule& schedule = b.blocks[blk];
     const std::size_t base = blk * kDeformBlock;
+    const std::size_t len = std::min(kDeformBlock, n - base);
     const BlockData d{b.uv.data() + 2 * base, b.distance.data() + base,
                       b.weight.data() + base, vertices + 3 * base,
                       out + 3 * base,         output == DeformOutput::kPositions ? 1.0f : 0.0f};
     const std::uint16_t* order = b.order.data() + base;
-    if (schedule.sorted) PrefetchBlock(d, std::min(kDeformBlock, n - base));
+    if (schedule.sorted) PrefetchBlock(d, len);
     for (std::uint32_t r = 0; r < schedule.run_count; ++r) {
       const Run& run = b.runs[schedule.first_run + r];
       const int count = run.count;
@@ -199,7 +207,29 @@ void Deform(const Binding& b, const float* vertices, std::size_t n, const HandSu
         kern.parallel_run(f, d, run.begin, count);
       }
     }
+    if (corrected) {
+      for (std::uint32_t k = b.block_corrections[blk]; k < b.block_corrections[blk + 1]; ++k) {
+        const std::size_t i = b.correction_index[k] - base;
+        for (int a = 0; a < 3; ++a) d.out[3 * i + a] += b.correction[3 * k + a];
+      }
+    }
+    // The block's rest positions are still in cache: checking them here costs little.
+    if (kern.count_non_finite(d.rest, 3 * len) > 0) {
+      std::size_t seen = first_bad_block.load();
+      while (blk < seen && !first_bad_block.compare_exchange_weak(seen, blk)) {
+      }
+    }
   });
+  const std::size_t bad = first_bad_block.load();
+  if (bad != std::numeric_limits<std::size_t>::max()) {
+    std::size_t i = bad * kDeformBlock;
+    while (std::isfinite(vertices[3 * i]) && std::isfinite(vertices[3 * i + 1]) &&
+           std::isfinite(vertices[3 * i + 2])) {
+      ++i;
+    }
+    throw std::invalid_argument("vertices: row " + std::to_string(i) +
+                                " is not finite (the rest positions must be)");
+  }
 }
 
 }  // namespace handsculpt

@@ -1,9 +1,12 @@
 #include "handsculpt/grid.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <glm/geometric.hpp>
 #include <stdexcept>
 #include <string>
+
+#include "handsculpt/limits.hpp"
 
 namespace handsculpt {
 
@@ -11,10 +14,17 @@ template <std::size_t N>
 void ValidateFinite(const std::array<glm::dvec3, N>& points, const char* name) {
   for (std::size_t k = 0; k < N; ++k) {
     const glm::dvec3& p = points[k];
+    const std::size_t side = static_cast<std::size_t>(std::lround(std::sqrt(double(N))));
+    const std::string where = std::string(name) + ": point [" + std::to_string(k / side) + ", " +
+                              std::to_string(k % side) + "]";
     if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) {
-      const std::size_t side = static_cast<std::size_t>(std::lround(std::sqrt(double(N))));
-      throw std::invalid_argument(std::string(name) + ": point [" + std::to_string(k / side) +
-                                  ", " + std::to_string(k % side) + "] is not finite");
+      throw std::invalid_argument(where + " is not finite");
+    }
+    const double largest = std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+    if (largest > kMaxCoordinate) {
+      throw std::invalid_argument(where + " has a coordinate of magnitude " +
+                                  ShortNumber(largest) + ", beyond the 1e+30 accepted (the "
+                                  "kernels work in float32)");
     }
   }
 }

@@ -28,12 +28,23 @@ glm::dvec3 AnyPerpendicular(const glm::dvec3& n) {
 
 }  // namespace
 
-std::array<int, 3> TriangleCorners(int triangle) {
+std::array<int, 3> TriangleCorners(int triangle) { return TriangleCorners(triangle, kGridSize); }
+
+std::array<int, 3> TriangleCorners(int triangle, int cols) {
   const int quad = triangle / 2, h = triangle % 2;
-  const int i = quad / kSpanCount, j = quad % kSpanCount;
-  auto g = [](int a, int b) { return a * kGridSize + b; };
+  const int i = quad / (cols - 1), j = quad % (cols - 1);
+  auto g = [cols](int a, int b) { return a * cols + b; };
   if (h == 0) return {g(i, j), g(i, j + 1), g(i + 1, j + 1)};
   return {g(i, j), g(i + 1, j + 1), g(i + 1, j)};
+}
+
+GridMesh HandMesh(const Grid7& grid, const Parameters& u, const Parameters& v) {
+  GridMesh mesh;
+  mesh.rows = mesh.cols = kGridSize;
+  mesh.points.assign(grid.begin(), grid.end());
+  mesh.u.assign(u.begin(), u.end());
+  mesh.v.assign(v.begin(), v.end());
+  return mesh;
 }
 
 bool IntersectTriangle(const Ray& ray, const glm::dvec3& a, const glm::dvec3& b,
@@ -71,7 +82,11 @@ bool Barycentric2D(const glm::dvec2& q, const glm::dvec2& a, const glm::dvec2& b
 HandLocator::HandLocator(const Grid7& grid, const Parameters& u, const Parameters& v,
                          const Projection& proj, const glm::dvec3& palm_center,
                          const glm::dvec3& palm_normal)
-    : mode_(proj.mode), grid_(grid), u_(u), v_(v) {
+    : HandLocator(HandMesh(grid, u, v), proj, palm_center, palm_normal) {}
+
+HandLocator::HandLocator(GridMesh mesh, const Projection& proj, const glm::dvec3& palm_center,
+                         const glm::dvec3& palm_normal)
+    : mode_(proj.mode), mesh_(std::move(mesh)) {
   normal_ = palm_normal;
   if (mode_ == ProjectionMode::kCentral) {
     origin_ = proj.center;
@@ -97,14 +112,21 @@ HandLocator::HandLocator(const Grid7& grid, const Parameters& u, const Parameter
   e1_ = AnyPerpendicular(normal_);
   e2_ = glm::cross(normal_, e1_);
 
-  for (int k = 0; k < kGridSize * kGridSize; ++k) projected_[k] = ProjectPoint(grid_[k], &base_[k]);
+  const std::size_t points = mesh_.points.size();
+  base_.assign(points, glm::dvec2(0.0));
+  projected_.assign(points, 0);
+  for (std::size_t k = 0; k < points; ++k) projected_[k] = ProjectPoint(mesh_.points[k], &base_[k]);
+  // About one to four triangles a bin: 16 bins a side for the 72 triangles of the hand model,
+  // more for a finer tessellation.
+  const int triangles = mesh_.triangle_count();
+  bins_ = std::clamp(int(std::lround(1.5 * std::sqrt(double(triangles)))), 16, 128);
 
   // Bounding box of the projectable triangles, then their bins.
   std::vector<int> projectable;
   lo_ = glm::dvec2(std::numeric_limits<double>::infinity());
   hi_ = -lo_;
-  for (int tri = 0; tri < kTriangleCount; ++tri) {
-    const auto c = TriangleCorners(tri);
+  for (int tri = 0; tri < triangles; ++tri) {
+    const auto c = TriangleCorners(tri, mesh_.cols);
     if (!(projected_[c[0]] && projected_[c[1]] && projected_[c[2]])) {
       always_.push_back(tri);
       continue;
@@ -115,16 +137,16 @@ HandLocator::HandLocator(const Grid7& grid, const Parameters& u, const Parameter
       hi_ = glm::max(hi_, base_[k]);
     }
   }
-  bin_start_.assign(kBins * kBins + 1, 0);
+  bin_start_.assign(bins_ * bins_ + 1, 0);
   if (projectable.empty()) return;
   const glm::dvec2 extent = glm::max(hi_ - lo_, glm::dvec2(1e-300));
-  inv_cell_ = double(kBins) / extent;
+  inv_cell_ = double(bins_) / extent;
   auto bin_range = [&](int tri, int* x0, int* x1, int* y0, int* y1) {
-    const auto c = TriangleCorners(tri);
+    const auto c = TriangleCorners(tri, mesh_.cols);
     glm::dvec2 a = glm::min(glm::min(base_[c[0]], base_[c[1]]), base_[c[2]]);
     glm::dvec2 b = glm::max(glm::max(base_[c[0]], base_[c[1]]), base_[c[2]]);
     auto cell = [&](double x, double lo, double inv) {
-      return std::clamp(int(std::floor((x - lo) * inv)), 0, kBins - 1);
+      return std::clamp(int(std::floor((x - lo) * inv)), 0, bins_ - 1);
     };
     // Widen by the edge tolerance's reach so that rays grazing a bin border keep their triangle.
     const glm::dvec2 pad = 1e-9 * extent;
@@ -133,21 +155,21 @@ HandLocator::HandLocator(const Grid7& grid, const Parameters& u, const Parameter
     *y0 = cell(a.y - pad.y, lo_.y, inv_cell_.y);
     *y1 = cell(b.y + pad.y, lo_.y, inv_cell_.y);
   };
-  std::vector<int> counts(kBins * kBins, 0);
+  std::vector<int> counts(bins_ * bins_, 0);
   for (int tri : projectable) {
     int x0, x1, y0, y1;
     bin_range(tri, &x0, &x1, &y0, &y1);
     for (int y = y0; y <= y1; ++y)
-      for (int x = x0; x <= x1; ++x) ++counts[y * kBins + x];
+      for (int x = x0; x <= x1; ++x) ++counts[y * bins_ + x];
   }
-  for (int b = 0; b < kBins * kBins; ++b) bin_start_[b + 1] = bin_start_[b] + counts[b];
+  for (int b = 0; b < bins_ * bins_; ++b) bin_start_[b + 1] = bin_start_[b] + counts[b];
   bin_items_.resize(bin_start_.back());
   std::vector<int> fill(bin_start_.begin(), bin_start_.end() - 1);
   for (int tri : projectable) {
     int x0, x1, y0, y1;
     bin_range(tri, &x0, &x1, &y0, &y1);
     for (int y = y0; y <= y1; ++y)
-      for (int x = x0; x <= x1; ++x) bin_items_[fill[y * kBins + x]++] = tri;
+      for (int x = x0; x <= x1; ++x) bin_items_[fill[y * bins_ + x]++] = tri;
   }
 }
 
@@ -171,44 +193,59 @@ bool HandLocator::ProjectRay(const Ray& ray, glm::dvec2* q) const {
   return ProjectPoint(ray.origin, q);
 }
 
-void HandLocator::Test(int tri, const Ray& ray, const glm::dvec2* q, TriangleHit* best) const {
-  const auto c = TriangleCorners(tri);
+bool HandLocator::Hit(int tri, const Ray& ray, const glm::dvec2* q, TriangleHit* hit) const {
+  const auto c = TriangleCorners(tri, mesh_.cols);
   if (q != nullptr) {  // pass 1: is the projection inside the base-mesh triangle?
     double b1, b2;
-    if (!Barycentric2D(*q, base_[c[0]], base_[c[1]], base_[c[2]], &b1, &b2)) return;
-    if (b1 < -kEdgeTolerance || b2 < -kEdgeTolerance || b1 + b2 > 1.0 + kEdgeTolerance) return;
+    if (!Barycentric2D(*q, base_[c[0]], base_[c[1]], base_[c[2]], &b1, &b2)) return false;
+    if (b1 < -kEdgeTolerance || b2 < -kEdgeTolerance || b1 + b2 > 1.0 + kEdgeTolerance) {
+      return false;
+    }
   }
   // Pass 2: the real hit on the 3D triangle.
   double t, b1, b2;
-  if (!IntersectTriangle(ray, grid_[c[0]], grid_[c[1]], grid_[c[2]], &t, &b1, &b2)) return;
-  if (best->triangle >= 0 && !(t < best->t)) return;
+  const std::vector<glm::dvec3>& p = mesh_.points;
+  if (!IntersectTriangle(ray, p[c[0]], p[c[1]], p[c[2]], &t, &b1, &b2)) return false;
   b1 = std::clamp(b1, 0.0, 1.0);
   b2 = std::clamp(b2, 0.0, 1.0 - b1);
   const double b0 = 1.0 - b1 - b2;
-  auto pu = [&](int k) { return u_[k / kGridSize]; };
-  auto pv = [&](int k) { return v_[k % kGridSize]; };
-  best->triangle = tri;
-  best->t = t;
-  best->b1 = b1;
-  best->b2 = b2;
-  best->u = std::clamp(b0 * pu(c[0]) + b1 * pu(c[1]) + b2 * pu(c[2]), 0.0, 1.0);
-  best->v = std::clamp(b0 * pv(c[0]) + b1 * pv(c[1]) + b2 * pv(c[2]), 0.0, 1.0);
+  auto pu = [&](int k) { return mesh_.u[k / mesh_.cols]; };
+  auto pv = [&](int k) { return mesh_.v[k % mesh_.cols]; };
+  hit->triangle = tri;
+  hit->t = t;
+  hit->b1 = b1;
+  hit->b2 = b2;
+  hit->u = std::clamp(b0 * pu(c[0]) + b1 * pu(c[1]) + b2 * pu(c[2]), 0.0, 1.0);
+  hit->v = std::clamp(b0 * pv(c[0]) + b1 * pv(c[1]) + b2 * pv(c[2]), 0.0, 1.0);
+  return true;
 }
 
-bool HandLocator::FirstHit(const Ray& ray, TriangleHit* hit) const {
-  TriangleHit best;
+void HandLocator::Test(int tri, const Ray& ray, const glm::dvec2* q, TriangleHit* best) const {
+  TriangleHit hit;
+  if (!Hit(tri, ray, q, &hit)) return;
+  if (best->triangle >= 0 && !(hit.t < best->t)) return;
+  *best = hit;
+}
+
+template <typename Visit>
+void HandLocator::Candidates(const Ray& ray, Visit visit) const {
   glm::dvec2 q;
   if (!bin_items_.empty() && ProjectRay(ray, &q)) {
     const glm::dvec2 r = (q - lo_) * inv_cell_;
     // Outside the base mesh's box (with a margin of one bin) no projectable triangle holds q.
-    if (r.x >= -1.0 && r.y >= -1.0 && r.x <= kBins + 1.0 && r.y <= kBins + 1.0) {
-      const int bx = std::clamp(int(std::floor(r.x)), 0, kBins - 1);
-      const int by = std::clamp(int(std::floor(r.y)), 0, kBins - 1);
-      const int b = by * kBins + bx;
-      for (int k = bin_start_[b]; k < bin_start_[b + 1]; ++k) Test(bin_items_[k], ray, &q, &best);
+    if (r.x >= -1.0 && r.y >= -1.0 && r.x <= bins_ + 1.0 && r.y <= bins_ + 1.0) {
+      const int bx = std::clamp(int(std::floor(r.x)), 0, bins_ - 1);
+      const int by = std::clamp(int(std::floor(r.y)), 0, bins_ - 1);
+      const int b = by * bins_ + bx;
+      for (int k = bin_start_[b]; k < bin_start_[b + 1]; ++k) visit(bin_items_[k], &q);
     }
   }
-  for (int tri : always_) Test(tri, ray, nullptr, &best);
+  for (int tri : always_) visit(tri, nullptr);
+}
+
+bool HandLocator::FirstHit(const Ray& ray, TriangleHit* hit) const {
+  TriangleHit best;
+  Candidates(ray, [&](int tri, const glm::dvec2* q) { Test(tri, ray, q, &best); });
   if (best.triangle < 0) return false;
   *hit = best;
   return true;

@@ -1,9 +1,13 @@
 #include "handsculpt/projection.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <glm/geometric.hpp>
 #include <limits>
 #include <stdexcept>
+#include <string>
+
+#include "handsculpt/limits.hpp"
 
 namespace handsculpt {
 namespace {
@@ -16,6 +20,11 @@ bool Finite(const glm::dvec3& p) {
 
 Projection Projection::Central(const glm::dvec3& center) {
   if (!Finite(center)) throw std::invalid_argument("center: expected 3 finite coordinates");
+  const double largest = std::max({std::abs(center.x), std::abs(center.y), std::abs(center.z)});
+  if (largest > kMaxCoordinate) {
+    throw std::invalid_argument("center: a coordinate of magnitude " + ShortNumber(largest) +
+                                " is beyond the 1e+30 accepted (the kernels work in float32)");
+  }
   Projection p;
   p.mode = ProjectionMode::kCentral;
   p.center = center;

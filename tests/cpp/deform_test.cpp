@@ -190,9 +190,14 @@ TEST(DeformTest, RefinedBindingPutsTheSurfacePointOnTheRay) {
       Projection::Central(hand.PalmCenter() + kCenterDistance * hand.PalmNormal());
   const Binding b = Bind(cloud.data(), kCount, hand, proj);
   const double tol = kRoundTripTolerance * Extent(hand.grid());
+  // Only approximate hits carry a rest correction here (the hand is far from P_c).
+  EXPECT_EQ(b.correction_index, b.fallback_index);
+  EXPECT_LT(b.fallback_count(), b.mapped_count() / 50);
+  std::vector<bool> corrected(kCount, false);
+  for (std::uint32_t k : b.correction_index) corrected[k] = true;
   for (std::size_t k = 0; k < kCount; ++k) {
-    if (!b.mapped[k]) continue;
-    // When evaluating S(u, v) at the stored parameters.
+    if (!b.mapped[k] || corrected[k]) continue;
+    // When evaluating S(u, v) at the stored parameters of an exact hit.
     const glm::dvec3 s = hand.Evaluate(b.uv[2 * k], b.uv[2 * k + 1]);
     const glm::dvec3 v = Vertex(cloud, k);
     // Then V = S + d [P_c - S]_I (equation 7 at the bind pose, with the signed distance).
@@ -258,8 +263,14 @@ TEST(DeformTest, CentralModeFollowsEquationSeven) {
       std::vector<float> out(3 * kCount);
       Deform(b, cloud.data(), kCount, posed, proj, out.data());
 
-      // Then V' = wt (S' + d [P_c - S']_I) + (1 - wt) V for mapped vertices.
+      // Then V' = wt (S' + d [P_c - S']_I) + (1 - wt) V + c for mapped vertices, c the
+      // vertex's rest correction (zero for most).
       const double tol = kFloatTolerance * Extent(posed.grid());
+      std::vector<glm::dvec3> correction(kCount, glm::dvec3(0.0));
+      for (std::size_t j = 0; j < b.correction_index.size(); ++j) {
+        correction[b.correction_index[j]] = glm::dvec3(
+            b.correction[3 * j], b.correction[3 * j + 1], b.correction[3 * j + 2]);
+      }
       for (std::size_t k = 0; k < kCount; ++k) {
         const glm::dvec3 v = Vertex(cloud, k);
         if (!b.mapped[k]) {
@@ -269,7 +280,8 @@ TEST(DeformTest, CentralModeFollowsEquationSeven) {
         const glm::dvec3 s = posed.Evaluate(b.uv[2 * k], b.uv[2 * k + 1]);
         const glm::dvec3 moved = s + double(b.distance[k]) * glm::normalize(proj.center - s);
         const double wt = b.weight[k];
-        EXPECT_LT(glm::length(Vertex(out, k) - (wt * moved + (1.0 - wt) * v)), tol) << k;
+        const glm::dvec3 expected = wt * moved + (1.0 - wt) * v + correction[k];
+        EXPECT_LT(glm::length(Vertex(out, k) - expected), tol) << k;
       }
     }
   }
@@ -393,7 +405,7 @@ TEST(DeformTest, ResultsDoNotDependOnThreadCount) {
   EXPECT_TRUE(same(one.binding.weight, four.binding.weight));
   EXPECT_TRUE(same(one.binding.mapped, four.binding.mapped));
   EXPECT_TRUE(same(one.binding.patch, four.binding.patch));
-  EXPECT_EQ(one.binding.refine_failures, four.binding.refine_failures);
+  EXPECT_EQ(one.binding.fallback_index, four.binding.fallback_index);
   EXPECT_TRUE(same(one.central, four.central));
   EXPECT_TRUE(same(one.parallel, four.parallel));
   // And the deformation is not the identity (so the comparison covers real work).

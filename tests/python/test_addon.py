@@ -259,8 +259,9 @@ def test_panel_is_registered_in_the_sidebar(addon, scene):
         assert sub.poll(bpy.context)
     settings = scene.handsculpt
     settings.status_rate_hz, settings.status_frame_ms, settings.status_mapped = 99.6, 3.25, 12345
+    settings.status_fallback, settings.status_unmapped = 45, 6789
     assert sys.modules[addon.name + ".panel"]._status_line(settings) == \
-        "100 Hz · 3.2 ms · 12,345 mapped"
+        "100 Hz · 3.2 ms · 12,345 mapped (12,300 exact, 45 fallback) · 6,789 unmapped"
 
 
 def test_panel_names_only_real_properties_and_operators(addon, scene):

@@ -91,15 +91,17 @@ def test_refined_hit_lies_on_the_ray_and_recovers_the_vertex(surface, rng, mode)
     proj = projections(surface)[mode]
     vertices = cloud_in_front(surface, 3000, rng)
     b = hs.bind(vertices, surface, proj)
-    m = b.mapped
-    assert m.mean() > 0.5
-    # Newton fails only where the ray meets a triangle but passes just outside the spline's curved
-    # outer edge: those vertices are left unmapped, and their weight there was ~0 anyway.
+    assert b.mapped.mean() > 0.5
+    # Every vertex the paper's triangles map is mapped; the few whose exact hit fails (rays that
+    # pass just outside the spline's curved outer edge) are mapped by the fallback.
     paper = hs.bind(vertices, surface, proj, refine=False)
-    failed = paper.mapped & ~m
-    assert b.refine_failures == failed.sum() < 0.01 * len(m)
-    assert np.all(paper.weight[failed] < 0.1)
-    np.testing.assert_array_equal(m | failed, paper.mapped)
+    assert np.all(b.mapped[paper.mapped])
+    fallback = np.zeros(len(vertices), bool)
+    fallback[b.fallback_index] = True
+    assert np.all(b.mapped[fallback])
+    assert b.exact_count + b.fallback_count == b.mapped_count
+    assert b.fallback_count < 0.01 * len(vertices)
+    m = b.mapped & ~fallback  # the exact hits
     s = surface.evaluate(b.uv[m].astype(np.float64))
     origins, directions, _ = rays(proj, vertices[m])
     w = s - origins
@@ -157,7 +159,11 @@ def test_deform_is_equation_7_with_border_weights_for_a_moved_centre(surface, rn
     to_c = moved.center - s
     target = s + b.distance[m, None] * to_c / np.linalg.norm(to_c, axis=1)[:, None]
     w = b.weight[m, None]
-    np.testing.assert_allclose(out[m], w * target + (1 - w) * vertices[m], atol=POSITION_TOL)
+    # Vertices with a rest correction (here the fallback ones) add it.
+    correction = np.zeros_like(vertices)
+    correction[b.correction_index] = b.correction
+    np.testing.assert_allclose(out[m], w * target + (1 - w) * vertices[m] + correction[m],
+                               atol=POSITION_TOL)
     np.testing.assert_array_equal(out[~m], vertices[~m])
 
 

@@ -222,12 +222,25 @@ def test_deform_rejects_out_overlapping_the_rest_positions(surface, bound):
 @pytest.mark.parametrize(
     "field, value, match",
     [
-        ("uv", lambda a: a[:-1], r"uv: expected shape \(100, 2\), got \(99, 2\)"),
+        ("uv", lambda a: a[:-1], "uv: has 99 rows, the other per-vertex arrays 100"),
+        ("distance", lambda a: a[:-1], "distance: has 99 rows, the other per-vertex arrays 100"),
         ("uv", lambda a: a + 2.0, r"uv: row 0 is outside \[0, 1\]\^2"),
         ("distance", lambda a: np.where(np.arange(len(a)) == 3, np.nan, a), "distance: row 3 is not finite"),
         ("weight", lambda a: a * 0 + 2.0, r"weight: row 0 is outside \[0, 1\]"),
-        ("weight", lambda a: a[:, None], r"weight: expected shape \(100,\), got \(100, 1\)"),
-        ("mapped", lambda a: a.astype(np.uint8) * 2, "mapped: row .* is not 0 or 1"),
+        ("weight", lambda a: a[:, None], r"weight: expected shape \(n,\), got \(100, 1\)"),
+        ("mapped", lambda a: a.astype(np.uint8) * 2, r"mapped: row \d+ is 2, expected booleans"),
+        # Never wrapped (256 would become 0) or truncated (0.7 would become 0).
+        ("mapped", lambda a: a.astype(np.int64) * 256, r"mapped: row \d+ is 256, expected booleans"),
+        ("mapped", lambda a: a * 0.7, "mapped: expected booleans .* got dtype float64"),
+        ("distance", lambda a: a.astype(np.float64) * 1e39, "distance: row 0 holds .*e\\+.*, beyond float32's range"),
+        ("correction_index", lambda a: np.r_[a[:-1], a[-2]], "correction_index: row .* not a vertex index above the previous one"),
+        ("correction_index", lambda a: np.r_[a[:-1], 100].astype(np.int64), "correction_index: row .* below 100"),
+        ("correction_index", lambda a: np.r_[a[:-1], -1], r"correction_index: expected vertex indices in \[0, 2\^32\)"),
+        ("correction", lambda a: a[:-1], r"correction: expected shape \(\d+, 3\)"),
+        ("correction", lambda a: a + np.nan, "correction: row 0 is not finite"),
+        ("fallback_index", lambda a: np.r_[a, 100], "fallback_index: row .* mapped vertices below 100"),
+        ("fallback_index", lambda a: a[::-1], "fallback_index: row 1 is not a mapped vertex above"),
+        ("refine_failures", lambda a: np.array(-1), "refine_failures: expected a count"),
         ("params_u", lambda a: a[::-1], "params_u: expected 7 parameters from 0 to 1"),
         ("control_points", lambda a: a * np.nan, r"control_points: point \[0, 0\] is not finite"),
         ("projection_mode", lambda a: np.array("sideways"), "projection_mode: expected 'central' or 'parallel'"),
@@ -237,6 +250,11 @@ def test_deform_rejects_out_overlapping_the_rest_positions(surface, bound):
 def test_from_arrays_rejects_bad_fields(bound, field, value, match):
     b, _, _ = bound
     arrays = b.to_arrays()
+    # Valid sparse lists to damage (the fixture's hand may need none).
+    some = np.flatnonzero(arrays["mapped"])[:3].astype(np.uint32)
+    arrays.update(correction_index=some, correction=np.zeros((3, 3), np.float32),
+                  fallback_index=some)
+    hs.Binding.from_arrays(**arrays)
     arrays[field] = value(arrays[field])
     with pytest.raises(ValueError, match=match):
         hs.Binding.from_arrays(**arrays)
@@ -267,3 +285,57 @@ def test_from_palm_follows_the_palm_sign(surface):
         hs.CentralProjection.from_palm(surface, 100.0, palm_sign=0.5)
     with pytest.raises(ValueError, match="palm_sign: expected 1 or -1"):
         hs.ParallelProjection.from_palm(surface, palm_sign=2.0)
+
+
+# --- values beyond float32, rest vertices, parameter steps (issue 10) ------------------------
+
+def test_coordinates_beyond_float32_are_refused_where_they_enter(surface, bound):
+    b, vertices, proj = bound
+    with pytest.raises(ValueError, match=r"center: a coordinate of magnitude 1e\+39 is beyond"):
+        hs.CentralProjection([0.0, 1e39, 0.0])
+    grid = curved_grid7()
+    grid[2, 3, 0] = 1e39
+    with pytest.raises(ValueError, match=r"grid7: point \[2, 3\] has a coordinate of magnitude 1e\+39"):
+        surface.refit(grid)
+    with pytest.raises(ValueError, match=r"grid7: point \[2, 3\]"):
+        hs.HandSurface(grid)
+    far = vertices.astype(np.float64)
+    far[7, 2] = -1e39
+    with pytest.raises(ValueError, match=r"vertices: row 7 holds -1e\+39, beyond float32's range"):
+        hs.bind(far, surface, proj)
+    with pytest.raises(ValueError, match=r"vertices: row 7 holds -1e\+39"):
+        hs.deform(b, far, surface, proj)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("row", [0, 57, 99])
+def test_deform_refuses_non_finite_rest_vertices_naming_the_row(surface, bound, bad, row):
+    b, vertices, proj = bound
+    rest = vertices.copy()
+    rest[row, 1] = bad
+    for offsets in (False, True):
+        with pytest.raises(ValueError, match=rf"vertices: row {row} is not finite"):
+            hs.deform(b, rest, surface, proj, offsets=offsets)
+    # The same binding still deforms the good rest positions.
+    assert np.isfinite(hs.deform(b, vertices, surface, proj)).all()
+
+
+def test_deform_finds_the_first_bad_row_among_many_blocks(surface, rng):
+    proj = hs.CentralProjection.from_palm(surface, 150.0)
+    vertices = cloud_in_front(surface, 40_000, rng)
+    b = hs.bind(vertices, surface, proj)
+    rest = vertices.copy()
+    rest[[33_000, 20_001, 39_999], 0] = np.nan
+    with pytest.raises(ValueError, match="vertices: row 20001 is not finite"):
+        hs.deform(b, rest, surface, proj)
+
+
+@pytest.mark.parametrize("step", [1e-9, 5e-5])
+def test_parameters_closer_than_the_minimum_step_are_refused(step):
+    u = np.array([0.0, 0.2, 0.2 + step, 0.5, 0.7, 0.9, 1.0])
+    with pytest.raises(ValueError, match=r"u: parameters \[1\] and \[2\] are .* apart, less than "
+                                         r"the 0.0001 accepted \(a binding stores u and v in float32"):
+        hs.HandSurface(curved_grid7(), u, np.linspace(0, 1, 7))
+    ok = u.copy()
+    ok[2] = 0.2 + 1.01e-4
+    hs.HandSurface(curved_grid7(), ok, np.linspace(0, 1, 7))

@@ -18,9 +18,11 @@ enum class Ramp {
 };
 
 struct BindOptions {
-  // Refine the triangle hit with Newton steps so that S(u, v) lies exactly on the ray; with the
-  // hand at its bind pose deformation then returns every vertex where it was. false reproduces
-  // the paper (S(u, v) of the barycentric (u, v) is off the ray).
+  // The exact hit (exact_hit.hpp): (u, v) where the ray first meets the spline surface, so that
+  // S(u, v) lies on the ray, plus a stored rest correction wherever the float32 deformation at
+  // the bind pose would not give the vertex back to within kRestTolerance; with the hand at its
+  // bind pose deformation then returns every vertex where it was. false reproduces the paper
+  // (S(u, v) of the barycentric (u, v) of the triangle hit is off the ray).
   bool refine = true;
   Ramp ramp = Ramp::kLinear;
 };
@@ -62,25 +64,51 @@ struct Binding {
   std::vector<Run> runs;              // every block's runs, block after block
   std::vector<BlockSchedule> blocks;  // one per kDeformBlock vertices
 
+  // Rest corrections (refined central bindings): vertex correction_index[k] (strictly increasing)
+  // gets correction[3k..3k+2] added to its deformed position (or offset) in the central mode, so
+  // that the bind pose gives it back exactly and the vertex moves by w (V'(hand) - V'(bind
+  // hand)): the vertices whose exact hit failed (mapped by the nearest tessellation hit or the
+  // paper's triangle hit instead) and those whose float32 deformation at the bind pose is off by
+  // more than kRestTolerance.
+  std::vector<std::uint32_t> correction_index;
+  std::vector<float> correction;
+  // Derived by Schedule(): block b's corrections are [block_corrections[b], [b + 1]).
+  std::vector<std::uint32_t> block_corrections;
+
   Parameters params_u{}, params_v{};  // the surface parameters the uv refer to
   ControlNet control_points{};        // the bind-pose control net (parallel mode and fallbacks)
   Projection projection;              // the bind-time projection
   bool refined = true;
-  std::size_t refine_failures = 0;  // vertices left unmapped because Newton did not converge
+  // Mapped vertices whose exact hit failed (refined bindings), strictly increasing: the ray
+  // crosses the surface's tessellation where no root of S(u, v) = ray(t) lies close by (it
+  // grazes the surface, or meets it only beyond the domain's edge), or it misses the tessellation
+  // but meets the paper's triangles. They are mapped by that nearest hit, with a rest correction
+  // in the central mode. The other mapped vertices of a refined binding are exact.
+  std::vector<std::uint32_t> fallback_index;
+  // Distance from P_c to the bind-time hand surface (central bindings; infinity otherwise).
+  double center_clearance = 0.0;
 
   std::size_t size() const { return distance.size(); }
   std::size_t mapped_count() const;
+  std::size_t fallback_count() const { return fallback_index.size(); }
 
-  // Checks a binding restored from saved arrays (sizes, finiteness, ranges), then Schedule()s it.
+  // Checks a binding restored from saved arrays (sizes, finiteness, float32 ranges, the
+  // corrections' indices), then Schedule()s it.
   // Throws std::invalid_argument naming the offending field.
   void Validate();
 
-  // Derives patch, order, runs and blocks from uv and mapped (Bind and Validate call it).
+  // Derives patch, order, runs, blocks and block_corrections from uv, mapped and
+  // correction_index (Bind and Validate call it).
   void Schedule();
 };
 
+// The bind-pose error a vertex may keep without a rest correction, relative to the mesh's size
+// (the diagonal of its bounding box) or to the float32 resolution of its coordinates if larger.
+inline constexpr double kRestTolerance = 1e-6;
+
 // Maps n vertices (xyz, flat) onto the hand. Threaded; results do not depend on the thread count.
-// Throws std::invalid_argument on non-finite vertices or a hand without a palm plane.
+// Throws std::invalid_argument on non-finite vertices (or beyond float32's range) or a hand
+// without a palm plane.
 Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
              const Projection& proj, const BindOptions& options = {});
 
@@ -96,7 +124,7 @@ const char* KernelIsa();
 // floats, which must not overlap vertices). vertices are the rest positions the binding was made
 // from; proj may differ from the bind-time projection. Threaded, allocation-free, identical for any
 // thread count. Throws std::invalid_argument if n or the surface's parameters do not match the
-// binding.
+// binding, or when a rest vertex is not finite (out is then unspecified).
 void Deform(const Binding& binding, const float* vertices, std::size_t n,
             const HandSurface& surface, const Projection& proj, float* out,
             DeformOutput output = DeformOutput::kPositions);

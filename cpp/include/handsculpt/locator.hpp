@@ -20,10 +20,25 @@ namespace handsculpt {
 // 6 x 6 quads of two triangles each.
 inline constexpr int kTriangleCount = kSpanCount * kSpanCount * 2;
 
+// A rows x cols grid of points with a surface parameter per row (u) and per column (v),
+// triangulated as the paper triangulates the 7x7 hand grid: the hand model itself, or a finer
+// tessellation of the spline surface.
+struct GridMesh {
+  int rows = 0, cols = 0;
+  std::vector<glm::dvec3> points;  // rows * cols, row-major
+  std::vector<double> u, v;        // rows, cols
+  int triangle_count() const { return 2 * (rows - 1) * (cols - 1); }
+};
+
+// The 7x7 hand grid with its parameters as a GridMesh.
+GridMesh HandMesh(const Grid7& grid, const Parameters& u, const Parameters& v);
+
 // The corners of triangle k = (i * 6 + j) * 2 + h as grid indices i * 7 + j:
 // h = 0: J(i,j), J(i,j+1), J(i+1,j+1); h = 1: J(i,j), J(i+1,j+1), J(i+1,j) (the paper's
 // tri_{i,j,#}).
 std::array<int, 3> TriangleCorners(int triangle);
+// The same for a grid of `cols` columns.
+std::array<int, 3> TriangleCorners(int triangle, int cols);
 
 // Where a ray meets a triangle of the hand model.
 struct TriangleHit {
@@ -51,6 +66,9 @@ class HandLocator {
   // projection cannot map onto pi (a parallel direction lying in pi, P_c in pi).
   HandLocator(const Grid7& grid, const Parameters& u, const Parameters& v, const Projection& proj,
               const glm::dvec3& palm_center, const glm::dvec3& palm_normal);
+  // The same for any triangulated grid (a tessellation of the spline, say).
+  HandLocator(GridMesh mesh, const Projection& proj, const glm::dvec3& palm_center,
+              const glm::dvec3& palm_normal);
 
   // The first hit of the ray on the triangulated hand (smallest t >= ray.t_min).
   bool FirstHit(const Ray& ray, TriangleHit* hit) const;
@@ -63,22 +81,23 @@ class HandLocator {
   const std::vector<int>& always_tested() const { return always_; }
 
  private:
-  // Bins per side of the acceleration grid over the base mesh: 72 triangles spread over 256 bins
-  // leaves 1 to 4 candidates a bin on a typical hand.
-  static constexpr int kBins = 16;
-
   bool ProjectPoint(const glm::dvec3& x, glm::dvec2* q) const;
+  // The hit of `triangle` (pass 1 first when q is given); false if none.
+  bool Hit(int triangle, const Ray& ray, const glm::dvec2* q, TriangleHit* hit) const;
   void Test(int triangle, const Ray& ray, const glm::dvec2* q, TriangleHit* best) const;
+  // Calls visit(triangle, q or nullptr) for every candidate triangle of the ray.
+  template <typename Visit>
+  void Candidates(const Ray& ray, Visit visit) const;
 
   ProjectionMode mode_;
   glm::dvec3 origin_{0.0};  // P_c (central)
   glm::dvec3 normal_{0.0};  // pi's normal, oriented along the rays
   glm::dvec3 e1_{0.0}, e2_{0.0};
   glm::dvec3 direction_{0.0};  // parallel rays
-  Grid7 grid_;
-  Parameters u_, v_;
-  std::array<glm::dvec2, kGridSize * kGridSize> base_{};  // the 2D base mesh
-  std::array<bool, kGridSize * kGridSize> projected_{};
+  GridMesh mesh_;
+  int bins_ = 16;                  // bins per side of the acceleration grid over the base mesh
+  std::vector<glm::dvec2> base_;   // the 2D base mesh
+  std::vector<char> projected_;    // per point: whether it projects onto pi
   glm::dvec2 lo_{0.0}, hi_{0.0}, inv_cell_{0.0};
   std::vector<int> bin_start_, bin_items_;  // CSR lists of triangles per bin
   std::vector<int> always_;                 // triangles that do not project (tested for all rays)

@@ -122,11 +122,23 @@ void ParallelChunk(const PatchFrame& f, float keep, Gathered* __restrict g, int 
   }
 }
 
+// How many of the count floats are not finite (exponent bits all set: inf or NaN). Integer
+// arithmetic, so that the sum vectorises without reordering floating-point adds.
+std::size_t CountNonFinite(const float* __restrict p, std::size_t count) {
+  std::uint32_t bad = 0;
+  for (std::size_t k = 0; k < count; ++k) {
+    std::uint32_t bits;
+    std::memcpy(&bits, p + k, sizeof(bits));
+    bad += (bits & 0x7f800000u) == 0x7f800000u;
+  }
+  return bad;
+}
+
 #define HS_STRINGIFY2(x) #x
 #define HS_STRINGIFY(x) HS_STRINGIFY2(x)
 
 const Table kTable{HS_STRINGIFY(HS_KERNEL_NS), CentralRun, ParallelRun, CentralChunk,
-                   ParallelChunk};
+                   ParallelChunk, CountNonFinite};
 
 }  // namespace
 

@@ -10,6 +10,9 @@
 // header and compiled into a wider-ISA copy must never be picked by the linker for baseline code.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
+
 
 namespace handsculpt {
 namespace kernels {
@@ -61,6 +64,8 @@ struct Table {
   // Gathered data: o = keep r + w (S + d [c - S]/|c - S| - r), or keep r + w Delta S.
   int (*central_chunk)(const PatchFrame& f, Center c, float keep, Gathered* g, int count);
   void (*parallel_chunk)(const PatchFrame& f, float keep, Gathered* g, int count);
+  // How many of count floats are inf or NaN (the rest positions' check).
+  std::size_t (*count_non_finite)(const float* p, std::size_t count);
 };
 
 namespace v4 {

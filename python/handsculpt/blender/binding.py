@@ -201,6 +201,26 @@ def _stored_method(prop) -> str:
     return str(prop.get("method", "ray"))
 
 
+# The binding's sparse per-vertex lists (rest corrections, fallback vertices), kept in
+# mesh[PROP_KEY] as int32 / float64 arrays, and left out when empty (bindings of 0.1 have none).
+_SPARSE = {"correction_index": (np.int32, np.uint32, (-1,)),
+           "correction": (np.float64, np.float32, (-1, 3)),
+           "fallback_index": (np.int32, np.uint32, (-1,))}
+
+
+def _sparse_props(arrays: dict) -> dict:
+    return {key: np.asarray(arrays[key], dtype=stored).reshape(-1)
+            for key, (stored, _, _) in _SPARSE.items() if len(arrays[key])}
+
+
+def _read_sparse(prop) -> dict:
+    out = {key: np.asarray(prop[key], dtype=stored).reshape(shape).astype(loaded)
+           for key, (stored, loaded, shape) in _SPARSE.items() if key in prop}
+    if "correction_index" in out and "correction" not in out:
+        out["correction"] = np.zeros((0, 3), np.float32)  # from_arrays names the mismatch
+    return out
+
+
 def load_binding(obj) -> Binding | EarlierBinding:
     """The binding stored in obj's mesh: a Binding (method "ray") or an EarlierBinding (method
     "earlier"). BindingMismatch when the mesh's vertex count changed since bind or the stored
@@ -230,7 +250,8 @@ def load_binding(obj) -> Binding | EarlierBinding:
             projection_center=np.asarray(prop["projection_center"], dtype=np.float64),
             projection_direction=np.asarray(prop["projection_direction"], dtype=np.float64),
             refined=bool(prop["refined"]),
-            refine_failures=int(prop["refine_failures"]))
+            refine_failures=int(prop["refine_failures"]),
+            **_read_sparse(prop))
     except KeyError as exc:
         raise _mismatch(obj, f"its binding data is incomplete (no {exc.args[0]})") from None
     except ValueError as exc:
@@ -417,6 +438,8 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
         "projection_direction": np.asarray(arrays["projection_direction"], dtype=np.float64),
         "refined": bool(arrays["refined"]),
         "refine_failures": int(arrays["refine_failures"]),
+        "fallback_count": int(binding.fallback_count),
+        **_sparse_props(arrays),
         # For reference: the bind pose's hand-to-local matrix and 7x7 grid (local units).
         "bind_matrix": matrix.reshape(-1),
         "bind_grid": grid7.reshape(-1),
