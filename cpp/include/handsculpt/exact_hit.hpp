@@ -18,7 +18,7 @@
 namespace handsculpt {
 
 // Quads per span and direction of the tessellation (25 x 25 points, 1152 triangles).
-inline constexpr int kTessellation = 4;
+inline constexpr int kTessellation = 8;
 
 enum class HitKind {
   kNone,         // the ray does not meet the tessellated surface
