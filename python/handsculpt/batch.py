@@ -23,17 +23,33 @@ flush and fsync); --resume truncates the .part to that count and carries on, so 
 is byte-identical to an uninterrupted run's (every frame depends only on the bind and its own
 time). A finished job leaves NAME.json (settings fingerprint, frames, timings); --resume skips a
 job whose NAME.json matches. Jobs are independent and deterministic: results are identical for
-any --jobs and any kernel thread count.
+any --jobs and any kernel thread count. A resumed part is checked first: one whose sidecar
+fingerprint is not this run's (the log, the mesh or a setting changed) or whose header is not this
+job's is restarted from frame 0, one shorter than its sidecar says is cut to its complete frames,
+and leftover .tmp files are removed; each with a warning.
+
+Guards, before anything is written: every number is checked (finite; d_c at least
+MIN_CENTER_DISTANCE_MM from the palm in the central mode); a job whose plan passes --max-frames
+or --max-gb (PlanLimits: a stray timestamp in a log, a huge --fps) is refused with the planned
+frames and bytes, the sample that stretches the range and the option that allows it; so is one
+whose outputs would not fit the free disk space. One run at a time per output folder: run_batch
+holds an OutputLock (fcntl.flock, dropped by the kernel however the run ends, SIGKILL included);
+a second run fails at once naming the first (pid, host, start time).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
+import fcntl
+import gzip
 import hashlib
 import json
 import math
 import os
+import shutil
+import socket
 import struct
 import sys
 import time
@@ -43,9 +59,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "PC2Writer", "FORMATS",
-           "add_arguments", "frame_times", "load_mesh", "make_jobs", "read_pc2", "run_batch",
-           "run_job", "main"]
+__all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "OutputLock", "PC2Writer",
+           "PlanLimits", "FORMATS", "add_arguments", "frame_count", "frame_times", "load_mesh",
+           "make_jobs", "planned_bytes", "read_pc2", "run_batch", "run_job", "main"]
 
 FORMATS = ("pc2", "ply", "blend", "abc", "usd")
 # Frames whose grids are computed together; chunks start at multiples of this absolute frame
@@ -56,9 +72,37 @@ SIDECAR_INTERVAL = 0.5
 # Test hook: a job stops dead (os._exit) after writing this many frames in this process.
 STOP_AFTER_ENV = "HANDSCULPT_BATCH_STOP_AFTER"
 STOP_EXIT_CODE = 75
+# Test hook: a job checkpoints after this many frames and then sleeps (holding the output lock)
+# for up to PAUSE_SECONDS, so that a test can start a second run beside it or kill it.
+PAUSE_AFTER_ENV = "HANDSCULPT_BATCH_PAUSE_AFTER"
+PAUSE_SECONDS = 120.0
 PC2_MAGIC = b"POINTCACHE2\0"
 PC2_HEADER = struct.Struct("<12siiffi")   # magic, version, points, start frame, sample rate, samples
 _FINGERPRINT_VERSION = 1
+# PC2 stores the frame count as an int32.
+PC2_MAX_SAMPLES = 2**31 - 1
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+# Default plan limits (PlanLimits, --max-frames / --max-gb). 1,000,000 frames are 9.3 hours at
+# 30 fps, 2.3 hours at 120 fps: longer than any take, while one stray timestamp at t = 100000 s
+# plans 3,000,001. 100 GB is an hour at 30 fps of a 75,000-vertex mesh; a run meant to be bigger
+# says so with the option.
+MAX_FRAMES = 1_000_000
+MAX_GB = 100.0
+# PLY bytes per file besides the vertices and faces (the header, with room for long counts).
+PLY_HEADER_BYTES = 200
+
+# d_c of the central mode, mm. The API refuses P_c in the palm's plane; the batch places P_c
+# from a float32 Empty and glove data noisy to about a millimetre, so a d_c under 1 mm is in the
+# plane in all but name: tried at 1e-6 mm it left the mesh unmoved in front (+) and threw it
+# 0.2 m behind (-).
+MIN_CENTER_DISTANCE_MM = 1.0
+# Lengths in mm (d_c, the border) beyond a kilometre are typos: P_c that far is the parallel
+# mode, and its float32 scene position would be coarser than 0.1 mm at the default scale.
+MAX_LENGTH_MM = 1e6
+
+# The lock file of an output folder (OutputLock).
+LOCK_NAME = ".handsculpt-batch.lock"
 
 # File suffix -> Blender import operators to try, newest first (Blender 4.2 to 5.0).
 IMPORTERS: dict[str, tuple[tuple[str, str], ...]] = {
@@ -117,7 +161,8 @@ class BatchSettings:
                     raise ValueError(f"{name}: expected a finite number, got {value}")
                 setattr(self, name, value)
         if self.start is not None and self.end is not None and self.end < self.start:
-            raise ValueError(f"end ({self.end}) is before start ({self.start})")
+            raise ValueError(f"end: expected a time at or after start ({self.start}), got "
+                             f"{self.end}")
         formats = []
         for f in self.formats:
             if f not in FORMATS:
@@ -131,13 +176,27 @@ class BatchSettings:
         self.formats = tuple(formats)
         if self.anchor is not None:
             anchor = tuple(float(x) for x in self.anchor)
-            if len(anchor) != 4 or not all(math.isfinite(x) for x in anchor) or anchor[3] == 0:
-                raise ValueError(f"anchor: expected tx,ty,tz,scale (finite, scale not 0), got "
-                                 f"{self.anchor}")
+            # Blender keeps the anchor's location and scale in float32.
+            if len(anchor) != 4 or not all(abs(x) <= FLOAT32_MAX for x in anchor) or \
+                    np.float32(anchor[3]) == 0:
+                raise ValueError(f"anchor: expected tx,ty,tz,scale (finite in float32, scale "
+                                 f"not 0), got {self.anchor}")
             self.anchor = anchor
         self.method = str(self.method)
         self.alpha = float(self.alpha)
         self.bind_settings()                 # validates mode, ramp, parameterisation, method, numbers
+        self.center_distance_mm = float(self.center_distance_mm)
+        self.border_mm = float(self.border_mm)
+        for name in ("center_distance_mm", "border_mm"):
+            if abs(getattr(self, name)) > MAX_LENGTH_MM:
+                raise ValueError(f"{name}: expected at most {MAX_LENGTH_MM:g} mm in size, got "
+                                 f"{getattr(self, name)}")
+        if self.method == "ray" and self.mode == "central" and \
+                not abs(self.center_distance_mm) >= MIN_CENTER_DISTANCE_MM:
+            raise ValueError(f"center_distance_mm: P_c would lie in (or within "
+                             f"{MIN_CENTER_DISTANCE_MM:g} mm of) the palm's plane; expected a "
+                             f"distance of at least {MIN_CENTER_DISTANCE_MM:g} mm, + in front of "
+                             f"the palm or - behind the hand, got {self.center_distance_mm}")
 
     def bind_settings(self):
         from .blender._common import BindSettings  # noqa: PLC0415 (imports bpy)
@@ -153,6 +212,24 @@ class BatchSettings:
         return d
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanLimits:
+    """The most frames and output bytes a job may plan (None: no limit); a plan past one is
+    refused before anything is written. Not part of the settings fingerprint: a limit changes
+    whether a job runs, never what it writes. PC2's int32 frame count and the free disk space
+    hold whatever the limits say."""
+
+    max_frames: int | None = MAX_FRAMES
+    max_bytes: int | None = int(MAX_GB * 1e9)
+
+    def __post_init__(self):
+        for name in ("max_frames", "max_bytes"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                      or value < 1):
+                raise ValueError(f"{name}: expected a positive integer or None, got {value!r}")
+
+
 @dataclasses.dataclass
 class Job:
     """One log deformed onto the mesh; outputs are out_dir / name + suffix."""
@@ -162,6 +239,7 @@ class Job:
     out_dir: str
     name: str
     settings: BatchSettings
+    limits: PlanLimits = dataclasses.field(default_factory=PlanLimits)
 
     def path(self, suffix: str) -> Path:
         return Path(self.out_dir) / f"{self.name}{suffix}"
@@ -192,28 +270,60 @@ def _log_stem(path: str) -> str:
 
 
 def make_jobs(logs: Sequence[str | os.PathLike], mesh: str | os.PathLike,
-              out_dir: str | os.PathLike, settings: BatchSettings) -> list[Job]:
+              out_dir: str | os.PathLike, settings: BatchSettings,
+              limits: PlanLimits | None = None) -> list[Job]:
     """One job per log, named after the log's file name (without .hslog / .gz); repeated names
     get -2, -3, ..."""
     jobs, seen = [], {}
+    limits = limits or PlanLimits()
     for log in logs:
         stem = _log_stem(str(log))
         count = seen.get(stem, 0) + 1
         seen[stem] = count
         name = stem if count == 1 else f"{stem}-{count}"
         jobs.append(Job(log=str(Path(log).absolute()), mesh=str(Path(mesh).absolute()),
-                        out_dir=str(Path(out_dir).absolute()), name=name, settings=settings))
+                        out_dir=str(Path(out_dir).absolute()), name=name, settings=settings,
+                        limits=limits))
     return jobs
+
+
+def frame_count(start: float, end: float, fps: float) -> int:
+    """How many frames frame_times gives, as a Python int however large (nothing is allocated);
+    ValueError where (end - start) * fps overflows."""
+    span = (end - start) * fps
+    if not math.isfinite(span):
+        raise ValueError(f"(end - start) x fps = ({end} - {start}) x {fps} overflows")
+    return max(int(math.floor(span + 1e-9)) + 1, 0)
 
 
 def frame_times(start: float, end: float, fps: float) -> np.ndarray:
     """start, start + 1/fps, ... up to end (inclusive up to rounding), as Replay.grids."""
-    count = max(int(math.floor((end - start) * fps + 1e-9)) + 1, 0)
-    return start + np.arange(count, dtype=np.float64) / fps
+    return start + np.arange(frame_count(start, end, fps), dtype=np.float64) / fps
+
+
+def planned_bytes(frames: int, vertices: int, triangles: int,
+                  formats: Sequence[str]) -> dict[str, int]:
+    """Bytes per output format of a job: PC2 exactly; per-frame PLY up to its header
+    (PLY_HEADER_BYTES); Alembic and USD as one PC2 each, since they store every frame's
+    positions; the .blend holds the mesh once and is not counted."""
+    pc2 = PC2_HEADER.size + frames * 12 * vertices
+    sizes = {"pc2": pc2}
+    if "ply" in formats:
+        sizes["ply"] = frames * (PLY_HEADER_BYTES + 12 * vertices + 13 * triangles)
+    for f in ("abc", "usd"):
+        if f in formats:
+            sizes[f] = pc2
+    return sizes
 
 
 # ---------------------------------------------------------------------------------------------
 # PC2
+
+
+def pc2_header(points: int, samples: int, start_frame: float, sample_rate: float = 1.0) -> bytes:
+    """The 32-byte PC2 header of a cache of samples frames of points points."""
+    return PC2_HEADER.pack(PC2_MAGIC, 1, int(points), float(start_frame), float(sample_rate),
+                           int(samples))
 
 
 class PC2Writer:
@@ -226,8 +336,7 @@ class PC2Writer:
                  sample_rate: float = 1.0, resume_frames: int = 0):
         self.path = Path(path)
         self.points, self.samples = int(points), int(samples)
-        self.header = PC2_HEADER.pack(PC2_MAGIC, 1, self.points, float(start_frame),
-                                      float(sample_rate), self.samples)
+        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
         self.frame_bytes = 12 * self.points
         self.frames = 0
         if resume_frames > 0:
@@ -448,6 +557,242 @@ def _outputs_exist(job: Job, manifest: dict) -> bool:
     return all(Path(p).exists() for p in manifest.get("outputs", []))
 
 
+# ---------------------------------------------------------------------------------------------
+# Guards: the plan, the disk, the resume state, the output folder's lock
+
+
+def _count(n: int) -> str:
+    """A frame count for a message: 3,000,001; about 10^300 where digits would fill a line."""
+    return f"{n:,}" if n < 10**15 else f"about 10^{len(str(n)) - 1}"
+
+
+def _size(n: int) -> str:
+    """Bytes for a message, in decimal units as disks are sold: 54.0 GB, 512 bytes."""
+    for unit, scale in (("EB", 10**18), ("PB", 10**15), ("TB", 10**12), ("GB", 10**9),
+                        ("MB", 10**6), ("kB", 10**3)):
+        if n >= scale:
+            return f"{n // (scale // 10) / 10:.1f} {unit}" if n < 10**21 else \
+                f"about 10^{len(str(n)) - 1} bytes"
+    return f"{n} bytes"
+
+
+def _sample_lines(path: str, indices: Sequence[int]) -> dict[int, int]:
+    """Line numbers of the samples at these indices (0 = the first sample), counted as read_log
+    counts them (line 1 the header; blank and # lines are no samples). Streams the file, plain
+    or gzip; a sample beyond a damaged end is left out."""
+    wanted, found = set(int(i) for i in indices), {}
+    with open(path, "rb") as raw:
+        gz = raw.read(2) == b"\x1f\x8b"
+    sample = -1
+    try:
+        with (gzip.open(path, "rb") if gz else open(path, "rb")) as f:
+            for number, line in enumerate(f, start=1):
+                if number == 1:
+                    continue
+                text = line.decode("ascii", "replace").strip()
+                if not text or text.startswith("#"):
+                    continue
+                sample += 1
+                if sample in wanted:
+                    found[sample] = number
+                    if len(found) == len(wanted):
+                        break
+    except (OSError, EOFError, ValueError):
+        pass
+    return found
+
+
+def _range_cause(job: Job, replay, start: float, end: float) -> str:
+    """What makes the range long: --start / --end beyond the log, one gap between two samples
+    that is most of it (a stray timestamp, named by line and time), or the log's own span."""
+    settings, times = job.settings, replay.times
+    if settings.end is not None and end > replay.end:
+        return (f"--end {end:g} is {end - replay.end:g} s after the log's last sample "
+                f"(t = {replay.end:g} s).")
+    if settings.start is not None and start < replay.start:
+        return (f"--start {start:g} is {replay.start - start:g} s before the log's first "
+                f"sample (t = {replay.start:g} s).")
+    first = max(int(np.searchsorted(times, start, side="right")) - 1, 0)
+    last = min(int(np.searchsorted(times, end, side="left")), len(times) - 1)
+    if last > first and end > start:
+        gaps = np.diff(times[first:last + 1])
+        k = int(np.argmax(gaps))
+        if gaps[k] > 0.5 * (end - start):
+            a, b = first + k, first + k + 1
+            lines = _sample_lines(job.log, (a, b))
+            where = [f"line {lines[i]} " if i in lines else f"sample {i + 1} " for i in (a, b)]
+            return (f"One gap is most of it: in {job.log} the samples at {where[0]}"
+                    f"(t = {times[a]:g} s) and {where[1]}(t = {times[b]:g} s) are "
+                    f"{gaps[k]:g} s apart; a stray timestamp?")
+    return f"The log's {len(times):,} samples span t = {replay.start:g} .. {replay.end:g} s."
+
+
+def _check_plan(job: Job, replay, start: float, end: float, frames: int, vertices: int,
+                triangles: int) -> int:
+    """The planned bytes of the job's outputs; BatchError, before anything is written, for a
+    plan past the job's PlanLimits or what PC2 can hold."""
+    settings, limits = job.settings, job.limits
+    start_frame = start * settings.fps
+    if not abs(start_frame) <= FLOAT32_MAX:
+        raise BatchError(f"{job.log}: the PC2 start frame, start x fps = {start:g} x "
+                         f"{settings.fps:g}, does not fit its float32 field; expected "
+                         f"|--start x --fps| <= {FLOAT32_MAX:.3g}")
+    sizes = planned_bytes(frames, vertices, triangles, settings.formats)
+    total = sum(sizes.values())
+    over, allow = [], []
+    if frames > PC2_MAX_SAMPLES:
+        over.append(f"PC2's {PC2_MAX_SAMPLES:,} frames (its int32 count; no option lifts it)")
+    elif limits.max_frames is not None and frames > limits.max_frames:
+        over.append(f"{limits.max_frames:,} frames")
+        allow.append(f"--max-frames {frames}")
+    if limits.max_bytes is not None and total > limits.max_bytes:
+        over.append(_size(limits.max_bytes))
+        allow.append(f"--max-gb {-(-total // 10**9)}")
+    if not over:
+        return total
+    parts = ", ".join(f"{name} {_size(size)}" for name, size in sizes.items())
+    allowed = f", or allow it with {' '.join(allow)}" if frames <= PC2_MAX_SAMPLES else ""
+    raise BatchError(
+        f"{job.log}: refused before writing anything: the plan is {_count(frames)} frames "
+        f"(t = {start:g} .. {end:g} s at --fps {settings.fps:g}) of {vertices:,} vertices, "
+        f"{_size(total)} ({parts}), over the limit of {' and '.join(over)}. "
+        f"{_range_cause(job, replay, start, end)} Narrow the range with --start / --end"
+        f"{allowed}.")
+
+
+def _check_disk(job: Job, needed: int) -> None:
+    """BatchError where the folder's file system has less free space than needed bytes."""
+    folder = Path(job.out_dir)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if needed > free:
+        raise BatchError(f"{job.out_dir}: not enough free disk space for {job.name}: its "
+                         f"outputs need {_size(needed)}, the disk has {_size(free)} free "
+                         f"(refused before writing anything)")
+
+
+def _triangle_count(mesh) -> int:
+    """Triangles of the mesh's loop triangulation (an n-gon gives n - 2), without computing it."""
+    totals = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", totals)
+    return int(np.maximum(totals.astype(np.int64) - 2, 0).sum())
+
+
+def _resume_state(job: Job, fingerprint: dict, points: int, frames: int, header: bytes,
+                  resume: bool) -> tuple[int, list[str]]:
+    """(frames of NAME.pc2.part to keep, warnings). Leftover .tmp files of an interrupted JSON
+    write go first (the run holds the folder's lock: no one else writes them). With resume, a
+    part is kept only if its sidecar's fingerprint, vertex count and the part's header are this
+    job's, and only as far as its complete frames go; otherwise (and without resume) 0: the part
+    is written again from frame 0."""
+    notes = []
+    for suffix in (".pc2.part.json.tmp", ".json.tmp"):
+        tmp = job.path(suffix)
+        if tmp.exists():
+            tmp.unlink()
+            notes.append(f"{tmp}: left over by an interrupted run, removed")
+    part_path = job.path(".pc2.part")
+    if not resume or not part_path.exists():
+        return 0, notes
+    sidecar = _read_json(job.path(".pc2.part.json"))
+    done = sidecar.get("frames_done") if isinstance(sidecar, dict) else None
+    stale = None
+    if not isinstance(done, int) or isinstance(done, bool) or done < 0:
+        stale = "it has no readable sidecar (.part.json) saying how many frames are done"
+    elif sidecar.get("fingerprint") != fingerprint:
+        stale = "it was written for other settings, another log or mesh (its sidecar's " \
+                "fingerprint is not this run's)"
+    elif sidecar.get("vertices") != points:
+        stale = f"its sidecar says {sidecar.get('vertices')} vertices, the mesh has {points}"
+    else:
+        with open(part_path, "rb") as f:
+            if f.read(PC2_HEADER.size) != header:
+                stale = "its PC2 header is not this job's"
+    if stale:
+        notes.append(f"{part_path}: {stale}; restarted from frame 0")
+        return 0, notes
+    done = min(done, frames)
+    complete = max((part_path.stat().st_size - PC2_HEADER.size) // (12 * points), 0)
+    if complete < done:
+        notes.append(f"{part_path}: holds {complete} complete frames, its sidecar says {done}; "
+                     f"resumed after the complete ones")
+        done = complete
+    return done, notes
+
+
+class OutputLock:
+    """One run at a time in an output folder: an exclusive fcntl.flock on folder/LOCK_NAME. The
+    kernel drops a flock when its process ends, however it ends (SIGKILL included), so a killed
+    run never leaves a stale lock; the file names the holder (pid, host, start time) for the
+    error a second run gives, and is removed on release (with the folder, if acquire made it
+    and it is still empty). Use as a context manager, or acquire() / release()."""
+
+    def __init__(self, folder: str | os.PathLike):
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self._fd: int | None = None
+        self._made_folder = False
+
+    def acquire(self) -> "OutputLock":
+        """Takes the lock or raises BatchError naming the run that holds it."""
+        if self._fd is not None:
+            return self
+        self._made_folder = not self.folder.exists()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = self._holder(fd)
+                os.close(fd)
+                raise BatchError(f"{self.folder}: in use by another run ({holder}); wait for it "
+                                 f"to end or choose another --out") from None
+            # The holder may have released (and removed) the file between our open and flock:
+            # then this lock is on a file no one else will open; try again with a fresh one.
+            try:
+                if os.stat(self.path).st_ino == os.fstat(fd).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        since = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+        info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since})
+        os.ftruncate(fd, 0)
+        os.write(fd, info.encode("utf-8") + b"\n")
+        self._fd = fd
+        return self
+
+    @staticmethod
+    def _holder(fd: int) -> str:
+        try:
+            info = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
+            return f"pid {info['pid']}, host {info['host']}, since {info['since']}"
+        except (OSError, ValueError, KeyError, TypeError):
+            return "it has not written its pid and host yet"
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)    # while still held: no one has it open locked
+        finally:
+            os.close(self._fd)
+            self._fd = None
+        if self._made_folder:
+            try:
+                self.folder.rmdir()
+            except OSError:
+                pass                             # not empty: the run wrote something
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
 def run_job(job: Job, *, resume: bool = False,
             progress: Callable[[str, int, int], None] | None = None) -> JobResult:
     """Runs one job; never raises for a bad log or mesh (the result says what went wrong)."""
@@ -473,7 +818,6 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
 
     settings = job.settings
     out_dir = Path(job.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings = result.timings
 
@@ -490,10 +834,14 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     end = replay.end if settings.end is None else settings.end
     if end < start:
         raise BatchError(f"{job.log}: the range {start} .. {end} s is empty")
-    times = frame_times(start, end, settings.fps)
-    result.frames = len(times)
+    try:
+        frames = frame_count(start, end, settings.fps)
+    except ValueError:
+        raise BatchError(f"{job.log}: the range t = {start:g} .. {end:g} s at --fps "
+                         f"{settings.fps:g} has more frames than a float can count") from None
+    result.frames = frames
     fingerprint = _fingerprint(job)
-    fingerprint["frames"] = len(times)
+    fingerprint["frames"] = frames
     manifest_path = job.path(".json")
     if resume:
         manifest = _read_json(manifest_path)
@@ -503,16 +851,19 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
             result.outputs = list(manifest["outputs"])
             result.vertices = int(manifest.get("vertices", 0))
             if progress:
-                progress(job.name, len(times), len(times))
+                progress(job.name, frames, frames)
             return
-    if manifest_path.exists():
-        manifest_path.unlink()
     timings["log_s"] = time.perf_counter() - t0
 
-    # The mesh, the anchor and the bind, as the add-on does it.
+    # The mesh, then the plan: refused here, before the frame times, the bind or any file.
     t = time.perf_counter()
     obj = load_mesh(job.mesh, settings.object_name)
     timings["import_s"] = time.perf_counter() - t
+    triangles = _triangle_count(obj.data) if "ply" in settings.formats else 0
+    planned = _check_plan(job, replay, start, end, frames, len(obj.data.vertices), triangles)
+    times = frame_times(start, end, settings.fps)
+
+    # The anchor and the bind, as the add-on does it.
     t = time.perf_counter()
     import handsculpt.blender as hsb  # noqa: PLC0415
     from .blender._common import local_from_anchor, read_positions, transform_points  # noqa
@@ -552,18 +903,17 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     faces = _triangles(mesh) if "ply" in settings.formats else None
     timings["bind_s"] = time.perf_counter() - t
 
-    # Resume state.
+    # Resume state, the disk, then the first writes.
     pc2_path, part_path = job.path(".pc2"), job.path(".pc2.part")
     sidecar_path = job.path(".pc2.part.json")
-    done = 0
-    if resume and part_path.exists():
-        sidecar = _read_json(sidecar_path)
-        size = part_path.stat().st_size
-        if sidecar and sidecar.get("fingerprint") == fingerprint and \
-                sidecar.get("vertices") == n:
-            done = min(int(sidecar.get("frames_done", 0)), len(times))
-            if size < PC2_HEADER.size + done * 12 * n:
-                done = max((size - PC2_HEADER.size) // (12 * n), 0)
+    # PC2 start frame: the first frame's number on a timeline whose frame 0 is log time 0.
+    header = pc2_header(n, len(times), start * settings.fps)
+    done, notes = _resume_state(job, fingerprint, n, len(times), header, resume)
+    result.warnings += notes
+    _check_disk(job, planned - (PC2_HEADER.size + done * 12 * n if done else 0))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if manifest_path.exists():
+        manifest_path.unlink()
     result.resumed_from = done
     ply_dir = job.path("_ply")
     if "ply" in settings.formats:
@@ -571,7 +921,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
 
     # Frames: chunks of grids aligned to absolute frame indices, one frame in memory at a time.
     stop_after = int(os.environ.get(STOP_AFTER_ENV, "0") or 0)
-    # PC2 start frame: the first frame's number on a timeline whose frame 0 is log time 0.
+    pause_after = int(os.environ.get(PAUSE_AFTER_ENV, "0") or 0)
     writer = PC2Writer(part_path, n, len(times), start_frame=start * settings.fps,
                        sample_rate=1.0, resume_frames=done)
     out = np.empty_like(rest)
@@ -608,7 +958,8 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                 t_write += time.perf_counter() - tw
                 written += 1
                 now = time.monotonic()
-                if now - last_sync >= SIDECAR_INTERVAL or (stop_after and written == stop_after):
+                hook = written in (stop_after, pause_after)
+                if now - last_sync >= SIDECAR_INTERVAL or hook:
                     checkpoint()
                     last_sync = now
                     if progress:
@@ -616,6 +967,10 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                 if stop_after and written == stop_after:
                     sys.stderr.flush()
                     os._exit(STOP_EXIT_CODE)
+                if pause_after and written == pause_after:
+                    print(f"{job.name}: paused after {written} frames ({PAUSE_AFTER_ENV})",
+                          file=sys.stderr, flush=True)
+                    time.sleep(PAUSE_SECONDS)
         writer.close()
     finally:
         writer.close()
@@ -786,7 +1141,20 @@ def run_batch(jobs: Sequence[Job], *, n_jobs: int = 1, resume: bool = False, str
               quiet: bool = False) -> list[JobResult]:
     """Runs the jobs (n_jobs > 1: in that many 'spawn' worker processes, each with
     cpu_count // n_jobs kernel threads), showing progress on stream (stderr). Results in job
-    order."""
+    order. Holds an OutputLock on every output folder for the whole run: BatchError, before any
+    job starts, where another run holds one."""
+    locks: list[OutputLock] = []
+    try:
+        for folder in sorted({job.out_dir for job in jobs}):
+            locks.append(OutputLock(folder).acquire())
+        return _run_jobs(jobs, n_jobs, resume, stream, quiet)
+    finally:
+        for lock in reversed(locks):
+            lock.release()
+
+
+def _run_jobs(jobs: Sequence[Job], n_jobs: int, resume: bool, stream,
+              quiet: bool) -> list[JobResult]:
     bar = _Progress(jobs, stream, quiet)
     results: dict[str, JobResult] = {}
     if n_jobs <= 1 or len(jobs) <= 1:
@@ -855,6 +1223,36 @@ def _report(result: JobResult, stream, quiet: bool) -> None:
 # Command line
 
 
+def _number(text: str) -> float:
+    """A finite number (argparse type); ranges are BatchSettings' to check."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _count_arg(text: str) -> int:
+    """A positive integer (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _gigabytes(text: str) -> float:
+    """A positive size in GB (argparse type)."""
+    value = _number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive size in GB, got {text!r}")
+    return value
+
+
 def _anchor(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(x) for x in text.replace(" ", "").split(","))
@@ -863,6 +1261,14 @@ def _anchor(text: str) -> tuple[float, float, float, float]:
     if len(values) != 4:
         raise argparse.ArgumentTypeError(f"expected 4 numbers tx,ty,tz,scale, got {text!r}")
     return values  # type: ignore[return-value]
+
+
+# BatchSettings fields -> the options that set them, for argparse-style errors.
+_OPTIONS = {"fps": "--fps", "start": "--start", "end": "--end", "bind_time": "--bind-time",
+            "mode": "--mode", "center_distance_mm": "--dc", "border_mm": "--border",
+            "ramp": "--ramp", "parameterization": "--parameterization", "anchor": "--anchor",
+            "object_name": "--object", "format": "--format", "method": "--method",
+            "alpha": "--alpha"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -874,31 +1280,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--format", nargs="+", default=["pc2"], choices=FORMATS,
                         help="outputs (default pc2; blend, abc and usd add the pc2 they play)")
-    parser.add_argument("--start", type=float, help="first frame's log time, s (default: the "
+    parser.add_argument("--start", type=_number, help="first frame's log time, s (default: the "
                         "first sample)")
-    parser.add_argument("--end", type=float, help="last frame's log time, s (default: the last "
+    parser.add_argument("--end", type=_number, help="last frame's log time, s (default: the last "
                         "sample)")
-    parser.add_argument("--bind-time", type=float, help="log time of the bind pose, s "
+    parser.add_argument("--bind-time", type=_number, help="log time of the bind pose, s "
                         "(default: --start)")
-    parser.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--fps", type=_number, default=30.0, help="frame rate (default 30)")
     parser.add_argument("--method", choices=("ray", "earlier"), default="ray",
                         help="ray: the paper's method (default); earlier: its earlier method "
                              "(paper §2; --mode and --dc do not apply)")
-    parser.add_argument("--alpha", type=float, default=0.5, help="earlier method: blend of the "
+    parser.add_argument("--alpha", type=_number, default=0.5, help="earlier method: blend of the "
                         "surface normal (0) and the base plane's normal (1) (default 0.5)")
     parser.add_argument("--mode", choices=("central", "parallel"), default="central")
-    parser.add_argument("--dc", type=float, default=250.0, help="d_c in mm, + in front of the "
-                        "palm, - behind the hand (default 250)")
-    parser.add_argument("--border", type=float, default=20.0, help="border ring, mm (default 20)")
+    parser.add_argument("--dc", type=_number, default=250.0, help="d_c in mm, + in front of "
+                        f"the palm, - behind the hand, at least {MIN_CENTER_DISTANCE_MM:g} in "
+                        "size (default 250)")
+    parser.add_argument("--border", type=_number, default=20.0, help="border ring, mm (default 20)")
     parser.add_argument("--ramp", choices=("linear", "smooth", "none"), default="linear")
     parser.add_argument("--no-refine", action="store_true", help="the paper's hit (no Newton)")
     parser.add_argument("--parameterization", choices=("chord", "uniform"), default="chord")
     parser.add_argument("--anchor", type=_anchor, help='"tx,ty,tz,scale": the anchor Empty '
                         "(hand mm -> scene); default: the .blend's HandSculpt anchor, else the "
                         "origin at 0.001 per mm")
-    parser.add_argument("--jobs", type=int, default=1, help="logs processed in parallel")
+    parser.add_argument("--jobs", type=_count_arg, default=1,
+                        help="logs processed in parallel")
+    parser.add_argument("--max-frames", type=_count_arg, default=MAX_FRAMES,
+                        help=f"refuse a job planning more frames (default {MAX_FRAMES:,}: "
+                        "9 hours at 30 fps; a stray timestamp plans millions)")
+    parser.add_argument("--max-gb", type=_gigabytes, default=MAX_GB,
+                        help=f"refuse a job whose outputs would pass this many GB (default "
+                        f"{MAX_GB:g})")
     parser.add_argument("--resume", action="store_true", help="keep finished jobs and frames")
     parser.add_argument("--quiet", action="store_true", help="errors and warnings only")
+    parser.set_defaults(_batch_parser=parser)    # run_from_args' errors name the option
+
+
+def _usage_error(args: argparse.Namespace, message: str) -> int:
+    """An argparse-style error (usage, then 'error: argument --X: ...'), exit status 2."""
+    parser = getattr(args, "_batch_parser", None)
+    if parser is not None:
+        parser.error(message)                # exits 2
+    print(f"handsculpt batch: error: {message}", file=sys.stderr)
+    return 2
 
 
 def run_from_args(args: argparse.Namespace) -> int:
@@ -910,13 +1334,20 @@ def run_from_args(args: argparse.Namespace) -> int:
             anchor=args.anchor, object_name=args.object, formats=tuple(args.format),
             method=args.method, alpha=args.alpha)
     except ValueError as exc:
-        print(f"handsculpt batch: error: {exc}", file=sys.stderr)
-        return 2
+        field, _, problem = str(exc).partition(": ")
+        option = _OPTIONS.get(field)
+        return _usage_error(args, f"argument {option}: {problem}" if option else str(exc))
     if args.jobs < 1:
-        print("handsculpt batch: error: --jobs: expected at least 1", file=sys.stderr)
-        return 2
-    jobs = make_jobs(args.logs, args.mesh, args.out, settings)
-    results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet)
+        return _usage_error(args, "argument --jobs: expected a positive integer")
+    # Past 1e12 GB (a zettabyte) a limit is no limit; the cap keeps the int finite.
+    limits = PlanLimits(max_frames=args.max_frames,
+                        max_bytes=max(int(min(args.max_gb, 1e12) * 1e9), 1))
+    jobs = make_jobs(args.logs, args.mesh, args.out, settings, limits)
+    try:
+        results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet)
+    except BatchError as exc:                # the output folder is another run's
+        print(f"handsculpt batch: error: {exc}", file=sys.stderr)
+        return 1
     failed = [r for r in results if not r.ok]
     if failed:
         print(f"handsculpt batch: {len(failed)} of {len(results)} jobs failed", file=sys.stderr)
