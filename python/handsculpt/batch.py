@@ -33,8 +33,9 @@ MIN_CENTER_DISTANCE_MM from the palm in the central mode); a job whose plan pass
 or --max-gb (PlanLimits: a stray timestamp in a log, a huge --fps) is refused with the planned
 frames and bytes, the sample that stretches the range and the option that allows it; so is one
 whose outputs would not fit the free disk space. One run at a time per output folder: run_batch
-holds an OutputLock (fcntl.flock, dropped by the kernel however the run ends, SIGKILL included);
-a second run fails at once naming the first (pid, host, start time).
+holds an OutputLock (fcntl.flock, dropped by the kernel however the run ends, SIGKILL included)
+and the process running a job one on the job; a second run fails at once naming the first (pid,
+host, start time).
 """
 
 from __future__ import annotations
@@ -722,15 +723,18 @@ def _resume_state(job: Job, fingerprint: dict, points: int, frames: int, header:
 
 
 class OutputLock:
-    """One run at a time in an output folder: an exclusive fcntl.flock on folder/LOCK_NAME. The
-    kernel drops a flock when its process ends, however it ends (SIGKILL included), so a killed
-    run never leaves a stale lock; the file names the holder (pid, host, start time) for the
-    error a second run gives, and is removed on release (with the folder, if acquire made it
-    and it is still empty). Use as a context manager, or acquire() / release()."""
+    """One run at a time in an output folder: an exclusive fcntl.flock on folder/name
+    (LOCK_NAME; run_job takes one per job too, .NAME.lock, held by the process that writes, so
+    a worker left running by a killed parent still holds its job). The kernel drops a flock
+    when its process ends, however it ends (SIGKILL included), so a killed run never leaves a
+    stale lock; the file names the holder (pid, host, start time) for the error a second run
+    gives, and is removed on release (with the folder, if acquire made it and it is still
+    empty). Use as a context manager, or acquire() / release()."""
 
-    def __init__(self, folder: str | os.PathLike):
+    def __init__(self, folder: str | os.PathLike, name: str = LOCK_NAME, what: str = ""):
         self.folder = Path(folder)
-        self.path = self.folder / LOCK_NAME
+        self.path = self.folder / name
+        self.what = what or str(self.folder)
         self._fd: int | None = None
         self._made_folder = False
 
@@ -747,7 +751,7 @@ class OutputLock:
             except BlockingIOError:
                 holder = self._holder(fd)
                 os.close(fd)
-                raise BatchError(f"{self.folder}: in use by another run ({holder}); wait for it "
+                raise BatchError(f"{self.what}: in use by another run ({holder}); wait for it "
                                  f"to end or choose another --out") from None
             # The holder may have released (and removed) the file between our open and flock:
             # then this lock is on a file no one else will open; try again with a fresh one.
@@ -795,10 +799,13 @@ class OutputLock:
 
 def run_job(job: Job, *, resume: bool = False,
             progress: Callable[[str, int, int], None] | None = None) -> JobResult:
-    """Runs one job; never raises for a bad log or mesh (the result says what went wrong)."""
+    """Runs one job, holding its lock (OutputLock on .NAME.lock in the output folder); never
+    raises for a bad log or mesh, or a job another run holds (the result says what went
+    wrong)."""
     result = JobResult(name=job.name, log=job.log, ok=False)
     try:
-        _run_job(job, resume, progress, result)
+        with OutputLock(job.out_dir, f".{job.name}.lock", f"{job.out_dir} (job {job.name})"):
+            _run_job(job, resume, progress, result)
         result.ok = True
     except Exception as exc:  # noqa: BLE001: a job's failure is reported, the others go on
         from .logs import LogFormatError  # noqa: PLC0415
