@@ -572,7 +572,7 @@ def _size(n: int) -> str:
     for unit, scale in (("EB", 10**18), ("PB", 10**15), ("TB", 10**12), ("GB", 10**9),
                         ("MB", 10**6), ("kB", 10**3)):
         if n >= scale:
-            return f"{n // (scale // 10) / 10:.1f} {unit}" if n < 10**21 else \
+            return f"{n / scale:.1f} {unit}" if n < 10**21 else \
                 f"about 10^{len(str(n)) - 1} bytes"
     return f"{n} bytes"
 
