@@ -258,6 +258,7 @@ class JobResult:
     vertices: int = 0
     skipped: bool = False
     resumed_from: int = 0
+    planned_bytes: int = 0           # the outputs' planned size (checked against the free disk)
     outputs: list[str] = dataclasses.field(default_factory=list)
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
 
@@ -294,7 +295,7 @@ def frame_count(start: float, end: float, fps: float) -> int:
     span = (end - start) * fps
     if not math.isfinite(span):
         raise ValueError(f"(end - start) x fps = ({end} - {start}) x {fps} overflows")
-    return max(int(math.floor(span + 1e-9)) + 1, 0)
+    return max(math.floor(span + 1e-9) + 1, 0)
 
 
 def frame_times(start: float, end: float, fps: float) -> np.ndarray:
@@ -581,7 +582,7 @@ def _sample_lines(path: str, indices: Sequence[int]) -> dict[int, int]:
     """Line numbers of the samples at these indices (0 = the first sample), counted as read_log
     counts them (line 1 the header; blank and # lines are no samples). Streams the file, plain
     or gzip; a sample beyond a damaged end is left out."""
-    wanted, found = set(int(i) for i in indices), {}
+    wanted, found = {int(i) for i in indices}, {}
     with open(path, "rb") as raw:
         gz = raw.read(2) == b"\x1f\x8b"
     sample = -1
@@ -738,7 +739,7 @@ class OutputLock:
         self._fd: int | None = None
         self._made_folder = False
 
-    def acquire(self) -> "OutputLock":
+    def acquire(self) -> OutputLock:
         """Takes the lock or raises BatchError naming the run that holds it."""
         if self._fd is not None:
             return self
@@ -761,7 +762,7 @@ class OutputLock:
             except FileNotFoundError:
                 pass
             os.close(fd)
-        since = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+        since = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
         info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since})
         os.ftruncate(fd, 0)
         os.write(fd, info.encode("utf-8") + b"\n")
@@ -790,7 +791,7 @@ class OutputLock:
             except OSError:
                 pass                             # not empty: the run wrote something
 
-    def __enter__(self) -> "OutputLock":
+    def __enter__(self) -> OutputLock:
         return self.acquire()
 
     def __exit__(self, *exc) -> None:
@@ -868,6 +869,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     timings["import_s"] = time.perf_counter() - t
     triangles = _triangle_count(obj.data) if "ply" in settings.formats else 0
     planned = _check_plan(job, replay, start, end, frames, len(obj.data.vertices), triangles)
+    result.planned_bytes = planned
     times = frame_times(start, end, settings.fps)
 
     # The anchor and the bind, as the add-on does it.
@@ -1222,8 +1224,9 @@ def _report(result: JobResult, stream, quiet: bool) -> None:
     elif not quiet:
         how = "already complete, skipped" if result.skipped else \
             (f"resumed at frame {result.resumed_from}" if result.resumed_from else "done")
-        print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices, {how}: "
-              f"{', '.join(result.outputs)}", file=stream, flush=True)
+        size = f" ({_size(result.planned_bytes)})" if result.planned_bytes else ""
+        print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices{size}, "
+              f"{how}: {', '.join(result.outputs)}", file=stream, flush=True)
 
 
 # ---------------------------------------------------------------------------------------------

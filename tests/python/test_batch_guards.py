@@ -202,8 +202,9 @@ def test_the_allowing_options_and_a_huge_fps(data, tmp_path):
     allowed = run([log], data["mesh"], tmp_path / "a", batch.PlanLimits(max_frames=1201))
     assert allowed[0].ok, allowed[0].error
     header, frames = batch.read_pc2(tmp_path / "a" / "late.pc2")
-    assert header["samples"] == 1201 and (tmp_path / "a" / "late.pc2").stat().st_size == \
-        batch.planned_bytes(1201, n, 0, ("pc2",))["pc2"]
+    assert header["samples"] == 1201
+    assert (tmp_path / "a" / "late.pc2").stat().st_size == allowed[0].planned_bytes == \
+        32 + 1201 * 12 * n
     assert np.isfinite(frames).all()
 
     # A huge --fps on a one-second take, from the command line; then one past PC2's int32.
@@ -302,13 +303,13 @@ def test_a_second_run_is_refused_and_a_killed_run_leaves_no_stale_lock(data, tmp
     assert not list(out.glob(".*lock")) and not list(out.glob("*.part*"))
 
 
-HOLDER = """
+HOLDER = f"""
 import sys, time
 from handsculpt.batch import OutputLock
 lock = OutputLock(sys.argv[1], *sys.argv[2:]).acquire()
 print("locked", flush=True)
-time.sleep(float({seconds}))
-""".format(seconds=DEADLINE_S)
+time.sleep({DEADLINE_S})
+"""
 
 
 def hold_lock(folder: Path, *name: str) -> subprocess.Popen:
