@@ -298,3 +298,52 @@ def test_earlier_method_from_the_command_line(data, tmp_path):
     assert bad.returncode == 2 and "alpha" in bad.stderr
     with pytest.raises(ValueError, match="method"):
         batch.BatchSettings(method="bezier")
+
+
+def cut_part(data, out: Path, after: int, *args) -> np.ndarray:
+    """A CLI run that dies after `after` frames; returns the complete frames of its .part."""
+    proc = cli(data["take"], "--mesh", data["mesh"], "--out", out, *args,
+               env={batch.STOP_AFTER_ENV: str(after)})
+    assert proc.returncode == batch.STOP_EXIT_CODE, proc.stderr
+    n = len(data["vertices"])
+    body = (out / "take.pc2.part").read_bytes()[32:]
+    assert len(body) == after * n * 12
+    return np.frombuffer(body, dtype="<f4").reshape(after, n, 3)
+
+
+def resume(data, out: Path, **kw) -> batch.JobResult:
+    jobs = batch.make_jobs([data["take"]], data["mesh"], out, batch.BatchSettings(**kw))
+    result = batch.run_batch(jobs, resume=True, quiet=True)[0]
+    assert result.ok, result.error
+    return result
+
+
+def test_resume_after_a_settings_change_starts_again(data, tmp_path):
+    """A part written with d_c = 250 is not continued by a resume with d_c = 200: its sidecar's
+    fingerprint is another run's, so every frame is computed again."""
+    expected, _ = expected_frames(data["take"], data["vertices"])       # d_c = DC = 250
+    stale = cut_part(data, tmp_path, 20, "--dc", "200")
+    assert np.abs(stale - expected[:20]).max() > 1e-4                   # the d_c shows
+    result = resume(data, tmp_path, center_distance_mm=DC)
+    assert result.resumed_from == 0 and result.frames_written == 30
+    assert any("fingerprint is not this run's" in w for w in result.warnings), result.warnings
+    _, frames = batch.read_pc2(tmp_path / "take.pc2")
+    np.testing.assert_allclose(frames, expected, atol=2e-6)
+
+
+def test_resume_of_a_part_shorter_than_its_sidecar(data, tmp_path):
+    """The sidecar says 20 frames, the part holds 12 and a half: the resume keeps the 12 and
+    computes the rest; the cache is byte-identical to an uninterrupted run's."""
+    full = cli(data["take"], "--mesh", data["mesh"], "--out", tmp_path / "full")
+    assert full.returncode == 0, full.stderr
+    out = tmp_path / "cut"
+    cut_part(data, out, 20)
+    frame = 12 * len(data["vertices"])
+    os.truncate(out / "take.pc2.part", 32 + 12 * frame + frame // 2)
+    result = resume(data, out)
+    assert result.resumed_from == 12 and result.frames_written == 18
+    assert any("holds 12 complete frames, its sidecar says 20" in w for w in result.warnings)
+    assert (out / "take.pc2").read_bytes() == (tmp_path / "full" / "take.pc2").read_bytes()
+    _, frames = batch.read_pc2(out / "take.pc2")
+    np.testing.assert_allclose(frames, expected_frames(data["take"], data["vertices"])[0],
+                               atol=2e-6)

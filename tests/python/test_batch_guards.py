@@ -74,13 +74,6 @@ def cli(*args, env=None):
                           capture_output=True, text=True, timeout=DEADLINE_S)
 
 
-def frames_of(path: Path, points: int) -> np.ndarray:
-    """The complete frames in a PC2 file or a .part of one (whose header counts them all)."""
-    body = path.read_bytes()[32:]
-    return np.frombuffer(body[:len(body) // (12 * points) * 12 * points],
-                         dtype="<f4").reshape(-1, points, 3)
-
-
 def size_text(n: int) -> str:
     return f"{n / 1e9:.1f} GB"
 
@@ -371,7 +364,7 @@ def test_a_refused_run_removes_the_folder_it_made(data, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# --resume and stale parts
+# --resume and stale parts (a settings change and a part shorter than its sidecar: test_batch.py)
 
 
 def cut_run(data, out: Path, after: int, *args) -> None:
@@ -380,42 +373,6 @@ def cut_run(data, out: Path, after: int, *args) -> None:
                env={batch.STOP_AFTER_ENV: str(after)})
     assert proc.returncode == batch.STOP_EXIT_CODE, proc.stderr
     assert sidecar_frames(out / "take.pc2.part.json") == after
-
-
-def test_resume_after_a_settings_change_restarts(data, tmp_path):
-    reference = run([data["take"]], data["mesh"], tmp_path / "ref", center_distance_mm=200.0)
-    assert reference[0].ok
-    expected = (tmp_path / "ref" / "take.pc2").read_bytes()
-    out = tmp_path / "out"
-    cut_run(data, out, 20, "--dc", "250")
-    stale = frames_of(out / "take.pc2.part", data["n"])
-    # The stale frames differ from this run's: continuing them would give a wrong cache.
-    assert len(stale) == 20
-    assert np.abs(stale - frames_of(tmp_path / "ref" / "take.pc2", data["n"])[:20]).max() > 1e-4
-    results = run([data["take"]], data["mesh"], out, resume=True, center_distance_mm=200.0)
-    assert results[0].ok, results[0].error
-    assert results[0].resumed_from == 0 and results[0].frames_written == 30
-    assert any("written for other settings" in w and "restarted from frame 0" in w
-               for w in results[0].warnings), results[0].warnings
-    assert (out / "take.pc2").read_bytes() == expected
-
-
-def test_resume_cuts_a_part_shorter_than_its_sidecar(data, tmp_path):
-    full = run([data["take"]], data["mesh"], tmp_path / "full")
-    assert full[0].ok
-    expected = (tmp_path / "full" / "take.pc2").read_bytes()
-    out = tmp_path / "out"
-    cut_run(data, out, 20)
-    part = out / "take.pc2.part"
-    frame = 12 * data["n"]
-    with open(part, "r+b") as f:                          # 12 frames and half of the 13th
-        f.truncate(32 + 12 * frame + frame // 2)
-    results = run([data["take"]], data["mesh"], out, resume=True)
-    assert results[0].ok, results[0].error
-    assert results[0].resumed_from == 12 and results[0].frames_written == 18
-    assert any("holds 12 complete frames, its sidecar says 20" in w
-               for w in results[0].warnings), results[0].warnings
-    assert (out / "take.pc2").read_bytes() == expected
 
 
 def test_resume_cleans_leftovers_and_restarts_broken_parts(data, tmp_path):
