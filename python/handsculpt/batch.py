@@ -845,8 +845,10 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     try:
         frames = frame_count(start, end, settings.fps)
     except ValueError:
-        raise BatchError(f"{job.log}: the range t = {start:g} .. {end:g} s at --fps "
-                         f"{settings.fps:g} has more frames than a float can count") from None
+        raise BatchError(f"{job.log}: refused before writing anything: the range t = "
+                         f"{start:g} .. {end:g} s at --fps {settings.fps:g} has more frames "
+                         f"than a float can count. {_range_cause(job, replay, start, end)} "
+                         f"Narrow the range with --start / --end.") from None
     result.frames = frames
     fingerprint = _fingerprint(job)
     fingerprint["frames"] = frames

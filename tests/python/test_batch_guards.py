@@ -215,7 +215,8 @@ def test_the_allowing_options_and_a_huge_fps(data, tmp_path):
     assert "--end 1e+06 is 999999 s after the log's last sample (t = 0.99 s)" in late[0].error
     # Values whose product overflows: a clear message, no OverflowError.
     over = run([data["take"]], data["mesh"], tmp_path / "b", start=-1e308, end=1e308)
-    assert "has more frames than a float can count" in over[0].error
+    assert "refused before writing anything: the range t = -1e+308 .. 1e+308 s at --fps 30 " \
+        "has more frames than a float can count. --end 1e+308 is " in over[0].error
     frame = run([data["take"]], data["mesh"], tmp_path / "b", start=1e30, end=1e30, fps=1e10)
     assert "the PC2 start frame, start x fps = 1e+30 x 1e+10, does not fit" in frame[0].error
     assert not (tmp_path / "b").exists()
@@ -294,6 +295,25 @@ def test_a_second_run_is_refused_and_a_killed_run_leaves_no_stale_lock(data, tmp
     assert "resumed at frame 4" in third.stderr
     assert (out / "take.pc2").read_bytes() == (tmp_path / "full" / "take.pc2").read_bytes()
     assert not list(out.glob(".*lock")) and not list(out.glob("*.part*"))
+
+
+def test_runs_started_together_never_race(data, tmp_path):
+    """Three runs started at once on one folder: each finishes or is refused as in use (which
+    depends on timing), none fails otherwise, and they leave one good cache and nothing else."""
+    reference = run([data["take"]], data["mesh"], tmp_path / "ref")
+    assert reference[0].ok
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=PYTHONPATH)
+    procs = [subprocess.Popen(cli_args(data["take"], "--mesh", data["mesh"], "--out", out),
+                              env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    errors = [p.communicate(timeout=DEADLINE_S)[1] for p in procs]
+    codes = [p.returncode for p in procs]
+    assert 0 in codes, errors
+    for code, err in zip(codes, errors):
+        assert code == 0 or (code == 1 and "in use by another run (pid " in err), err
+    assert (out / "take.pc2").read_bytes() == (tmp_path / "ref" / "take.pc2").read_bytes()
+    assert sorted(p.name for p in out.iterdir()) == ["take.json", "take.pc2"]
 
 
 HOLDER = f"""
