@@ -55,6 +55,7 @@ import struct
 import sys
 import time
 import warnings
+import zlib
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -218,7 +219,7 @@ class PlanLimits:
     """The most frames and output bytes a job may plan (None: no limit); a plan past one is
     refused before anything is written. Not part of the settings fingerprint: a limit changes
     whether a job runs, never what it writes. PC2's int32 frame count and the free disk space
-    hold whatever the limits say."""
+    are checked whatever the limits say."""
 
     max_frames: int | None = MAX_FRAMES
     max_bytes: int | None = int(MAX_GB * 1e9)
@@ -599,8 +600,8 @@ def _sample_lines(path: str, indices: Sequence[int]) -> dict[int, int]:
                     found[sample] = number
                     if len(found) == len(wanted):
                         break
-    except (OSError, EOFError, ValueError):
-        pass
+    except (OSError, EOFError, ValueError, zlib.error):
+        pass                                     # read_log has said what is wrong with it
     return found
 
 

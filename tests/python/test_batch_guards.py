@@ -310,7 +310,7 @@ def test_runs_started_together_never_race(data, tmp_path):
     errors = [p.communicate(timeout=DEADLINE_S)[1] for p in procs]
     codes = [p.returncode for p in procs]
     assert 0 in codes, errors
-    for code, err in zip(codes, errors):
+    for code, err in zip(codes, errors, strict=True):
         assert code == 0 or (code == 1 and "in use by another run (pid " in err), err
     assert (out / "take.pc2").read_bytes() == (tmp_path / "ref" / "take.pc2").read_bytes()
     assert sorted(p.name for p in out.iterdir()) == ["take.json", "take.pc2"]
