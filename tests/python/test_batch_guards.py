@@ -373,6 +373,18 @@ def test_the_lock_against_another_process(data, tmp_path):
     assert run([data["take"]], data["mesh"], out)[0].ok
 
 
+def test_an_output_folder_that_cannot_be_one(data, tmp_path):
+    taken = tmp_path / "a-file"
+    taken.write_text("not a folder")
+    proc = cli(data["take"], "--mesh", data["mesh"], "--out", taken)
+    assert proc.returncode == 1
+    assert f"handsculpt batch: error: {taken}: cannot be an output folder (File exists)" in \
+        proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and taken.read_text() == "not a folder"
+    with pytest.raises(batch.BatchError, match=r"below: cannot be an output folder \(Not a "):
+        run([data["take"]], data["mesh"], taken / "below")
+
+
 def test_a_refused_run_removes_the_folder_it_made(data, tmp_path):
     out = tmp_path / "new" / "out"
     results = run([data["take"]], data["mesh"], out, batch.PlanLimits(max_frames=10))
