@@ -40,7 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .devices.rotations import quaternion_to_matrix
+from .devices.rotations import MAX_COORDINATE, normalize, quaternion_to_matrix
 
 __all__ = [
     "Calibration",
@@ -87,6 +87,10 @@ BONES_MM = {
 }
 # Soft tissue beyond the distal bone to the fingertip (devices.md: 4-6 mm).
 FINGERTIP_TISSUE_MM = 5.0
+# The largest `size` a HandModel takes: a hand a hundred kilometres long. Its grid (about 200 mm
+# x size) then stays well inside MAX_COORDINATE, so a hostile hand_model cannot push a grid past
+# float32's range.
+MAX_HAND_SIZE = 1e6
 # Where each finger's metacarpal starts at the wrist (x, mm, right hand) and its direction in
 # the palm (degrees towards the thumb): the metacarpals fan out slightly from the carpus.
 _METACARPAL_BASE_X = {"index": 10.0, "middle": 0.0, "ring": -9.0, "little": -17.0}
@@ -333,16 +337,21 @@ class HandModel:
     def __post_init__(self):
         if self.handedness not in ("right", "left"):
             raise ValueError(f"handedness: expected 'right' or 'left', got {self.handedness!r}")
-        if not (np.isfinite(self.size) and self.size > 0):
-            raise ValueError(f"size: expected a positive number, got {self.size}")
+        if not (np.isfinite(self.size) and 0 < self.size <= MAX_HAND_SIZE):
+            raise ValueError(f"size: expected a positive number up to {MAX_HAND_SIZE:g}, "
+                             f"got {self.size}")
         mp = np.asarray(self.mount_position, np.float64)
         mq = np.asarray(self.mount_orientation, np.float64)
         if mp.shape != (3,) or not np.isfinite(mp).all():
             raise ValueError(f"mount_position: expected 3 finite numbers, got {self.mount_position}")
-        if mq.shape != (4,) or not np.isfinite(mq).all() or np.linalg.norm(mq) == 0:
+        if np.abs(mp).max() > MAX_COORDINATE:
+            raise ValueError(f"mount_position: {mp.tolist()} mm is beyond ±{MAX_COORDINATE:g} mm")
+        if mq.shape != (4,) or not np.isfinite(mq).all() or not np.any(mq):
             raise ValueError("mount_orientation: expected a non-zero quaternion (w, x, y, z)")
         self.mount_position = tuple(float(x) for x in mp)
-        self.mount_orientation = tuple(float(x) for x in mq / np.linalg.norm(mq))
+        # normalize copes with any finite length (a plain norm overflows past ~1e154 and turns
+        # the quaternion into zeros).
+        self.mount_orientation = tuple(float(x) for x in normalize(mq))
 
     @property
     def palm_sign(self) -> float:
@@ -540,7 +549,10 @@ class HandModel:
                              f"{p.shape} and {q.shape}")
         if not (np.isfinite(p).all() and np.isfinite(q).all()):
             raise ValueError("position, orientation: every value must be finite")
-        if np.any(np.linalg.norm(q, axis=-1) == 0):
+        if p.size and np.abs(p).max() > MAX_COORDINATE:
+            raise ValueError(f"position: {np.abs(p).max():g} mm is beyond ±{MAX_COORDINATE:g} mm, "
+                             "the largest position a hand grid can take")
+        if np.any(~np.any(q, axis=-1)):
             raise ValueError("orientation: a zero quaternion")
         mount = np.asarray(self.mount_position)
         if self.handedness == "left":

@@ -50,10 +50,24 @@ fsyncs on close. A process killed mid-recording therefore leaves a readable log 
 its last second. The reader treats a final line without its LF as cut off: it drops it and warns
 (`LogTruncatedWarning`); a gzip stream without its trailer is read as far as it goes, with the same
 warning.
+
+Limits: the reader streams the file (gzip inflated piece by piece), so its memory follows the
+samples it keeps, not the size of the file or of what it inflates to. It refuses, as a malformed
+line (LogFormatError naming the file, line and field; skipped and counted with on_error="skip"),
+a line longer than MAX_LINE_BYTES, a time beyond ±MAX_TIME seconds and a position, joint
+coordinate or quaternion component beyond ±MAX_COORDINATE (1e12: past it a value could overflow
+float32 on its way into the core); it refuses the whole file for a header line longer than
+MAX_HEADER_BYTES, JSON nested too deeply for Python's parser, or more than MAX_SENSORS sensors
+(MAX_JOINTS joints). Damaged gzip data is reported with the byte offset in the file where zlib
+met it. The writer refuses values the reader would refuse. `import_csv` keeps the same limits on
+times and pose values after scaling, refuses a line longer than MAX_LINE_BYTES characters, a field
+past the csv module's field limit and a used cell that is not UTF-8 (each naming the line), and
+scales that are not finite or are zero.
 """
 
 from __future__ import annotations
 
+import array
 import csv
 import dataclasses
 import datetime
@@ -67,12 +81,12 @@ import warnings
 import zlib
 from collections import deque
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from .devices.base import GloveSample, JointsSample, TrackerSample
-from .devices.rotations import IDENTITY, slerp
+from .devices.rotations import IDENTITY, MAX_COORDINATE, slerp
 
 __all__ = [
     "CsvColumns",
@@ -84,6 +98,11 @@ __all__ = [
     "LogWarning",
     "LogWriter",
     "MAGIC",
+    "MAX_HEADER_BYTES",
+    "MAX_JOINTS",
+    "MAX_LINE_BYTES",
+    "MAX_SENSORS",
+    "MAX_TIME",
     "Recorder",
     "Replay",
     "ReplayFrame",
@@ -114,8 +133,26 @@ _CM_PER_UNIT = {"cm": 1.0, "mm": 0.1, "m": 100.0, "in": 2.54}
 # Quaternions shorter than this cannot be normalised.
 _MIN_QUAT_NORM = 1e-9
 _GZIP_MAGIC = b"\x1f\x8b"
-# Bytes fed to the gzip decompressor at a time, so a corrupt stream keeps what came before it.
+# Bytes read from a log file at a time (and fed to the gzip decompressor).
 _GZIP_CHUNK = 1 << 16
+# Most bytes the decompressor hands out per call: a few kilobytes of gzip can inflate to
+# gigabytes, and this keeps what is inflated but not yet parsed small.
+_INFLATE_CHUNK = 1 << 18
+# Reader limits. A sample line of MAX_JOINTS joints with a pose, each number in repr's 25
+# characters at most, is 77 KB; a longer line is damage, and the cap bounds the memory one line can
+# take however the file was made.
+MAX_LINE_BYTES = 1 << 20
+# The header holds calibration tables and the hand model, a few kilobytes; 16 MiB leaves room for
+# any `extra` a recording application adds.
+MAX_HEADER_BYTES = 1 << 24
+# Sensor bytes per glove sample (a CyberGlove has 18 or 22) and joints per joints sample (26 in
+# OpenXR): far above any device, low enough that every valid line fits MAX_LINE_BYTES.
+MAX_SENSORS = 256
+MAX_JOINTS = 1024
+# Sample times (seconds): 1e10 s is three centuries, past any monotonic clock and Unix time, so a
+# larger time is damage or a unit mistake (milliseconds since 1970 are 1.7e12), and spans of
+# such times stay exact enough to count frames at any rate.
+MAX_TIME = 1e10
 # Frames interpolated together by Replay.frames.
 _FRAME_CHUNK = 1024
 
@@ -229,6 +266,9 @@ def _check_pose(position: Any, orientation: Any) -> list[float] | None:
     pose = np.concatenate([pos, quat])
     if not np.all(np.isfinite(pose)):
         raise ValueError(f"pose: expected finite values, got {pose.tolist()}")
+    if np.abs(pose).max() > MAX_COORDINATE:
+        raise ValueError(f"pose: {pose.tolist()} has values beyond ±{MAX_COORDINATE:g}, the "
+                         "limit the reader takes")
     if np.linalg.norm(quat) < _MIN_QUAT_NORM:
         raise ValueError("orientation: quaternion has zero length")
     return pose.tolist()
@@ -259,13 +299,13 @@ class LogWriter:
         header: dict[str, Any] = {"format": FORMAT, "version": VERSION, "kind": kind,
                                   "device": device}
         if kind == "glove":
-            if int(sensors) < 1:
-                raise ValueError(f"sensors: expected at least 1, got {sensors}")
+            if not 1 <= int(sensors) <= MAX_SENSORS:
+                raise ValueError(f"sensors: expected 1..{MAX_SENSORS}, got {sensors}")
             header["sensors"] = self.sensors = int(sensors)
         else:
             count = int(joints) if joints is not None else _layout_joints(layout)
-            if count < 1:
-                raise ValueError(f"joints: expected at least 1, got {count}")
+            if not 1 <= count <= MAX_JOINTS:
+                raise ValueError(f"joints: expected 1..{MAX_JOINTS}, got {count}")
             header["joints"] = self.joints = count
             header["layout"] = layout
         header.update(units=units, rate_hz=None if rate_hz is None else float(rate_hz),
@@ -324,6 +364,8 @@ class LogWriter:
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"time: expected finite seconds, got {t}")
+        if abs(t) > MAX_TIME:
+            raise ValueError(f"time: {t!r} s is beyond ±{MAX_TIME:g} s, the limit the reader takes")
         if t < self._last_time:
             raise ValueError(f"time: {t!r} is before the previous sample's {self._last_time!r}")
         return t
@@ -356,6 +398,9 @@ class LogWriter:
             raise ValueError(f"joints: expected shape ({self.joints}, 3), got {pts.shape}")
         if not np.all(np.isfinite(pts)):
             raise ValueError("joints: expected finite values")
+        if pts.size and np.abs(pts).max() > MAX_COORDINATE:
+            raise ValueError(f"joints: values beyond ±{MAX_COORDINATE:g}, the limit the reader "
+                             "takes")
         pose = _check_pose(position, orientation)
         with self._lock:
             t = self._check_time(time)
@@ -570,31 +615,126 @@ class Recorder:
 # Reading
 
 
-def _gunzip(data: bytes, path: Any, on_error: str) -> tuple[bytes, str | None]:
-    """Decompresses gzip members; returns the bytes and why the stream is short, or None."""
-    parts: list[bytes] = []
-    rest = data
-    while rest:
-        decompressor = zlib.decompressobj(wbits=zlib.MAX_WBITS | 16)
-        offset = 0
-        try:
-            while offset < len(rest) and not decompressor.eof:
-                parts.append(decompressor.decompress(rest[offset:offset + _GZIP_CHUNK]))
-                offset += _GZIP_CHUNK
-        except zlib.error as exc:
-            if on_error == "raise":
-                raise LogFormatError(path, None, f"corrupt gzip data near byte "
-                                     f"{len(data) - len(rest) + offset}: {exc}") from None
-            return b"".join(parts), "corrupt gzip data (kept what came before)"
-        if not decompressor.eof:
-            return b"".join(parts), "no gzip trailer (the writer was probably killed)"
-        rest = decompressor.unused_data
-        if not rest.startswith(_GZIP_MAGIC):
-            break  # trailing padding, as gzip itself ignores
-    return b"".join(parts), None
+class _Bytes:
+    """The bytes of a log file in pieces of bounded size, inflated on the fly when it is gzip.
+
+    Iterating yields the pieces; afterwards `short` says why the data ended early (a damaged or
+    unfinished gzip stream), or is None. At most _GZIP_CHUNK compressed and _INFLATE_CHUNK
+    inflated bytes are held at a time, however far the file inflates.
+    """
+
+    def __init__(self, handle: Any, path: Any, on_error: str):
+        self.handle = handle
+        self.path = path
+        self.on_error = on_error
+        self.short: str | None = None
+        self.gzip = False
+
+    def __iter__(self) -> Iterator[bytes]:
+        first = self.handle.read(_GZIP_CHUNK)
+        self.gzip = first.startswith(_GZIP_MAGIC)
+        if not self.gzip:
+            chunk = first
+            while chunk:
+                yield chunk
+                chunk = self.handle.read(_GZIP_CHUNK)
+            return
+        yield from self._inflate(first)
+
+    def _inflate(self, pending: bytes) -> Iterator[bytes]:
+        offset = 0                  # the file offset of pending[0]
+        while pending:              # one gzip member per pass
+            inflater = zlib.decompressobj(wbits=zlib.MAX_WBITS | 16)
+            full = False            # the last call stopped at the output cap: more may follow
+            while not inflater.eof:
+                if not pending and not full:
+                    pending = self.handle.read(_GZIP_CHUNK)
+                    if not pending:
+                        self.short = "no gzip trailer (the writer was probably killed)"
+                        return
+                before = inflater.copy()
+                try:
+                    out = inflater.decompress(pending, _INFLATE_CHUNK)
+                except zlib.error as exc:
+                    # Feed the same bytes again one at a time from the state before them: that
+                    # yields what they hold up to the damage and finds the byte zlib refuses.
+                    at = offset + (yield from self._up_to_damage(before, pending))
+                    if self.on_error == "raise":
+                        raise LogFormatError(self.path, None, f"corrupt gzip data at byte {at} "
+                                             f"of the file ({exc})") from None
+                    self.short = f"corrupt gzip data at byte {at} ({exc}; kept what came before)"
+                    return
+                full = len(out) == _INFLATE_CHUNK
+                rest = inflater.unused_data if inflater.eof else inflater.unconsumed_tail
+                offset += len(pending) - len(rest)
+                pending = rest
+                if out:
+                    yield out
+            if len(pending) < len(_GZIP_MAGIC):
+                pending += self.handle.read(_GZIP_CHUNK)
+            if not pending.startswith(_GZIP_MAGIC):
+                return  # trailing padding, as gzip itself ignores
 
 
-def _parse_header(line: bytes, path: Any) -> dict:
+    @staticmethod
+    def _up_to_damage(state: Any, data: bytes) -> Iterator[bytes]:
+        """Feeds `data` byte by byte to a decompressor `state`, yielding the output; returns the
+        index of the byte zlib refuses (the last one if none is refused)."""
+        for i in range(len(data)):
+            piece = data[i:i + 1]
+            full = True
+            try:
+                while piece or full:
+                    out = state.decompress(piece, _INFLATE_CHUNK)
+                    piece, full = state.unconsumed_tail, len(out) == _INFLATE_CHUNK
+                    if out:
+                        yield out
+            except zlib.error:
+                return i
+        return max(len(data) - 1, 0)
+
+
+class _Lines:
+    """Splits pieces of bytes into lines without their LF.
+
+    A line longer than its limit (`first_limit` for line 1, `limit` after) is not kept: it comes
+    out as None once its LF arrives, so one line never holds more than its limit in memory.
+    Afterwards `tail` is the length of a last line that has no LF (0 when the data ends with one).
+    """
+
+    def __init__(self, pieces: Iterable[bytes], first_limit: int, limit: int):
+        self.pieces = pieces
+        self.first_limit = first_limit
+        self.limit = limit
+        self.tail = 0
+
+    def __iter__(self) -> Iterator[bytes | None]:
+        carry: list[bytes] = []     # the start of the current line
+        held = 0                    # its length so far, counted even once dropped
+        dropped = False             # the current line passed its limit
+        limit = self.first_limit
+        for piece in self.pieces:
+            parts = piece.split(b"\n")
+            for part in parts[:-1]:
+                held += len(part)
+                if dropped or held > limit:
+                    yield None
+                else:
+                    yield b"".join(carry) + part if carry else part
+                carry, held, dropped, limit = [], 0, False, self.limit
+            part = parts[-1]
+            held += len(part)
+            if held > limit:
+                carry, dropped = [], True
+            elif part and not dropped:
+                carry.append(part)
+        self.tail = held
+
+
+def _parse_header(line: bytes | None, path: Any) -> dict:
+    if line is None:
+        raise LogFormatError(path, 1, f"header: longer than {MAX_HEADER_BYTES} bytes (the "
+                             "limit for a header line)")
     # utf-8-sig: a BOM, as some Windows editors write, is not part of the magic.
     text = line.decode("utf-8-sig", errors="replace").rstrip("\r")
     if not text.startswith(MAGIC + " "):
@@ -602,36 +742,50 @@ def _parse_header(line: bytes, path: Any) -> dict:
                              f"{MAGIC!r} followed by JSON, got {text[:40]!r}")
     try:
         header = json.loads(text[len(MAGIC) + 1:])
-    except json.JSONDecodeError as exc:
+    except ValueError as exc:  # JSONDecodeError, and integers past Python's digit limit
         raise LogFormatError(path, 1, f"header: invalid JSON: {exc}") from None
+    except RecursionError:
+        raise LogFormatError(path, 1, "header: invalid JSON: nested too deeply") from None
     if not isinstance(header, dict):
         raise LogFormatError(path, 1, "header: expected a JSON object")
     version = header.get("version")
     if version != VERSION:
-        raise LogFormatError(path, 1, f"header: version {version!r} not supported "
+        raise LogFormatError(path, 1, f"header: version {_short_repr(version)} not supported "
                              f"(this reader knows version {VERSION})")
     kind = header.get("kind")
     if kind not in KINDS:
-        raise LogFormatError(path, 1, f"header: kind: expected one of {KINDS}, got {kind!r}")
+        raise LogFormatError(path, 1, f"header: kind: expected one of {KINDS}, "
+                             f"got {_short_repr(kind)}")
     field = "sensors" if kind == "glove" else "joints"
     count = header.get(field)
-    if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-        raise LogFormatError(path, 1, f"header: {field}: expected a positive integer, "
-                             f"got {count!r}")
+    most = MAX_SENSORS if kind == "glove" else MAX_JOINTS
+    if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= most:
+        raise LogFormatError(path, 1, f"header: {field}: expected a positive integer up to "
+                             f"{most}, got {_short_repr(count)}")
     return header
+
+
+def _short_repr(value: Any) -> str:
+    """repr(value) cut to a readable length (a header value may be megabytes long)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10 ** 40:
+        return f"a {len(str(abs(value)))}-digit number"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 class _BadLine(Exception):
     pass
 
 
-def _number(token: str, field: str) -> float:
+def _number(token: str, field: str, limit: float = MAX_COORDINATE) -> float:
     try:
         value = float(token)
     except ValueError:
-        raise _BadLine(f"{field}: expected a number, got {token!r}") from None
+        raise _BadLine(f"{field}: expected a number, got {token[:40]!r}") from None
     if not math.isfinite(value):
         raise _BadLine(f"{field}: expected a finite number, got {token!r}")
+    if abs(value) > limit:
+        raise _BadLine(f"{field}: {token} is beyond ±{limit:g}, the limit for this field")
     return value
 
 
@@ -648,45 +802,75 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
     A cut-off last line (no LF) or a missing gzip trailer gives a LogTruncatedWarning and the data
     before it. A malformed line raises LogFormatError (a ValueError naming the file, the line
     number and the problem) with on_error="raise"; with on_error="skip" it is skipped and counted
-    in `skipped` / `skipped_lines`. A bad or missing header always raises.
+    in `skipped` / `skipped_lines`. A bad or missing header always raises, and so does damaged
+    gzip data with on_error="raise" (naming its byte offset in the file; "skip" keeps what came
+    before it, with a LogTruncatedWarning).
+
+    The file is read as a stream, gzip inflated piece by piece: memory holds the samples read, not
+    the file. Limits, each refusing what no real log holds: a sample line (or comment) of at most
+    MAX_LINE_BYTES, a header of at most MAX_HEADER_BYTES, at most MAX_SENSORS sensors or
+    MAX_JOINTS joints, times within ±MAX_TIME s, positions, joints and quaternion components
+    within ±MAX_COORDINATE.
     """
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error: expected 'raise' or 'skip', got {on_error!r}")
-    data = Path(path).read_bytes()
-    short = None
-    if data.startswith(_GZIP_MAGIC):
-        data, short = _gunzip(data, path, on_error)
-    body, newline, tail = data.rpartition(b"\n")
-    if not newline:
-        body, tail = b"", data
-    lines = body.split(b"\n") if newline else []
+    with open(path, "rb") as handle:
+        source = _Bytes(handle, path, on_error)
+        pieces = iter(source)
+        lines = _Lines(pieces, MAX_HEADER_BYTES, MAX_LINE_BYTES)
+        numbered = enumerate(lines, start=1)
+        first = next(numbered, None)
+        if first is None:
+            if lines.tail:
+                problem = "no complete header line"
+            else:
+                problem = f"nothing to read ({source.short})" if source.short else "empty file"
+            raise LogFormatError(path, 1, problem)
+        header = _parse_header(first[1], path)
+        try:
+            log, last_line = _read_samples(numbered, header, path, on_error)
+        except LogFormatError as bad_line:
+            if source.gzip:
+                # Damaged gzip data can inflate to malformed lines before zlib notices (a
+                # checksum is only checked at the end): the damage is the real problem.
+                try:
+                    for _ in pieces:
+                        pass
+                except LogFormatError as damage:
+                    raise LogFormatError(path, None, f"{damage.reason}; line {bad_line.line} "
+                                         f"before it is malformed: {bad_line.reason}") from None
+            raise
     truncation = []
-    if short:
-        truncation.append(short)
-    if tail:
-        truncation.append(f"line {len(lines) + 1} is cut off ({len(tail)} bytes dropped)")
-    if not lines:
-        if data:
-            problem = "no complete header line"
-        else:
-            problem = f"nothing to read ({short})" if short else "empty file"
-        raise LogFormatError(path, 1, problem)
-    header = _parse_header(lines[0], path)
+    if source.short:
+        truncation.append(source.short)
+    if lines.tail:
+        truncation.append(f"line {last_line + 1} is cut off ({lines.tail} bytes dropped)")
     if truncation:
+        log.truncated = True
         warnings.warn(f"{path}: the log is truncated: {'; '.join(truncation)}",
                       LogTruncatedWarning, stacklevel=2)
+    return log
 
+
+def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, path: Any,
+                  on_error: str) -> tuple[GloveLog, int]:
+    """Parses the sample lines after the header into compact arrays; returns the log and the
+    number of the last complete line."""
     glove = header["kind"] == "glove"
     width = header["sensors"] if glove else 3 * header["joints"]
     data_tokens = 1 if glove else width
-    times: list[float] = []
-    raws: list[bytes] = []
-    joints: list[list[float]] = []
-    poses: list[list[float] | None] = []
+    times = array.array("d")
+    raws = bytearray()
+    joints = array.array("d")
+    pose_values = array.array("d")
+    has_pose = bytearray()
     skipped: list[tuple[int, str]] = []
     last_time = -math.inf
-    for number, line in enumerate(lines[1:], start=2):
+    number = 1
+    for number, line in numbered:
         try:
+            if line is None:
+                raise _BadLine(f"longer than {MAX_LINE_BYTES} bytes (the limit for a line)")
             text = line.decode("ascii").strip()
             if not text or text.startswith("#"):
                 continue
@@ -696,7 +880,7 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
                 raise _BadLine(f"expected {1 + data_tokens} fields ({what}) or "
                                f"{1 + data_tokens + POSE_VALUES} (with a pose), "
                                f"got {len(tokens)}")
-            t = _number(tokens[0], "time")
+            t = _number(tokens[0], "time", MAX_TIME)
             if t < last_time:
                 raise _BadLine(f"time: {tokens[0]} is before the previous sample's {last_time!r}")
             if glove:
@@ -719,34 +903,50 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
         else:
             last_time = t
             times.append(t)
-            poses.append(pose)
+            has_pose.append(pose is not None)
+            if pose is not None:
+                pose_values.extend(pose)
             if glove:
-                raws.append(raw)
+                raws += raw
             else:
-                joints.append(coords)
+                joints.extend(coords)
             continue
         if on_error == "raise":
             raise LogFormatError(path, number, reason)
         skipped.append((number, reason))
 
     n = len(times)
-    log = GloveLog(header=header, times=np.array(times, dtype=np.float64), path=str(path),
-                   skipped=len(skipped), skipped_lines=skipped, truncated=bool(truncation))
+    log = GloveLog(header=header, times=_float_array(times), path=str(path),
+                   skipped=len(skipped), skipped_lines=skipped)
     if glove:
-        log.raw = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(n, width).copy()
+        log.raw = (np.frombuffer(raws, dtype=np.uint8) if n else np.zeros(0, np.uint8)).reshape(
+            n, width)
     else:
-        log.joints = np.array(joints, dtype=np.float64).reshape(n, header["joints"], 3)
-    _set_poses(log, poses)
-    return log
+        log.joints = _float_array(joints).reshape(n, header["joints"], 3)
+    _set_pose_table(log, np.frombuffer(has_pose, dtype=bool) if n else np.zeros(0, bool),
+                    _float_array(pose_values))
+    return log, number
+
+
+def _float_array(values: array.array) -> np.ndarray:
+    """A float64 array on the memory of `values`, without a copy."""
+    return np.frombuffer(values, dtype=np.float64) if len(values) else np.zeros(0)
+
+
+def _set_pose_table(log: GloveLog, has_pose: np.ndarray, values: np.ndarray) -> None:
+    """Fills position and orientation from the poses of the samples with one (values: 7 each)."""
+    log.has_pose = has_pose
+    if not has_pose.any():
+        return
+    table = np.full((len(has_pose), POSE_VALUES), np.nan)
+    table[has_pose] = values.reshape(-1, POSE_VALUES)
+    log.position, log.orientation = table[:, :3].copy(), table[:, 3:].copy()
 
 
 def _set_poses(log: GloveLog, poses: list[list[float] | None]) -> None:
-    log.has_pose = np.array([pose is not None for pose in poses], dtype=bool)
-    if not log.has_pose.any():
-        return
-    table = np.full((len(poses), POSE_VALUES), np.nan)
-    table[log.has_pose] = [pose for pose in poses if pose is not None]
-    log.position, log.orientation = table[:, :3].copy(), table[:, 3:].copy()
+    has_pose = np.array([pose is not None for pose in poses], dtype=bool)
+    values = np.array([pose for pose in poses if pose is not None], dtype=np.float64)
+    _set_pose_table(log, has_pose, values)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -885,18 +1085,35 @@ class Replay:
         """The interpolated state at time t (clamped to the log)."""
         return self._frame(self._interpolate(np.array([t], dtype=np.float64)), 0)
 
+    def _span(self, rate_hz: float, start: float | None, end: float | None) -> tuple[float, int]:
+        """The first time and the number of frames at rate_hz up to the last; ValueError naming
+        the argument when one is not a finite number or the frames cannot be counted."""
+        values = {}
+        for name, value, default in (("rate_hz", rate_hz, None), ("start", start, self.start),
+                                     ("end", end, self.end)):
+            try:
+                values[name] = default if value is None else float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name}: expected a number, got {value!r}") from None
+            if not math.isfinite(values[name]):
+                raise ValueError(f"{name}: expected a finite number, got {value!r}")
+        rate, first, last = values["rate_hz"], values["start"], values["end"]
+        if not rate > 0:
+            raise ValueError(f"rate_hz: expected > 0, got {rate_hz}")
+        span = (last - first) * rate
+        if not math.isfinite(span):
+            raise ValueError(f"rate_hz: {rate_hz!r} Hz over {last - first!r} s is more frames "
+                             "than can be counted")
+        # The small epsilon keeps a frame that lands on `last` up to rounding.
+        return first, max(math.floor(span + 1e-9) + 1, 0)
+
     def frames(self, rate_hz: float, start: float | None = None,
                end: float | None = None) -> Iterator[ReplayFrame]:
         """Interpolated frames at start, start + 1/rate_hz, ... up to end (default: the whole log).
 
         The hook for hand-grid conversion: each frame carries raw sensors, pose and joints.
         """
-        if not rate_hz > 0:
-            raise ValueError(f"rate_hz: expected > 0, got {rate_hz}")
-        first = self.start if start is None else float(start)
-        last = self.end if end is None else float(end)
-        # The small epsilon keeps a frame that lands on `last` up to rounding.
-        count = max(int(math.floor((last - first) * rate_hz + 1e-9)) + 1, 0)
+        first, count = self._span(rate_hz, start, end)
         for chunk in range(0, count, _FRAME_CHUNK):
             steps = np.arange(chunk, min(chunk + _FRAME_CHUNK, count), dtype=np.float64)
             arrays = self._interpolate(first + steps / rate_hz)
@@ -965,12 +1182,8 @@ class Replay:
               model=None, calibration=None) -> Iterator[tuple[float, np.ndarray]]:
         """(time, (5, 5, 3) grid in mm) at rate_hz from start to end (default: the whole log),
         computed in vectorised chunks: the iterator of hand grids for batch use."""
-        if not rate_hz > 0:
-            raise ValueError(f"rate_hz: expected > 0, got {rate_hz}")
+        first, count = self._span(rate_hz, start, end)
         model, calibration = self.hand(model, calibration)
-        first = self.start if start is None else float(start)
-        last = self.end if end is None else float(end)
-        count = max(int(math.floor((last - first) * rate_hz + 1e-9)) + 1, 0)
         for chunk in range(0, count, _FRAME_CHUNK):
             ts = first + np.arange(chunk, min(chunk + _FRAME_CHUNK, count)) / rate_hz
             for t, grid in zip(ts, self.grids_at(ts, model=model, calibration=calibration)):
@@ -1014,14 +1227,68 @@ class CsvColumns:
     position_scale: float = 1.0
 
 
-def _per_sensor(value: float | Sequence[float], count: int, name: str) -> np.ndarray:
-    array = np.asarray(value, dtype=np.float64)
-    if array.ndim == 0:
-        return np.full(count, float(array))
-    if array.shape != (count,):
+def _per_sensor(value: float | Sequence[float], count: int, name: str,
+                nonzero: bool) -> np.ndarray:
+    try:
+        values = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
         raise ValueError(f"{name}: expected one number or {count} (one per sensor), "
-                         f"got {array.shape[0]}")
-    return array
+                         f"got {value!r}") from None
+    if values.ndim == 0:
+        values = np.full(count, float(values))
+    if values.shape != (count,):
+        raise ValueError(f"{name}: expected one number or {count} (one per sensor), "
+                         f"got shape {values.shape}")
+    if not np.isfinite(values).all() or (nonzero and not values.all()):
+        raise ValueError(f"{name}: expected finite{' non-zero' if nonzero else ''} numbers, "
+                         f"got {values.tolist()}")
+    return values
+
+
+def _scale(value: Any, name: str, positive: bool) -> float:
+    """A scale factor from CsvColumns: finite and non-zero (and > 0 where `positive`)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number) or number == 0 or (positive and number < 0):
+        raise ValueError(f"{name}: expected a finite number {'> 0' if positive else '!= 0'}, "
+                         f"got {value!r}")
+    return number
+
+
+def _csv_lines(handle: Any, path: Any) -> Iterator[str]:
+    """The lines of a CSV file, refusing one longer than MAX_LINE_BYTES characters before it is
+    held whole (a line with no end would otherwise be read into memory entire)."""
+    number = 0
+    while True:
+        line = handle.readline(MAX_LINE_BYTES + 2)   # room for the CR LF of a full line
+        if not line:
+            return
+        number += 1
+        if len(line.rstrip("\r\n")) > MAX_LINE_BYTES:
+            raise LogFormatError(path, number, f"longer than {MAX_LINE_BYTES} characters (the "
+                                 "limit for a line)")
+        yield line
+
+
+def _csv_rows(reader: Any, path: Any) -> Iterator[list[str]]:
+    """The reader's rows, with the csv module's errors (a field past its size limit, a bad
+    quote) as LogFormatError naming the line."""
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise LogFormatError(path, reader.line_num, f"not valid CSV: {exc}") from None
+        yield row
+
+
+def _displayable(text: str) -> str:
+    """`text` with bytes that were not UTF-8 (kept as surrogates) shown as U+FFFD, so it can be
+    printed anywhere."""
+    return text.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
 
 
 def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any], *,
@@ -1045,9 +1312,16 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
         except TypeError as exc:
             raise ValueError(f"columns: {exc}") from None
     spec = columns
-    sensors = list(spec.sensors)
+    try:
+        sensors = [] if isinstance(spec.sensors, (str, bytes)) else list(spec.sensors)
+    except TypeError:
+        sensors = []
     if not sensors:
-        raise ValueError("columns.sensors: expected at least one sensor column")
+        raise ValueError(f"columns.sensors: expected a list of one or more sensor columns, "
+                         f"got {spec.sensors!r}")
+    if not isinstance(delimiter, str) or len(delimiter) != 1 or delimiter in '\r\n"':
+        raise ValueError(f"delimiter: expected one character other than CR, LF and '\"', "
+                         f"got {delimiter!r}")
     order = spec.quaternion_order.lower()
     if sorted(order) != sorted("wxyz"):
         raise ValueError(f"columns.quaternion_order: expected a permutation of 'wxyz', "
@@ -1058,19 +1332,25 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
         raise ValueError(f"columns.quaternion: expected 4 columns, got {len(quat_cols)}")
     if spec.position is not None and len(pos_cols) != 3:
         raise ValueError(f"columns.position: expected 3 columns, got {len(pos_cols)}")
-    scale = _per_sensor(spec.sensor_scale, len(sensors), "columns.sensor_scale")
-    offset = _per_sensor(spec.sensor_offset, len(sensors), "columns.sensor_offset")
+    scale = _per_sensor(spec.sensor_scale, len(sensors), "columns.sensor_scale", nonzero=True)
+    offset = _per_sensor(spec.sensor_offset, len(sensors), "columns.sensor_offset", nonzero=False)
+    # NaN would make every time NaN, 0 every time the same, a negative scale turn time around.
+    time_scale = _scale(spec.time_scale, "columns.time_scale", positive=True)
+    position_scale = _scale(spec.position_scale, "columns.position_scale", positive=False)
     wanted = [spec.time] + sensors + quat_cols + pos_cols
     if has_header is None:
         has_header = any(isinstance(column, str) for column in wanted)
 
-    with open(path, newline="", encoding="utf-8-sig") as handle:
-        rows = csv.reader(handle, delimiter=delimiter)
+    # surrogateescape: bytes that are not UTF-8 survive decoding; a cell the import uses that holds
+    # them is refused with its line and column, other columns may hold anything.
+    with open(path, newline="", encoding="utf-8-sig", errors="surrogateescape") as handle:
+        reader = csv.reader(_csv_lines(handle, path), delimiter=delimiter)
+        rows = _csv_rows(reader, path)
         names: list[str] = []
         if has_header:
             for row in rows:
                 if row and not row[0].lstrip().startswith("#"):
-                    names = [name.strip() for name in row]
+                    names = [_displayable(name.strip()) for name in row]
                     break
             else:
                 raise LogFormatError(path, None, "no header row")
@@ -1078,7 +1358,7 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
         def index_of(column: str | int) -> int:
             if isinstance(column, str):
                 if column not in names:
-                    raise LogFormatError(path, rows.line_num if names else None,
+                    raise LogFormatError(path, reader.line_num if names else None,
                                          f"column {column!r} not in the header "
                                          f"(columns: {', '.join(names)})")
                 return names.index(column)
@@ -1088,7 +1368,7 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
 
         missing = [c for c in wanted if isinstance(c, str) and c not in names]
         if missing:
-            raise LogFormatError(path, rows.line_num, f"columns not in the header: "
+            raise LogFormatError(path, reader.line_num, f"columns not in the header: "
                                  f"{', '.join(map(repr, missing))} (columns: {', '.join(names)})")
         time_i = index_of(spec.time)
         sensor_i = [index_of(c) for c in sensors]
@@ -1104,35 +1384,46 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
         poses: list[list[float] | None] = []
         last = -math.inf
         for row in rows:
-            line = rows.line_num
+            line = reader.line_num
             if not row or all(not cell.strip() for cell in row) or row[0].lstrip().startswith("#"):
                 continue
 
-            def cell(i: int, optional: bool = False) -> float | None:
+            def cell(i: int, optional: bool = False, scale: float = 1.0,
+                     limit: float = math.inf) -> float | None:
                 if i >= len(row):
                     raise LogFormatError(path, line, f"column {label[i]!r} (index {i}) missing: "
                                          f"the row has {len(row)} columns")
                 text = row[i].strip()
                 if optional and not text:
                     return None
+                if text != _displayable(text):
+                    raise LogFormatError(path, line, f"column {label[i]!r}: not UTF-8 text: "
+                                         f"{_displayable(text)[:40]!r}")
                 try:
                     value = float(text)
                 except ValueError:
                     raise LogFormatError(path, line, f"column {label[i]!r}: expected a number, "
-                                         f"got {row[i]!r}") from None
+                                         f"got {text[:40]!r}") from None
                 if not math.isfinite(value):
                     raise LogFormatError(path, line, f"column {label[i]!r}: expected a finite "
-                                         f"number, got {row[i]!r}")
+                                         f"number, got {text[:40]!r}")
+                value *= scale
+                if not abs(value) <= limit:
+                    scaled = "" if scale == 1.0 else f" (x {scale!r})"
+                    raise LogFormatError(path, line, f"column {label[i]!r}: {text}{scaled} is "
+                                         f"beyond ±{limit:g}, the limit for this column")
                 return value
 
-            t = cell(time_i) * spec.time_scale
+            t = cell(time_i, scale=time_scale, limit=MAX_TIME)
             if t < last:
                 raise LogFormatError(path, line, f"column {label[time_i]!r}: time {t!r} s is "
                                      f"before the previous row's {last!r} s")
             last = t
             times.append(t)
             values.append([cell(i) for i in sensor_i])
-            pose_cells = [cell(i, optional=True) for i in quat_i + pos_i]
+            pose_cells = [cell(i, optional=True, limit=MAX_COORDINATE) for i in quat_i] + \
+                [cell(i, optional=True, scale=position_scale, limit=MAX_COORDINATE)
+                 for i in pos_i]
             if not pose_cells or all(v is None for v in pose_cells):
                 poses.append(None)
                 continue
@@ -1142,16 +1433,18 @@ def import_csv(path: str | os.PathLike, columns: CsvColumns | Mapping[str, Any],
             quat = [1.0, 0.0, 0.0, 0.0]
             if quat_i:
                 quat = [pose_cells[k] for k in wxyz]
-                norm = math.sqrt(sum(q * q for q in quat))
+                norm = math.hypot(*quat)
                 if norm < _MIN_QUAT_NORM:
                     raise LogFormatError(path, line, "quaternion has zero length")
                 quat = [q / norm for q in quat]
             pos = [0.0, 0.0, 0.0]
             if pos_i:
-                pos = [v * spec.position_scale for v in pose_cells[len(quat_i):]]
+                pos = pose_cells[len(quat_i):]
             poses.append(pos + quat)
 
-    scaled = np.round(np.array(values, dtype=np.float64).reshape(-1, len(sensors)) * scale + offset)
+    with np.errstate(over="ignore"):  # a value that overflows is clipped like any too large
+        scaled = np.round(np.array(values, dtype=np.float64).reshape(-1, len(sensors)) * scale
+                          + offset)
     outside = (scaled < 0) | (scaled > 255)
     if outside.any():
         counts = outside.sum(axis=0)

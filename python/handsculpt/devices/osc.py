@@ -22,9 +22,12 @@ Address patterns (all arguments are OSC floats `f`; doubles `d` and integers `i`
 Messages may arrive alone or inside OSC bundles (a sender can bundle joints and wrist so they arrive
 together); bundle time tags are ignored, every message is applied on arrival. A datagram that does
 not parse, an unknown address, an unknown layout, a wrong number of values, a non-numeric or a
-non-finite value, or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message, or
-one per datagram that does not parse at all) with the reason in `stats.last_error`; it never stops
-the reader.
+non-finite value, a value beyond ±`MAX_COORDINATE` (1e12, after `scale`: past it a hand grid could
+overflow float32), or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message,
+or one per datagram that does not parse at all) with the reason in `stats.last_error`; it never
+stops the reader. A bundle parses only when every element's size is a non-negative multiple of 4
+that fits in the bundle and it nests at most `_MAX_BUNDLE_DEPTH` deep; an element that is neither
+a message nor a bundle is one bad message.
 
 Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
 are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand
@@ -59,9 +62,10 @@ import time
 from typing import Any, Iterable, Sequence
 
 import numpy as np
-from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, osc_packet, udp_client
+from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
 from .base import JointsSample, LiveSource, TrackerSample
+from .rotations import MAX_COORDINATE
 
 __all__ = [
     "ADDRESS_JOINTS",
@@ -108,6 +112,12 @@ _BURST = 64
 _WRIST_BUFFER = 256
 # Quaternions shorter than this cannot be normalised.
 _MIN_QUAT_NORM = 1e-9
+# OSC bundles: the "#bundle" string and the time tag, then elements, each an int32 size and that
+# many bytes. Senders nest a level or two; the cap keeps a hostile datagram's nesting (a 64 KB
+# datagram could nest 3000 deep) from costing a deep recursion.
+_BUNDLE_PREFIX = b"#bundle\x00"
+_BUNDLE_HEADER = 16
+_MAX_BUNDLE_DEPTH = 8
 
 
 def _check_layout(layout: str) -> int:
@@ -145,9 +155,53 @@ class _Malformed(Exception):
     """One message that cannot be used; its text goes to stats.last_error."""
 
 
-def _numbers(args: Sequence[Any], address: str) -> list[float]:
+class _Unparsable(Exception):
+    """A datagram whose structure is broken: nothing in it can be used."""
+
+
+def _split_datagram(dgram: bytes, depth: int = 0) -> list[bytes | _Malformed]:
+    """The messages of a datagram (one message, or the elements of bundles, depth first) as their
+    bytes, with a _Malformed in place of an element that is neither a message nor a bundle.
+
+    Raises _Unparsable for a broken bundle: an element size that is negative, not a multiple of 4
+    or past the end (python-osc would loop forever on some negative sizes, or drop the rest
+    without a word), or nesting deeper than _MAX_BUNDLE_DEPTH.
+    """
+    if dgram.startswith(b"/"):
+        return [dgram]
+    if not dgram.startswith(_BUNDLE_PREFIX):
+        raise _Unparsable("neither an OSC message nor a bundle")
+    if depth >= _MAX_BUNDLE_DEPTH:
+        raise _Unparsable(f"bundles nested more than {_MAX_BUNDLE_DEPTH} deep")
+    if len(dgram) < _BUNDLE_HEADER:
+        raise _Unparsable(f"bundle of {len(dgram)} bytes has no time tag")
+    parts: list[bytes | _Malformed] = []
+    index = _BUNDLE_HEADER
+    while index < len(dgram):
+        if index + 4 > len(dgram):
+            raise _Unparsable(f"bundle element at byte {index}: its size is cut off")
+        size = int.from_bytes(dgram[index:index + 4], "big", signed=True)
+        start = index + 4
+        if size < 0 or size % 4 or start + size > len(dgram):
+            raise _Unparsable(f"bundle element at byte {index}: size {size} is not a multiple "
+                              f"of 4 from 0 to the {len(dgram) - start} bytes left")
+        element = dgram[start:start + size]
+        if element.startswith(_BUNDLE_PREFIX):
+            parts.extend(_split_datagram(element, depth + 1))
+        elif element.startswith(b"/"):
+            parts.append(element)
+        else:
+            parts.append(_Malformed(f"bundle element at byte {index} ({size} bytes) is neither "
+                                    "a message nor a bundle"))
+        index = start + size
+    return parts
+
+
+def _numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int = 0) -> list[float]:
+    """The arguments (the first is argument `first` of the message) as floats times `scale`, each
+    a finite number within ±MAX_COORDINATE."""
     values = []
-    for position, arg in enumerate(args):
+    for position, arg in enumerate(args, start=first):
         # bool is an int subclass; OSC T/F arguments are not coordinates.
         if isinstance(arg, bool) or not isinstance(arg, (int, float)):
             raise _Malformed(f"{address}: argument {position} is {type(arg).__name__}, "
@@ -155,6 +209,11 @@ def _numbers(args: Sequence[Any], address: str) -> list[float]:
         value = float(arg)
         if not math.isfinite(value):
             raise _Malformed(f"{address}: argument {position} is {value}, expected a finite number")
+        value *= scale
+        if not abs(value) <= MAX_COORDINATE:
+            raise _Malformed(f"{address}: argument {position} is {arg!r}"
+                             f"{'' if scale == 1.0 else f' (x {scale!r})'}, beyond "
+                             f"±{MAX_COORDINATE:g}, the limit for a coordinate")
         values.append(value)
     return values
 
@@ -271,13 +330,23 @@ class OscHand(LiveSource):
 
     def _parse_datagram(self, dgram: bytes, now: float) -> list[JointsSample]:
         try:
-            messages = [timed.message for timed in osc_packet.OscPacket(dgram).messages]
-        except Exception as exc:  # python-osc raises several types on garbage; all mean corrupt
+            parts = _split_datagram(dgram)
+        except _Unparsable as exc:
             self._reject(f"unparsable datagram of {len(dgram)} bytes: {exc}")
             return []
         samples = []
-        for message in messages:
+        for part in parts:
             try:
+                if isinstance(part, _Malformed):
+                    raise part
+                try:
+                    message = osc_message.OscMessage(part)
+                except Exception as exc:  # noqa: BLE001: python-osc raises several types on garbage
+                    if len(parts) == 1:
+                        raise _Malformed(f"unparsable datagram of {len(dgram)} bytes: "
+                                         f"{exc}") from None
+                    raise _Malformed(f"unparsable message of {len(part)} bytes in a bundle: "
+                                     f"{exc}") from None
                 sample = self._parse_message(message, now)
             except _Malformed as exc:
                 self._reject(str(exc))
@@ -312,21 +381,19 @@ class OscHand(LiveSource):
         if len(args) != 3 * count:
             raise _Malformed(f"{address}: layout {layout} needs {3 * count} values "
                              f"({count} joints x 3), got {len(args)}")
-        joints = np.array(_numbers(args, address), dtype=np.float64).reshape(count, 3)
-        if self.scale != 1.0:
-            joints *= self.scale
+        joints = np.array(_numbers(args, address, self.scale), dtype=np.float64).reshape(count, 3)
         return JointsSample(time=now, joints=joints, layout=layout)
 
     def _parse_wrist(self, args: Sequence[Any], now: float) -> None:
         if len(args) != 7:
             raise _Malformed(f"{ADDRESS_WRIST}: needs 7 values (x y z qw qx qy qz), "
                              f"got {len(args)}")
-        values = np.array(_numbers(args, ADDRESS_WRIST), dtype=np.float64)
-        quat = values[3:]
-        norm = float(np.linalg.norm(quat))
+        position = np.array(_numbers(args[:3], ADDRESS_WRIST, self.scale), dtype=np.float64)
+        quat = np.array(_numbers(args[3:], ADDRESS_WRIST, first=3), dtype=np.float64)
+        norm = math.hypot(*quat)
         if norm < _MIN_QUAT_NORM:
             raise _Malformed(f"{ADDRESS_WRIST}: quaternion has zero length")
-        self.wrist._push(TrackerSample(time=now, station=0, position=values[:3] * self.scale,
+        self.wrist._push(TrackerSample(time=now, station=0, position=position,
                                        orientation=quat / norm, units=self.units))
 
 

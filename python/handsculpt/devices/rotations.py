@@ -4,6 +4,9 @@ Quaternions are numpy arrays ordered (w, x, y, z) with the scalar first, as FAST
 Flock of Birds send them. Every function broadcasts over leading axes, so (4,) and (n, 4) inputs
 both work. Euler angles follow the trackers' convention: azimuth about Z, then elevation about the
 new Y, then roll about the newest X, in degrees; the rotation matrix is Rz(az) @ Ry(el) @ Rx(roll).
+
+`MAX_COORDINATE` is the largest magnitude the readers (logs, CSV import, OSC) and the hand model
+accept for a pose value, a position or a joint coordinate.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import numpy as np
 
 __all__ = [
     "IDENTITY",
+    "MAX_COORDINATE",
     "euler_zyx_to_quaternion",
     "matrix_to_quaternion",
     "normalize",
@@ -23,6 +27,13 @@ __all__ = [
 ]
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+# The largest magnitude accepted for a position, joint coordinate or quaternion component where a
+# hostile value enters (a log line, a CSV cell, an OSC argument, a tracker pose). Hand grids reach
+# the core as float32 (largest 3.4e38): 1e12 in metres is 1e15 mm, and squared, as distances are,
+# 1e30, so no accepted value turns into inf or NaN on its way there. A million kilometres in
+# millimetres is also far beyond any tracker's reach, so nothing real is refused.
+MAX_COORDINATE = 1e12
 
 # Below this |dot| gap slerp falls back to normalised linear interpolation: sin(theta) is too
 # small to divide by, and the two paths agree to rounding there.
@@ -36,12 +47,30 @@ def _quaternions(q) -> np.ndarray:
     return q
 
 
+# Below this length the sum of squares has lost digits to underflow (squares below ~1e-308).
+_UNDERFLOW_NORM = 1e-150
+
+
 def normalize(q) -> np.ndarray:
-    """q scaled to unit length along the last axis; raises ValueError on a zero quaternion."""
+    """q scaled to unit length along the last axis; raises ValueError on a zero quaternion.
+
+    Any finite non-zero quaternion normalises, however long or short: where the plain sum of
+    squares would overflow (components past ~1e154) or underflow, q is first divided by its
+    largest component. Elsewhere the result is q / |q| as computed directly.
+    """
     q = _quaternions(q)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(norm == 0.0) or not np.all(np.isfinite(norm)):
+    if not np.all(np.isfinite(q)):
         raise ValueError("normalize: a quaternion has zero or non-finite length")
+    with np.errstate(over="ignore", under="ignore"):  # the extremes are redone below
+        norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    extreme = ~np.isfinite(norm) | (norm < _UNDERFLOW_NORM)
+    if np.any(extreme):
+        biggest = np.max(np.abs(q), axis=-1, keepdims=True)
+        if np.any(biggest == 0.0):
+            raise ValueError("normalize: a quaternion has zero or non-finite length")
+        scaled = q / np.where(extreme, biggest, 1.0)
+        norm = np.where(extreme, np.linalg.norm(scaled, axis=-1, keepdims=True), norm)
+        return scaled / norm
     return q / norm
 
 
