@@ -756,6 +756,13 @@ def _parse_header(line: bytes | None, path: Any) -> dict:
     if kind not in KINDS:
         raise LogFormatError(path, 1, f"header: kind: expected one of {KINDS}, "
                              f"got {_short_repr(kind)}")
+    for key, types, expected in (("units", (str, type(None)), "a string or null"),
+                                 ("layout", (str, type(None)), "a string or null"),
+                                 ("calibration", dict, "a JSON object"),
+                                 ("hand_model", dict, "a JSON object")):
+        if key in header and not isinstance(header[key], types):
+            raise LogFormatError(path, 1, f"header: {key}: expected {expected}, "
+                                 f"got {_short_repr(header[key])}")
     field = "sensors" if kind == "glove" else "joints"
     count = header.get(field)
     most = MAX_SENSORS if kind == "glove" else MAX_JOINTS
@@ -1135,6 +1142,14 @@ class Replay:
             self._cursor = frame.time
             yield frame.time, frame
 
+    def _from_header(self, field: str, build: Any) -> Any:
+        """build(header[field]), a LogFormatError naming the file and the field where the
+        header's JSON does not describe one (wrong fields, types or values)."""
+        try:
+            return build(self.log.header[field])
+        except (TypeError, ValueError, KeyError, IndexError) as exc:
+            raise LogFormatError(self.log.path or "log", None, f"header: {field}: {exc}") from None
+
     def hand(self, model=None, calibration=None):
         """The hand model and calibration for this log: the given ones, else the header's, else
         the defaults (an average right hand, the default calibration for its sensor count)."""
@@ -1142,10 +1157,10 @@ class Replay:
 
         header = self.log.header
         if model is None:
-            model = HandModel.from_dict(header["hand_model"]) if header.get("hand_model") \
-                else HandModel()
+            model = self._from_header("hand_model", HandModel.from_dict) \
+                if header.get("hand_model") else HandModel()
         if calibration is None and self.log.kind == "glove":
-            calibration = Calibration.from_dict(header["calibration"]) \
+            calibration = self._from_header("calibration", Calibration.from_dict) \
                 if header.get("calibration") else Calibration.default(self.log.sensors)
         if calibration is not None and self.log.kind == "glove" and \
                 calibration.sensors != self.log.sensors:

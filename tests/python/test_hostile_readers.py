@@ -650,3 +650,33 @@ def test_mutated_osc_datagrams_never_raise():
         np.testing.assert_allclose(np.linalg.norm(tracker.orientation), 1.0, rtol=1e-12)
     stats = hand.stats
     assert samples > 50 and stats.corrupt_frames > 1000, (samples, stats.corrupt_frames)
+
+
+# --- header fields that later steps use -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("field, value", [("units", ["cm"]), ("layout", 5),
+                                          ("calibration", [1, 2]), ("hand_model", "big")])
+def test_header_fields_of_the_wrong_type_are_refused_on_reading(tmp_path, field, value):
+    path = write_log_text(tmp_path / "h.hslog", glove_lines(2), header_line(**{field: value}))
+    error = read_error(path)
+    assert error.line == 1 and error.reason.startswith(f"header: {field}: expected")
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("hand_model", {"size": "large"}, "hand_model"),
+    ("hand_model", {"wrist": 1}, "unknown fields"),
+    ("hand_model", {"mount_orientation": [1e200, 0, 0, "x"]}, "hand_model"),
+    ("calibration", {"gain": [1.0] * 22}, "missing field"),
+    ("calibration", {"gain": [1.0] * 22, "offset": [0.0] * 22, "tables": {"0": [1]}},
+     "calibration"),
+    ("calibration", {"gain": [1.0] * 22, "offset": [0.0] * 22,
+                     "tables": {"x": [[0, 1], [0, 1]]}}, "calibration"),
+])
+def test_a_header_hand_model_or_calibration_that_does_not_build_names_the_field(tmp_path, field,
+                                                                                value, words):
+    path = write_log_text(tmp_path / "h.hslog", glove_lines(2), header_line(**{field: value}))
+    replay = Replay(path)
+    with pytest.raises(LogFormatError, match=f"header: {field}: ") as info:
+        replay.hand()
+    assert str(path) in str(info.value) and words in str(info.value)
