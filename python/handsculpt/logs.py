@@ -675,7 +675,6 @@ class _Bytes:
             if not pending.startswith(_GZIP_MAGIC):
                 return  # trailing padding, as gzip itself ignores
 
-
     @staticmethod
     def _up_to_damage(state: Any, data: bytes) -> Iterator[bytes]:
         """Feeds `data` byte by byte to a decompressor `state`, yielding the output; returns the
@@ -837,7 +836,7 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
         try:
             log, last_line = _read_samples(numbered, header, path, on_error)
         except LogFormatError as bad_line:
-            if source.gzip:
+            if source.gzip and bad_line.line is not None:
                 # Damaged gzip data can inflate to malformed lines before zlib notices (a
                 # checksum is only checked at the end): the damage is the real problem.
                 try:
