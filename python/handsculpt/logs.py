@@ -1011,6 +1011,8 @@ class Replay:
 
     def seek(self, t: float) -> int:
         """Moves the cursor to t (clamped to the log); returns the sample index at or before it."""
+        if not math.isfinite(t):
+            raise ValueError(f"t: expected finite seconds, got {t}")
         self._cursor = min(max(float(t), self.start), self.end)
         return self.index_at(self._cursor)
 
@@ -1038,7 +1040,10 @@ class Replay:
         joints (NaN pose rows where there is no pose)."""
         times, log = self.times, self.log
         n = len(times)
-        ts = np.clip(np.asarray(ts, dtype=np.float64), times[0], times[-1])
+        ts = np.asarray(ts, dtype=np.float64)
+        if not np.isfinite(ts).all():
+            raise ValueError(f"times: expected finite seconds, got {ts[~np.isfinite(ts)][:3]}")
+        ts = np.clip(ts, times[0], times[-1])
         i0 = np.clip(np.searchsorted(times, ts, side="right") - 1, 0, n - 1)
         i1 = np.minimum(i0 + 1, n - 1)
         span = times[i1] - times[i0]

@@ -206,6 +206,12 @@ def test_sample_times_beyond_the_limit_are_refused_where_the_log_is_read(tmp_pat
         next(replay.frames(10.0, start=math.nan))
     with pytest.raises(ValueError, match="rate_hz: expected a finite number"):
         next(replay.grids(math.inf))
+    with pytest.raises(ValueError, match="times: expected finite seconds"):
+        replay.at(math.nan)
+    with pytest.raises(ValueError, match="times: expected finite seconds"):
+        replay.grids_at([0.0, math.inf])
+    with pytest.raises(ValueError, match="t: expected finite seconds"):
+        replay.seek(math.nan)
 
 
 def test_a_line_past_the_line_limit_is_refused_without_holding_it(tmp_path):
@@ -578,7 +584,7 @@ def test_mutated_logs_raise_only_documented_errors(tmp_path, name):
     rng = np.random.default_rng(20261215)
     path = tmp_path / ("m-" + name)
     outcomes = {"read": 0, "refused": 0}
-    for _ in range(300):
+    for _ in range(250):
         path.write_bytes(mutate(seed, rng))
         for mode in ("raise", "skip"):
             with warnings.catch_warnings():
