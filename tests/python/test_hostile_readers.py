@@ -465,7 +465,19 @@ def send_then_good(hand: OscHand, *dgrams: bytes) -> None:
     assert hand.stats.samples == 1
 
 
+def osc_padded(text: bytes) -> bytes:
+    return text + b"\0" * (4 - len(text) % 4)
+
+
+def with_a_char_argument() -> bytes:
+    """grid5x5 joints after an OSC char argument ('c', 4 bytes), a type python-osc skips without
+    reading its bytes, so that it would read every joint one slot early."""
+    return (osc_padded(b"/handsculpt/joints/grid5x5") + osc_padded(b",c" + b"f" * 75)
+            + b"\0\0\0A" + struct.pack(">75f", *range(75)))
+
+
 HOSTILE_OSC = {
+    "unknown type tag": (with_a_char_argument(), "unsupported OSC type tag 'c'"),
     "negative size": (bundle(good_joints(), sizes=[-8]), "size -8"),
     "size -4": (bundle(good_joints(), sizes=[-4]), "size -4"),
     "size not a multiple of 4": (bundle(good_joints(), sizes=[len(good_joints()) - 2]),

@@ -25,7 +25,8 @@ not parse, an unknown address, an unknown layout, a wrong number of values, a no
 non-finite value, a value beyond ±`MAX_COORDINATE` (1e12, after `scale`: past it a hand grid could
 overflow float32), or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message,
 or one per datagram that does not parse at all) with the reason in `stats.last_error`; it never
-stops the reader. A bundle parses only when every element's size is a non-negative multiple of 4
+stops the reader. So is a message with a type tag python-osc does not decode (it would skip the
+tag without its bytes and misread the arguments after it). A bundle parses only when every element's size is a non-negative multiple of 4
 that fits in the bundle and it nests at most `_MAX_BUNDLE_DEPTH` deep; an element that is neither
 a message nor a bundle is one bad message.
 
@@ -118,6 +119,9 @@ _MIN_QUAT_NORM = 1e-9
 _BUNDLE_PREFIX = b"#bundle\x00"
 _BUNDLE_HEADER = 16
 _MAX_BUNDLE_DEPTH = 8
+# The OSC type tags python-osc decodes. It skips any other tag without reading its bytes, so the
+# arguments after one would be read from the wrong place: a message with one is refused.
+_KNOWN_TAGS = frozenset(b"ihfdsbrmtTFN[]")
 
 
 def _check_layout(layout: str) -> int:
@@ -195,6 +199,19 @@ def _split_datagram(dgram: bytes, depth: int = 0) -> list[bytes | _Malformed]:
                                     "a message nor a bundle"))
         index = start + size
     return parts
+
+
+def _unknown_tag(message: bytes) -> str | None:
+    """The first type tag of an OSC message that python-osc would skip, or None."""
+    end = message.find(b"\0")
+    start = (end // 4 + 1) * 4          # the address is NUL-terminated and padded to 4 bytes
+    if end < 0 or start >= len(message) or message[start:start + 1] != b",":
+        return None                     # no type tags (or not parsable: python-osc says so)
+    stop = message.find(b"\0", start)
+    for tag in message[start + 1:stop if stop >= 0 else len(message)]:
+        if tag not in _KNOWN_TAGS:
+            return chr(tag)
+    return None
 
 
 def _numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int = 0) -> list[float]:
@@ -339,6 +356,10 @@ class OscHand(LiveSource):
             try:
                 if isinstance(part, _Malformed):
                     raise part
+                tag = _unknown_tag(part)
+                if tag is not None:
+                    raise _Malformed(f"message of {len(part)} bytes: unsupported OSC type tag "
+                                     f"{tag!r}")
                 try:
                     message = osc_message.OscMessage(part)
                 except Exception as exc:  # noqa: BLE001: python-osc raises several types on garbage
