@@ -26,9 +26,9 @@ non-finite value, a value beyond ±`MAX_COORDINATE` (1e12, after `scale`: past i
 overflow float32), or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message,
 or one per datagram that does not parse at all) with the reason in `stats.last_error`; it never
 stops the reader. So is a message with a type tag python-osc does not decode (it would skip the
-tag without its bytes and misread the arguments after it). A bundle parses only when every element's size is a non-negative multiple of 4
-that fits in the bundle and it nests at most `_MAX_BUNDLE_DEPTH` deep; an element that is neither
-a message nor a bundle is one bad message.
+tag without its bytes and misread the arguments after it). A bundle parses only when every
+element's size is a non-negative multiple of 4 that fits in the bundle and it nests at most
+`_MAX_BUNDLE_DEPTH` deep; an element that is neither a message nor a bundle is one bad message.
 
 Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
 are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand
