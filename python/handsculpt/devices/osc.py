@@ -360,9 +360,10 @@ class OscHand(LiveSource):
                 if tag is not None:
                     raise _Malformed(f"message of {len(part)} bytes: unsupported OSC type tag "
                                      f"{tag!r}")
+                # python-osc raises several types on garbage; all mean the message is bad.
                 try:
                     message = osc_message.OscMessage(part)
-                except Exception as exc:  # noqa: BLE001: python-osc raises several types on garbage
+                except Exception as exc:  # noqa: BLE001
                     if len(parts) == 1:
                         raise _Malformed(f"unparsable datagram of {len(dgram)} bytes: "
                                          f"{exc}") from None
