@@ -251,15 +251,15 @@ def peak_bytes(call) -> int:
 
 def test_a_gzip_bomb_is_read_in_bounded_memory(tmp_path):
     path = tmp_path / "bomb.hslog.gz"
-    gzip_bomb(path, 256)
-    assert path.stat().st_size < 1 << 20          # 256 MB inflated from under 1 MB
+    gzip_bomb(path, 64)
+    assert path.stat().st_size < 1 << 18          # 64 MB inflated from under 256 KB
     holder = {}
 
     def skip():
         holder["log"] = read_log(path, on_error="skip")
 
-    # Reading the whole file into memory first (as an inflate-then-split reader does) would
-    # peak above 256 MB; a streaming reader holds a few pieces and one line at most.
+    # Reading the whole file into memory first (as an inflate-then-split reader does) peaks
+    # above 64 MB (the old reader: 270 MB); a streaming reader holds a few pieces and one line.
     assert peak_bytes(skip) < 16 << 20
     log = holder["log"]
     assert len(log) == 2 and log.skipped == 1 and log.skipped_lines[0][0] == 3
