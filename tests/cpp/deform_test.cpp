@@ -275,6 +275,135 @@ TEST(DeformTest, CentralModeFollowsEquationSeven) {
   }
 }
 
+// The float parameter of span `span`'s start, when it rounds to no less than the knot (so that
+// the span search puts it in that span and the kernels evaluate the patch at local s = 0).
+bool SpanStart(const Parameters& p, int span, float* x) {
+  *x = float(p[span]);
+  return double(*x) >= p[span];
+}
+
+TEST(DeformTest, DegenerateDirectionFallsBackToTheBindTimeDirection) {
+  // Given a posed hand and its patches: at a patch corner (s = t = 0) the kernels' Horner
+  // evaluation of S'(u, v) is exactly the patch's constant coefficients, so a centre placed there
+  // makes P_c - S' the zero vector, for which equation (7) has no direction.
+  const HandSurface hand = CurvedHand();
+  HandSurface posed = hand;
+  posed.Refit(Posed(hand.grid()));
+  PatchTable table;
+  posed.Patches(posed.control_points(), &table);
+  const Parameters& pu = hand.params_u();
+  const Parameters& pv = hand.params_v();
+  constexpr std::size_t kCount = 2000;
+  constexpr float kDistance = 20.0f, kWeight = 0.75f;
+  const double tol = kFloatTolerance * Extent(posed.grid());
+  // Both of FixDegenerate's branches (a central and a parallel bind), both kernel paths (a
+  // coherent block visits runs in vertex order, a shuffled one in patch order).
+  const NamedProjection binds[] = {Projections(hand)[0], Projections(hand)[2]};
+  for (const NamedProjection& np : binds) {
+    for (const OrderedCloud& oc : BothOrders(hand, kCount, 419, np.proj)) {
+      SCOPED_TRACE(np.name + ", " + oc.name);
+      const std::vector<float>& cloud = oc.vertices;
+      Binding b = Bind(cloud.data(), kCount, hand, np.proj);
+      // Some vertices moved (in the binding) to patch corners, with a known distance and weight.
+      std::vector<std::size_t> corners;
+      for (int su = 0; su < kSpanCount; ++su) {
+        for (int sv = 0; sv < kSpanCount; ++sv) {
+          float u, v;
+          if (!SpanStart(pu, su, &u) || !SpanStart(pv, sv, &v)) continue;
+          const std::size_t k = 11 + 53 * corners.size();
+          b.uv[2 * k] = u;
+          b.uv[2 * k + 1] = v;
+          b.mapped[k] = 1;
+          b.distance[k] = kDistance;
+          b.weight[k] = kWeight;
+          corners.push_back(k);
+        }
+      }
+      ASSERT_GE(corners.size(), 4u);  // span 0 starts at exactly 0 in both directions
+      ASSERT_NO_THROW(b.Validate());
+      EXPECT_EQ(b.blocks[0].sorted, oc.name == "shuffled");
+
+      for (std::size_t k : corners) {
+        const int patch = b.patch[k];
+        const float* c = table.data() + patch * kPatchFloats;
+        const double u = b.uv[2 * k], v = b.uv[2 * k + 1];
+        ASSERT_EQ(float(pu[patch / kSpanCount]), b.uv[2 * k]) << k;
+        ASSERT_EQ(float(pv[patch % kSpanCount]), b.uv[2 * k + 1]) << k;
+        // When deforming with the centre exactly on S'(u, v) of vertex k.
+        const Projection at_vertex = Projection::Central(glm::dvec3(c[0], c[1], c[2]));
+        std::vector<float> out(3 * kCount), offsets(3 * kCount);
+        Deform(b, cloud.data(), kCount, posed, at_vertex, out.data());
+        Deform(b, cloud.data(), kCount, posed, at_vertex, offsets.data(), DeformOutput::kOffsets);
+
+        // Then vertex k takes the bind-time direction at (u, v): towards the bind-time P_c from
+        // S(u, v), or against the parallel direction; never NaN, never the zero direction.
+        const glm::dvec3 dir = b.projection.mode == ProjectionMode::kParallel
+                                   ? -b.projection.direction
+                                   : glm::normalize(b.projection.center - hand.Evaluate(u, v));
+        const glm::dvec3 rest = Vertex(cloud, k);
+        const glm::dvec3 moved = posed.Evaluate(u, v) + double(kDistance) * dir;
+        const glm::dvec3 expected = double(kWeight) * moved + (1.0 - kWeight) * rest;
+        EXPECT_LT(glm::length(Vertex(out, k) - expected), tol) << "vertex " << k;
+        EXPECT_LT(glm::length(Vertex(offsets, k) - (expected - rest)), tol) << "vertex " << k;
+        // (without the fallback it would sit at S' itself, kWeight * kDistance = 15 away)
+        // And every other mapped vertex follows equation (7) towards the centre as usual.
+        for (std::size_t j = 0; j < kCount; ++j) {
+          if (j == k) continue;
+          const glm::dvec3 vj = Vertex(cloud, j);
+          if (!b.mapped[j]) {
+            EXPECT_EQ(Vertex(out, j), vj) << j;
+            continue;
+          }
+          const glm::dvec3 s = posed.Evaluate(b.uv[2 * j], b.uv[2 * j + 1]);
+          const glm::dvec3 mj = s + double(b.distance[j]) * glm::normalize(at_vertex.center - s);
+          const double wj = b.weight[j];
+          ASSERT_LT(glm::length(Vertex(out, j) - (wj * mj + (1.0 - wj) * vj)), tol) << j;
+        }
+      }
+    }
+  }
+}
+
+// Offsets against positions minus rest: both are rounded once to float32, from coordinates of
+// up to ~256 (ulp 3e-5), so they may differ by a couple of ulps of the coordinates.
+constexpr double kOffsetTolerance = 6e-5;
+
+TEST(DeformTest, OffsetsOutputIsPositionsMinusRest) {
+  // Given bindings of a cloud in every projection and both vertex orders, and a posed hand.
+  const HandSurface hand = CurvedHand();
+  HandSurface posed = hand;
+  posed.Refit(Posed(hand.grid()));
+  constexpr std::size_t kCount = 4000;
+  for (const NamedProjection& np : Projections(hand)) {
+    for (const OrderedCloud& oc : BothOrders(hand, kCount, 421, np.proj)) {
+      SCOPED_TRACE(np.name + ", " + oc.name);
+      const std::vector<float>& cloud = oc.vertices;
+      const Binding b = Bind(cloud.data(), kCount, hand, np.proj);
+      ASSERT_GT(b.mapped_count(), 0u);
+      ASSERT_LT(b.mapped_count(), kCount);  // the unmapped branch is exercised too
+
+      // When deforming to positions and to offsets.
+      std::vector<float> positions(3 * kCount), offsets(3 * kCount, kNaNf);
+      Deform(b, cloud.data(), kCount, posed, np.proj, positions.data());
+      Deform(b, cloud.data(), kCount, posed, np.proj, offsets.data(), DeformOutput::kOffsets);
+
+      // Then each offset is the position minus the rest position; exactly 0 where unmapped.
+      double largest = 0.0, worst = 0.0;
+      for (std::size_t k = 0; k < 3 * kCount; ++k) {
+        const double expected = double(positions[k]) - double(cloud[k]);
+        if (!b.mapped[k / 3]) {
+          EXPECT_EQ(offsets[k], 0.0f) << k / 3;
+          continue;
+        }
+        worst = std::max(worst, std::abs(double(offsets[k]) - expected));
+        largest = std::max(largest, std::abs(expected));
+      }
+      EXPECT_LE(worst, kOffsetTolerance);
+      EXPECT_GT(largest, 10.0);  // a real deformation, not zero against zero
+    }
+  }
+}
+
 TEST(DeformTest, BorderWeightsRampFromInteriorToOuterEdge) {
   // Given a parallel binding of a cloud that reaches the outer edges of the domain.
   const HandSurface hand = CurvedHand();
