@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -199,16 +197,51 @@ def test_predicate_matches_an_edge_crossing_test():
     assert got.tolist() == expected
 
 
-def test_thirty_thousand_triangles_in_a_few_seconds():
+def box_overlaps_brute_force(lo, hi):
+    """Every pair (i < j) of boxes that overlap, from all pairs."""
+    i, j = np.triu_indices(len(lo), 1)
+    keep = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    return sorted(zip(i[keep].tolist(), j[keep].tolist()))
+
+
+def test_grid_hash_finds_exactly_the_overlapping_boxes():
+    # The acceleration structure may only save work: it must return every overlapping pair
+    # of boxes once, and nothing else (here boxes of very different sizes, as on a real mesh).
+    v, f = sample.uv_sphere(1500)
+    d = v.astype(np.float64)
+    d[d[:, 2] > 0.3, 2] -= 1.5
+    tris = d[f]
+    lo, hi = tris.min(1), tris.max(1)
+    i, j = quality._candidate_pairs(lo, hi)
+    got = sorted(zip(i.tolist(), j.tolist()))
+    assert len(got) == len(set(got))
+    assert got == box_overlaps_brute_force(lo, hi)
+
+
+def test_thirty_thousand_triangles_take_a_bounded_number_of_exact_tests(monkeypatch):
+    """The exact predicate runs on the pairs the grid hash keeps: a few per triangle, not all
+    n^2 / 2 pairs (what the wall-clock limit of this test used to stand for)."""
     v, f = sample.uv_sphere(15000)
     assert len(f) >= 29_000
     d = v.astype(np.float64)
-    d[d[:, 2] > 0.3, 2] -= 1.5
-    start = time.perf_counter()
-    count = quality.self_intersections(d, f)
-    elapsed = time.perf_counter() - start
-    assert count > 0
-    assert elapsed < 5.0, elapsed
+    cap = d[:, 2] > 0.3
+    d[cap, 2] -= 1.5
+    tested = []
+    exact = quality.triangles_intersect
+
+    def counting(a, b, *args):
+        tested.append(len(a))
+        return exact(a, b, *args)
+
+    monkeypatch.setattr(quality, "triangles_intersect", counting)
+    pairs = quality.intersecting_pairs(d, f)
+    assert len(pairs) > 0
+    # Each triangle of a closed mesh touches about a dozen neighbours sharing a vertex (those
+    # are excluded before the exact test); the pushed cap adds the crossing band.
+    assert sum(tested) <= 20 * len(f), sum(tested)
+    moved = cap[f].any(1)
+    assert np.all(moved[pairs[:, 0]] | moved[pairs[:, 1]])
+    assert not np.any((f[pairs[:, 0]][:, :, None] == f[pairs[:, 1]][:, None, :]).any((1, 2)))
 
 
 # ---------------------------------------------------------------------------- stretch, volume
