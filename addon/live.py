@@ -474,11 +474,12 @@ def tick():
         session_.failed_ticks += 1
         _report(scene, str(exc) or type(exc).__name__, exc)
         if session_.failed_ticks >= MAX_FAILED_TICKS:
-            _report(scene, f"stopped after {MAX_FAILED_TICKS} failed updates: {exc}")
             try:
                 disconnect()
             except Exception:  # noqa: BLE001 - already reported
                 pass
+            # After disconnect(), whose "Disconnected" would otherwise hide the reason.
+            _report(scene, f"stopped after {MAX_FAILED_TICKS} failed updates: {exc}")
             return None
     return session_.interval
 

@@ -640,6 +640,54 @@ def test_live_simulated_loop_and_disruptions(addon, scene):
     assert not any(t.name.startswith("handsculpt-") for t in threading.enumerate())
 
 
+def test_a_failing_source_stops_the_loop_and_leaves_the_mesh(addon, scene):
+    """A source that fails every tick (a hand rig that lost a finger bone) is reported, counted
+    and, after MAX_FAILED_TICKS consecutive failures, disconnected with a status message that
+    says why; the mesh keeps the last shape the hand gave it."""
+    rig = make_hand_rig(scene)
+    settings = scene.handsculpt
+    settings.source, settings.armature = 'ARMATURE', rig
+    obj = add_sphere()
+    rest = rest_positions(obj)
+    bind_selected()
+    oracle = Oracle(obj, settings.anchor, rig_grid_mm(rig, settings.anchor), rest)
+    live = addon.live
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    bend_fingers(rig, 25.0)
+    bpy.context.view_layer.update()
+    assert live.tick() is not None
+    shaped = evaluated_positions(obj)
+    np.testing.assert_allclose(shaped, oracle.positions(rig_grid_mm(rig, settings.anchor)),
+                               atol=ATOL)
+    assert moved(shaped, rest) > 0.002
+
+    bone = rig.data.bones["index.02.R"]
+    limit = live.MAX_FAILED_TICKS
+    # Failures that stop short of the limit, then one good tick: the count starts again.
+    bone.name = "broken"
+    for _ in range(limit - 1):
+        assert live.tick() is not None
+    assert live.session().failed_ticks == limit - 1
+    assert "finger chains" in settings.status_message  # the rig's problem, named
+    bone.name = "index.02.R"
+    assert live.tick() is not None and live.session().failed_ticks == 0
+    # Now it fails for good: still live until the limit, stopped at it.
+    bone.name = "broken"
+    for _ in range(limit - 1):
+        assert live.tick() is not None
+    assert live.session() is not None
+    assert live.tick() is None
+    assert live.session() is None and not bpy.app.timers.is_registered(live.tick)
+    message = settings.status_message
+    assert f"stopped after {limit} failed updates" in message, message
+    assert "finger chains" in message
+    assert not any(t.name.startswith("handsculpt-") for t in threading.enumerate())
+    # The mesh: untouched data, the last good shape shown, nothing non-finite.
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    np.testing.assert_array_equal(evaluated_positions(obj), shaped)
+    assert np.isfinite(evaluated_positions(obj)).all()
+
+
 def test_record_then_replay_the_recording(addon, scene, tmp_path):
     from handsculpt.logs import read_log
 
