@@ -494,6 +494,116 @@ def test_undo_after_bind(addon, scene):
                                atol=ATOL)
 
 
+def key_positions(obj, name) -> np.ndarray:
+    key = obj.data.shape_keys.key_blocks[name]
+    out = np.empty(len(key.data) * 3, dtype=np.float32)
+    key.data.foreach_get("co", out)
+    return out.reshape(-1, 3)
+
+
+def undo_step(operator, message: str) -> None:
+    """Runs an operator between the undo pushes the UI makes around an 'UNDO' operator."""
+    bpy.ops.ed.undo_push(message=f"before {message}")
+    assert operator() == {'FINISHED'}
+    bpy.ops.ed.undo_push(message=message)
+
+
+def test_undo_and_redo_of_release_and_engage(addon, scene):
+    settings = scene.handsculpt
+    obj = add_sphere()
+    name = obj.name
+    rest = rest_positions(obj)
+    bind_selected()
+    settings.blend = 0.5
+    shaped = evaluated_positions(obj)
+
+    undo_step(bpy.ops.handsculpt.release, "Release")
+    assert not bpy.context.scene.handsculpt.engaged
+    bpy.ops.ed.undo()
+    settings = bpy.context.scene.handsculpt
+    assert settings.engaged                       # the clutch is engaged again...
+    settings.blend = 0.75                         # ...so the hand sculpts
+    obj = bpy.data.objects[name]
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.0), rest)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(simulated_grid(0.75)),
+                               atol=ATOL)
+    bpy.ops.ed.redo()
+    settings = bpy.context.scene.handsculpt
+    assert not settings.engaged                   # released again: the hand moves alone
+    frozen = evaluated_positions(bpy.data.objects[name])
+    settings.blend = 0.25
+    np.testing.assert_array_equal(evaluated_positions(bpy.data.objects[name]), frozen)
+
+    # Engage binds from the frozen shape (hs_base); undoing it takes all of that back.
+    assert "hs_base" not in bpy.data.objects[name].data.attributes
+    undo_step(bpy.ops.handsculpt.engage, "Engage")
+    obj = bpy.data.objects[name]
+    assert bpy.context.scene.handsculpt.engaged and "hs_base" in obj.data.attributes
+    engaged_info = obj.data["handsculpt"].to_dict()   # a copy: undo frees the data
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    settings = bpy.context.scene.handsculpt
+    assert not settings.engaged and "hs_base" not in obj.data.attributes
+    np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=ATOL)
+    settings.blend = 0.875                        # released: still frozen after the undo
+    np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    settings = bpy.context.scene.handsculpt
+    assert settings.engaged and "hs_base" in obj.data.attributes
+    assert obj.data["handsculpt"].to_dict() == engaged_info
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    # The redone engage sculpts on from the frozen shape, bound at the pose it was made at.
+    settings.blend = 0.625
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.25), frozen)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(simulated_grid(0.625)),
+                               atol=5 * ATOL)
+    assert moved(evaluated_positions(obj), shaped) > 1e-4
+
+
+def test_undo_and_redo_of_unbind_and_bake(addon, scene):
+    obj = add_sphere()
+    name = obj.name
+    rest = rest_positions(obj)
+    bind_selected()
+    scene.handsculpt.blend = 0.625
+    shaped = evaluated_positions(obj)
+
+    undo_step(bpy.ops.handsculpt.bake_shape_key, "Bake")
+    np.testing.assert_allclose(key_positions(bpy.data.objects[name], "HandSculpt"), shaped,
+                               atol=ATOL)
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    assert obj.data.shape_keys is None
+    np.testing.assert_allclose(evaluated_positions(obj), shaped, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    assert [k.name for k in obj.data.shape_keys.key_blocks] == ["Basis", "HandSculpt"]
+    np.testing.assert_allclose(key_positions(obj, "HandSculpt"), shaped, atol=ATOL)
+    np.testing.assert_array_equal(key_positions(obj, "Basis"), rest)
+
+    undo_step(bpy.ops.handsculpt.unbind, "Unbind")
+    obj = bpy.data.objects[name]
+    assert "handsculpt" not in obj.data and "HandSculpt" not in obj.modifiers
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    assert "handsculpt" in obj.data and "HandSculpt" in obj.modifiers
+    assert {"hs_uv", "hs_offset"} <= set(obj.data.attributes.keys())
+    # The restored binding is live again (the add-on dropped its caches on undo).
+    settings = bpy.context.scene.handsculpt
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.0), rest)
+    settings.blend = 0.375
+    evaluated = evaluated_positions(obj)
+    expected = oracle.positions(simulated_grid(0.375))
+    # The baked key (relative, value 0 by default) does not change the evaluated shape.
+    np.testing.assert_allclose(evaluated, expected, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    assert "handsculpt" not in obj.data and "HandSculpt" not in obj.modifiers
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    np.testing.assert_array_equal(evaluated_positions(obj), rest)
+
+
 def test_clutch_release_freezes_engage_continues(addon, scene):
     settings = scene.handsculpt
     obj = add_sphere()
