@@ -331,7 +331,7 @@ def test_frozen_shape_input_follows_hs_base(scene):
     np.testing.assert_allclose(evaluated_positions(obj), plain, atol=1e-6)
     more = hsb.deform_object(obj, scene.anchor, GRASP).copy()
     assert frozen_input(obj)
-    np.testing.assert_allclose(evaluated_positions(obj), plain + more, atol=1e-5)
+    np.testing.assert_allclose(evaluated_positions(obj), plain + more, atol=1e-6)
     # A plain bind drops hs_base: back to the plain branch and the mesh's own shape.
     hsb.bind_object(obj, scene.anchor, FLAT, hsb.BindSettings(), palm_sign=MODEL.palm_sign)
     assert not frozen_input(obj)
@@ -450,7 +450,7 @@ def test_moving_the_centre_changes_the_deformation_live(scene):
                             center=center_local(obj, scene.anchor))
     scale = np.abs(expected).max()
     assert np.abs(moved - first).max() > 0.01 * scale
-    np.testing.assert_allclose(moved, expected, atol=1e-3 * scale)
+    np.testing.assert_allclose(moved, expected, atol=1e-4 * scale)
     # An explicit world-space centre overrides the Empty.
     world = hand_to_world(scene.anchor, np.array([-20.0, 40.0, 180.0]))
     explicit = hsb.deform_object(obj, scene.anchor, GRASP, center_world=world).copy()
@@ -502,7 +502,203 @@ def test_modifiers_after_ours_still_work(scene):
     assert len(evaluated) == 2 * n
     deformed = rest + offsets + np.array([0.0, 0.0, 0.1], dtype=np.float32)
     np.testing.assert_allclose(evaluated[:n], deformed, atol=1e-5)
-    np.testing.assert_allclose(evaluated[n:], deformed + [1.0, 0.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(evaluated[n:], deformed + [1.0, 0.0, 0.0], atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# The core through Blender, against values that do not come from the core: closed forms on a
+# flat hand, and the surface's definition evaluated with scipy on curved ones.
+
+# A flat 5x5 hand in the z = 0 plane of the anchor, rows along x, columns along y, 20 mm apart:
+# with a 20 mm border its 7x7 grid is regular (x -60..60, y -20..100), so the surface is the
+# affine map S(u, v) = (-60 + 120 u, -20 + 120 v, 0) for chord and uniform parameters alike (the
+# end slopes are the end chords, and linear data is reproduced exactly).
+PLANE_BORDER_MM = 20.0
+PLANE_GRID = np.stack([*np.meshgrid(np.linspace(-40.0, 40.0, 5), np.linspace(0.0, 80.0, 5),
+                                    indexing="ij"), np.zeros((5, 5))], axis=-1)
+# Its palm centre S(1/2, 1/4) and the palm side: S_u x S_v is +z, the right hand's palm -z.
+PLANE_PALM_MM = np.array([0.0, 10.0, 0.0])
+PLANE_PALM_SIDE = np.array([0.0, 0.0, -1.0])
+# uv in [0, 1] is stored as float32 after the exact hit: half an ulp is 3e-8 (measured 3e-8).
+UV_ATOL = 1e-7
+# The border ramp of the uniform parameters has slope 6, so weights inherit 6x the uv error.
+WEIGHT_ATOL = 6 * UV_ATOL
+# float32 rounding of a single value: distances are stored as float32 (measured 6e-8 relative).
+F32_RTOL = 3e-7
+# float32 positions and offsets of a mesh: 4 ulps of its extent (measured 1e-8 m for a 0.09 m
+# plane and 1.5e-8 m for a 0.13 m Suzanne, against 4.3e-8 and 6.3e-8).
+F32_ULPS = 4 * float(np.finfo(np.float32).eps)
+
+
+def plane_surface_uv(points_mm) -> np.ndarray:
+    """(u, v) of points of the z = 0 plane on the flat hand's affine surface."""
+    points_mm = np.asarray(points_mm, dtype=np.float64)
+    return np.column_stack([(points_mm[:, 0] + 60.0) / 120.0, (points_mm[:, 1] + 20.0) / 120.0])
+
+
+def plane_weight(uv) -> np.ndarray:
+    """The paper's linear border ramp for the uniform parameters i / 6."""
+    ramp = np.minimum(1.0, np.minimum(uv * 6.0, (1.0 - uv) * 6.0))
+    return ramp[:, 0] * ramp[:, 1]
+
+
+def add_plane_mesh(anchor, centre_mm, size_m=0.09, tilt=0.25):
+    """A 13 x 13 grid mesh around centre_mm (hand mm), turned with the anchor and tilted a
+    little, so that its vertices lie at different heights over the hand."""
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=12, y_subdivisions=12, size=size_m,
+                                    location=hand_to_world(anchor, np.asarray(centre_mm)))
+    obj = bpy.context.active_object
+    obj.rotation_euler = tuple(anchor.rotation_euler)
+    obj.rotation_euler.x += tilt
+    bpy.context.view_layer.update()
+    return obj
+
+
+def hand_mm_of(obj, anchor) -> np.ndarray:
+    """The mesh's rest vertices in the anchor's millimetres."""
+    m = np.linalg.inv(np.array(anchor.matrix_world)) @ np.array(obj.matrix_world)
+    return rest_positions(obj).astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+def local_from_hand(obj, anchor) -> tuple[np.ndarray, float]:
+    """The hand-mm-to-local linear map and its (uniform) scale."""
+    linear = local_matrix(obj, anchor)[:3, :3]
+    scale = float(np.cbrt(np.linalg.det(linear)))
+    np.testing.assert_allclose(linear.T @ linear, scale ** 2 * np.eye(3), atol=1e-12)
+    return linear, scale
+
+
+PLANE_CASES = {
+    # mode, d_c, where the mesh sits (hand mm): on the palm side, partly beyond the hand's edge.
+    "central in front": ("central", 250.0, (25.0, 40.0, -40.0)),
+    "central behind": ("central", -120.0, (45.0, 40.0, -40.0)),
+    "parallel": ("parallel", 250.0, (25.0, 40.0, -40.0)),
+}
+
+
+@pytest.mark.parametrize("case", PLANE_CASES)
+def test_flat_hand_and_plane_mesh_closed_form(scene, case):
+    mode, d_c, centre_mm = PLANE_CASES[case]
+    anchor = scene.anchor
+    np.testing.assert_array_equal(                       # the regular 7x7 grid assumed above
+        hs.extend_grid(PLANE_GRID, PLANE_BORDER_MM)[:, :, :2],
+        np.stack(np.meshgrid(np.linspace(-60.0, 60.0, 7), np.linspace(-20.0, 100.0, 7),
+                             indexing="ij"), axis=-1))
+    obj = add_plane_mesh(anchor, centre_mm)
+    settings = hsb.BindSettings(mode=mode, center_distance_mm=d_c, border_mm=PLANE_BORDER_MM)
+    binding = hsb.bind_object(obj, anchor, PLANE_GRID, settings, palm_sign=MODEL.palm_sign)
+    vertices = hand_mm_of(obj, anchor)
+    linear, scale = local_from_hand(obj, anchor)
+    rest = rest_positions(obj)
+    tol = F32_ULPS * np.linalg.norm(rest.max(0) - rest.min(0))
+
+    # Where each ray meets the plane z = 0, and the signed distance d of V = S + d [P_c - S]_I.
+    if mode == "central":
+        center = PLANE_PALM_MM + d_c * PLANE_PALM_SIDE
+        # (the centre Empty holds it in float32: 1.5e-5 mm at 250 mm)
+        np.testing.assert_allclose(center_local(obj, anchor),
+                                   local_matrix(obj, anchor)[:3, :3] @ center
+                                   + local_matrix(obj, anchor)[:3, 3], rtol=0, atol=1e-7)
+        t = center[2] / (center[2] - vertices[:, 2])
+        hits = center + t[:, None] * (vertices - center)
+        towards = (center - hits) / np.linalg.norm(center - hits, axis=1, keepdims=True)
+    else:
+        hits = vertices * [1.0, 1.0, 0.0]
+        towards = np.broadcast_to(PLANE_PALM_SIDE, hits.shape)
+    distance_mm = np.einsum("ij,ij->i", vertices - hits, towards)
+    uv = plane_surface_uv(hits)
+    inside = np.all((uv > 1e-6) & (uv < 1.0 - 1e-6), axis=1)
+    edge = np.any(np.abs(uv - np.round(uv)) < 1e-6, axis=1)     # none here: nothing ambiguous
+    assert not edge.any() and inside.any() and (~inside).any()
+    assert np.sign(distance_mm).tolist() == [-1.0 if d_c < 0 else 1.0] * len(vertices)
+
+    assert np.array_equal(binding.mapped, inside)
+    np.testing.assert_allclose(binding.uv[inside], uv[inside], rtol=0, atol=UV_ATOL)
+    np.testing.assert_allclose(binding.distance[inside], scale * distance_mm[inside],
+                               rtol=F32_RTOL, atol=0)
+    np.testing.assert_allclose(binding.weight[inside], plane_weight(uv[inside]),
+                               rtol=0, atol=WEIGHT_ATOL)
+    assert (binding.weight[inside] < 1.0).any() and (binding.weight[inside] == 1.0).any()
+
+    # The bind pose gives every vertex back (float32 offsets of metre-scale coordinates).
+    offsets = hsb.deform_object(obj, anchor, PLANE_GRID).copy()
+    assert np.abs(offsets).max() <= tol
+
+    # A hand translated by T, with P_c translated with it in the central mode: the mapped mesh
+    # translates by weight x T, the rest stays.
+    shift = np.array([7.0, -5.0, 12.0])
+    center_world = None
+    if mode == "central":
+        center_world = hand_to_world(anchor, center + shift)
+    offsets = hsb.deform_object(obj, anchor, PLANE_GRID + shift, center_world=center_world)
+    expected = np.where(inside[:, None], plane_weight(uv)[:, None] * (linear @ shift), 0.0)
+    assert np.abs(expected).max() > 0.01 * scale
+    np.testing.assert_allclose(offsets, expected, rtol=0, atol=tol)
+    np.testing.assert_allclose(evaluated_positions(obj), rest + expected, rtol=0, atol=tol)
+
+
+def scipy_surface(grid7, u, v):
+    """The hand surface from its definition (§3.2), in scipy: a bicubic B-spline on the knots
+    (0, 0, 0, 0, u_1..u_5, 1, 1, 1, 1) interpolating the grid at (u_i, v_j), whose end slopes
+    are the end chords. Returns a function (n, 2) uv -> (n, 3) points."""
+    from scipy.interpolate import NdBSpline, make_interp_spline
+
+    def control(x, y):
+        first = (y[1] - y[0]) / (x[1] - x[0])
+        last = (y[-1] - y[-2]) / (x[-1] - x[-2])
+        return make_interp_spline(x, y, k=3, bc_type=([(1, first)], [(1, last)])).c
+
+    rows = np.stack([control(v, grid7[i]) for i in range(7)])            # (7, 9, 3)
+    net = np.stack([control(u, rows[:, n]) for n in range(9)], axis=1)   # (9, 9, 3)
+    knots = [np.r_[[0.0] * 4, p[1:-1], [1.0] * 4] for p in (u, v)]
+    return NdBSpline(tuple(knots), net, 3)
+
+
+@pytest.mark.parametrize("mode", ["central", "parallel"])
+def test_bind_and_deform_satisfy_the_surface_definition(scene, mode):
+    """Each mapped vertex of a curved hand's binding lies on its ray: V = S(u, v) + d [P_c - S]_I
+    (the parallel mode: P_c at infinity on the palm side), with S evaluated by scipy from the
+    grid; the deformed mesh is equation (7) with S' of the new pose, also by scipy."""
+    settings = hsb.BindSettings(mode=mode)
+    obj, _, binding = bound(scene, "suzanne", settings)
+    anchor = scene.anchor
+    rest = rest_positions(obj).astype(np.float64)
+    mapped = binding.mapped
+    assert mapped.mean() > 0.5
+    grid7 = local_grid7(obj, anchor, FLAT, settings.border_mm)
+    u, v = hs.chord_parameters(grid7)
+    surface = scipy_surface(grid7, u, v)
+    uv = binding.uv.astype(np.float64)[mapped]
+    points = surface(uv)
+    if mode == "central":
+        center = center_local(obj, anchor)
+        towards = center - points
+        towards /= np.linalg.norm(towards, axis=1, keepdims=True)
+    else:
+        # P_c at infinity on the palm side: palm_sign x the normal S_u x S_v at the palm centre
+        # (u_3, (v_1 + v_2) / 2).
+        palm = np.array([[u[3], 0.5 * (v[1] + v[2])]])
+        normal = np.cross(surface(palm, nu=(1, 0))[0], surface(palm, nu=(0, 1))[0])
+        towards = MODEL.palm_sign * normal / np.linalg.norm(normal)
+        towards = np.broadcast_to(towards, points.shape)
+    size = np.linalg.norm(rest.max(0) - rest.min(0))
+    distance = binding.distance.astype(np.float64)[mapped]
+    rebuilt = points + distance[:, None] * towards
+    np.testing.assert_allclose(rebuilt, rest[mapped], rtol=0, atol=F32_ULPS * size)
+
+    posed = scipy_surface(local_grid7(obj, anchor, GRASP, settings.border_mm), u, v)(uv)
+    if mode == "central":
+        towards = center - posed
+        towards /= np.linalg.norm(towards, axis=1, keepdims=True)
+    weight = binding.weight.astype(np.float64)[mapped, None]
+    expected = np.zeros_like(rest)
+    expected[mapped] = weight * (posed + distance[:, None] * towards - rest[mapped])
+    offsets = hsb.deform_object(obj, anchor, GRASP)
+    assert np.abs(expected).max() > 0.05 * size              # the grasp really moves it
+    # The kernel runs in float32 on coordinates of up to ~0.3 (ulp 3e-8), a few operations
+    # deep: 1e-6 of the mesh's size (measured 1.7e-8 m against 1.3e-7).
+    np.testing.assert_allclose(offsets, expected, rtol=0, atol=1e-6 * size)
+    assert np.all(offsets[~mapped] == 0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -670,9 +866,9 @@ def test_mapping_view_colours(scene):
     assert inner.any() and border.any() and (~mapped).any()
     expected = (40.0 + 215.0 * np.column_stack([uv[:, 0], uv[:, 1],
                                                 1.0 - 0.5 * (uv[:, 0] + uv[:, 1])])) / 255.0
-    np.testing.assert_allclose(srgb[inner, :3], expected[inner], atol=1e-3)
+    np.testing.assert_allclose(srgb[inner, :3], expected[inner], atol=1e-4)
     np.testing.assert_allclose(srgb[border, :3], 1.0, atol=1e-4)
-    np.testing.assert_allclose(srgb[~mapped, :3], 128.0 / 255.0, atol=1e-3)
+    np.testing.assert_allclose(srgb[~mapped, :3], 128.0 / 255.0, atol=1e-4)
     np.testing.assert_allclose(srgb[:, 3], 1.0)
     assert hsb.write_mapping_view(obj, False) is None
     assert hsb.ATTR_MAPPING not in obj.data.attributes
@@ -918,7 +1114,7 @@ def test_binding_from_the_shown_shape_keeps_the_mesh_data(scene):
     np.testing.assert_allclose(evaluated_positions(obj), shown, atol=1e-6)  # nothing jumps
     # The hand sculpts on from the frozen shape: Strength scales only the new displacement.
     offsets = hsb.deform_object(obj, scene.anchor, GRASP).copy()
-    np.testing.assert_allclose(evaluated_positions(obj), shown + 0.5 * offsets, atol=1e-5)
+    np.testing.assert_allclose(evaluated_positions(obj), shown + 0.5 * offsets, atol=1e-6)
     # A plain bind starts from the mesh's own shape again.
     hsb.bind_object(obj, scene.anchor, FLAT, settings, palm_sign=MODEL.palm_sign)
     assert obj.data.attributes.get(hsb.ATTR_BASE) is None
