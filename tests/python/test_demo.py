@@ -88,6 +88,107 @@ def test_pictures_are_not_blank(demo_out):
     assert sheet[..., :3].std() > 0.02
 
 
+def srgb(linear) -> np.ndarray:
+    linear = np.asarray(linear, dtype=np.float64)
+    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+
+
+# The demo's world: colour (0.62, 0.66, 0.72) at strength 0.45, seen straight by the camera
+# through the Standard view transform; 4 samples and the denoiser leave ~0.003 of noise.
+BACKGROUND = srgb(0.45 * np.array([0.62, 0.66, 0.72]))
+BACKGROUND_ATOL = 0.015
+SHEET_GAP = 6
+
+
+def test_pictures_show_the_world_where_nothing_is_and_the_sheet_holds_them(demo_out):
+    w, h = demo.QUICK.resolution
+    tiles = [pixels(demo_out / name) for name in PICTURES]
+    for name, tile in zip(PICTURES, tiles):
+        assert tile.shape == (h, w, 4), name
+        # The camera frames the object and the hand with a margin: the bottom corners (rows
+        # come bottom first) see only the world, the stamp is at the top.
+        for corner in (tile[:8, :8, :3], tile[:8, -8:, :3]):
+            np.testing.assert_allclose(corner.reshape(-1, 3).mean(0), BACKGROUND,
+                                       atol=BACKGROUND_ATOL, err_msg=name)
+        # Somewhere the object is: pixels far from the world's colour.
+        assert (np.abs(tile[..., :3] - BACKGROUND).max(-1) > 0.2).mean() > 0.02, name
+    # The contact sheet: plates as rows, a, b, c as columns, 6 px of white between; every tile
+    # is the picture itself (both 8-bit PNGs), rows top first.
+    sheet = pixels(demo_out / "contact-sheet.png")[::-1]
+    assert sheet.shape[:2] == (SHEET_GAP + 2 * (h + SHEET_GAP), SHEET_GAP + 3 * (w + SHEET_GAP))
+    summary = json.loads((demo_out / "summary.json").read_text())
+    assert summary["contact_sheet"]["size"] == [sheet.shape[1], sheet.shape[0]]
+    white = np.ones(sheet.shape[:2], bool)
+    for k, tile in enumerate(tiles):
+        y, x = SHEET_GAP + (k // 3) * (h + SHEET_GAP), SHEET_GAP + (k % 3) * (w + SHEET_GAP)
+        np.testing.assert_allclose(sheet[y:y + h, x:x + w, :3], tile[::-1, :, :3],
+                                   atol=0.5 / 255, err_msg=PICTURES[k])
+        white[y:y + h, x:x + w] = False
+    np.testing.assert_array_equal(sheet[white][:, :3], 1.0)
+
+
+def test_summary_follows_from_the_inputs_and_the_blend(demo_out, reopened):
+    """The figures summary.json reports, recomputed from the demo's settings and from the
+    saved .blend (its meshes, binding attributes and shape keys), not from the demo's code."""
+    summary = json.loads((demo_out / "summary.json").read_text())
+    config = demo.QUICK
+    assert summary["resolution"] == list(config.resolution)
+    assert summary["samples"] == config.samples
+    for plate in (demo.APPLE, demo.FACE):
+        reported = summary["plates"][plate.key]
+        obj = reopened.objects[reported["object"]]
+        mesh = obj.data
+        assert reported["vertices"] == len(mesh.vertices)
+        mapped = np.empty(len(mesh.vertices), bool)
+        mesh.attributes[hsb.ATTR_MAPPED].data.foreach_get("value", mapped)
+        assert reported["mapped"] == int(mapped.sum()) == hsb.binding_info(obj)["mapped_count"]
+        assert reported["frames"] == config.frames
+        # The pictures' frames: the frames nearest the plate's state times.
+        times = np.linspace(0.0, sum(seconds for _, seconds in plate.sequence), config.frames)
+        assert reported["state_frames"] == [int(np.argmin(np.abs(times - t))) + 1
+                                            for t in plate.states]
+        assert reported["center_distance_mm"] == plate.center_distance_mm
+        assert reported["border_mm"] == plate.border_mm
+        # Every frame is baked (key_step 1): a basis and one key per later frame; the last
+        # key's largest move is the reported displacement (metres -> mm, 2 decimals).
+        keys = mesh.shape_keys.key_blocks
+        assert reported["baked_frames"] == len(keys) == config.frames
+        basis = np.empty(len(mesh.vertices) * 3, np.float32)
+        keys[0].data.foreach_get("co", basis)
+        last = np.empty_like(basis)
+        keys[-1].data.foreach_get("co", last)
+        assert keys[-1].name == f"{plate.key} {config.frames:03d}"
+        moved = np.linalg.norm((last - basis).reshape(-1, 3).astype(np.float64), axis=1)
+        assert reported["max_displacement_mm"] == pytest.approx(moved.max() * 1e3, abs=0.006)
+        assert np.all(moved[~mapped] == 0.0)              # unmapped vertices never move
+        # Playing the file: the first frame shows the basis, the last the last key (the
+        # modifier's offsets were reset to zero before saving).
+        scene = next(sc for sc in reopened.scenes if obj.name in sc.objects)
+        np.testing.assert_array_equal(_positions(scene, obj, scene.frame_start),
+                                      basis.reshape(-1, 3))
+        np.testing.assert_allclose(_positions(scene, obj, scene.frame_end), last.reshape(-1, 3),
+                                   rtol=0, atol=1e-6)
+        # The mapping view in the file: (40 + 215 (u, v, 1 - (u + v) / 2)) / 255 where the
+        # weight is 1, white on the border ring, grey where unmapped.
+        n = len(mesh.vertices)
+        uv = np.empty(2 * n, np.float32)
+        mesh.attributes[hsb.ATTR_UV].data.foreach_get("vector", uv)
+        uv = uv.reshape(-1, 2).astype(np.float64)
+        weight = np.empty(n, np.float32)
+        mesh.attributes[hsb.ATTR_WEIGHT].data.foreach_get("value", weight)
+        colour = np.empty(4 * n, np.float32)
+        mesh.attributes[hsb.ATTR_MAPPING].data.foreach_get("color_srgb", colour)
+        colour = colour.reshape(-1, 4)
+        inner, ring = mapped & (weight >= 1.0), mapped & (weight < 1.0)
+        assert inner.any() and ring.any()
+        expected = (40.0 + 215.0 * np.column_stack([uv[:, 0], uv[:, 1],
+                                                    1.0 - 0.5 * uv.sum(1)])) / 255.0
+        # (stored linear, read back as sRGB by Blender in float32: measured up to 1.1e-4)
+        np.testing.assert_allclose(colour[inner, :3], expected[inner], atol=3e-4)
+        np.testing.assert_allclose(colour[ring, :3], 1.0, atol=1e-4)
+        np.testing.assert_allclose(colour[~mapped, :3], 128.0 / 255.0, atol=3e-4)
+
+
 def _positions(scene, obj, frame: int) -> np.ndarray:
     scene.frame_set(frame)
     depsgraph = scene.view_layers[0].depsgraph
