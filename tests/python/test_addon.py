@@ -1027,6 +1027,47 @@ def test_armature_source_live_and_on_the_timeline(addon, scene):
     np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid20), atol=ATOL)
 
 
+def point_values(obj, name: str, prop: str, dtype, width: int = 1) -> np.ndarray:
+    out = np.empty(len(obj.data.vertices) * width, dtype=dtype)
+    obj.data.attributes[name].data.foreach_get(prop, out)
+    return out if width == 1 else out.reshape(-1, width)
+
+
+@pytest.mark.parametrize("mode", ["central", "parallel"])
+def test_a_translated_hand_translates_the_mesh_by_the_weight(addon, scene, mode):
+    """A closed form, not the core's answer: when the hand (and, centrally, P_c with it) moves
+    by T, S'(u, v) = S(u, v) + T and equation (7) moves every mapped vertex by weight x T;
+    unmapped vertices stay. At the bind pose every vertex is where it was."""
+    rig = make_hand_rig(scene)
+    settings = scene.handsculpt
+    settings.source, settings.armature, settings.mode = 'ARMATURE', rig, mode
+    obj = add_sphere()
+    obj.location.x += 0.07                    # partly off the hand: some vertices unmapped
+    bpy.context.view_layer.update()
+    rest = rest_positions(obj)
+    bind_selected()
+    anchor = settings.anchor
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    assert addon.live.tick() is not None
+    assert moved(evaluated_positions(obj), rest) < ATOL
+    mapped = point_values(obj, "hs_mapped", "value", bool)
+    weight = point_values(obj, "hs_weight", "value", np.float32).astype(np.float64)
+    assert mapped.any() and (~mapped).any() and (weight[mapped] < 1.0).any()
+
+    shift_world = np.array([0.007, -0.005, 0.012])          # metres
+    rig.location = tuple(np.array(rig.location) + shift_world)
+    if mode == "central":
+        centre = find_centre(anchor)
+        to_anchor = np.linalg.inv(world(anchor))[:3, :3]
+        centre.location = tuple(np.array(centre.location) + to_anchor @ shift_world)
+    bpy.context.view_layer.update()
+    assert addon.live.tick() is not None
+    shift_local = np.linalg.inv(world(obj))[:3, :3] @ shift_world
+    expected = rest + np.where(mapped[:, None], weight[:, None] * shift_local, 0.0)
+    assert moved(expected, rest) > 0.005
+    np.testing.assert_allclose(evaluated_positions(obj), expected, rtol=0, atol=ATOL)
+
+
 # --- the earlier method (paper §2) ---------------------------------------------------------------
 
 @pytest.mark.parametrize("alpha", [0.5, 1.0])
