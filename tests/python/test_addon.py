@@ -495,6 +495,116 @@ def test_undo_after_bind(addon, scene):
                                atol=ATOL)
 
 
+def key_positions(obj, name) -> np.ndarray:
+    key = obj.data.shape_keys.key_blocks[name]
+    out = np.empty(len(key.data) * 3, dtype=np.float32)
+    key.data.foreach_get("co", out)
+    return out.reshape(-1, 3)
+
+
+def undo_step(operator, message: str) -> None:
+    """Runs an operator between the undo pushes the UI makes around an 'UNDO' operator."""
+    bpy.ops.ed.undo_push(message=f"before {message}")
+    assert operator() == {'FINISHED'}
+    bpy.ops.ed.undo_push(message=message)
+
+
+def test_undo_and_redo_of_release_and_engage(addon, scene):
+    settings = scene.handsculpt
+    obj = add_sphere()
+    name = obj.name
+    rest = rest_positions(obj)
+    bind_selected()
+    settings.blend = 0.5
+    shaped = evaluated_positions(obj)
+
+    undo_step(bpy.ops.handsculpt.release, "Release")
+    assert not bpy.context.scene.handsculpt.engaged
+    bpy.ops.ed.undo()
+    settings = bpy.context.scene.handsculpt
+    assert settings.engaged                       # the clutch is engaged again...
+    settings.blend = 0.75                         # ...so the hand sculpts
+    obj = bpy.data.objects[name]
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.0), rest)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(simulated_grid(0.75)),
+                               atol=ATOL)
+    bpy.ops.ed.redo()
+    settings = bpy.context.scene.handsculpt
+    assert not settings.engaged                   # released again: the hand moves alone
+    frozen = evaluated_positions(bpy.data.objects[name])
+    settings.blend = 0.25
+    np.testing.assert_array_equal(evaluated_positions(bpy.data.objects[name]), frozen)
+
+    # Engage binds from the frozen shape (hs_base); undoing it takes all of that back.
+    assert "hs_base" not in bpy.data.objects[name].data.attributes
+    undo_step(bpy.ops.handsculpt.engage, "Engage")
+    obj = bpy.data.objects[name]
+    assert bpy.context.scene.handsculpt.engaged and "hs_base" in obj.data.attributes
+    engaged_info = obj.data["handsculpt"].to_dict()   # a copy: undo frees the data
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    settings = bpy.context.scene.handsculpt
+    assert not settings.engaged and "hs_base" not in obj.data.attributes
+    np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=ATOL)
+    settings.blend = 0.875                        # released: still frozen after the undo
+    np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    settings = bpy.context.scene.handsculpt
+    assert settings.engaged and "hs_base" in obj.data.attributes
+    assert obj.data["handsculpt"].to_dict() == engaged_info
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    # The redone engage sculpts on from the frozen shape, bound at the pose it was made at.
+    settings.blend = 0.625
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.25), frozen)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(simulated_grid(0.625)),
+                               atol=5 * ATOL)
+    assert moved(evaluated_positions(obj), shaped) > 1e-4
+
+
+def test_undo_and_redo_of_unbind_and_bake(addon, scene):
+    obj = add_sphere()
+    name = obj.name
+    rest = rest_positions(obj)
+    bind_selected()
+    scene.handsculpt.blend = 0.625
+    shaped = evaluated_positions(obj)
+
+    undo_step(bpy.ops.handsculpt.bake_shape_key, "Bake")
+    np.testing.assert_allclose(key_positions(bpy.data.objects[name], "HandSculpt"), shaped,
+                               atol=ATOL)
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    assert obj.data.shape_keys is None
+    np.testing.assert_allclose(evaluated_positions(obj), shaped, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    assert [k.name for k in obj.data.shape_keys.key_blocks] == ["Basis", "HandSculpt"]
+    np.testing.assert_allclose(key_positions(obj, "HandSculpt"), shaped, atol=ATOL)
+    np.testing.assert_array_equal(key_positions(obj, "Basis"), rest)
+
+    undo_step(bpy.ops.handsculpt.unbind, "Unbind")
+    obj = bpy.data.objects[name]
+    assert "handsculpt" not in obj.data and "HandSculpt" not in obj.modifiers
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    assert "handsculpt" in obj.data and "HandSculpt" in obj.modifiers
+    assert {"hs_uv", "hs_offset"} <= set(obj.data.attributes.keys())
+    # The restored binding is live again (the add-on dropped its caches on undo).
+    settings = bpy.context.scene.handsculpt
+    oracle = Oracle(obj, settings.anchor, simulated_grid(0.0), rest)
+    settings.blend = 0.375
+    evaluated = evaluated_positions(obj)
+    expected = oracle.positions(simulated_grid(0.375))
+    # The baked key (relative, value 0 by default) does not change the evaluated shape.
+    np.testing.assert_allclose(evaluated, expected, atol=ATOL)
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    assert "handsculpt" not in obj.data and "HandSculpt" not in obj.modifiers
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    np.testing.assert_array_equal(evaluated_positions(obj), rest)
+
+
 def test_clutch_release_freezes_engage_continues(addon, scene):
     settings = scene.handsculpt
     obj = add_sphere()
@@ -639,6 +749,54 @@ def test_live_simulated_loop_and_disruptions(addon, scene):
     bpy.ops.wm.read_homefile(use_empty=True)
     assert live.session() is None and not bpy.app.timers.is_registered(live.tick)
     assert not any(t.name.startswith("handsculpt-") for t in threading.enumerate())
+
+
+def test_a_failing_source_stops_the_loop_and_leaves_the_mesh(addon, scene):
+    """A source that fails every tick (a hand rig that lost a finger bone) is reported, counted
+    and, after MAX_FAILED_TICKS consecutive failures, disconnected with a status message that
+    says why; the mesh keeps the last shape the hand gave it."""
+    rig = make_hand_rig(scene)
+    settings = scene.handsculpt
+    settings.source, settings.armature = 'ARMATURE', rig
+    obj = add_sphere()
+    rest = rest_positions(obj)
+    bind_selected()
+    oracle = Oracle(obj, settings.anchor, rig_grid_mm(rig, settings.anchor), rest)
+    live = addon.live
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    bend_fingers(rig, 25.0)
+    bpy.context.view_layer.update()
+    assert live.tick() is not None
+    shaped = evaluated_positions(obj)
+    np.testing.assert_allclose(shaped, oracle.positions(rig_grid_mm(rig, settings.anchor)),
+                               atol=ATOL)
+    assert moved(shaped, rest) > 0.002
+
+    bone = rig.data.bones["index.02.R"]
+    limit = live.MAX_FAILED_TICKS
+    # Failures that stop short of the limit, then one good tick: the count starts again.
+    bone.name = "broken"
+    for _ in range(limit - 1):
+        assert live.tick() is not None
+    assert live.session().failed_ticks == limit - 1
+    assert "finger chains" in settings.status_message  # the rig's problem, named
+    bone.name = "index.02.R"
+    assert live.tick() is not None and live.session().failed_ticks == 0
+    # Now it fails for good: still live until the limit, stopped at it.
+    bone.name = "broken"
+    for _ in range(limit - 1):
+        assert live.tick() is not None
+    assert live.session() is not None
+    assert live.tick() is None
+    assert live.session() is None and not bpy.app.timers.is_registered(live.tick)
+    message = settings.status_message
+    assert f"stopped after {limit} failed updates" in message, message
+    assert "finger chains" in message
+    assert not any(t.name.startswith("handsculpt-") for t in threading.enumerate())
+    # The mesh: untouched data, the last good shape shown, nothing non-finite.
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    np.testing.assert_array_equal(evaluated_positions(obj), shaped)
+    assert np.isfinite(evaluated_positions(obj)).all()
 
 
 def test_record_then_replay_the_recording(addon, scene, tmp_path):
@@ -868,6 +1026,47 @@ def test_armature_source_live_and_on_the_timeline(addon, scene):
     grid20 = rig_grid_mm(rig, anchor)
     assert moved(grid20, grid0) > 5.0
     np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid20), atol=ATOL)
+
+
+def point_values(obj, name: str, prop: str, dtype, width: int = 1) -> np.ndarray:
+    out = np.empty(len(obj.data.vertices) * width, dtype=dtype)
+    obj.data.attributes[name].data.foreach_get(prop, out)
+    return out if width == 1 else out.reshape(-1, width)
+
+
+@pytest.mark.parametrize("mode", ["central", "parallel"])
+def test_a_translated_hand_translates_the_mesh_by_the_weight(addon, scene, mode):
+    """A closed form, not the core's answer: when the hand (and, centrally, P_c with it) moves
+    by T, S'(u, v) = S(u, v) + T and equation (7) moves every mapped vertex by weight x T;
+    unmapped vertices stay. At the bind pose every vertex is where it was."""
+    rig = make_hand_rig(scene)
+    settings = scene.handsculpt
+    settings.source, settings.armature, settings.mode = 'ARMATURE', rig, mode
+    obj = add_sphere()
+    obj.location.x += 0.07                    # partly off the hand: some vertices unmapped
+    bpy.context.view_layer.update()
+    rest = rest_positions(obj)
+    bind_selected()
+    anchor = settings.anchor
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    assert addon.live.tick() is not None
+    assert moved(evaluated_positions(obj), rest) < ATOL
+    mapped = point_values(obj, "hs_mapped", "value", bool)
+    weight = point_values(obj, "hs_weight", "value", np.float32).astype(np.float64)
+    assert mapped.any() and (~mapped).any() and (weight[mapped] < 1.0).any()
+
+    shift_world = np.array([0.007, -0.005, 0.012])          # metres
+    rig.location = tuple(np.array(rig.location) + shift_world)
+    if mode == "central":
+        centre = find_centre(anchor)
+        to_anchor = np.linalg.inv(world(anchor))[:3, :3]
+        centre.location = tuple(np.array(centre.location) + to_anchor @ shift_world)
+    bpy.context.view_layer.update()
+    assert addon.live.tick() is not None
+    shift_local = np.linalg.inv(world(obj))[:3, :3] @ shift_world
+    expected = rest + np.where(mapped[:, None], weight[:, None] * shift_local, 0.0)
+    assert moved(expected, rest) > 0.005
+    np.testing.assert_allclose(evaluated_positions(obj), expected, rtol=0, atol=ATOL)
 
 
 # --- the earlier method (paper §2) ---------------------------------------------------------------
