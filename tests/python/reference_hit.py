@@ -180,3 +180,114 @@ def first_hits(surface, origins, directions, t_min, quads: int = 160,
     if hit.any():
         pts[hit] = ref.points(uv[hit, 0], uv[hit, 1])
     return ReferenceHits(hit=hit, exact=exact, uv=uv, t=t, points=pts)
+
+
+# --- the comparison cases -------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Case:
+    name: str
+    hand: str            # flat, curled, grasp, folded, noisy
+    mode: str            # front, behind, parallel, grazing, near
+    seed: int = 0
+
+
+HANDS = ("flat", "curled", "grasp", "folded", "noisy")
+MODES = ("front", "behind", "parallel")
+
+
+def hand_grid7(hand: str, seed: int) -> np.ndarray:
+    """The 7x7 grid of a named hand (mm), border 20 mm."""
+    import handsculpt as hs
+    from handsculpt import sample
+    from handsculpt.hand import SENSOR_NAMES, HandModel
+
+    rng = np.random.default_rng(seed)
+    if hand == "flat":
+        grid5 = sample.grasp_grid(0.0)
+    elif hand == "curled":
+        grid5 = sample.grasp_grid(0.5)
+    elif hand == "grasp":
+        grid5 = sample.grasp_grid(1.0)
+    elif hand == "folded":  # 0.9 rad at every finger and thumb flexion joint
+        angles = np.zeros(len(SENSOR_NAMES))
+        for k, name in enumerate(SENSOR_NAMES):
+            if name.endswith(("_mcp", "_pip", "_dip", "_ip")):
+                angles[k] = np.degrees(0.9)
+        grid5 = HandModel().grid(angles)
+    elif hand == "noisy":
+        grid5 = sample.grasp_grid(0.4) + rng.normal(scale=3.0, size=(5, 5, 3))
+    else:
+        raise ValueError(hand)
+    return hs.extend_grid(grid5, 20.0)
+
+
+def setup(case: Case, vertices: int = 3000):
+    """(surface, projection, float32 vertices, mesh size) of a case: vertices uniform in the
+    hand's box grown by 30 mm; P_c 250 mm from the palm centre in front of or behind it, parallel
+    rays onto the palm, a grazing P_c 5 degrees above the palm's plane at 300 mm, or P_c 0.1 mm
+    in front of the palm."""
+    import handsculpt as hs
+
+    grid = hand_grid7(case.hand, case.seed)
+    surface = hs.HandSurface(grid, *hs.chord_parameters(grid))
+    c, n = np.asarray(surface.palm_center), np.asarray(surface.palm_normal)
+    rng = np.random.default_rng(1000 + case.seed)
+    lo, hi = grid.reshape(-1, 3).min(0) - 30.0, grid.reshape(-1, 3).max(0) + 30.0
+    points = rng.uniform(lo, hi, size=(vertices, 3)).astype(np.float32)
+    if case.mode == "front":
+        proj = hs.CentralProjection(c + 250.0 * n)
+    elif case.mode == "behind":
+        proj = hs.CentralProjection(c - 250.0 * n)
+    elif case.mode == "parallel":
+        proj = hs.ParallelProjection(-n)
+    elif case.mode == "grazing":
+        side = np.cross(n, [1.0, 0.0, 0.0])
+        side /= np.linalg.norm(side)
+        a = np.radians(5.0)
+        proj = hs.CentralProjection(c + 300.0 * (np.cos(a) * side + np.sin(a) * n))
+    elif case.mode == "near":
+        proj = hs.CentralProjection(c + 0.1 * n)
+    else:
+        raise ValueError(case.mode)
+    return surface, proj, points, float(np.linalg.norm(hi - lo))
+
+
+@dataclasses.dataclass
+class Outcome:
+    vertices: int
+    paper_mapped: int
+    lost: int             # mapped by the paper's triangles, unmapped by refine=True
+    reference_hits: int
+    reference_unmapped: int  # the reference hits the surface, refine=True leaves it unmapped
+    compared: int         # mapped by refine=True and hit by the reference
+    disagree: int         # of those, a different point of the surface (not the first hit)
+    fallback: int
+    rest_error: float     # max |bind-pose deform - V| / mesh size
+
+
+def compare(case: Case, vertices: int = 3000, quads: int = 160) -> Outcome:
+    import warnings
+
+    import handsculpt as hs
+
+    surface, proj, points, size = setup(case, vertices)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", hs.ProjectionWarning)
+        b = hs.bind(points, surface, proj)
+    paper = hs.bind(points, surface, proj, refine=False)
+    central = proj.mode == "central"
+    origins, directions, t_min, _ = rays(proj.center if central else None,
+                                         None if central else proj.direction, points)
+    ref = first_hits(surface, origins, directions, t_min, quads=quads)
+    ours = SplineReference.of(surface).points(b.uv[:, 0].astype(np.float64),
+                                              b.uv[:, 1].astype(np.float64))
+    both = b.mapped & ref.hit
+    far = np.linalg.norm(ours - ref.points, axis=1) > 1e-4 * size
+    rest = hs.deform(b, points, surface, proj)
+    return Outcome(
+        vertices=len(points), paper_mapped=int(paper.mapped.sum()),
+        lost=int((paper.mapped & ~b.mapped).sum()), reference_hits=int(ref.hit.sum()),
+        reference_unmapped=int((ref.hit & ~b.mapped).sum()), compared=int(both.sum()),
+        disagree=int((both & far).sum()), fallback=int(b.fallback_count),
+        rest_error=float(np.abs(rest - points).max() / size))

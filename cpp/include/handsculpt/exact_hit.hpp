@@ -4,11 +4,12 @@
 // The paper's 7x7 triangulation can be far from the spline (a curled finger's chords cut inside
 // it), so a solve seeded only from its first triangle hit may stall, oscillate on grazing rays,
 // or converge to a later sheet of a folded hand. Instead the surface is tessellated finely
-// (kTessellation x kTessellation quads per span, the points on the spline itself); every hit of
-// the ray on that tessellation, nearest first, seeds a damped Newton solve (Levenberg-Marquardt
-// with the domain as bounds), and the first seed that converges close to where it started gives
-// the hit. A ray that crosses the tessellation where no seed converges (it grazes the surface, or
-// meets it only outside the domain) gets its nearest tessellation hit as an approximate one.
+// (kTessellation x kTessellation quads per span, the points on the spline itself); the ray's
+// nearest hit on that tessellation (every candidate triangle tested) seeds a damped Newton solve
+// (Levenberg-Marquardt, the domain as bounds), accepted when it converges within two cells of its
+// seed (or before it). A ray that crosses the tessellation where no root lies close by (it grazes
+// the surface, or meets it only beyond the domain's edge) gets that tessellation hit as an
+// approximate one.
 #pragma once
 
 #include "handsculpt/locator.hpp"
@@ -17,8 +18,10 @@
 
 namespace handsculpt {
 
-// Quads per span and direction of the tessellation (25 x 25 points, 1152 triangles).
-inline constexpr int kTessellation = 8;
+// Quads per span and direction of the tessellation (73 x 73 points, 10,368 triangles): fine
+// enough that the first tessellation hit is on the surface's first sheet for 99.9% of rays on
+// folded hands (tests/python/test_exact_hit.py).
+inline constexpr int kTessellation = 12;
 
 enum class HitKind {
   kNone,         // the ray does not meet the tessellated surface
