@@ -348,6 +348,8 @@ def test_bind_then_pose_matches_core_deform(addon, scene, make):
     centre = next(c for c in anchor.children if c.get("handsculpt_role") == "center")
     assert np.allclose(centre.location, palm_center_mm(simulated_grid(0.0)), atol=1e-4)
     assert settings.status_mapped == int(np.count_nonzero(oracle.binding.mapped))
+    assert settings.status_fallback == oracle.binding.fallback_count
+    assert settings.status_unmapped == len(rest) - settings.status_mapped
     # The bind pose gives every vertex back.
     assert moved(evaluated_positions(obj), rest) < ATOL
 
