@@ -419,8 +419,12 @@ void BindBinding(py::module_& m) {
       py::arg("vertices"), py::arg("surface"), py::arg("projection"), py::arg("refine") = true,
       py::arg("ramp") = "linear",
       "Maps (n, 3) vertices onto the hand by two-pass ray projection (paper §4). refine=True "
-      "puts S(u, v) exactly on each ray; ramp is the border weight: 'linear', 'smooth' or "
-      "'none'.");
+      "maps each vertex to the first point of the spline surface on its ray (S(u, v) exactly on "
+      "it), or where no such point lies near the ray's hit on the hand, to that hit with a rest "
+      "correction (fallback_count); every vertex the paper's triangles map is mapped, and the "
+      "bind pose gives every vertex back. refine=False is the paper's triangle hit. ramp is the "
+      "border weight: 'linear', 'smooth' or 'none'. Warns (ProjectionWarning) when P_c lies "
+      "within 5% of the hand's size of its surface.");
 
   m.def(
       "deform",
