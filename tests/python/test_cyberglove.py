@@ -406,6 +406,43 @@ def test_error_appended_to_a_record(make_emulator, make_glove):
     assert marked in seen and glove.stats.corrupt_frames == 0
 
 
+@pytest.mark.parametrize("timestamp", [False, True])
+def test_status_and_marker_bytes_without_bit7_are_corrupt(make_emulator, make_glove, timestamp):
+    # Records injected between the emulator's own: valid status bytes with the wrist switch or
+    # light bits come through as sent; a status byte or a timestamp marker with bit7 clear (a flip
+    # on the line) is a corrupt frame, never a sample, and the stream goes on.
+    emulator = make_emulator(18)
+    stamp = bytes([0x80, 0x11, 0x22, 0x33, 0x44]) if timestamp else b""
+    with make_glove(emulator.path, status=True, timestamp=timestamp) as glove:
+        collect(glove, 2)
+        good = {status: bytes([status & 0x7F] * 18) for status in (0x83, 0x85, 0x87)}
+        bad = {status: bytes([0x40 + status] * 18) for status in (0x01, 0x03, 0x07, 0x7F)}
+        for status, raw in list(good.items()) + list(bad.items()):
+            emulator.inject(b"S" + raw + stamp + bytes([status]) + b"\x00")
+        frames = 0
+        if timestamp:                       # a valid status byte after a marker without bit7
+            emulator.inject(b"S" + bytes([0x20] * 18) + bytes([0x01, 0x11, 0x22, 0x33, 0x44])
+                            + b"\x81\x00")
+            frames = 1
+        samples: list[GloveSample] = []
+
+        def all_arrived() -> bool:
+            samples.extend(glove.drain())
+            raws = {bytes(s.raw) for s in samples}
+            return glove.stats.corrupt_frames >= len(bad) + frames and set(good.values()) <= raws
+
+        assert wait_until(all_arrived)
+        samples += collect(glove, 3)        # the stream goes on after them
+        seen = {bytes(s.raw): s for s in samples}
+        stats = glove.stats
+    for status, raw in good.items():
+        assert raw in seen and seen[raw].status == status
+        assert seen[raw].ticks == (0x44332211 if timestamp else None)
+    assert not set(bad.values()) & set(seen) and bytes([0x20] * 18) not in seen
+    assert stats.corrupt_frames == len(bad) + frames
+    assert stats.reconnects == 0 and glove.glove_connected
+
+
 def test_too_fast_rate_is_reported_and_streaming_goes_on(make_emulator, make_glove):
     emulator = make_emulator(18)
     with make_glove(emulator.path, rate=500) as glove:
@@ -442,6 +479,11 @@ def test_recovers_after_line_faults(make_emulator, make_glove, fault, mode):
         stats = glove.stats
     if fault == "garbage":                  # garbage between records never costs a record
         assert_exact(during, emulator)
+    if fault == "drop":                     # a record with a lost byte is dropped, never delivered
+        assert_exact(during, emulator, contiguous=False)
+    # A flip inside a value byte cannot be seen (no checksum), one in the status byte can: what
+    # comes through has bit7 (always 1 on the wire) and bit0 (glove plugged) set.
+    assert all(s.status & 0x81 == 0x81 for s in during), [hex(s.status) for s in during]
     assert_exact(after, emulator)
     assert stats.connected and stats.reconnects == 0 and glove.glove_connected
 

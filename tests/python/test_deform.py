@@ -139,12 +139,71 @@ def test_rest_pose_returns_every_vertex_where_it_was(rng, mode, border):
     np.testing.assert_allclose(out, vertices, atol=POSITION_TOL)
 
 
-def test_paper_mode_moves_vertices_at_bind_time_on_a_curved_hand(surface, rng):
-    # Without refinement S(u, v) is off the ray, so even the bind pose moves vertices (§4.1).
-    proj = projections(surface)["central-front"]
-    vertices = cloud_in_front(surface, 3000, rng)
-    out = hs.deform(hs.bind(vertices, surface, proj, refine=False), vertices, surface, proj)
+@pytest.mark.parametrize("mode", ["central-front", "central-back", "parallel"])
+def test_paper_mode_moves_vertices_at_bind_time_on_a_curved_hand(surface, rng, mode):
+    # Without refinement S(u, v) is off the ray, so even the bind pose moves vertices (§4.1):
+    # each to S + d [P_c - S]_I with d = ±|V - S| (equation 8), the sign from where the vertex
+    # lies on its ray, here taken from the brute-force triangle hit, not from the binding.
+    proj = projections(surface)[mode]
+    vertices = cloud_in_front(surface, 3000, rng, depth=(-30.0, 60.0))
+    b = hs.bind(vertices, surface, proj, refine=False)
+    out = hs.deform(b, vertices, surface, proj)
     assert np.abs(out - vertices).max() > 10 * POSITION_TOL
+
+    origins, directions, t_min = rays(proj, vertices)
+    t_hit, _ = brute_force_first_hit(surface.grid, surface.params_u, surface.params_v,
+                                     origins, directions, t_min)
+    m = b.mapped
+    np.testing.assert_array_equal(m, np.isfinite(t_hit))
+    v = vertices[m].astype(np.float64)
+    s = surface.evaluate(b.uv[m].astype(np.float64))
+    t_vertex = np.einsum("ij,ij->i", v - origins[m], directions[m])
+    d = np.where(t_hit[m] >= t_vertex, 1.0, -1.0) * np.linalg.norm(v - s, axis=1)
+    assert (d > 0).any() and (d < 0).any()
+    if proj.mode == "central":
+        to_c = proj.center - s
+        to_c /= np.linalg.norm(to_c, axis=1)[:, None]
+    else:
+        to_c = -np.asarray(proj.direction)
+    u, w = b.uv[m].astype(np.float64).T
+    weight = (edge_weight(u, surface.params_u) * edge_weight(w, surface.params_v))[:, None]
+    expected = weight * (s + d[:, None] * to_c) + (1 - weight) * v
+    np.testing.assert_allclose(out[m], expected, atol=POSITION_TOL)
+    np.testing.assert_array_equal(out[~m], vertices[~m])
+
+
+@pytest.mark.parametrize("refine", [False, True])
+@pytest.mark.parametrize("mode", ["central-front", "central-back", "parallel-down", "parallel-up"])
+def test_signed_distance_matches_the_closed_form_on_a_flat_hand(rng, mode, refine):
+    # A flat hand in z = 0 on uniform parameters: the spline reproduces the linear grid, so S(u, v)
+    # is exactly where the ray meets the plane, in the paper's mode too, and d is the signed
+    # length along the ray from the vertex to that point: positive where the vertex lies between
+    # P_c and the hand, negative beyond it. Vertices on both sides of the hand.
+    grid = flat_hand()
+    surface = hs.HandSurface(grid)
+    L = 120.0
+    proj = {"central-front": hs.CentralProjection([0.0, 0.0, L]),
+            "central-back": hs.CentralProjection([0.0, 0.0, -L]),
+            "parallel-down": hs.ParallelProjection([0.0, 0.0, -1.0]),
+            "parallel-up": hs.ParallelProjection([0.0, 0.0, 1.0])}[mode]
+    n = 2000
+    heights = rng.uniform(5, 40, n) * rng.choice([-1.0, 1.0], n)
+    vertices = np.column_stack([rng.uniform(-30, 30, (n, 2)), heights]).astype(np.float32)
+    b = hs.bind(vertices, surface, proj, refine=refine, ramp="none")
+    assert b.mapped.all()
+
+    v = vertices.astype(np.float64)
+    if proj.mode == "central":
+        c = proj.center
+        hit = c + (c[2] / (c[2] - v[:, 2]))[:, None] * (v - c)  # the ray from P_c through V at z = 0
+        expected = np.linalg.norm(hit - c, axis=1) - np.linalg.norm(v - c, axis=1)
+    else:
+        expected = -v[:, 2] / proj.direction[2]  # from V along the direction to z = 0
+        hit = v.copy()
+        hit[:, 2] = 0.0
+    assert (expected > 0).any() and (expected < 0).any()
+    np.testing.assert_allclose(b.distance, expected, atol=POSITION_TOL)
+    np.testing.assert_allclose(surface.evaluate(b.uv.astype(np.float64)), hit, atol=POSITION_TOL)
 
 
 def test_deform_is_equation_7_with_border_weights_for_a_moved_centre(surface, rng):
