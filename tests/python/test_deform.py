@@ -139,11 +139,12 @@ def test_rest_pose_returns_every_vertex_where_it_was(rng, mode, border):
     np.testing.assert_allclose(out, vertices, atol=POSITION_TOL)
 
 
-@pytest.mark.parametrize("mode", ["central-front", "central-back", "parallel"])
+@pytest.mark.parametrize("mode", ["central-front", "central-back"])
 def test_paper_mode_moves_vertices_at_bind_time_on_a_curved_hand(surface, rng, mode):
     # Without refinement S(u, v) is off the ray, so even the bind pose moves vertices (§4.1):
     # each to S + d [P_c - S]_I with d = ±|V - S| (equation 8), the sign from where the vertex
-    # lies on its ray, here taken from the brute-force triangle hit, not from the binding.
+    # lies on its ray, here taken from the brute-force triangle hit, not from the binding. (The
+    # parallel mode moves by w ΔS alone, nothing at bind time.)
     proj = projections(surface)[mode]
     vertices = cloud_in_front(surface, 3000, rng, depth=(-30.0, 60.0))
     b = hs.bind(vertices, surface, proj, refine=False)
@@ -160,11 +161,8 @@ def test_paper_mode_moves_vertices_at_bind_time_on_a_curved_hand(surface, rng, m
     t_vertex = np.einsum("ij,ij->i", v - origins[m], directions[m])
     d = np.where(t_hit[m] >= t_vertex, 1.0, -1.0) * np.linalg.norm(v - s, axis=1)
     assert (d > 0).any() and (d < 0).any()
-    if proj.mode == "central":
-        to_c = proj.center - s
-        to_c /= np.linalg.norm(to_c, axis=1)[:, None]
-    else:
-        to_c = -np.asarray(proj.direction)
+    to_c = proj.center - s
+    to_c /= np.linalg.norm(to_c, axis=1)[:, None]
     u, w = b.uv[m].astype(np.float64).T
     weight = (edge_weight(u, surface.params_u) * edge_weight(w, surface.params_v))[:, None]
     expected = weight * (s + d[:, None] * to_c) + (1 - weight) * v
@@ -464,3 +462,18 @@ def test_offsets_are_the_displacements_from_the_rest_positions(surface, rng, mod
     np.testing.assert_allclose(vertices + offsets, positions, atol=POSITION_TOL)
     np.testing.assert_array_equal(offsets[~b.mapped], 0.0)
     assert np.abs(offsets[b.mapped]).max() > 1.0
+
+
+@pytest.mark.parametrize("changed", ["u", "v"])
+def test_deform_rejects_a_surface_with_other_parameters_in_one_direction(surface, rng, changed):
+    # The binding's (u, v) mean something only on the bind-time parameters, in both directions.
+    proj = hs.CentralProjection.from_palm(surface, D_C)
+    vertices = cloud_in_front(surface, 100, rng)
+    b = hs.bind(vertices, surface, proj)
+    uniform = hs.uniform_parameters()[0]
+    u = uniform if changed == "u" else surface.params_u
+    v = uniform if changed == "v" else surface.params_v
+    assert not np.array_equal(uniform, surface.params_u if changed == "u" else surface.params_v)
+    other = hs.HandSurface(surface.grid, u, v)
+    with pytest.raises(ValueError, match="surface: its parameters differ from the binding's"):
+        hs.deform(b, vertices, other, proj)
