@@ -294,7 +294,8 @@ def print_table(outcomes: list[Outcome], total: float) -> None:
     for o in outcomes:
         if o.status == "survived":
             m = o.mutant
-            print(f"\nSURVIVOR {m.id} ({m.file}): {m.why}\n  - {m.old.strip()}\n  + {m.new.strip()}")
+            print(f"\nSURVIVOR {m.id} ({m.file}): {m.why}\n"
+                  f"  - {m.old.strip()}\n  + {m.new.strip()}")
     broken = [o for o in outcomes if o.status in ("not-applied", "build-failed")]
     for o in broken:
         print(f"\nNOT RUN {o.mutant.id} ({o.mutant.file}): {o.status}, {o.detail}")
@@ -331,6 +332,11 @@ def main(argv: list[str] | None = None) -> int:
     if scratch_root == ROOT or ROOT in scratch_root.parents:
         parser.error("--scratch: must lie outside the source tree")
 
+    # Started in the background (nohup, &), SIGINT is ignored and the children would inherit
+    # that: the tests that stop an emulator with SIGINT need it caught here (children get the
+    # default again at exec).
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     started = time.monotonic()
     log_dir = scratch_root / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)

@@ -193,7 +193,7 @@ def test_signed_distance_matches_the_closed_form_on_a_flat_hand(rng, mode, refin
     v = vertices.astype(np.float64)
     if proj.mode == "central":
         c = proj.center
-        hit = c + (c[2] / (c[2] - v[:, 2]))[:, None] * (v - c)  # the ray from P_c through V at z = 0
+        hit = c + (c[2] / (c[2] - v[:, 2]))[:, None] * (v - c)  # the ray P_c -> V meets z = 0
         expected = np.linalg.norm(hit - c, axis=1) - np.linalg.norm(v - c, axis=1)
     else:
         expected = -v[:, 2] / proj.direction[2]  # from V along the direction to z = 0
