@@ -443,6 +443,27 @@ def test_status_and_marker_bytes_without_bit7_are_corrupt(make_emulator, make_gl
     assert stats.reconnects == 0 and glove.glove_connected
 
 
+@pytest.mark.parametrize("garbage", [b"\x07", b"\x07\x08", b"S", b"\x81\x81\x81"])
+def test_garbage_just_before_a_record_costs_no_record(make_emulator, make_glove, garbage):
+    # Line noise of one byte or more between a terminator and a record: one corrupt frame, and the
+    # record after it still comes through (a record is the last `length` bytes of its frame).
+    emulator = make_emulator(18)
+    with make_glove(emulator.path, status=True) as glove:
+        collect(glove, 2)
+        raw = bytes([0x33] * 18)
+        emulator.inject(garbage + b"S" + raw + b"\x81\x00")
+        samples: list[GloveSample] = []
+
+        def arrived() -> bool:
+            samples.extend(glove.drain())
+            return any(bytes(s.raw) == raw for s in samples)
+
+        assert wait_until(arrived)
+        stats = glove.stats
+    assert [s.status for s in samples if bytes(s.raw) == raw] == [0x81]
+    assert stats.corrupt_frames == 1 and stats.reconnects == 0
+
+
 def test_too_fast_rate_is_reported_and_streaming_goes_on(make_emulator, make_glove):
     emulator = make_emulator(18)
     with make_glove(emulator.path, rate=500) as glove:
