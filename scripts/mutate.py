@@ -60,7 +60,7 @@ class Mutant:
 @dataclasses.dataclass
 class Outcome:
     mutant: Mutant
-    status: str                     # killed, survived, timeout, not-applied, build-failed
+    status: str     # killed, survived, timeout; not run: not-applied, build-failed, no-tests
     seconds: float
     detail: str = ""
 
@@ -189,7 +189,7 @@ class Scratch:
 
     def ctest(self, regex: str, log: Path, timeout: float) -> int:
         args = [str(ROOT / ".venv" / "bin" / "ctest"), "--test-dir", str(self.build),
-                "--output-on-failure", "--stop-on-failure"]
+                "--output-on-failure", "--stop-on-failure", "--no-tests=error"]
         if regex:
             args += ["-R", regex]
         return self.run(args, log, timeout)
@@ -246,8 +246,14 @@ def run_mutant(scratch: Scratch, mutant: Mutant, timeout: float) -> Outcome:
             os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))
 
 
+# pytest's exit code when the selection matched no test: a wrong catalog entry, not a kill.
+PYTEST_NO_TESTS = 5
+
+
 def finish(mutant: Mutant, code: int, started: float, log: Path) -> Outcome:
     seconds = time.monotonic() - started
+    if code == PYTEST_NO_TESTS:
+        return Outcome(mutant, "no-tests", seconds, "a pytest selection matched no test")
     if code == -signal.SIGKILL:
         return Outcome(mutant, "timeout", seconds, "ran past the time limit: counted as killed")
     return Outcome(mutant, "killed", seconds, first_failure(log))
@@ -296,7 +302,7 @@ def print_table(outcomes: list[Outcome], total: float) -> None:
             m = o.mutant
             print(f"\nSURVIVOR {m.id} ({m.file}): {m.why}\n"
                   f"  - {m.old.strip()}\n  + {m.new.strip()}")
-    broken = [o for o in outcomes if o.status in ("not-applied", "build-failed")]
+    broken = [o for o in outcomes if o.status not in ("killed", "timeout", "survived")]
     for o in broken:
         print(f"\nNOT RUN {o.mutant.id} ({o.mutant.file}): {o.status}, {o.detail}")
 
