@@ -111,7 +111,8 @@ def source_files() -> list[str]:
 
 
 def sync_scratch(scratch: Path) -> None:
-    """Copies the checkout into scratch/src, only what differs, keeping times (ninja's cue)."""
+    """Copies the checkout into scratch/src, only what differs (so ninja rebuilds just that; a
+    copied file gets a new time, so a file left mutated by a killed run is rebuilt too)."""
     src = scratch / "src"
     wanted = set(source_files())
     for name in sorted(wanted):
@@ -119,10 +120,11 @@ def sync_scratch(scratch: Path) -> None:
         if target.is_file() and filecmp.cmp(ROOT / name, target, shallow=False):
             continue
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / name, target)
+        shutil.copyfile(ROOT / name, target)
+        shutil.copymode(ROOT / name, target)
     for path in sorted(src.rglob("*"), reverse=True):      # files deleted from the checkout
         rel = path.relative_to(src).as_posix()
-        if path.is_file() and rel not in wanted and not SKIP_PARTS & set(path.parts) \
+        if path.is_file() and rel not in wanted and not SKIP_PARTS & set(Path(rel).parts) \
                 and not rel.startswith("python/handsculpt/_core"):
             path.unlink()
 
