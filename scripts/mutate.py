@@ -65,6 +65,10 @@ class Outcome:
     detail: str = ""
 
 
+class CatalogError(ValueError):
+    """A malformed catalog entry; the message names the mutant and the field."""
+
+
 def load_catalog(path: Path = CATALOG) -> list[Mutant]:
     """The mutants of the catalog, checked field by field."""
     with path.open("rb") as f:
@@ -75,21 +79,21 @@ def load_catalog(path: Path = CATALOG) -> list[Mutant]:
         where = f"{path.name}: mutant {k + 1} ({entry.get('id', 'no id')})"
         for field in ("id", "file", "old", "new", "why"):
             if not isinstance(entry.get(field), str):
-                raise ValueError(f"{where}: {field}: expected a string")
+                raise CatalogError(f"{where}: {field}: expected a string")
         if entry["id"] in seen:
-            raise ValueError(f"{where}: id: used twice")
+            raise CatalogError(f"{where}: id: used twice")
         seen.add(entry["id"])
         if entry["old"] == entry["new"]:
-            raise ValueError(f"{where}: new: the same text as old")
+            raise CatalogError(f"{where}: new: the same text as old")
         tests = entry.get("pytest", [])
         if not (isinstance(tests, list) and all(isinstance(t, str) for t in tests)):
-            raise ValueError(f"{where}: pytest: expected a list of strings")
+            raise CatalogError(f"{where}: pytest: expected a list of strings")
         ctest = entry.get("ctest")
         if ctest is not None and not isinstance(ctest, str):
-            raise ValueError(f"{where}: ctest: expected a regular expression")
+            raise CatalogError(f"{where}: ctest: expected a regular expression")
         is_cpp = entry["file"].endswith(CPP_SUFFIXES)
         if not tests and not (is_cpp and ctest is not None):
-            raise ValueError(f"{where}: pytest: no test is named to catch it")
+            raise CatalogError(f"{where}: pytest: no test is named to catch it")
         mutants.append(Mutant(id=entry["id"], file=entry["file"], old=entry["old"],
                               new=entry["new"], why=entry["why"],
                               pytest=tuple(tuple(shlex.split(t)) for t in tests),
