@@ -101,7 +101,8 @@ if(HANDSCULPT_TESTS)
     tests/cpp/locator_test.cpp
     tests/cpp/surface_test.cpp
     tests/cpp/deform_test.cpp
-    tests/cpp/earlier_test.cpp)
+    tests/cpp/earlier_test.cpp
+    tests/cpp/exact_hit_test.cpp)
   target_link_libraries(handsculpt_tests PRIVATE handsculpt::core GTest::gtest_main)
   include(GoogleTest)
   gtest_discover_tests(handsculpt_tests)
