@@ -1,0 +1,121 @@
+"""Glove logs: record live sources to a file, read them back, replay them, and import CSV files
+written by other glove software.
+
+The log format, "HSLOG 1"
+=========================
+A log is UTF-8 text, one record per line, lines ended by LF. A path ending in ``.gz`` is written
+gzip-compressed; the reader recognises gzip by its magic bytes, whatever the name. The writer
+writes bytes, so a log is the same file on every system; the reader also takes CRLF line ends and
+a UTF-8 byte order mark, as a log saved by a Windows editor has them.
+
+Line 1, the header: the magic ``#handsculpt-log``, one space, then one JSON object on the same
+line::
+
+    #handsculpt-log {"format":"HSLOG","version":1,"kind":"glove","device":"CyberGlove II",
+                     "sensors":22,"units":"cm","rate_hz":100.0,"clock":"monotonic",
+                     "created":"2025-01-01T12:00:00Z","calibration":{...},"hand_model":{...}}
+
+  format     "HSLOG"
+  version    1; a reader refuses versions it does not know
+  kind       "glove" (raw sensor bytes) or "joints" (hand joints from a network tracker)
+  sensors    glove logs: sensor bytes per sample (18 or 22 for a CyberGlove)
+  joints     joints logs: joints per sample; layout: their layout ("mediapipe21", "openxr26",
+             "grid5x5"), or null
+  device     free text naming the device, or null
+  units      the units of positions ("cm", "in", "mm", "m")
+  rate_hz    the nominal sample rate, or null
+  clock      what the times count: "monotonic" (host time.monotonic() seconds) unless told otherwise
+  created    when the log was opened, UTC, ISO 8601
+  calibration, hand_model
+             opaque JSON objects supplied by the recording application ({} when none)
+  anything else the writer was given in `extra`
+
+Every further line is one sample, fields separated by single spaces; numbers are written with
+Python's shortest round-trip repr, so they read back bit for bit:
+
+  glove:   TIME SENSORS [X Y Z QW QX QY QZ]
+           SENSORS is the sensor bytes as one hexadecimal string, two digits per sensor, in the
+           glove's sensor order (22 sensors: 44 digits).
+  joints:  TIME X0 Y0 Z0 X1 Y1 Z1 ... [X Y Z QW QX QY QZ]
+           3 numbers per joint.
+
+  TIME is seconds, never decreasing from one sample to the next. The optional last seven numbers
+  are the wrist (tracker) pose: position in `units`, then a unit quaternion (w, x, y, z); a sample
+  either has all seven or none. Lines that start with ``#`` after the header are comments and blank
+  lines are ignored.
+
+Robustness: the writer only ever writes whole lines and flushes at least every `FLUSH_INTERVAL`
+seconds (gzip: with Z_SYNC_FLUSH, so what was flushed can be decompressed without the rest), and
+fsyncs on close. A process killed mid-recording therefore leaves a readable log that lacks at most
+its last second. The reader treats a final line without its LF as cut off: it drops it and warns
+(`LogTruncatedWarning`); a gzip stream without its trailer is read as far as it goes, with the same
+warning.
+
+Limits: the reader streams the file (gzip inflated piece by piece), so its memory follows the
+samples it keeps, not the size of the file or of what it inflates to. It refuses, as a malformed
+line (LogFormatError naming the file, line and field; skipped and counted with on_error="skip"),
+a line longer than MAX_LINE_BYTES, a time beyond ±MAX_TIME seconds and a position, joint
+coordinate or quaternion component beyond ±MAX_COORDINATE (1e12: past it a value could overflow
+float32 on its way into the core); it refuses the whole file for a header line longer than
+MAX_HEADER_BYTES, JSON nested too deeply for Python's parser, or more than MAX_SENSORS sensors
+(MAX_JOINTS joints). Damaged gzip data is reported with the byte offset in the file where zlib
+met it. The writer refuses values the reader would refuse. `import_csv` keeps the same limits on
+times and pose values after scaling, refuses a line longer than MAX_LINE_BYTES characters, a field
+past the csv module's field limit and a used cell that is not UTF-8 (each naming the line), and
+scales that are not finite or are zero.
+
+Modules, one per job, each importing only those above it in this list: `format` (constants,
+limits, warnings, LogFormatError, GloveLog), `writer` (LogWriter, write_log, Recorder), `reader`
+(read_log), `replay` (Replay, ReplayFrame), `csv_import` (CsvColumns, import_csv). Every name is
+also here, as `handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
+only in the module that reads them, so a test patches them there.
+"""
+
+# Names beyond __all__ (`X as X`) are here because the single module had them.
+from .csv_import import CsvColumns, import_csv
+from .format import FORMAT as FORMAT
+from .format import KINDS as KINDS
+from .format import (
+    MAGIC,
+    MAX_HEADER_BYTES,
+    MAX_JOINTS,
+    MAX_LINE_BYTES,
+    MAX_SENSORS,
+    MAX_TIME,
+    VERSION,
+    CsvRangeWarning,
+    GloveLog,
+    LogFormatError,
+    LogTruncatedWarning,
+    LogWarning,
+)
+from .format import POSE_FIELDS as POSE_FIELDS
+from .format import POSE_VALUES as POSE_VALUES
+from .reader import read_log
+from .replay import Replay, ReplayFrame
+from .writer import FLUSH_BYTES as FLUSH_BYTES
+from .writer import FLUSH_INTERVAL, LogWriter, Recorder, write_log
+
+__all__ = [
+    "CsvColumns",
+    "CsvRangeWarning",
+    "FLUSH_INTERVAL",
+    "GloveLog",
+    "LogFormatError",
+    "LogTruncatedWarning",
+    "LogWarning",
+    "LogWriter",
+    "MAGIC",
+    "MAX_HEADER_BYTES",
+    "MAX_JOINTS",
+    "MAX_LINE_BYTES",
+    "MAX_SENSORS",
+    "MAX_TIME",
+    "Recorder",
+    "Replay",
+    "ReplayFrame",
+    "VERSION",
+    "import_csv",
+    "read_log",
+    "write_log",
+]

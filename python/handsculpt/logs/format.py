@@ -1,0 +1,118 @@
+"""The HSLOG format's constants and limits, its warnings and error, and the log in memory
+(GloveLog): what the writer, the reader, replay and CSV import share. See `handsculpt.logs` for
+the format itself."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+MAGIC = "#handsculpt-log"
+FORMAT = "HSLOG"
+VERSION = 1
+KINDS = ("glove", "joints")
+# Values in the optional pose group: x y z qw qx qy qz.
+POSE_VALUES = 7
+POSE_FIELDS = ("position x", "position y", "position z", "orientation w", "orientation x",
+               "orientation y", "orientation z")
+# Quaternions shorter than this cannot be normalised.
+_MIN_QUAT_NORM = 1e-9
+# Reader limits. A sample line of MAX_JOINTS joints with a pose, each number in repr's 25
+# characters at most, is 77 KB; a longer line is damage, and the cap bounds the memory one line can
+# take however the file was made.
+MAX_LINE_BYTES = 1 << 20
+# The header holds calibration tables and the hand model, a few kilobytes; 16 MiB leaves room for
+# any `extra` a recording application adds.
+MAX_HEADER_BYTES = 1 << 24
+# Sensor bytes per glove sample (a CyberGlove has 18 or 22) and joints per joints sample (26 in
+# OpenXR): far above any device, low enough that every valid line fits MAX_LINE_BYTES.
+MAX_SENSORS = 256
+MAX_JOINTS = 1024
+# Sample times (seconds): 1e10 s is three centuries, past any monotonic clock and Unix time, so a
+# larger time is damage or a unit mistake (milliseconds since 1970 are 1.7e12), and spans of
+# such times stay exact enough to count frames at any rate.
+MAX_TIME = 1e10
+
+
+class LogWarning(UserWarning):
+    """Base of the warnings about glove logs."""
+
+
+class LogTruncatedWarning(LogWarning):
+    """The log ends early (cut-off last line, missing gzip trailer); what came before is intact."""
+
+
+class CsvRangeWarning(LogWarning):
+    """CSV sensor values fell outside 0..255 after scaling and were clipped."""
+
+
+class LogFormatError(ValueError):
+    """A log (or CSV) that breaks the format; names the file, the line and what was wrong."""
+
+    def __init__(self, path: Any, line: int | None, reason: str):
+        self.path = str(path)
+        self.line = line
+        self.reason = reason
+        where = self.path if line is None else f"{self.path}, line {line}"
+        super().__init__(f"{where}: {reason}")
+
+
+# --------------------------------------------------------------------------------------------------
+# The log in memory
+
+
+@dataclasses.dataclass
+class GloveLog:
+    """A log read into arrays. Rows are samples, oldest first.
+
+    times (n,) float64 seconds; raw (n, sensors) uint8 for glove logs, else None; joints (n, k, 3)
+    for joints logs, else None; position (n, 3) and orientation (n, 4) (w, x, y, z) when any
+    sample has a pose, else None, with NaN rows where `has_pose` is False.
+    """
+
+    header: dict
+    times: np.ndarray
+    raw: np.ndarray | None = None
+    position: np.ndarray | None = None
+    orientation: np.ndarray | None = None
+    joints: np.ndarray | None = None
+    has_pose: np.ndarray | None = None
+    path: str | None = None
+    skipped: int = 0                                        # malformed lines skipped
+    skipped_lines: list = dataclasses.field(default_factory=list)   # (line number, reason)
+    truncated: bool = False                                 # the file was cut off
+
+    def __post_init__(self):
+        if self.has_pose is None:
+            self.has_pose = np.zeros(len(self.times), dtype=bool)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def kind(self) -> str:
+        return self.header["kind"]
+
+    @property
+    def sensors(self) -> int | None:
+        return self.header.get("sensors")
+
+    @property
+    def layout(self) -> str | None:
+        return self.header.get("layout")
+
+    @property
+    def units(self) -> str:
+        return self.header.get("units", "cm")
+
+
+def _set_pose_table(log: GloveLog, has_pose: np.ndarray, values: np.ndarray) -> None:
+    """Fills position and orientation from the poses of the samples with one (values: 7 each)."""
+    log.has_pose = has_pose
+    if not has_pose.any():
+        return
+    table = np.full((len(has_pose), POSE_VALUES), np.nan)
+    table[has_pose] = values.reshape(-1, POSE_VALUES)
+    log.position, log.orientation = table[:, :3].copy(), table[:, 3:].copy()

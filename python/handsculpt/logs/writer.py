@@ -1,0 +1,425 @@
+"""Writing glove logs: LogWriter (line by line, flushed and fsynced so that a killed process
+leaves a readable file), write_log (a GloveLog to a file) and Recorder (live sources to a
+LogWriter on a thread)."""
+
+from __future__ import annotations
+
+import datetime
+import gzip
+import json
+import math
+import os
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..devices.base import GloveSample, JointsSample, TrackerSample
+from ..devices.rotations import MAX_COORDINATE
+from .format import (
+    _MIN_QUAT_NORM,
+    FORMAT,
+    KINDS,
+    MAGIC,
+    MAX_JOINTS,
+    MAX_SENSORS,
+    MAX_TIME,
+    VERSION,
+    GloveLog,
+)
+
+# The writer flushes to the operating system at least this often (seconds), so a killed process
+# loses less than a second.
+FLUSH_INTERVAL = 0.5
+# ... and sooner when this many bytes wait, to bound memory.
+FLUSH_BYTES = 1 << 20
+# Header keys the writer fills itself; `extra` may not override them.
+_RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "layout", "units",
+                  "rate_hz", "clock", "created", "calibration", "hand_model")
+# Centimetres per unit, for converting tracker positions into the log's units.
+_CM_PER_UNIT = {"cm": 1.0, "mm": 0.1, "m": 100.0, "in": 2.54}
+
+
+# --------------------------------------------------------------------------------------------------
+# Writing
+
+
+def _utc_now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _layout_joints(layout: str) -> int:
+    from ..devices.osc import LAYOUT_JOINTS  # only joints logs need the network layouts
+
+    try:
+        return LAYOUT_JOINTS[layout]
+    except KeyError:
+        raise ValueError(f"layout: expected one of {sorted(LAYOUT_JOINTS)} or give joints=, "
+                         f"got {layout!r}") from None
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return " ".join(map(float.__repr__, values))
+
+
+def _check_pose(position: Any, orientation: Any) -> list[float] | None:
+    if position is None and orientation is None:
+        return None
+    if position is None or orientation is None:
+        raise ValueError("pose: give both position and orientation, or neither")
+    pos = np.asarray(position, dtype=np.float64)
+    quat = np.asarray(orientation, dtype=np.float64)
+    if pos.shape != (3,):
+        raise ValueError(f"position: expected shape (3,), got {pos.shape}")
+    if quat.shape != (4,):
+        raise ValueError(f"orientation: expected a (w, x, y, z) quaternion of shape (4,), "
+                         f"got {quat.shape}")
+    pose = np.concatenate([pos, quat])
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f"pose: expected finite values, got {pose.tolist()}")
+    if np.abs(pose).max() > MAX_COORDINATE:
+        raise ValueError(f"pose: {pose.tolist()} has values beyond ±{MAX_COORDINATE:g}, the "
+                         "limit the reader takes")
+    if np.linalg.norm(quat) < _MIN_QUAT_NORM:
+        raise ValueError("orientation: quaternion has zero length")
+    return pose.tolist()
+
+
+class LogWriter:
+    """Writes an HSLOG 1 file (see the `handsculpt.logs` docstring). Use as a context manager.
+
+    kind "glove" takes `write(time, raw, position=None, orientation=None)`; kind "joints" takes
+    `write_joints(time, joints, ...)`; `write_sample(sample, tracker=None)` takes either sample
+    type. Lines are kept in memory and written whole at each flush, which happens once the oldest
+    unwritten line is `flush_interval` seconds old (checked by each write and by a background
+    thread that wakes four times per interval, so pauses in writing do not hold data back): data
+    reaches the operating system within 1.25 x flush_interval (0.625 s by default). close() fsyncs.
+    overwrite=False refuses to replace an existing file (FileExistsError).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, kind: str = "glove", sensors: int = 22,
+                 layout: str | None = None, joints: int | None = None, device: str | None = None,
+                 units: str = "cm", rate_hz: float | None = None, calibration: dict | None = None,
+                 hand_model: dict | None = None, clock: str = "monotonic",
+                 extra: Mapping[str, Any] | None = None, overwrite: bool = False,
+                 flush_interval: float = FLUSH_INTERVAL, compresslevel: int = 6):
+        if kind not in KINDS:
+            raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
+        if not flush_interval > 0:
+            raise ValueError(f"flush_interval: expected seconds > 0, got {flush_interval}")
+        header: dict[str, Any] = {"format": FORMAT, "version": VERSION, "kind": kind,
+                                  "device": device}
+        if kind == "glove":
+            if not 1 <= int(sensors) <= MAX_SENSORS:
+                raise ValueError(f"sensors: expected 1..{MAX_SENSORS}, got {sensors}")
+            header["sensors"] = self.sensors = int(sensors)
+        else:
+            count = int(joints) if joints is not None else _layout_joints(layout)
+            if not 1 <= count <= MAX_JOINTS:
+                raise ValueError(f"joints: expected 1..{MAX_JOINTS}, got {count}")
+            header["joints"] = self.joints = count
+            header["layout"] = layout
+        header.update(units=units, rate_hz=None if rate_hz is None else float(rate_hz),
+                      clock=clock, created=_utc_now(), calibration=dict(calibration or {}),
+                      hand_model=dict(hand_model or {}))
+        for key, value in (extra or {}).items():
+            if key in _RESERVED_KEYS:
+                raise ValueError(f"extra: key {key!r} is a header field the writer sets")
+            header[key] = value
+        for key, value in header.items():
+            try:
+                json.dumps(value, allow_nan=False)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"header field {key!r} is not plain JSON: {exc}") from None
+        self.header = header
+        self.kind = kind
+        self.units = units
+        self.path = Path(path)
+        self.flush_interval = float(flush_interval)
+        self.samples_written = 0
+        self._last_time = -math.inf
+        self._pending: list[str] = []
+        self._pending_bytes = 0
+        self._pending_since = math.inf    # host time of the oldest line not yet flushed
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+
+        # Unbuffered file: only our flushes move bytes, and only whole lines.
+        self._file = open(self.path, "wb" if overwrite else "xb", buffering=0)
+        self._gzip = None
+        if self.path.suffix == ".gz":
+            self._gzip = gzip.GzipFile(fileobj=self._file, mode="wb", compresslevel=compresslevel)
+        self._pending.append(MAGIC + " " + json.dumps(header, separators=(",", ":"),
+                                                      allow_nan=False) + "\n")
+        with self._lock:
+            self._flush_locked()
+        self._flusher = threading.Thread(target=self._flush_loop, daemon=True,
+                                         name=f"handsculpt-log-{self.path.name}")
+        self._flusher.start()
+
+    # --- context manager ------------------------------------------------------------------------
+
+    def __enter__(self) -> "LogWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed.is_set()
+
+    # --- writing --------------------------------------------------------------------------------
+
+    def _check_time(self, t: float) -> float:
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"time: expected finite seconds, got {t}")
+        if abs(t) > MAX_TIME:
+            raise ValueError(f"time: {t!r} s is beyond ±{MAX_TIME:g} s, the limit the reader takes")
+        if t < self._last_time:
+            raise ValueError(f"time: {t!r} is before the previous sample's {self._last_time!r}")
+        return t
+
+    def write(self, time: float, raw: Any, position: Any = None, orientation: Any = None) -> None:
+        """Appends one glove sample: raw (sensors,) values 0..255, optional tracker pose."""
+        if self.kind != "glove":
+            raise ValueError("write: this is a joints log; use write_joints")
+        values = np.asarray(raw)
+        if values.shape != (self.sensors,):
+            raise ValueError(f"raw: expected shape ({self.sensors},), got {values.shape}")
+        if values.dtype != np.uint8:
+            if not (np.all(np.isfinite(values)) and np.all(values == np.round(values))
+                    and values.min() >= 0 and values.max() <= 255):
+                raise ValueError(f"raw: expected integers 0..255, got {values.tolist()}")
+            values = values.astype(np.uint8)
+        pose = _check_pose(position, orientation)
+        with self._lock:
+            t = self._check_time(time)
+            line = f"{t!r} {values.tobytes().hex()}"
+            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+
+    def write_joints(self, time: float, joints: Any, position: Any = None,
+                     orientation: Any = None) -> None:
+        """Appends one joints sample: joints (k, 3), optional wrist pose."""
+        if self.kind != "joints":
+            raise ValueError("write_joints: this is a glove log; use write")
+        pts = np.asarray(joints, dtype=np.float64)
+        if pts.shape != (self.joints, 3):
+            raise ValueError(f"joints: expected shape ({self.joints}, 3), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("joints: expected finite values")
+        if pts.size and np.abs(pts).max() > MAX_COORDINATE:
+            raise ValueError(f"joints: values beyond ±{MAX_COORDINATE:g}, the limit the reader "
+                             "takes")
+        pose = _check_pose(position, orientation)
+        with self._lock:
+            t = self._check_time(time)
+            line = f"{t!r} {_fmt(pts.ravel().tolist())}"
+            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+
+    def write_sample(self, sample: GloveSample | JointsSample,
+                     tracker: TrackerSample | None = None) -> None:
+        """Appends a live source's sample, with the pose of `tracker` (converted to `units`)."""
+        position = orientation = None
+        if tracker is not None:
+            position = np.asarray(tracker.position, dtype=np.float64) * _unit_factor(
+                tracker.units, self.units)
+            orientation = tracker.orientation
+        if isinstance(sample, GloveSample):
+            self.write(sample.time, sample.raw, position, orientation)
+        elif isinstance(sample, JointsSample):
+            self.write_joints(sample.time, sample.joints, position, orientation)
+        else:
+            raise TypeError(f"write_sample: expected GloveSample or JointsSample, "
+                            f"got {type(sample).__name__}")
+
+    def _append(self, t: float, line: str) -> None:
+        if self.closed:
+            raise ValueError(f"{self.path}: the log is closed")
+        now = time.monotonic()
+        if not self._pending:
+            self._pending_since = now
+        self._pending.append(line + "\n")
+        self._pending_bytes += len(line) + 1
+        self._last_time = t
+        self.samples_written += 1
+        if self._pending_bytes >= FLUSH_BYTES or now - self._pending_since >= self.flush_interval:
+            self._flush_locked()
+
+    # --- flushing -------------------------------------------------------------------------------
+
+    def _flush_locked(self) -> None:
+        if self._pending:
+            data = "".join(self._pending).encode("utf-8")
+            self._pending.clear()
+            self._pending_bytes = 0
+            if self._gzip is not None:
+                self._gzip.write(data)
+                self._gzip.flush()  # Z_SYNC_FLUSH: everything so far decompresses on its own
+            else:
+                view = memoryview(data)
+                while view:  # raw writes may be partial
+                    view = view[self._file.write(view):]
+        self._pending_since = math.inf
+
+    def _flush_loop(self) -> None:
+        # Waking four times per interval bounds the age of unflushed lines by 1.25 intervals.
+        while not self._closed.wait(self.flush_interval / 4):
+            with self._lock:
+                if self._closed.is_set():
+                    return
+                if time.monotonic() - self._pending_since >= self.flush_interval:
+                    self._flush_locked()
+
+    def flush(self) -> None:
+        """Writes everything pending to the operating system now."""
+        with self._lock:
+            if not self.closed:
+                self._flush_locked()
+
+    def close(self) -> None:
+        """Flushes, ends the gzip stream, fsyncs and closes. Safe to call twice."""
+        with self._lock:
+            if self.closed:
+                return
+            self._closed.set()
+            try:
+                self._flush_locked()
+                if self._gzip is not None:
+                    self._gzip.close()  # writes the trailer; leaves our file open
+                os.fsync(self._file.fileno())
+            finally:
+                self._file.close()
+        if self._flusher is not threading.current_thread():
+            self._flusher.join(1.0)
+
+
+def _unit_factor(source: str, target: str) -> float:
+    if source == target:
+        return 1.0
+    try:
+        return _CM_PER_UNIT[source] / _CM_PER_UNIT[target]
+    except KeyError:
+        raise ValueError(f"units: cannot convert {source!r} to {target!r}; known units are "
+                         f"{sorted(_CM_PER_UNIT)}") from None
+
+
+def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False) -> None:
+    """Writes a GloveLog (for example from `import_csv`) as an HSLOG 1 file."""
+    header = dict(log.header)
+    own = {key: header.pop(key, None) for key in _RESERVED_KEYS}
+    kind = own["kind"] or "glove"
+    options: dict[str, Any] = dict(
+        kind=kind, device=own["device"], units=own["units"] or "cm", rate_hz=own["rate_hz"],
+        clock=own["clock"] or "monotonic", calibration=own["calibration"],
+        hand_model=own["hand_model"], extra=header, overwrite=overwrite)
+    if kind == "glove":
+        options["sensors"] = log.raw.shape[1]
+    else:
+        options.update(joints=log.joints.shape[1], layout=own["layout"])
+    with LogWriter(path, **options) as writer:
+        for i in range(len(log)):
+            pose = (log.position[i], log.orientation[i]) if log.has_pose[i] else (None, None)
+            if kind == "glove":
+                writer.write(log.times[i], log.raw[i], *pose)
+            else:
+                writer.write_joints(log.times[i], log.joints[i], *pose)
+
+
+# --------------------------------------------------------------------------------------------------
+# Recording live sources
+
+
+class Recorder:
+    """Drains a live source (and optionally a tracker) into a LogWriter on a thread.
+
+    source: any object with drain() returning GloveSample or JointsSample (a LiveSource).
+    tracker: optional object with drain() returning TrackerSample (a tracker LiveSource, or an
+    OscHand's `wrist` channel); each sample gets the pose of the tracker sample nearest in time if
+    that is within `max_tracker_age` seconds, else no pose. station: keep only that tracker station.
+    The writer stays open; the caller closes it. stop() re-raises an error the thread met.
+    """
+
+    # Most tracker samples kept for pairing (older ones also go once out of reach in time).
+    TRACKER_HISTORY = 4096
+
+    def __init__(self, writer: LogWriter, source: Any, tracker: Any = None, *,
+                 station: int | None = None, max_tracker_age: float = 0.1,
+                 poll_interval: float = 0.005):
+        self.writer = writer
+        self.source = source
+        self.tracker = tracker
+        self.station = station
+        self.max_tracker_age = float(max_tracker_age)
+        self.poll_interval = float(poll_interval)
+        self.samples_recorded = 0
+        self.error: BaseException | None = None
+        self._recent: deque = deque(maxlen=self.TRACKER_HISTORY)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> "Recorder":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self) -> "Recorder":
+        if self.running:
+            return self
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="handsculpt-recorder")
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Records what is still buffered, stops the thread; re-raises the thread's error."""
+        self._stop.set()
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            thread.join()
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
+
+    def _nearest_pose(self, t: float) -> TrackerSample | None:
+        # Source samples come in time order, so tracker samples too old for this one are too old
+        # for every later one.
+        while self._recent and self._recent[0].time < t - self.max_tracker_age:
+            self._recent.popleft()
+        best = None
+        for sample in self._recent:
+            if best is None or abs(sample.time - t) < abs(best.time - t):
+                best = sample
+        if best is None or abs(best.time - t) > self.max_tracker_age:
+            return None
+        return best
+
+    def record_pending(self) -> int:
+        """Writes what the sources hold now; returns the number of samples written."""
+        if self.tracker is not None:
+            for sample in self.tracker.drain():
+                if self.station is None or sample.station == self.station:
+                    self._recent.append(sample)
+        count = 0
+        for sample in self.source.drain():
+            self.writer.write_sample(sample, self._nearest_pose(sample.time))
+            count += 1
+        self.samples_recorded += count
+        return count
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.wait(self.poll_interval):
+                self.record_pending()
+            self.record_pending()
+        except BaseException as exc:  # handed to stop(), which re-raises it on the caller's thread
+            self.error = exc
