@@ -43,7 +43,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import fcntl
 import gzip
 import hashlib
 import json
@@ -724,6 +723,25 @@ def _resume_state(job: Job, fingerprint: dict, points: int, frames: int, header:
     return done, notes
 
 
+def _lock_exclusive(fd: int) -> bool:
+    """Takes an exclusive lock on the open file fd without waiting; False when another process
+    holds it. fcntl.flock on POSIX, msvcrt.locking of its first byte on Windows: both are
+    dropped by the system when the process ends (imported here: neither exists everywhere)."""
+    if os.name == "nt":
+        import msvcrt
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError:
+            return False
+        return True
+    import fcntl
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
 class OutputLock:
     """One run at a time in an output folder: an exclusive fcntl.flock on folder/name
     (LOCK_NAME; run_job takes one per job too, .NAME.lock, held by the process that writes, so
@@ -752,9 +770,7 @@ class OutputLock:
             except OSError as exc:
                 raise BatchError(f"{self.folder}: cannot be an output folder "
                                  f"({exc.strerror or exc})") from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
+            if not _lock_exclusive(fd):
                 holder = self._holder(fd)
                 os.close(fd)
                 raise BatchError(f"{self.what}: in use by another run ({holder}); wait for it "
@@ -777,7 +793,8 @@ class OutputLock:
     @staticmethod
     def _holder(fd: int) -> str:
         try:
-            info = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
+            os.lseek(fd, 0, os.SEEK_SET)
+            info = json.loads(os.read(fd, 4096).decode("utf-8"))
             return f"pid {info['pid']}, host {info['host']}, since {info['since']}"
         except (OSError, ValueError, KeyError, TypeError):
             return "it has not written its pid and host yet"
