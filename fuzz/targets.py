@@ -396,8 +396,8 @@ def _check_flock(sample, record: str, full_scale: float) -> None:
 
 
 TARGETS = {t.name: t for t in (
-    Target("log", fuzz_log, 4096),
-    Target("log_gz", fuzz_log_gz, 4096),
+    Target("log", fuzz_log, 8192),
+    Target("log_gz", fuzz_log_gz, 8192),
     Target("csv", fuzz_csv, 4096),
     Target("osc", fuzz_osc, 2048),
     Target("cyberglove", fuzz_cyberglove, 1024),

@@ -90,7 +90,13 @@ void Run(FuzzInput& in) {
       const double center = proj.mode == ProjectionMode::kCentral ? glm::length(proj.center) : 0.0;
       for (std::size_t k = 0; k < n; ++k) {
         const double scale = extent + glm::length(At(rest, k)) + center;
-        HS_FUZZ_CHECK(glm::length(At(out, k) - At(rest, k)) <= kRestTolerance * scale);
+        const double error = glm::length(At(out, k) - At(rest, k));
+        if (error > kRestTolerance * scale) {
+          Trace("vertex %zu (%g, %g, %g): mapped %d at uv (%g, %g), distance %g, moved %g at rest",
+                k, rest[3 * k], rest[3 * k + 1], rest[3 * k + 2], int(b.mapped[k]), b.uv[2 * k],
+                b.uv[2 * k + 1], b.distance[k], error);
+        }
+        HS_FUZZ_CHECK(error <= kRestTolerance * scale);
       }
     }
 
