@@ -31,6 +31,8 @@ def main(argv: list[str]) -> None:
     if name not in TARGETS:
         sys.exit(f"{argv[0]}: set HANDSCULPT_FUZZ_TARGET to one of {', '.join(TARGETS)}")
     target = TARGETS[name]
+    # libFuzzer runs argv[0] again for -merge=1: scripts/fuzz's wrapper names itself here.
+    argv = [os.environ.get("HANDSCULPT_FUZZ_ARGV0", argv[0])] + argv[1:]
     if not any(arg.startswith("-max_len=") for arg in argv):
         argv = argv + [f"-max_len={target.max_len}"]
     atheris.Setup(argv, target.run)

@@ -12,7 +12,8 @@ set(HANDSCULPT_FUZZ_ENGINE "${_fuzz_default_engine}" CACHE STRING
 set_property(CACHE HANDSCULPT_FUZZ_ENGINE PROPERTY STRINGS libfuzzer driver)
 option(HANDSCULPT_FUZZ_SANITIZE "Build the core and the fuzz targets with ASan and UBSan" ON)
 
-set(_fuzz_flags -g -fno-omit-frame-pointer)
+# -O1: quicker to build (CI builds this from scratch) and clearer stacks; still fast to run.
+set(_fuzz_flags -O1 -g -fno-omit-frame-pointer)
 if(HANDSCULPT_FUZZ_SANITIZE)
   # float-cast-overflow is not part of "undefined" in GCC: a NaN or huge double cast to an index is
   # exactly what hostile input does. Every report stops the run.

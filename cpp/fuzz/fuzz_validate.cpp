@@ -5,7 +5,8 @@
 //
 // std::invalid_argument from Validate, HandSurface or Deform ends the input quietly. Otherwise:
 // - the accepted binding holds its contract (sizes, ranges, finiteness);
-// - Deform writes finite positions for finite rest vertices, and leaves unmapped ones in place.
+// - Deform writes finite positions for finite rest vertices, and leaves unmapped ones in place;
+//   a non-finite rest vertex (Deform does not have to refuse it) stays exactly where it is.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -92,9 +93,19 @@ void Run(FuzzInput& in) {
     std::vector<float> out(3 * n);
     Deform(b, rest.data(), n, surface, proj, out.data());
     for (std::size_t k = 0; k < n; ++k) {
+      const bool finite_rest = std::isfinite(rest[3 * k]) && std::isfinite(rest[3 * k + 1]) &&
+                               std::isfinite(rest[3 * k + 2]);
       for (int a = 0; a < 3; ++a) {
         const float o = out[3 * k + a], v = rest[3 * k + a];
-        if (!std::isfinite(o)) Trace("vertex %zu: distance %g, weight %g", k, b.distance[k], b.weight[k]);
+        if (!finite_rest) {
+          // Deform need not check rest vertices, but such a vertex must stay where it is.
+          HS_FUZZ_CHECK(o == v || (std::isnan(o) && std::isnan(v)));
+          continue;
+        }
+        if (!std::isfinite(o)) {
+          Trace("vertex %zu: mapped %d, uv (%g, %g), distance %g, weight %g", k, int(b.mapped[k]),
+                b.uv[2 * k], b.uv[2 * k + 1], b.distance[k], b.weight[k]);
+        }
         HS_FUZZ_CHECK(std::isfinite(o));
         if (!b.mapped[k]) HS_FUZZ_CHECK(o == v);
       }
