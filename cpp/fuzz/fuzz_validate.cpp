@@ -99,6 +99,9 @@ void Run(FuzzInput& in) {
         const float o = out[3 * k + a], v = rest[3 * k + a];
         if (!finite_rest) {
           // Deform need not check rest vertices, but such a vertex must stay where it is.
+          if (!(o == v || (std::isnan(o) && std::isnan(v)))) {
+            Trace("vertex %zu: rest %g became %g (mapped %d)", k, v, o, int(b.mapped[k]));
+          }
           HS_FUZZ_CHECK(o == v || (std::isnan(o) && std::isnan(v)));
           continue;
         }
