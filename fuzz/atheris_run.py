@@ -2,11 +2,11 @@
 
     HANDSCULPT_FUZZ_TARGET=NAME .venv/bin/python fuzz/atheris_run.py [libFuzzer flags] CORPUS_DIR...
 
-The flags are libFuzzer's (-max_total_time=S, -runs=N, -seed=N, -merge=1, -artifact_prefix=P,
-...); -max_len defaults to the target's cap. The target is named by the environment, not the
-command line, because libFuzzer runs the same command line again for -merge=1. handsculpt and
-python-osc are instrumented for coverage, numpy is not. An exception that escapes the target is a crash: atheris prints its
-traceback and writes the input to the artifact prefix.
+The flags are libFuzzer's (-max_total_time=S, -runs=N, -seed=N, -merge=1, -artifact_prefix=P, ...);
+-max_len defaults to the target's cap. The target is named by the environment, not the command
+line, because libFuzzer runs the same command line again for -merge=1. handsculpt and python-osc
+are instrumented for coverage, numpy is not. An exception that escapes the target is a crash:
+atheris prints its traceback and writes the input to the artifact prefix.
 """
 
 from __future__ import annotations

@@ -3,18 +3,18 @@ of one input.
 
 Each target gives the bytes to the code under test in every mode it has (both `on_error` modes of
 the log reader, several CSV column specs, several record formats of each device) and lets escape
-only what that code documents for bad input: `LogFormatError` from the readers, nothing at all
-from the device decoders, which count a bad record in `stats.corrupt_frames` instead. Anything
-else escaping is a finding, and so is a numpy RuntimeWarning (an overflow or an invalid value on
-the way: the targets run with RuntimeWarning as an error, as the test suite does). The readers'
-own warnings (`LogWarning`: a truncated log, clipped CSV values) are documented and ignored. What a caller relies on in the results (finite values, unit
-quaternions, times that never decrease, rejections that are counted) is checked as well, and a
-violation raises `InvariantError`.
+only what that code documents for bad input: `LogFormatError` from the readers, nothing at all from
+the device decoders, which count a bad record in `stats.corrupt_frames` instead. Anything else
+escaping is a finding, and so is a numpy RuntimeWarning (an overflow or an invalid value on the
+way: the targets run with RuntimeWarning as an error, as the test suite does). The readers' own
+warnings (`LogWarning`: a truncated log, clipped CSV values) are documented and ignored. What a
+caller relies on in the results (finite values, unit quaternions, times that never decrease,
+rejections that are counted) is checked as well, and a violation raises `InvariantError`.
 
-The corpus of each target is `tests/fuzz/<name>/`: plain files of the kind the target reads (a
-log, a CSV, a datagram, a stream of device bytes), so a finding is a file that reproduces it
-with the public reader. `fuzz/atheris_run.py` drives a target coverage-guided;
-`tests/fuzz/test_corpus.py` replays every corpus file.
+The corpus of each target is `tests/fuzz/<name>/`: plain files of the kind the target reads (a log,
+a CSV, a datagram, a stream of device bytes), so a finding is a file that reproduces it with the
+public reader. `fuzz/atheris_run.py` drives a target coverage-guided; `tests/fuzz/test_corpus.py`
+replays every corpus file.
 """
 
 from __future__ import annotations
@@ -317,8 +317,9 @@ def fuzz_cyberglove(data: bytes) -> None:
             for sample in samples:
                 _check(sample.raw.dtype == np.uint8 and sample.raw.shape == (form.sensors,),
                        f"glove sample raw {sample.raw!r}")
-                _check(sample.status is None or bool(sample.status & cyberglove.STATUS_GLOVE_PLUGGED),
-                       "a sample delivered while the status byte says unplugged")
+                plugged = sample.status is None or bool(
+                    sample.status & cyberglove.STATUS_GLOVE_PLUGGED)
+                _check(plugged, "a sample delivered while the status byte says unplugged")
 
 
 # FASTRAK configurations: the default output list in ASCII and binary, Euler angles with spaces.

@@ -102,7 +102,9 @@ inline std::vector<float> FuzzVertices(FuzzInput& in, const HandSurface& s) {
 
 inline double MaxAbs(const Grid7& g) {
   double m = 0.0;
-  for (const glm::dvec3& p : g) m = std::fmax(m, std::fmax(std::fabs(p.x), std::fmax(std::fabs(p.y), std::fabs(p.z))));
+  for (const glm::dvec3& p : g) {
+    m = std::fmax(m, std::fmax(std::fabs(p.x), std::fmax(std::fabs(p.y), std::fabs(p.z))));
+  }
   return m;
 }
 
