@@ -36,6 +36,8 @@ from handsculpt.devices import cyberglove, fastrak, flock, osc
 
 # Relative slack on a quaternion's length after the decoder normalised it (float64 rounding).
 UNIT_TOLERANCE = 1e-9
+# The shortest quaternion the readers accept (the log format's floor): shorter cannot be normalised.
+MIN_QUATERNION_NORM = 1e-9
 # A pyserial URL that the drivers accept without opening anything: the decoders are fed directly.
 _NO_PORT = "loop://"
 # Byte counts of the chunks a stream is fed in after the whole: byte by byte for short inputs
@@ -122,7 +124,7 @@ def _check_poses(log: logs.GloveLog, what: str, unit: bool) -> None:
     # A log keeps its quaternions as written; whoever uses one normalises it (rotations.normalize),
     # so its length must be finite and not zero in float64.
     norms = _norms(q)
-    _check(bool(np.all(np.isfinite(norms) & (norms >= logs._MIN_QUAT_NORM))),
+    _check(bool(np.all(np.isfinite(norms) & (norms >= MIN_QUATERNION_NORM))),
            f"{what}: orientation of length {norms!r} cannot be normalised")
 
 
