@@ -26,8 +26,9 @@ namespace {
 // Rest-pose error allowed, relative to the scale of the scene (the hand's extent, the vertex's and
 // the centre's distance from the origin): float32 storage of uv and distance and float32 patch
 // evaluation give about 1e-6; a vertex mapped to the wrong place is off by far more.
-constexpr double kRestTolerance = 1e-4;
-// Positions against rest + offsets: a few float32 roundings of the largest of the three.
+constexpr double kFuzzRestTolerance = 1e-4;
+// Positions against rest + offsets: a few float32 roundings of the largest of the three or of the
+// hand's coordinates (both are computed from the surface point, which may be far larger).
 constexpr double kSumTolerance = 1e-5;
 
 glm::dvec3 At(const std::vector<float>& v, std::size_t k) {
@@ -35,7 +36,7 @@ glm::dvec3 At(const std::vector<float>& v, std::size_t k) {
 }
 
 void CheckDeform(const Binding& b, const std::vector<float>& rest, const HandSurface& surface,
-                 const Projection& proj) {
+                 const Projection& proj, double hand_scale) {
   const std::size_t n = b.size();
   std::vector<float> positions(3 * n), offsets(3 * n);
   Deform(b, rest.data(), n, surface, proj, positions.data(), DeformOutput::kPositions);
@@ -44,7 +45,8 @@ void CheckDeform(const Binding& b, const std::vector<float>& rest, const HandSur
     const glm::dvec3 v = At(rest, k), p = At(positions, k), o = At(offsets, k);
     HS_FUZZ_CHECK(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z));
     HS_FUZZ_CHECK(std::isfinite(o.x) && std::isfinite(o.y) && std::isfinite(o.z));
-    const double scale = std::max({glm::length(p), glm::length(v), glm::length(o), 1.0});
+    const double scale =
+        std::max({glm::length(p), glm::length(v), glm::length(o), hand_scale, 1.0});
     HS_FUZZ_CHECK(glm::length(p - (v + o)) <= kSumTolerance * scale);
     if (!b.mapped[k]) HS_FUZZ_CHECK(p == v);
   }
@@ -76,13 +78,14 @@ void Run(FuzzInput& in) {
     Trace("%zu vertices, refine %d, ramp %d", n, int(options.refine), int(options.ramp));
 
     Binding b = Bind(rest.data(), n, surface, proj, options);
-    Trace("bound: %zu mapped, %zu refine failures", b.mapped_count(), b.refine_failures);
+    Trace("bound: %zu mapped, %zu by the fallback, %zu rest corrections", b.mapped_count(),
+          b.fallback_count(), b.correction_index.size());
     CheckBinding(b, n);
-    HS_FUZZ_CHECK(b.refine_failures <= n);
+    HS_FUZZ_CHECK(b.fallback_count() <= b.mapped_count());
     Binding restored = b;
     restored.Validate();  // what Bind makes, Validate must take (a saved binding loads again)
 
-    CheckDeform(b, rest, surface, proj);
+    CheckDeform(b, rest, surface, proj, MaxAbs(grid7));
     if (options.refine) {
       std::vector<float> out(3 * n);
       Deform(b, rest.data(), n, surface, proj, out.data());
@@ -91,12 +94,12 @@ void Run(FuzzInput& in) {
       for (std::size_t k = 0; k < n; ++k) {
         const double scale = extent + glm::length(At(rest, k)) + center;
         const double error = glm::length(At(out, k) - At(rest, k));
-        if (error > kRestTolerance * scale) {
+        if (error > kFuzzRestTolerance * scale) {
           Trace("vertex %zu (%g, %g, %g): mapped %d at uv (%g, %g), distance %g, moved %g at rest",
                 k, rest[3 * k], rest[3 * k + 1], rest[3 * k + 2], int(b.mapped[k]), b.uv[2 * k],
                 b.uv[2 * k + 1], b.distance[k], error);
         }
-        HS_FUZZ_CHECK(error <= kRestTolerance * scale);
+        HS_FUZZ_CHECK(error <= kFuzzRestTolerance * scale);
       }
     }
 
@@ -106,7 +109,7 @@ void Run(FuzzInput& in) {
     surface.Refit(pose);
     const Projection now = in.Bool() ? FuzzProjection(in, surface) : proj;
     TraceProjection("deform projection", now);
-    CheckDeform(b, rest, surface, now);
+    CheckDeform(b, rest, surface, now, std::max(MaxAbs(grid7), MaxAbs(pose)));
   } catch (const std::invalid_argument& e) {
     Trace("rejected: %s", e.what());
     return;

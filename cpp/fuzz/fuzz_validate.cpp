@@ -67,7 +67,19 @@ void Run(FuzzInput& in) {
     b.projection.direction[a] = in.Near(-normal[a], 1.0);
   }
   b.refined = in.Bool();
-  b.refine_failures = in.Below(4);
+  // A few rest corrections and fallback vertices, at indices that may repeat, fall out of order
+  // or out of range.
+  const std::size_t corrections = in.Below(4);
+  for (std::size_t k = 0; k < corrections; ++k) {
+    b.correction_index.push_back(std::uint32_t(in.Below(n + 2)));
+    for (int a = 0; a < 3; ++a) b.correction.push_back(in.NearF(0.0, 1.0));
+  }
+  if (in.Byte() >= 240) b.correction.push_back(0.0f);  // one float too many
+  const std::size_t fallbacks = in.Below(4);
+  for (std::size_t k = 0; k < fallbacks; ++k) {
+    b.fallback_index.push_back(std::uint32_t(in.Below(n + 2)));
+  }
+  b.center_clearance = in.Near(150.0, 100.0);
 
   try {
     b.Validate();
