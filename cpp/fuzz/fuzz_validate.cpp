@@ -87,12 +87,14 @@ void Run(FuzzInput& in) {
     Trace("Validate rejected: %s", e.what());
     return;
   }
-  Trace("Validate accepted %zu vertices (%zu mapped)", n, b.mapped_count());
+  // The fields' sizes may all have moved away from n together: the binding is what it holds.
+  const std::size_t m = b.size();
+  Trace("Validate accepted %zu vertices (%zu mapped)", m, b.mapped_count());
   TraceProjection("binding projection", b.projection);
-  CheckBinding(b, n);
+  CheckBinding(b, m);
 
   std::vector<float> rest = FuzzVertices(in, sane);
-  rest.resize(3 * n, 1.0f);
+  rest.resize(3 * m, 1.0f);
   try {
     HandSurface surface(grid7, b.params_u, b.params_v);
     if (in.Bool()) {
@@ -102,9 +104,9 @@ void Run(FuzzInput& in) {
     }
     const Projection proj = in.Bool() ? b.projection : FuzzProjection(in, surface);
     TraceProjection("deform projection", proj);
-    std::vector<float> out(3 * n);
-    Deform(b, rest.data(), n, surface, proj, out.data());
-    for (std::size_t k = 0; k < n; ++k) {
+    std::vector<float> out(3 * m);
+    Deform(b, rest.data(), m, surface, proj, out.data());
+    for (std::size_t k = 0; k < m; ++k) {
       const bool finite_rest = std::isfinite(rest[3 * k]) && std::isfinite(rest[3 * k + 1]) &&
                                std::isfinite(rest[3 * k + 2]);
       for (int a = 0; a < 3; ++a) {
