@@ -235,7 +235,7 @@ def test_deform_rejects_out_overlapping_the_rest_positions(surface, bound):
         ("distance", lambda a: a.astype(np.float64) * 1e39, "distance: row 0 holds .*e\\+.*, beyond float32's range"),
         ("correction_index", lambda a: np.r_[a[:-1], a[-2]], "correction_index: row .* not a vertex index above the previous one"),
         ("correction_index", lambda a: np.r_[a[:-1], 100].astype(np.int64), "correction_index: row .* below 100"),
-        ("correction_index", lambda a: np.r_[a[:-1], -1], r"correction_index: expected vertex indices in \[0, 2\^32\)"),
+        ("correction_index", lambda a: np.r_[a[:-1].astype(np.int64), -1], r"correction_index: expected vertex indices in \[0, 2\^32\)"),
         ("correction", lambda a: a[:-1], r"correction: expected shape \(\d+, 3\)"),
         ("correction", lambda a: a + np.nan, "correction: row 0 is not finite"),
         ("fallback_index", lambda a: np.r_[a, 100], "fallback_index: row .* mapped vertices below 100"),
