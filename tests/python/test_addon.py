@@ -564,6 +564,9 @@ def test_undo_and_redo_of_release_and_engage(addon, scene):
     assert moved(evaluated_positions(obj), shaped) > 1e-4
 
 
+@pytest.mark.xfail(bpy.app.version >= (5, 1, 0), strict=True,
+                   reason="open bug on bpy 5.1+: after undoing Unbind the restored binding does "
+                          "not follow a new blend (its offsets keep the last shape)")
 def test_undo_and_redo_of_unbind_and_bake(addon, scene):
     obj = add_sphere()
     name = obj.name

@@ -519,8 +519,9 @@ PLANE_GRID = np.stack([*np.meshgrid(np.linspace(-40.0, 40.0, 5), np.linspace(0.0
 # Its palm centre S(1/2, 1/4) and the palm side: S_u x S_v is +z, the right hand's palm -z.
 PLANE_PALM_MM = np.array([0.0, 10.0, 0.0])
 PLANE_PALM_SIDE = np.array([0.0, 0.0, -1.0])
-# uv in [0, 1] is stored as float32 after the exact hit: half an ulp is 3e-8 (measured 3e-8).
-UV_ATOL = 1e-7
+# uv in [0, 1] is stored as float32 after the exact hit: half an ulp is 3e-8 (measured 3e-8 on
+# bpy 4.2.23; 1.7e-7 on 5.3.1, whose object and Empty matrices round the bind-time inputs more).
+UV_ATOL = 3e-7
 # The border ramp of the uniform parameters has slope 6, so weights inherit 6x the uv error.
 WEIGHT_ATOL = 6 * UV_ATOL
 # float32 rounding of a single value: distances are stored as float32 (measured 6e-8 relative).
@@ -614,8 +615,9 @@ def test_flat_hand_and_plane_mesh_closed_form(scene, case):
 
     assert np.array_equal(binding.mapped, inside)
     np.testing.assert_allclose(binding.uv[inside], uv[inside], rtol=0, atol=UV_ATOL)
+    # (measured 6e-8 relative on bpy 4.2.23, 1.8e-6 on 5.3.1: see UV_ATOL)
     np.testing.assert_allclose(binding.distance[inside], scale * distance_mm[inside],
-                               rtol=F32_RTOL, atol=0)
+                               rtol=10 * F32_RTOL, atol=0)
     np.testing.assert_allclose(binding.weight[inside], plane_weight(uv[inside]),
                                rtol=0, atol=WEIGHT_ATOL)
     assert (binding.weight[inside] < 1.0).any() and (binding.weight[inside] == 1.0).any()
