@@ -48,3 +48,12 @@ def surface() -> hs.HandSurface:
 def restore_threads():
     yield
     hs.set_num_threads(0)
+
+
+def default_sigint() -> None:
+    """For subprocess.Popen(preexec_fn=...): SIGINT back to its default in the child, so that the
+    interrupt a test sends ends it even when the suite runs as a background job (which starts
+    with SIGINT ignored, and a Python started so installs no KeyboardInterrupt handler)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -24,6 +24,7 @@ from handsculpt.devices import cyberglove as cg
 from handsculpt.devices.cyberglove import CyberGlove, RecordFormat, decode_timestamp, period_words
 from handsculpt.devices.emulate import PtyPort
 from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator, Faults
+from conftest import default_sigint
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
 
@@ -652,7 +653,8 @@ def test_command_line_emulator(tmp_path, make_glove):
         p for p in (package_root, os.environ.get("PYTHONPATH")) if p))
     process = subprocess.Popen(
         [sys.executable, "-m", "handsculpt.devices.emulate", "cyberglove", "--sensors", "18",
-         "--left", "--link", link], stdout=subprocess.PIPE, text=True, env=env)
+         "--left", "--link", link], stdout=subprocess.PIPE, text=True, env=env,
+        preexec_fn=default_sigint)
     try:
         assert process.stdout.readline().strip() == link
         with make_glove(link) as glove:

@@ -25,6 +25,7 @@ from handsculpt.devices.emulate.flock import FlockEmulator, encode_words, quanti
 from handsculpt.devices.emulate.pty_port import PtyPort
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds, decode_words
+from conftest import default_sigint
 
 C45 = math.sqrt(0.5)
 
@@ -630,7 +631,8 @@ def test_emulator_command_line_serves_until_interrupted(stack, tmp_path, name, d
         p for p in (package_root, os.environ.get("PYTHONPATH")) if p))
     process = subprocess.Popen(
         [sys.executable, "-m", "handsculpt.devices.emulate", name, "--link", link],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        preexec_fn=default_sigint)
     try:
         ready, _, _ = select.select([process.stdout], [], [], 10.0)
         assert ready, "the emulator printed no path"
