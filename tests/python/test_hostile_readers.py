@@ -42,6 +42,8 @@ from handsculpt.logs import (
     import_csv,
     read_log,
 )
+from test_osc import good_joints
+from test_osc import message as osc_message
 
 SENSORS = 22
 HEX = "00" * SENSORS
@@ -432,17 +434,6 @@ def hand():
     assert source.wait_listening(ARRIVAL), source.stats.last_error
     yield source
     source.stop()
-
-
-def osc_message(address: str, *args, types: str | None = None) -> bytes:
-    builder = osc_message_builder.OscMessageBuilder(address=address)
-    for k, arg in enumerate(args):
-        builder.add_arg(arg, None if types is None else types[k])
-    return builder.build().dgram
-
-
-def good_joints() -> bytes:
-    return osc_message("/handsculpt/joints", "mediapipe21", *([1.0] * 63))
 
 
 def bundle(*elements: bytes, sizes: list[int] | None = None) -> bytes:
