@@ -147,6 +147,10 @@ void Binding::Schedule() {
     }
     schedule.run_count = std::uint32_t(runs.size() - schedule.first_run);
   }
+  ScheduleCorrections();
+}
+
+void Binding::ScheduleCorrections() {
   block_corrections.assign(blocks.size() + 1, 0);
   std::size_t k = 0;
   for (std::size_t blk = 0; blk < blocks.size(); ++blk) {
@@ -159,9 +163,9 @@ void Binding::Schedule() {
 
 namespace {
 
-// Adds the rest corrections of a refined central binding: deforms at the bind pose with the
-// kernels themselves and keeps, for each mapped vertex that is not given back to within the
-// tolerance (and for every approximate one), what it lacks.
+// Adds the rest corrections of a refined central binding, already scheduled: deforms at the bind
+// pose with the kernels themselves and keeps, for each mapped vertex that is not given back to
+// within the tolerance (and for every approximate one), what it lacks.
 void AddCorrections(Binding* b, const float* vertices, std::size_t n, const HandSurface& surface,
                     const Projection& proj, const std::vector<std::uint8_t>& approximate) {
   glm::dvec3 lo(std::numeric_limits<double>::infinity()), hi = -lo;
@@ -176,7 +180,6 @@ void AddCorrections(Binding* b, const float* vertices, std::size_t n, const Hand
   // The float32 resolution of the coordinates: a correction cannot do better than that.
   const double resolution = 4.0 * double(std::numeric_limits<float>::epsilon()) * largest;
   const double tolerance = std::max(kRestTolerance * size, resolution);
-  b->Schedule();
   std::vector<float> rest_pose(3 * n);
   Deform(*b, vertices, n, surface, proj, rest_pose.data(), DeformOutput::kPositions);
   for (std::size_t i = 0; i < n; ++i) {
@@ -279,15 +282,18 @@ Binding Bind(const float* vertices, std::size_t n, const HandSurface& surface,
       b.mapped[i] = 1;
     }
   });
+  b.Schedule();
   if (options.refine) {
     for (std::size_t i = 0; i < n; ++i) {
       if (approximate[i]) b.fallback_index.push_back(std::uint32_t(i));
     }
     // The parallel mode's kernel adds Delta S to the rest position, which is exact at the bind
     // pose by construction; the central mode's rebuilds V from S and d, so it needs them.
-    if (central) AddCorrections(&b, vertices, n, surface, proj, approximate);
+    if (central) {
+      AddCorrections(&b, vertices, n, surface, proj, approximate);
+      b.ScheduleCorrections();
+    }
   }
-  b.Schedule();
   return b;
 }
 

@@ -144,8 +144,7 @@ bool SolveOnRay(const HandSurface& surface, const Ray& ray, double tolerance, do
 SurfaceTracer::SurfaceTracer(const HandSurface& surface, const Projection& proj,
                              const glm::dvec3& palm_center, const glm::dvec3& palm_normal)
     : surface_(surface),
-      mesh_(Tessellate(surface)),
-      locator_(mesh_, proj, palm_center, palm_normal),
+      locator_(Tessellate(surface), proj, palm_center, palm_normal),
       tolerance_(kRelativeTolerance * HandScale(surface.grid())) {}
 
 SurfaceHit SurfaceTracer::FirstHit(const Ray& ray) const {
@@ -169,7 +168,7 @@ SurfaceHit SurfaceTracer::FirstHit(const Ray& ray) const {
 
 double SurfaceTracer::Clearance(const glm::dvec3& p) const {
   double best = std::numeric_limits<double>::infinity();
-  for (const glm::dvec3& q : mesh_.points) best = std::min(best, glm::length(q - p));
+  for (const glm::dvec3& q : locator_.mesh().points) best = std::min(best, glm::length(q - p));
   return best;
 }
 

@@ -97,9 +97,11 @@ struct Binding {
   // Throws std::invalid_argument naming the offending field.
   void Validate();
 
-  // Derives patch, order, runs, blocks and block_corrections from uv, mapped and
-  // correction_index (Bind and Validate call it).
+  // Derives patch, order, runs and blocks from uv and mapped, then ScheduleCorrections() (Bind
+  // and Validate call it).
   void Schedule();
+  // Derives block_corrections from correction_index and blocks.
+  void ScheduleCorrections();
 };
 
 // The bind-pose error a vertex may keep without a rest correction, relative to the mesh's size

@@ -59,8 +59,7 @@ class SurfaceTracer {
 
  private:
   const HandSurface& surface_;
-  GridMesh mesh_;  // the tessellation
-  HandLocator locator_;
+  HandLocator locator_;  // on the tessellation
   double tolerance_ = 0.0;
 };
 

@@ -77,6 +77,9 @@ class HandLocator {
   // central ray does not reach pi's side of P_c.
   bool ProjectRay(const Ray& ray, glm::dvec2* q) const;
 
+  // The triangulated grid it locates on.
+  const GridMesh& mesh() const { return mesh_; }
+
   // Triangles that do not project onto pi and are tested for every ray.
   const std::vector<int>& always_tested() const { return always_; }
 
