@@ -227,11 +227,6 @@ def bound_objects(scene, anchor=None):
     return [obj for obj in scene.objects if bound_anchor_name(obj) == anchor.name]
 
 
-def mapped_count(obj) -> int:
-    prop = obj.data.get(hsb.PROP_KEY) if obj.type == "MESH" else None
-    return 0 if prop is None else int(prop.get("mapped_count", 0))
-
-
 def binding_counts(obj) -> tuple[int, int, int]:
     """(mapped, fallback, unmapped) vertices of obj's stored binding (zeros if unbound); the
     fallback ones are mapped, by the nearest hit instead of the exact one."""
@@ -240,6 +235,10 @@ def binding_counts(obj) -> tuple[int, int, int]:
         return 0, 0, 0
     mapped = int(prop.get("mapped_count", 0))
     return mapped, int(prop.get("fallback_count", 0)), int(prop.get("vertex_count", 0)) - mapped
+
+
+def mapped_count(obj) -> int:
+    return binding_counts(obj)[0]
 
 
 def _update_mapped(scene) -> None:
