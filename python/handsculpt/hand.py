@@ -40,7 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .devices.rotations import MAX_COORDINATE, normalize, quaternion_to_matrix
+from .rotations import MAX_COORDINATE, normalize, quaternion_to_matrix
 
 __all__ = [
     "Calibration",

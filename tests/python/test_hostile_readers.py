@@ -25,7 +25,7 @@ import pytest
 from pythonosc import osc_bundle_builder, osc_message_builder
 
 from handsculpt.devices.osc import LAYOUT_JOINTS, OscHand
-from handsculpt.devices.rotations import MAX_COORDINATE, normalize, slerp
+from handsculpt.rotations import MAX_COORDINATE, normalize, slerp
 from handsculpt.hand import HandModel
 from handsculpt.logs import (
     MAGIC,

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from handsculpt.devices import rotations as rot
+from handsculpt import rotations as rot
 from handsculpt.devices.emulate.fastrak import encode_record
 from handsculpt.devices.emulate.flock import encode_words, quantize_words
 from handsculpt.devices.emulate.pty_port import PtyPort

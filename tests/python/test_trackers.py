@@ -19,7 +19,7 @@ import serial
 
 import handsculpt
 
-from handsculpt.devices import rotations as rot
+from handsculpt import rotations as rot
 from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record
 from handsculpt.devices.emulate.flock import FlockEmulator, encode_words, quantize_words
 from handsculpt.devices.emulate.pty_port import PtyPort

@@ -3,7 +3,7 @@
 Every source is a `LiveSource`: a reader thread fills a bounded buffer; `latest()` never blocks.
 """
 
-from . import rotations
+from .. import rotations
 from .base import GloveSample, JointsSample, LiveSource, SourceStats, TrackerSample
 from .cyberglove import CyberGlove, CyberGloveError, list_ports
 from .fastrak import Fastrak

@@ -31,7 +31,7 @@ import serial
 from .base import LiveSource, TrackerSample
 from .ports import check_port
 from .serial_util import PollClock, close_port
-from .rotations import euler_zyx_to_quaternion
+from ..rotations import euler_zyx_to_quaternion
 
 __all__ = ["Fastrak", "RecordLayout"]
 

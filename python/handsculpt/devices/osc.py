@@ -66,7 +66,7 @@ import numpy as np
 from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
 from .base import JointsSample, LiveSource, TrackerSample
-from .rotations import MAX_COORDINATE
+from ..rotations import MAX_COORDINATE
 
 __all__ = [
     "ADDRESS_JOINTS",

@@ -12,7 +12,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ..devices.rotations import MAX_COORDINATE
+from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
     FORMAT,

@@ -13,7 +13,7 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from ..devices.rotations import MAX_COORDINATE
+from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
     KINDS,

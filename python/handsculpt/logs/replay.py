@@ -11,7 +11,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ..devices.rotations import IDENTITY, slerp
+from ..rotations import IDENTITY, slerp
 from .format import GloveLog, LogFormatError
 from .reader import read_log
 

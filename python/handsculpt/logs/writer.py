@@ -18,7 +18,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..devices.base import GloveSample, JointsSample, TrackerSample
-from ..devices.rotations import MAX_COORDINATE
+from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
     FORMAT,

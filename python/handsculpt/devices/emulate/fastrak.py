@@ -29,7 +29,7 @@ from typing import Callable, Iterable, Sequence, Union
 
 import numpy as np
 
-from ..rotations import euler_zyx_to_quaternion, normalize, quaternion_to_euler_zyx
+from ...rotations import euler_zyx_to_quaternion, normalize, quaternion_to_euler_zyx
 from .pty_port import PtyPort
 
 __all__ = [

@@ -1,4 +1,5 @@
-"""Small rotation helpers shared by the tracker drivers and their emulators.
+"""Small rotation helpers shared by the hand model, the logs, the tracker drivers and their emulators
+(below all of them: this module imports nothing of handsculpt).
 
 Quaternions are numpy arrays ordered (w, x, y, z) with the scalar first, as FASTRAK and the
 Flock of Birds send them. Every function broadcasts over leading axes, so (4,) and (n, 4) inputs
