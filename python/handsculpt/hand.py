@@ -108,7 +108,8 @@ FIRST_JOINT_FRACTION = 2.0 / 3.0
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 
 
-def _range_of(name: str) -> tuple[float, float]:
+def typical_range(name: str) -> tuple[float, float]:
+    """(low, high): the typical range in degrees of the joint `name` (one of SENSOR_NAMES)."""
     if name in _RANGES:
         return _RANGES[name]
     return _RANGES[name.rsplit("_", 1)[-1]]
@@ -203,7 +204,7 @@ class Calibration:
         lo_raw, hi_raw = _DEFAULT_RAW_SPAN
         gain, offset = [], []
         for name in names:
-            lo, hi = _range_of(name)
+            lo, hi = typical_range(name)
             g = (hi - lo) / (hi_raw - lo_raw)
             gain.append(g)
             offset.append(lo_raw - lo / g)

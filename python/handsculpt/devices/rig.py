@@ -80,7 +80,7 @@ class Rig:
               pose: TrackerSample | None = None) -> HandFrame:
         """The hand frame of one glove record (or joints sample) and one wrist pose."""
         if isinstance(glove, JointsSample):
-            from .osc import joints_to_grid
+            from ..joint_layouts import joints_to_grid
 
             return HandFrame(time=glove.time, grid=joints_to_grid(glove.joints, glove.layout),
                              glove=glove, tracker=None)

@@ -66,7 +66,8 @@ scales that are not finite or are zero.
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
 limits, warnings, LogFormatError, GloveLog), `writer` (LogWriter, write_log, Recorder), `reader`
-(read_log), `replay` (Replay, ReplayFrame), `csv_import` (CsvColumns, import_csv). Every name is
+(read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
+(CsvColumns, import_csv). Every name is
 also here, as `handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
 only in the module that reads them, so a test patches them there.
 """
@@ -93,6 +94,7 @@ from .format import POSE_FIELDS as POSE_FIELDS
 from .format import POSE_VALUES as POSE_VALUES
 from .reader import read_log
 from .replay import Replay, ReplayFrame
+from .takes import split_takes, take_bounds, take_name
 from .writer import FLUSH_BYTES as FLUSH_BYTES
 from .writer import FLUSH_INTERVAL, LogWriter, Recorder, write_log
 
@@ -117,5 +119,8 @@ __all__ = [
     "VERSION",
     "import_csv",
     "read_log",
+    "split_takes",
+    "take_bounds",
+    "take_name",
     "write_log",
 ]

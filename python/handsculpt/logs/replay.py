@@ -237,7 +237,7 @@ class Replay:
         through the calibration and hand model, placed by the wrist pose where there is one (in
         the hand frame where there is none); joint logs mapped onto the grid."""
         from ..hand import UNIT_MM
-        from ..devices.osc import joints_to_grid
+        from ..joint_layouts import joints_to_grid
 
         arrays = self._interpolate(np.atleast_1d(np.asarray(times, dtype=np.float64)))
         model, calibration = self.hand(model, calibration)

@@ -52,7 +52,7 @@ def _utc_now() -> str:
 
 
 def _layout_joints(layout: str) -> int:
-    from ..devices.osc import LAYOUT_JOINTS  # only joints logs need the network layouts
+    from ..joint_layouts import LAYOUT_JOINTS
 
     try:
         return LAYOUT_JOINTS[layout]
