@@ -46,6 +46,7 @@ __all__ = [
     "Calibration",
     "GESTURES",
     "HandModel",
+    "NEUTRAL_ANGLES",
     "SENSOR_NAMES",
     "expand_angles",
     "gesture_angles",
@@ -306,6 +307,15 @@ GESTURES: dict[str, np.ndarray] = {
                    abduction=(5, 0, 0), thumb=(40, 40, 50, 20), arch=20),
     "fist": _pose(mcp=90, pip=100, dip=70, abduction=(0, 0, 0), thumb=(50, 50, 60, 30), arch=30),
 }
+
+
+# The hand model's neutral pose (degrees, SENSOR_NAMES order): the angle a sensor takes when a
+# recording does not measure it. The flat gesture, because it is the pose the model's bones and the
+# grid are defined in (every flexion 0, the fingers' small natural spread, the thumb slightly
+# abducted), the rest pose a calibration starts from (`Calibration.from_poses`), and a joint
+# held there bends nothing the recording did not bend. Read-only: it is shared.
+NEUTRAL_ANGLES = GESTURES["flat"].copy()
+NEUTRAL_ANGLES.flags.writeable = False
 
 
 def gesture_angles(name: str) -> np.ndarray:

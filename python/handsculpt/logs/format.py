@@ -11,8 +11,18 @@ import numpy as np
 
 MAGIC = "#handsculpt-log"
 FORMAT = "HSLOG"
-VERSION = 1
-KINDS = ("glove", "joints")
+# The newest version this package reads and writes. Version 2 adds the kinds "angles" and
+# "tracker"; glove and joints lines are the same in both, so the writer marks glove and joints logs
+# version 1 (WRITE_VERSION), and a HandSculpt from before version 2 still reads them.
+VERSION = 2
+VERSIONS = (1, 2)
+KINDS = ("glove", "joints", "angles", "tracker")
+# The kinds each version knows, and the version the writer puts on each kind: the oldest that
+# knows it.
+VERSION_KINDS = {1: ("glove", "joints"), 2: KINDS}
+WRITE_VERSION = {"glove": 1, "joints": 1, "angles": 2, "tracker": 2}
+# Joint angles per sample of an "angles" log: always the hand model's 22 (hand.SENSOR_NAMES).
+ANGLES = 22
 # Values in the optional pose group: x y z qw qx qy qz.
 POSE_VALUES = 7
 POSE_FIELDS = ("position x", "position y", "position z", "orientation w", "orientation x",
@@ -34,6 +44,10 @@ MAX_JOINTS = 1024
 # larger time is damage or a unit mistake (milliseconds since 1970 are 1.7e12), and spans of
 # such times stay exact enough to count frames at any rate.
 MAX_TIME = 1e10
+# Joint angles (degrees) of an "angles" log: no joint turns more than a few hundred degrees, and
+# an angle past ±1e4 (28 turns) is damage or a unit mistake (a raw count read as degrees), refused
+# like any out-of-limit value.
+MAX_ANGLE = 1e4
 
 
 class LogWarning(UserWarning):
@@ -68,8 +82,10 @@ class GloveLog:
     """A log read into arrays. Rows are samples, oldest first.
 
     times (n,) float64 seconds; raw (n, sensors) uint8 for glove logs, else None; joints (n, k, 3)
-    for joints logs, else None; position (n, 3) and orientation (n, 4) (w, x, y, z) when any
-    sample has a pose, else None, with NaN rows where `has_pose` is False.
+    for joints logs, else None; angles (n, 22) float64 degrees in hand.SENSOR_NAMES order for
+    angles logs, else None; position (n, 3) and orientation (n, 4) (w, x, y, z) when any sample
+    has a pose (every sample of a tracker log has one), else None, with NaN rows where `has_pose`
+    is False.
     """
 
     header: dict
@@ -79,6 +95,7 @@ class GloveLog:
     orientation: np.ndarray | None = None
     joints: np.ndarray | None = None
     has_pose: np.ndarray | None = None
+    angles: np.ndarray | None = None
     path: str | None = None
     skipped: int = 0                                        # malformed lines skipped
     skipped_lines: list = dataclasses.field(default_factory=list)   # (line number, reason)

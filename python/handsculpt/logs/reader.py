@@ -16,8 +16,9 @@ import numpy as np
 from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
-    KINDS,
+    ANGLES,
     MAGIC,
+    MAX_ANGLE,
     MAX_HEADER_BYTES,
     MAX_JOINTS,
     MAX_LINE_BYTES,
@@ -25,7 +26,8 @@ from .format import (
     MAX_TIME,
     POSE_FIELDS,
     POSE_VALUES,
-    VERSION,
+    VERSION_KINDS,
+    VERSIONS,
     GloveLog,
     LogFormatError,
     LogTruncatedWarning,
@@ -173,13 +175,14 @@ def _parse_header(line: bytes | None, path: Any) -> dict:
     if not isinstance(header, dict):
         raise LogFormatError(path, 1, "header: expected a JSON object")
     version = header.get("version")
-    if version != VERSION:
+    if isinstance(version, bool) or version not in VERSIONS:
         raise LogFormatError(path, 1, f"header: version {_short_repr(version)} not supported "
-                             f"(this reader knows version {VERSION})")
+                             f"(this reader knows versions {', '.join(map(str, VERSIONS))})")
     kind = header.get("kind")
-    if kind not in KINDS:
-        raise LogFormatError(path, 1, f"header: kind: expected one of {KINDS}, "
-                             f"got {_short_repr(kind)}")
+    kinds = VERSION_KINDS[version]
+    if kind not in kinds:
+        raise LogFormatError(path, 1, f"header: kind: expected one of {kinds} (version "
+                             f"{version}), got {_short_repr(kind)}")
     for key, types, expected in (("units", (str, type(None)), "a string or null"),
                                  ("layout", (str, type(None)), "a string or null"),
                                  ("calibration", dict, "a JSON object"),
@@ -187,13 +190,37 @@ def _parse_header(line: bytes | None, path: Any) -> dict:
         if key in header and not isinstance(header[key], types):
             raise LogFormatError(path, 1, f"header: {key}: expected {expected}, "
                                  f"got {_short_repr(header[key])}")
-    field = "sensors" if kind == "glove" else "joints"
-    count = header.get(field)
-    most = MAX_SENSORS if kind == "glove" else MAX_JOINTS
-    if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= most:
-        raise LogFormatError(path, 1, f"header: {field}: expected a positive integer up to "
-                             f"{most}, got {_short_repr(count)}")
+    if kind == "angles":
+        _check_angles_header(header, path)
+    elif kind == "tracker":
+        station = header.get("station")
+        if station is not None and (isinstance(station, bool) or not isinstance(station, int)):
+            raise LogFormatError(path, 1, f"header: station: expected an integer or null, "
+                                 f"got {_short_repr(station)}")
+    else:
+        field = "sensors" if kind == "glove" else "joints"
+        count = header.get(field)
+        most = MAX_SENSORS if kind == "glove" else MAX_JOINTS
+        if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= most:
+            raise LogFormatError(path, 1, f"header: {field}: expected a positive integer up to "
+                                 f"{most}, got {_short_repr(count)}")
     return header
+
+
+def _check_angles_header(header: dict, path: Any) -> None:
+    """An angles log holds the hand model's 22 angles; "sensors_given", when there, lists names
+    of hand.SENSOR_NAMES."""
+    from ..hand import SENSOR_NAMES
+
+    count = header.get("sensors")
+    if count != ANGLES or isinstance(count, bool):
+        raise LogFormatError(path, 1, f"header: sensors: expected {ANGLES} for an angles log, "
+                             f"got {_short_repr(count)}")
+    given = header.get("sensors_given", list(SENSOR_NAMES))
+    if not (isinstance(given, list)
+            and all(isinstance(name, str) and name in SENSOR_NAMES for name in given)):
+        raise LogFormatError(path, 1, f"header: sensors_given: expected a list of names of "
+                             f"hand.SENSOR_NAMES, got {_short_repr(given)}")
 
 
 def _short_repr(value: Any) -> str:
@@ -228,7 +255,7 @@ def _parse_pose(tokens: list[str]) -> list[float]:
 
 
 def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
-    """Reads an HSLOG 1 file (plain or gzip) into a GloveLog.
+    """Reads an HSLOG file of version 1 or 2 (plain or gzip) into a GloveLog.
 
     A cut-off last line (no LF) or a missing gzip trailer gives a LogTruncatedWarning and the data
     before it. A malformed line raises LogFormatError (a ValueError naming the file, the line
@@ -240,8 +267,8 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
     The file is read as a stream, gzip inflated piece by piece: memory holds the samples read, not
     the file. Limits, each refusing what no real log holds: a sample line (or comment) of at most
     MAX_LINE_BYTES, a header of at most MAX_HEADER_BYTES, at most MAX_SENSORS sensors or
-    MAX_JOINTS joints, times within ±MAX_TIME s, positions, joints and quaternion components
-    within ±MAX_COORDINATE.
+    MAX_JOINTS joints, times within ±MAX_TIME s, angles within ±MAX_ANGLE degrees, positions,
+    joints and quaternion components within ±MAX_COORDINATE.
     """
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error: expected 'raise' or 'skip', got {on_error!r}")
@@ -287,12 +314,20 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
                   on_error: str) -> tuple[GloveLog, int]:
     """Parses the sample lines after the header into compact arrays; returns the log and the
     number of the last complete line."""
-    glove = header["kind"] == "glove"
-    width = header["sensors"] if glove else 3 * header["joints"]
+    kind = header["kind"]
+    glove = kind == "glove"
+    width = {"glove": header.get("sensors"), "joints": 3 * header.get("joints", 0),
+             "angles": ANGLES, "tracker": 0}[kind]
     data_tokens = 1 if glove else width
+    # Field counts a line may have: the data alone, or the data and a pose (a tracker line is
+    # only its pose).
+    counts = (1 + POSE_VALUES,) if kind == "tracker" else (1 + data_tokens,
+                                                           1 + data_tokens + POSE_VALUES)
+    what = {"glove": "time, sensor hex", "joints": f"time, {width} joint coordinates",
+            "angles": f"time, {ANGLES} angles", "tracker": "time, x y z qw qx qy qz"}[kind]
     times = array.array("d")
     raws = bytearray()
-    joints = array.array("d")
+    joints = array.array("d")               # joint coordinates, or the angles of an angles log
     pose_values = array.array("d")
     has_pose = bytearray()
     skipped: list[tuple[int, str]] = []
@@ -306,11 +341,11 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
             if not text or text.startswith("#"):
                 continue
             tokens = text.split()
-            if len(tokens) not in (1 + data_tokens, 1 + data_tokens + POSE_VALUES):
-                what = "time, sensor hex" if glove else f"time, {width} joint coordinates"
-                raise _BadLine(f"expected {1 + data_tokens} fields ({what}) or "
-                               f"{1 + data_tokens + POSE_VALUES} (with a pose), "
-                               f"got {len(tokens)}")
+            if len(tokens) not in counts:
+                if kind == "tracker":
+                    raise _BadLine(f"expected {counts[0]} fields ({what}), got {len(tokens)}")
+                raise _BadLine(f"expected {counts[0]} fields ({what}) or {counts[1]} (with a "
+                               f"pose), got {len(tokens)}")
             t = _number(tokens[0], "time", MAX_TIME)
             if t < last_time:
                 raise _BadLine(f"time: {tokens[0]} is before the previous sample's {last_time!r}")
@@ -323,8 +358,11 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
                     raw = bytes.fromhex(digits)
                 except ValueError:
                     raise _BadLine(f"sensors: not hexadecimal: {digits!r}") from None
-            else:
+            elif kind == "joints":
                 coords = [_number(token, f"joint {i // 3} {'xyz'[i % 3]}")
+                          for i, token in enumerate(tokens[1:1 + width])]
+            else:
+                coords = [_number(token, f"angle {_sensor_name(i)}", MAX_ANGLE)
                           for i, token in enumerate(tokens[1:1 + width])]
             pose = _parse_pose(tokens[1 + data_tokens:]) if len(tokens) > 1 + data_tokens else None
         except UnicodeDecodeError:
@@ -352,11 +390,19 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
     if glove:
         log.raw = (np.frombuffer(raws, dtype=np.uint8) if n else np.zeros(0, np.uint8)).reshape(
             n, width)
-    else:
+    elif kind == "joints":
         log.joints = _float_array(joints).reshape(n, header["joints"], 3)
+    elif kind == "angles":
+        log.angles = _float_array(joints).reshape(n, ANGLES)
     _set_pose_table(log, np.frombuffer(has_pose, dtype=bool) if n else np.zeros(0, bool),
                     _float_array(pose_values))
     return log, number
+
+
+def _sensor_name(index: int) -> str:
+    from ..hand import SENSOR_NAMES
+
+    return f"{index} ({SENSOR_NAMES[index]})"
 
 
 def _float_array(values: array.array) -> np.ndarray:

@@ -21,13 +21,15 @@ from ..devices.base import GloveSample, JointsSample, TrackerSample
 from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
+    ANGLES,
     FORMAT,
     KINDS,
     MAGIC,
+    MAX_ANGLE,
     MAX_JOINTS,
     MAX_SENSORS,
     MAX_TIME,
-    VERSION,
+    WRITE_VERSION,
     GloveLog,
 )
 
@@ -38,7 +40,11 @@ FLUSH_INTERVAL = 0.5
 FLUSH_BYTES = 1 << 20
 # Header keys the writer fills itself; `extra` may not override them.
 _RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "layout", "units",
-                  "rate_hz", "clock", "created", "calibration", "hand_model")
+                  "rate_hz", "clock", "created", "calibration", "hand_model", "sensors_given",
+                  "station")
+# The method that appends a sample to a log of each kind (named in the error for the wrong one).
+_WRITE_METHOD = {"glove": "write", "joints": "write_joints", "angles": "write_angles",
+                 "tracker": "write_pose"}
 # Centimetres per unit, for converting tracker positions into the log's units.
 _CM_PER_UNIT = {"cm": 1.0, "mm": 0.1, "m": 100.0, "in": 2.54}
 
@@ -89,11 +95,15 @@ def _check_pose(position: Any, orientation: Any) -> list[float] | None:
 
 
 class LogWriter:
-    """Writes an HSLOG 1 file (see the `handsculpt.logs` docstring). Use as a context manager.
+    """Writes an HSLOG file (see the `handsculpt.logs` docstring). Use as a context manager.
 
     kind "glove" takes `write(time, raw, position=None, orientation=None)`; kind "joints" takes
-    `write_joints(time, joints, ...)`; `write_sample(sample, tracker=None)` takes either sample
-    type. Lines are kept in memory and written whole at each flush, which happens once the oldest
+    `write_joints(time, joints, ...)`; kind "angles" takes `write_angles(time, angles22, ...)`
+    (degrees; `sensors_given` names the sensors the source measured, default all 22); kind
+    "tracker" takes `write_pose(time, position, orientation)` (`station`: the tracker's station
+    number, or None). `write_sample(sample, tracker=None)` takes a glove, joints or tracker sample.
+    The header's version is the oldest that knows the kind (format.WRITE_VERSION): 1 for glove and
+    joints logs, 2 for angles and tracker logs. Lines are kept in memory and written whole at each flush, which happens once the oldest
     unwritten line is `flush_interval` seconds old (checked by each write and by a background
     thread that wakes four times per interval, so pauses in writing do not hold data back): data
     reaches the operating system within 1.25 x flush_interval (0.625 s by default). close() fsyncs.
@@ -105,17 +115,25 @@ class LogWriter:
                  units: str = "cm", rate_hz: float | None = None, calibration: dict | None = None,
                  hand_model: dict | None = None, clock: str = "monotonic",
                  extra: Mapping[str, Any] | None = None, overwrite: bool = False,
-                 flush_interval: float = FLUSH_INTERVAL, compresslevel: int = 6):
+                 flush_interval: float = FLUSH_INTERVAL, compresslevel: int = 6,
+                 sensors_given: Sequence[str] | None = None, station: int | None = None):
         if kind not in KINDS:
             raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
         if not flush_interval > 0:
             raise ValueError(f"flush_interval: expected seconds > 0, got {flush_interval}")
-        header: dict[str, Any] = {"format": FORMAT, "version": VERSION, "kind": kind,
+        header: dict[str, Any] = {"format": FORMAT, "version": WRITE_VERSION[kind], "kind": kind,
                                   "device": device}
         if kind == "glove":
             if not 1 <= int(sensors) <= MAX_SENSORS:
                 raise ValueError(f"sensors: expected 1..{MAX_SENSORS}, got {sensors}")
             header["sensors"] = self.sensors = int(sensors)
+        elif kind == "angles":
+            header["sensors"] = self.sensors = ANGLES
+            header["sensors_given"] = _sensors_given(sensors_given)
+        elif kind == "tracker":
+            if station is not None and (isinstance(station, bool) or not isinstance(station, int)):
+                raise ValueError(f"station: expected an integer or None, got {station!r}")
+            header["station"] = station
         else:
             count = int(joints) if joints is not None else _layout_joints(layout)
             if not 1 <= count <= MAX_JOINTS:
@@ -184,10 +202,15 @@ class LogWriter:
             raise ValueError(f"time: {t!r} is before the previous sample's {self._last_time!r}")
         return t
 
+    def _expect_kind(self, kind: str) -> None:
+        if self.kind != kind:
+            article = "an" if self.kind[0] in "aeiou" else "a"
+            raise ValueError(f"{_WRITE_METHOD[kind]}: this is {article} {self.kind} log; use "
+                             f"{_WRITE_METHOD[self.kind]}")
+
     def write(self, time: float, raw: Any, position: Any = None, orientation: Any = None) -> None:
         """Appends one glove sample: raw (sensors,) values 0..255, optional tracker pose."""
-        if self.kind != "glove":
-            raise ValueError("write: this is a joints log; use write_joints")
+        self._expect_kind("glove")
         values = np.asarray(raw)
         if values.shape != (self.sensors,):
             raise ValueError(f"raw: expected shape ({self.sensors},), got {values.shape}")
@@ -205,8 +228,7 @@ class LogWriter:
     def write_joints(self, time: float, joints: Any, position: Any = None,
                      orientation: Any = None) -> None:
         """Appends one joints sample: joints (k, 3), optional wrist pose."""
-        if self.kind != "joints":
-            raise ValueError("write_joints: this is a glove log; use write")
+        self._expect_kind("joints")
         pts = np.asarray(joints, dtype=np.float64)
         if pts.shape != (self.joints, 3):
             raise ValueError(f"joints: expected shape ({self.joints}, 3), got {pts.shape}")
@@ -221,9 +243,44 @@ class LogWriter:
             line = f"{t!r} {_fmt(pts.ravel().tolist())}"
             self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
 
-    def write_sample(self, sample: GloveSample | JointsSample,
+    def write_angles(self, time: float, angles: Any, position: Any = None,
+                     orientation: Any = None) -> None:
+        """Appends one angles sample: the 22 joint angles in degrees (hand.SENSOR_NAMES order),
+        optional wrist pose."""
+        self._expect_kind("angles")
+        values = np.asarray(angles, dtype=np.float64)
+        if values.shape != (ANGLES,):
+            raise ValueError(f"angles: expected shape ({ANGLES},), got {values.shape}")
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"angles: expected finite degrees, got {values.tolist()}")
+        if np.abs(values).max() > MAX_ANGLE:
+            raise ValueError(f"angles: values beyond ±{MAX_ANGLE:g} degrees, the limit the "
+                             "reader takes")
+        pose = _check_pose(position, orientation)
+        with self._lock:
+            t = self._check_time(time)
+            line = f"{t!r} {_fmt(values.tolist())}"
+            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+
+    def write_pose(self, time: float, position: Any, orientation: Any) -> None:
+        """Appends one tracker sample: position (3,) in `units` and orientation (w, x, y, z)."""
+        self._expect_kind("tracker")
+        if position is None or orientation is None:
+            raise ValueError("write_pose: a tracker sample needs both position and orientation")
+        pose = _check_pose(position, orientation)
+        with self._lock:
+            t = self._check_time(time)
+            self._append(t, f"{t!r} {_fmt(pose)}")
+
+    def write_sample(self, sample: GloveSample | JointsSample | TrackerSample,
                      tracker: TrackerSample | None = None) -> None:
-        """Appends a live source's sample, with the pose of `tracker` (converted to `units`)."""
+        """Appends a live source's sample, with the pose of `tracker` (converted to `units`). A
+        TrackerSample alone goes to a tracker log, its position converted to `units`."""
+        if isinstance(sample, TrackerSample):
+            factor = _unit_factor(sample.units, self.units)
+            self.write_pose(sample.time, np.asarray(sample.position, np.float64) * factor,
+                            sample.orientation)
+            return
         position = orientation = None
         if tracker is not None:
             position = np.asarray(tracker.position, dtype=np.float64) * _unit_factor(
@@ -234,7 +291,7 @@ class LogWriter:
         elif isinstance(sample, JointsSample):
             self.write_joints(sample.time, sample.joints, position, orientation)
         else:
-            raise TypeError(f"write_sample: expected GloveSample or JointsSample, "
+            raise TypeError(f"write_sample: expected GloveSample, JointsSample or TrackerSample, "
                             f"got {type(sample).__name__}")
 
     def _append(self, t: float, line: str) -> None:
@@ -298,6 +355,22 @@ class LogWriter:
             self._flusher.join(1.0)
 
 
+def _sensors_given(names: Sequence[str] | None) -> list[str]:
+    """The header's "sensors_given": names from hand.SENSOR_NAMES, each once, in sensor order."""
+    from ..hand import SENSOR_NAMES
+
+    if names is None:
+        return list(SENSOR_NAMES)
+    if isinstance(names, str):
+        raise ValueError(f"sensors_given: expected a list of sensor names, got {names!r}")
+    given = list(names)
+    unknown = [name for name in given if name not in SENSOR_NAMES]
+    if unknown or len(set(given)) != len(given):
+        problem = f"unknown names {unknown}" if unknown else "a name given twice"
+        raise ValueError(f"sensors_given: {problem}; expected names of hand.SENSOR_NAMES")
+    return [name for name in SENSOR_NAMES if name in given]
+
+
 def _unit_factor(source: str, target: str) -> float:
     if source == target:
         return 1.0
@@ -309,7 +382,8 @@ def _unit_factor(source: str, target: str) -> float:
 
 
 def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False) -> None:
-    """Writes a GloveLog (for example from `import_csv`) as an HSLOG 1 file."""
+    """Writes a GloveLog of any kind (for example one an importer returned) as an HSLOG file; the
+    header keys the writer does not set itself (source, take, range_warnings, ...) go along."""
     header = dict(log.header)
     own = {key: header.pop(key, None) for key in _RESERVED_KEYS}
     kind = own["kind"] or "glove"
@@ -319,15 +393,22 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
         hand_model=own["hand_model"], extra=header, overwrite=overwrite)
     if kind == "glove":
         options["sensors"] = log.raw.shape[1]
-    else:
+    elif kind == "joints":
         options.update(joints=log.joints.shape[1], layout=own["layout"])
+    elif kind == "angles":
+        options["sensors_given"] = own["sensors_given"]
+    elif kind == "tracker":
+        options["station"] = own["station"]
     with LogWriter(path, **options) as writer:
+        if kind == "tracker":
+            for i in range(len(log)):
+                writer.write_pose(log.times[i], log.position[i], log.orientation[i])
+            return
+        data = {"glove": log.raw, "joints": log.joints, "angles": log.angles}.get(kind)
+        append = getattr(writer, _WRITE_METHOD[kind])
         for i in range(len(log)):
             pose = (log.position[i], log.orientation[i]) if log.has_pose[i] else (None, None)
-            if kind == "glove":
-                writer.write(log.times[i], log.raw[i], *pose)
-            else:
-                writer.write_joints(log.times[i], log.joints[i], *pose)
+            append(log.times[i], data[i], *pose)
 
 
 # --------------------------------------------------------------------------------------------------
