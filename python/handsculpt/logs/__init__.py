@@ -1,8 +1,8 @@
 """Glove logs: record live sources to a file, read them back, replay them, and import CSV files
-written by other glove software.
+written by other glove software (raw sensor bytes, or joint angles through an angle map).
 
-The log format, "HSLOG 1"
-=========================
+The log format, "HSLOG" versions 1 and 2
+========================================
 A log is UTF-8 text, one record per line, lines ended by LF. A path ending in ``.gz`` is written
 gzip-compressed; the reader recognises gzip by its magic bytes, whatever the name. The writer
 writes bytes, so a log is the same file on every system; the reader also takes CRLF line ends and
@@ -16,9 +16,17 @@ line::
                      "created":"2025-01-01T12:00:00Z","calibration":{...},"hand_model":{...}}
 
   format     "HSLOG"
-  version    1; a reader refuses versions it does not know
-  kind       "glove" (raw sensor bytes) or "joints" (hand joints from a network tracker)
-  sensors    glove logs: sensor bytes per sample (18 or 22 for a CyberGlove)
+  version    1 or 2; a reader refuses versions it does not know. Version 2 adds the kinds
+             "angles" and "tracker"; glove and joints lines are the same in both, so the writer
+             marks glove and joints logs 1 (a HandSculpt from before version 2 reads them) and
+             angles and tracker logs 2. A version 1 header with a version 2 kind is refused.
+  kind       "glove" (raw sensor bytes), "joints" (hand joints from a network tracker), and in
+             version 2 "angles" (calibrated joint angles, degrees) or "tracker" (wrist poses)
+  sensors    glove logs: sensor bytes per sample (18 or 22 for a CyberGlove); angles logs: 22
+  sensors_given
+             angles logs: the names (hand.SENSOR_NAMES) of the sensors the source measured; the
+             others hold the hand model's neutral angle (hand.NEUTRAL_ANGLES). Default: all 22
+  station    tracker logs: the tracker's station number, or null
   joints     joints logs: joints per sample; layout: their layout ("mediapipe21", "openxr26",
              "grid5x5"), or null
   device     free text naming the device, or null
@@ -38,6 +46,10 @@ Python's shortest round-trip repr, so they read back bit for bit:
            glove's sensor order (22 sensors: 44 digits).
   joints:  TIME X0 Y0 Z0 X1 Y1 Z1 ... [X Y Z QW QX QY QZ]
            3 numbers per joint.
+  angles:  TIME A0 ... A21 [X Y Z QW QX QY QZ]          (version 2)
+           the 22 joint angles in degrees, in hand.SENSOR_NAMES order.
+  tracker: TIME X Y Z QW QX QY QZ                       (version 2)
+           the pose is mandatory.
 
   TIME is seconds, never decreasing from one sample to the next. The optional last seven numbers
   are the wrist (tracker) pose: position in `units`, then a unit quaternion (w, x, y, z); a sample
@@ -56,34 +68,43 @@ samples it keeps, not the size of the file or of what it inflates to. It refuses
 line (LogFormatError naming the file, line and field; skipped and counted with on_error="skip"),
 a line longer than MAX_LINE_BYTES, a time beyond ±MAX_TIME seconds and a position, joint
 coordinate or quaternion component beyond ±MAX_COORDINATE (1e12: past it a value could overflow
-float32 on its way into the core); it refuses the whole file for a header line longer than
+float32 on its way into the core), an angle beyond ±MAX_ANGLE degrees (1e4: no joint turns 28
+times); it refuses the whole file for a header line longer than
 MAX_HEADER_BYTES, JSON nested too deeply for Python's parser, or more than MAX_SENSORS sensors
 (MAX_JOINTS joints). Damaged gzip data is reported with the byte offset in the file where zlib
 met it. The writer refuses values the reader would refuse. `import_csv` keeps the same limits on
 times and pose values after scaling, refuses a line longer than MAX_LINE_BYTES characters, a field
 past the csv module's field limit and a used cell that is not UTF-8 (each naming the line), and
-scales that are not finite or are zero.
+scales that are not finite or are zero. The importers (`import_csv_logs`, `import_angles`) follow
+the importer interface: path, hand=None, split=True, map=MAP.json; one log per take (a clock
+that restarts splits the file, see `takes`), headers with source, hand_model, handedness_source,
+wrist, take/takes, sensors_given and range_warnings (joint_ranges: reported, never clipped).
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
 limits, warnings, LogFormatError, GloveLog), `writer` (LogWriter, write_log, Recorder), `reader`
 (read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
-(CsvColumns, import_csv). Every name is
+(CsvColumns, read_columns, import_csv, import_csv_logs, load_csv_columns), `angle_map`
+(AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles). Every name is
 also here, as `handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
 only in the module that reads them, so a test patches them there.
 """
 
 # Names beyond __all__ (`X as X`) are here because the single module had them.
-from .csv_import import CsvColumns, import_csv
+from .angle_map import AngleMap, load_angle_map
+from .angles_import import import_angles
+from .csv_import import CsvColumns, import_csv, import_csv_logs, load_csv_columns
 from .format import FORMAT as FORMAT
 from .format import KINDS as KINDS
 from .format import (
     MAGIC,
+    MAX_ANGLE,
     MAX_HEADER_BYTES,
     MAX_JOINTS,
     MAX_LINE_BYTES,
     MAX_SENSORS,
     MAX_TIME,
     VERSION,
+    VERSIONS,
     CsvRangeWarning,
     GloveLog,
     LogFormatError,
@@ -99,6 +120,7 @@ from .writer import FLUSH_BYTES as FLUSH_BYTES
 from .writer import FLUSH_INTERVAL, LogWriter, Recorder, write_log
 
 __all__ = [
+    "AngleMap",
     "CsvColumns",
     "CsvRangeWarning",
     "FLUSH_INTERVAL",
@@ -108,6 +130,7 @@ __all__ = [
     "LogWarning",
     "LogWriter",
     "MAGIC",
+    "MAX_ANGLE",
     "MAX_HEADER_BYTES",
     "MAX_JOINTS",
     "MAX_LINE_BYTES",
@@ -117,7 +140,12 @@ __all__ = [
     "Replay",
     "ReplayFrame",
     "VERSION",
+    "VERSIONS",
+    "import_angles",
     "import_csv",
+    "import_csv_logs",
+    "load_angle_map",
+    "load_csv_columns",
     "read_log",
     "split_takes",
     "take_bounds",
