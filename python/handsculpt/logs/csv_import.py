@@ -431,7 +431,7 @@ def finish_takes(log: GloveLog, path: Any, lines: np.ndarray, split: bool, angle
     """The takes of an imported glove log (split where its clock restarts; with split=False a
     step back is a LogFormatError naming the file and line), each with "range_warnings": the
     joints among `given` that leave their range in `angles` (n, 22) degrees, also warned as a
-    LogWarning, one line per joint."""
+    LogWarning, one line per joint, and "rate_hz" measured over the take alone."""
     from ..joint_ranges import check_ranges
 
     back = np.flatnonzero(np.diff(log.times) < 0)
@@ -443,6 +443,7 @@ def finish_takes(log: GloveLog, path: Any, lines: np.ndarray, split: bool, angle
     takes = split_takes(log)
     bounds = take_bounds(log.times) or [(0, 0)]
     for take, (start, stop) in zip(takes, bounds):
+        take.header["rate_hz"] = median_rate(take.times)   # each take's own
         found = check_ranges(angles[start:stop], joints=list(given)) if stop > start else []
         take.header["range_warnings"] = [violation.to_dict() for violation in found]
         if found:
