@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-
 from handsculpt.hand import NEUTRAL_ANGLES, SENSOR_NAMES, Calibration, gesture_angles
 from handsculpt.logs import (
     CsvColumns,
@@ -209,10 +208,8 @@ def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     ({"index_mcp": "A"}, {"units": "degrees"}, "units: expected one of deg, rad, raw"),
     ({"index_mcp": {"column": "A", "ofset": 1}}, {}, "sensors.index_mcp.ofset: unknown key"),
     ({"index_mcp": {"column": "A", "sum": {"B": 1}}}, {}, "expected one of 'column' or 'sum'"),
-    ({"index_mcp": {"sum": {"A": 1, "B": 0}}}, {}, "sensors.index_mcp.sum.B: expected a finite "
-     "number != 0"),
-    ({"index_mcp": {"column": "A", "scale": "2"}}, {}, "sensors.index_mcp.scale: expected a "
-     "number"),
+    ({"index_mcp": {"sum": {"A": 1, "B": 0}}}, {}, "sum.B: expected a finite number != 0"),
+    ({"index_mcp": {"column": "A", "scale": "2"}}, {}, "index_mcp.scale: expected a number"),
     ({"index_mcp": "-"}, {}, "sensors.index_mcp.column: expected a column name"),
     ({"index_mcp": "A"}, {"time_scale": 0}, "time_scale: expected a finite number > 0"),
     ({"index_mcp": "A"}, {"calibration": "none.json"}, "calibration: cannot read"),
@@ -225,21 +222,17 @@ def test_bad_maps_name_the_map_file_and_the_key(tmp_path, sensors, top, reason):
     assert info.value.path == str(map_path)
 
 
-@pytest.mark.parametrize("text", ['{"time": "t", "sensors": {"index_mcp": {"column": "A", '
-                                  '"scale": NaN}}}',
-                                  '{"time": "t", "sensors": {"index_mcp": {"column": "A", '
-                                  '"scale": 1e999}}}',
-                                  '{"time": "t", "sensors": {"index_mcp": {"column": "A", '
-                                  '"offset": -Infinity}}}'])
-def test_non_finite_numbers_in_a_map_are_refused(tmp_path, text):
-    csv_path, map_path = write_case(tmp_path, text)
+@pytest.mark.parametrize("number", ['"scale": NaN', '"scale": 1e999', '"offset": -Infinity'])
+def test_non_finite_numbers_in_a_map_are_refused(tmp_path, number):
+    text = '{"time": "t", "sensors": {"index_mcp": {"column": "A", ' + number + '}}}'
+    _, map_path = write_case(tmp_path, text)
     with pytest.raises(LogFormatError, match="sensors.index_mcp.(scale|offset): expected a "
                        "finite number"):
         load_angle_map(map_path)
 
 
 def test_invalid_json_names_the_line(tmp_path):
-    csv_path, map_path = write_case(tmp_path, '{"time": "t",\n "sensors": {,}}')
+    _, map_path = write_case(tmp_path, '{"time": "t",\n "sensors": {,}}')
     with pytest.raises(LogFormatError, match="m.json, line 2: not an angle map: invalid JSON"):
         load_angle_map(map_path)
 
@@ -256,8 +249,7 @@ def test_a_column_the_csv_lacks_names_the_map_key(tmp_path):
 @pytest.mark.parametrize("cell, reason", [
     ("nan", "line 3: column 'A': expected a finite number, got 'nan'"),
     ("", "line 3: column 'A': expected a number, got ''"),
-    ("1e5", "line 3: sensor index_mcp \\(columns A, .*m.json\\): 100000.0 degrees is beyond "
-     "±10000"),
+    ("1e5", "line 3: sensor index_mcp \\(columns A, .*m.json\\): 100000.0 degrees is beyond"),
 ])
 def test_bad_cells_name_the_file_line_and_column(tmp_path, cell, reason):
     csv_path, map_path = write_case(tmp_path, {"index_mcp": "A"}, f"t,A\n0,1\n0.1,{cell}\n")

@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-
 from handsculpt.devices.base import TrackerSample
 from handsculpt.hand import NEUTRAL_ANGLES, SENSOR_NAMES, gesture_angles
 from handsculpt.logs import (
@@ -212,8 +211,8 @@ def angle_line(t: float, angles=NEUTRAL_ANGLES, pose: str = "") -> str:
 @pytest.mark.parametrize("bad, reason", [
     (angle_line(0.2, np.r_[NEUTRAL_ANGLES[:5], 10001.0, NEUTRAL_ANGLES[6:]]),
      "angle 5 \\(index_pip\\): 10001.0 is beyond ±10000"),
-    (angle_line(0.2, np.r_[NEUTRAL_ANGLES[:21], np.nan]), "angle 21 \\(wrist_yaw\\): expected a "
-     "finite number"),
+    (angle_line(0.2, np.r_[NEUTRAL_ANGLES[:21], np.nan]),
+     "angle 21 \\(wrist_yaw\\): expected a finite number"),
     (angle_line(0.2, NEUTRAL_ANGLES[:21]), "expected 23 fields \\(time, 22 angles\\) or 30"),
     (angle_line(0.2, pose="0 0 0 0 0 0 0"), "orientation: quaternion has zero length"),
     (angle_line(0.05), "time: 0.05 is before the previous sample's 0.1"),

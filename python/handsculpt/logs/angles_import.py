@@ -17,8 +17,15 @@ import numpy as np
 from ..hand import SENSOR_NAMES
 from .angle_map import AngleMap, load_angle_map
 from .csv_import import ANGLES_WRIST, finish_takes, handedness, median_rate, read_columns
-from .format import ANGLES, FORMAT, MAX_ANGLE, WRITE_VERSION, GloveLog, LogFormatError, \
-    _set_pose_table
+from .format import (
+    ANGLES,
+    FORMAT,
+    MAX_ANGLE,
+    WRITE_VERSION,
+    GloveLog,
+    LogFormatError,
+    _set_pose_table,
+)
 
 __all__ = ["import_angles"]
 

@@ -24,7 +24,6 @@ from .format import (
     FORMAT,
     MAX_LINE_BYTES,
     MAX_TIME,
-    VERSION,
     CsvRangeWarning,
     GloveLog,
     LogFormatError,
