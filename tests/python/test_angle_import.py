@@ -74,17 +74,21 @@ def study_row(t: float, a: np.ndarray) -> list[str]:
     """The study's cells for the angles `a` (degrees, sensor order)."""
     k = {name: i for i, name in enumerate(SENSOR_NAMES)}
     rad = math.radians
-    cells = {"time": repr(t)}
+
+    def num(x) -> str:               # shortest repr of the double, whatever its numpy type
+        return repr(float(x))
+
+    cells = {"time": num(t)}
     for name, column in FLEXIONS.items():
         degrees = a[k[name]] if name != "index_mcp" else (a[k[name]] - 5.0) / 0.5
-        cells[column] = repr(-rad(degrees))
+        cells[column] = num(-rad(degrees))
     cells["TAbd"] = str(round(a[k["thumb_abduction"]] * 3 + 40))
-    cells["IAbd"] = repr(rad(INDEX_ABDUCTION_DEG))
-    cells["MAbd"] = repr(rad(a[k["middle_index_abduction"]] + INDEX_ABDUCTION_DEG))
-    cells["RMAbd"] = repr(rad(a[k["ring_middle_abduction"]]))
-    cells["PRAbd"] = repr(rad(a[k["little_ring_abduction"]]))
-    cells["WPitch"] = repr(a[k["wrist_pitch"]])
-    cells["WYaw"] = repr(-a[k["wrist_yaw"]])
+    cells["IAbd"] = num(rad(INDEX_ABDUCTION_DEG))
+    cells["MAbd"] = num(rad(a[k["middle_index_abduction"]] + INDEX_ABDUCTION_DEG))
+    cells["RMAbd"] = num(rad(a[k["ring_middle_abduction"]]))
+    cells["PRAbd"] = num(rad(a[k["little_ring_abduction"]]))
+    cells["WPitch"] = num(a[k["wrist_pitch"]])
+    cells["WYaw"] = num(-a[k["wrist_yaw"]])
     return [cells[c] for c in COLUMNS]
 
 
@@ -228,6 +232,14 @@ def test_non_finite_numbers_in_a_map_are_refused(tmp_path, number):
     _, map_path = write_case(tmp_path, text)
     with pytest.raises(LogFormatError, match="sensors.index_mcp.(scale|offset): expected a "
                        "finite number"):
+        load_angle_map(map_path)
+
+
+def test_a_sensor_mapped_twice_is_refused(tmp_path):
+    _, map_path = write_case(tmp_path, '{"time": "t", "sensors": {"index_mcp": "A", '
+                             '"index_mcp": "-B"}}')
+    with pytest.raises(LogFormatError, match="m.json: not an angle map: key 'index_mcp' given "
+                       "twice"):
         load_angle_map(map_path)
 
 

@@ -59,7 +59,7 @@ def import_angles(path: str | os.PathLike, map: AngleMap | str | os.PathLike | N
         sensor = next(s for s in angle_map.sensors if s.name == SENSOR_NAMES[k])
         columns = ", ".join(column for column, _ in sensor.weights)
         raise LogFormatError(path, int(table.lines[row]), f"sensor {sensor.name} (columns "
-                             f"{columns}, {angle_map.path}): {angles[row, k]!r} degrees is "
+                             f"{columns}, {angle_map.path}): {float(angles[row, k])!r} degrees is "
                              f"beyond ±{MAX_ANGLE:g}, the limit for an angle (units wrong?)")
     given = angle_map.given
     header = {"format": FORMAT, "version": WRITE_VERSION["angles"], "kind": "angles",

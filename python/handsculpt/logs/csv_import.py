@@ -153,8 +153,19 @@ def load_json_map(path: str | os.PathLike, what: str) -> dict:
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise LogFormatError(path, None, f"not UTF-8 text ({exc.reason})") from None
+    def unique(pairs: list) -> dict:
+        # json keeps the last of a key given twice, silently: a sensor mapped twice in a copy.
+        keys = [key for key, _ in pairs]
+        if len(set(keys)) != len(keys):
+            twice = next(key for key in keys if keys.count(key) > 1)
+            raise LogFormatError(path, None, f"not {what}: key {twice!r} given twice in one "
+                                 "object")
+        return dict(pairs)
+
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=unique)
+    except LogFormatError:
+        raise
     except json.JSONDecodeError as exc:
         raise LogFormatError(path, exc.lineno, f"not {what}: invalid JSON: {exc.msg}") from None
     except (ValueError, RecursionError) as exc:
@@ -436,9 +447,9 @@ def finish_takes(log: GloveLog, path: Any, lines: np.ndarray, split: bool, angle
     back = np.flatnonzero(np.diff(log.times) < 0)
     if len(back) and not split:
         k = back[0] + 1
-        raise LogFormatError(path, int(lines[k]), f"time {log.times[k]!r} s is before the "
-                             f"previous row's {log.times[k - 1]!r} s (a clock restart; split "
-                             "into takes to import it)")
+        raise LogFormatError(path, int(lines[k]), f"time {float(log.times[k])!r} s is before "
+                             f"the previous row's {float(log.times[k - 1])!r} s (a clock "
+                             "restart; split into takes to import it)")
     takes = split_takes(log)
     bounds = take_bounds(log.times) or [(0, 0)]
     for take, (start, stop) in zip(takes, bounds):
