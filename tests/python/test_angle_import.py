@@ -323,3 +323,12 @@ def test_csv_column_maps_name_the_file_and_key(tmp_path):
         load_csv_columns(tmp_path / "cols.json")
     with pytest.raises(ValueError, match="not both or neither"):
         import_csv_logs(tmp_path / "x.csv")
+
+
+def test_the_neutral_pose_is_the_flat_hand_and_in_range():
+    from handsculpt.joint_ranges import check_ranges
+
+    np.testing.assert_array_equal(NEUTRAL_ANGLES, gesture_angles("flat"))
+    assert check_ranges(NEUTRAL_ANGLES[None], margin=0.0) == []
+    with pytest.raises(ValueError, match="read-only"):
+        NEUTRAL_ANGLES[0] = 1.0
