@@ -1,0 +1,129 @@
+"""What the joint importers (leap, webxr, mediapipe) share: turning one hand's frames, already
+parsed into arrays, into joints GloveLogs that follow the importer interface (handedness chosen
+and checked, header keys, takes), and reading a JSON file with errors that name it.
+
+Handedness, in order of precedence: the user's declared hand ("declared"); the data's label
+("data"); the majority chirality of the joints ("geometry", `handedness_check`); a right hand
+("default", the joints logs' old assumption). A declared or labelled hand is checked against the
+joints and warns `HandednessWarning` where they disagree.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from ..joint_layouts import check_layout, joints_to_grid
+from ..rotations import MAX_COORDINATE
+from .format import FORMAT, MAX_TIME, VERSION, GloveLog, LogFormatError
+from .handedness_check import check_handedness, geometry_handedness
+from .takes import split_takes
+
+__all__ = ["HANDS", "check_hand", "hand_logs", "load_json", "number_list", "order_logs"]
+
+HANDS = ("left", "right")
+
+
+def check_hand(hand: str | None) -> str | None:
+    """The `hand` option: None, "left" or "right" (case-insensitive)."""
+    if hand is None:
+        return None
+    name = str(hand).lower()
+    if name not in HANDS:
+        raise ValueError(f"hand: expected 'left', 'right' or None, got {hand!r}")
+    return name
+
+
+def load_json(path, text: str | None = None):
+    """The JSON value of a file (or of `text` decoded from it), with a parse error as
+    LogFormatError naming the file and line."""
+    try:
+        if text is None:
+            with open(path, encoding="utf-8-sig") as handle:
+                text = handle.read()
+        return json.loads(text)
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(path, None, f"not UTF-8 text (byte {exc.start})") from None
+    except RecursionError:
+        raise LogFormatError(path, None, "JSON nested too deeply") from None
+    except json.JSONDecodeError as exc:
+        raise LogFormatError(path, exc.lineno, f"not valid JSON: {exc.msg} (column "
+                             f"{exc.colno})") from None
+
+
+def number_list(path, frame: int, obj, name: str, count: int, what: str) -> list[float]:
+    """obj[name], which must be a list of `count` finite numbers, else a LogFormatError naming the
+    file, the frame, `what` (the object: "hand 3 finger 1") and the field."""
+    value = obj.get(name) if isinstance(obj, dict) else None
+    ok = isinstance(value, list) and len(value) == count and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in value)
+    if not ok:
+        raise LogFormatError(path, None, f"frame {frame}: {what}: {name!r}: expected {count} "
+                             f"finite numbers, got {str(value)[:60]}")
+    return value
+
+
+def _median_rate(times: np.ndarray) -> float | None:
+    steps = np.diff(times)
+    steps = steps[steps > 0]
+    return float(1.0 / np.median(steps)) if len(steps) else None
+
+
+def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames,
+              hand: str | None, data_hand: str | None, wrist: str, split: bool,
+              device_palm_normal=None, extra: dict | None = None) -> list[GloveLog]:
+    """The logs (one per take) of one hand's frames.
+
+    times (n,) seconds; joints (n, k, 3) mm in `layout`; frames (n,) the frames' numbers in the
+    file, for messages; hand: the user's declared hand or None; data_hand: the file's label or
+    None; wrist: the header's "wrist" line; device_palm_normal: (n, 3) or None (the chirality
+    cue). Values that are not finite or beyond the log limits are a LogFormatError naming the
+    frame; with split False a time that steps back is one too.
+    """
+    check_layout(layout)
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    joints = np.asarray(joints, dtype=np.float64)
+    frames = np.asarray(frames)
+    bad = ~np.isfinite(joints).all(axis=(1, 2)) | (np.abs(joints) > MAX_COORDINATE).any(axis=(1, 2))
+    if bad.any():
+        raise LogFormatError(path, None, f"frame {int(frames[np.argmax(bad)])}: joint coordinates "
+                             f"not finite or beyond ±{MAX_COORDINATE:g} mm")
+    bad = ~np.isfinite(times) | (np.abs(times) > MAX_TIME)
+    if bad.any():
+        raise LogFormatError(path, None, f"frame {int(frames[np.argmax(bad)])}: time "
+                             f"{times[np.argmax(bad)]!r} s is not finite or beyond ±{MAX_TIME:g} s")
+    back = np.flatnonzero(np.diff(times) < 0)
+    if len(back) and not split:
+        k = int(back[0]) + 1
+        raise LogFormatError(path, None, f"frame {int(frames[k])}: time {times[k]!r} s is before "
+                             f"the previous frame's {times[k - 1]!r} s (import with splitting "
+                             "into takes to keep both)")
+    grids = joints_to_grid(joints, layout) if len(joints) else np.zeros((0, 5, 5, 3))
+    if hand is not None:
+        handedness, source = hand, "declared"
+    elif data_hand is not None:
+        handedness, source = data_hand, "data"
+    else:
+        handedness = geometry_handedness(grids, device_palm_normal)
+        source = "geometry" if handedness else "default"
+        handedness = handedness or "right"
+    if source in ("declared", "data"):
+        check_handedness(path, grids, handedness, frames, source=source,
+                         device_palm_normal=device_palm_normal, stacklevel=4)
+    header = {"format": FORMAT, "version": VERSION, "kind": "joints", "device": device,
+              "joints": joints.shape[1], "layout": layout, "units": "mm",
+              "rate_hz": _median_rate(times), "clock": "recording", "calibration": {},
+              "hand_model": {"handedness": handedness},
+              "source": {"format": fmt, "file": os.path.basename(os.fspath(path))},
+              "handedness_source": source, "wrist": wrist, **(extra or {})}
+    log = GloveLog(header=header, times=times, joints=joints, path=os.fspath(path))
+    return split_takes(log)
+
+
+def order_logs(logs: list[GloveLog]) -> list[GloveLog]:
+    """Logs ordered by hand (left first) then take, as the importer interface returns them;
+    the sort is stable, so logs of one hand keep their order."""
+    return sorted(logs, key=lambda log: (log.header["hand_model"]["handedness"] != "left",
+                                         log.header.get("take", 1)))
