@@ -7,11 +7,14 @@ only through a cue that says which side of the hand is the palm. Two cues are us
    the grid's own normal S_u x S_v points out of the back of a right hand and out of the palm of a
    left one (`handsculpt.hand`, `HandModel.palm_sign`), so its sign against the device's normal
    gives the hand. Undetermined only where the two are nearly perpendicular (|cos| < MIN_NORMAL_DOT).
-2. Otherwise, finger curl: fingers bend towards the palm, never far the other way. The mean,
-   over the four fingers, of the knuckle-to-tip direction's component along S_u x S_v is negative
-   for a curled right hand and positive for a curled left hand (the thumb is not used: its side
-   is what u already assumes). A flat hand (mean |component| < MIN_CURL) is undetermined, and so
-   is a grid whose palm is degenerate (knuckles on a line with the wrist).
+2. Otherwise, finger curl: the PIP and DIP joints bend only towards the palm (they cannot
+   hyperextend by more than a few degrees; the MCP can, so it is not used: a "flare" pose bends
+   it backwards by 20 degrees). The bend axis of a joint, cross(bone before, bone after), lies
+   along -u for a right hand and +u for a left one whatever the hand's pose (a fist included),
+   so the mean over the four fingers of sin(PIP bend) + sin(DIP bend), signed along u, is
+   negative for a right hand and positive for a left one (`finger_curl`; the thumb is not used:
+   its side is what u already assumes). A flat hand (|curl| < MIN_CURL) is undetermined, and so
+   is a grid whose knuckles coincide.
 
 The grid axes: u runs across the knuckles from the index to the little finger (grid rows 1 -> 4,
 columns 0-1), v from the palm towards the fingers (mean of column 1 - column 0 over the four
@@ -28,10 +31,10 @@ import numpy as np
 
 __all__ = ["MIN_CURL", "MIN_NORMAL_DOT", "chirality", "finger_curl", "hand_normal", "palm_normal"]
 
-# Mean finger-curl component (cosine) below which a hand counts as flat: 0.15 is about 9 degrees of
-# the knuckle-to-tip direction out of the palm plane, above tracking noise on a flat hand (flat
-# poses of the shared WebXR data reach about 0.1) and below any grip or fist (0.5 and more).
-MIN_CURL = 0.15
+# Finger curl (mean of sin PIP + sin DIP) below which a hand counts as flat: 0.3 is about 17
+# degrees of bend per finger; the flat and splayed poses of the shared WebXR data reach 0.15 (a
+# slight PIP hyperextension plus tracking noise), the hand model's cup 0.8, its pinch 0.69.
+MIN_CURL = 0.3
 # A device palm normal closer than this (cosine) to the palm plane says nothing about chirality.
 MIN_NORMAL_DOT = 0.3
 # Axes shorter than this (mm) are degenerate: no palm plane.
@@ -67,14 +70,15 @@ def palm_normal(grid, handedness: str) -> np.ndarray:
 
 
 def finger_curl(grid) -> np.ndarray:
-    """(...) mean over the four fingers of the knuckle-to-tip unit direction along n (module
-    docstring): below 0 curled towards the palm of a right hand, above 0 of a left one."""
+    """(...) the fingers' bend at PIP and DIP about the knuckle axis u (module docstring), the
+    mean over the four fingers of sin(bend at PIP) + sin(bend at DIP), signed by the bend axis
+    along u: below 0 the fingers curl towards the palm of a right hand, above 0 of a left one."""
     g = np.asarray(grid, dtype=np.float64)
-    n, ok = hand_normal(g)
-    direction, has = _unit(g[..., 1:, 4, :] - g[..., 1:, 1, :])
-    along = np.einsum("...fk,...k->...f", direction, n)
-    curl = np.where(has, along, 0.0).sum(axis=-1) / np.maximum(has.sum(axis=-1), 1)
-    return np.where(ok, curl, 0.0)
+    u, ok = _unit(g[..., 4, :2, :].mean(axis=-2) - g[..., 1, :2, :].mean(axis=-2))
+    bones, has = _unit(np.diff(g[..., 1:, 1:, :], axis=-2))        # (..., 4, 3, 3)
+    axes = np.cross(bones[..., :-1, :], bones[..., 1:, :]).sum(axis=-2)   # (..., 4, 3)
+    bend = np.einsum("...fk,...k->...f", axes, u)
+    return np.where(ok & has.all(axis=(-1, -2)), bend.mean(axis=-1), 0.0)
 
 
 def chirality(grid, device_palm_normal=None) -> np.ndarray:
@@ -84,8 +88,8 @@ def chirality(grid, device_palm_normal=None) -> np.ndarray:
     the finger curl decides (cue 2). See the module docstring for when a frame is undetermined.
     """
     g = np.asarray(grid, dtype=np.float64)
-    n, ok = hand_normal(g)
     if device_palm_normal is not None:
+        n, ok = hand_normal(g)
         device, has = _unit(np.asarray(device_palm_normal, dtype=np.float64))
         if device.shape != n.shape:
             raise ValueError(f"device_palm_normal: expected shape {n.shape}, got {device.shape}")
@@ -95,7 +99,7 @@ def chirality(grid, device_palm_normal=None) -> np.ndarray:
         is_left = score > 0
     else:
         score = finger_curl(g)
-        decided = ok & (np.abs(score) >= MIN_CURL)
+        decided = np.abs(score) >= MIN_CURL
         is_left = score > 0
     out = np.where(is_left, "left", "right").astype(object)
     out[~decided] = ""

@@ -1,0 +1,153 @@
+"""WebXR (25 joints) and OpenXR (26 joints) hand-joint recordings in JSON -> joints logs (openxr26).
+
+The JSON shapes read (the top level is a list of frames, or an object with a "frames" list and
+optionally "units", "handedness" for every frame):
+
+- a frame object: the joints under "jointPositions" (handy.js poses, as in the shared
+  webxr-poses files) or "joints": 25 points [x, y, z] in WebXR order (wrist first) or 26 in OpenXR
+  order (palm first); optional "handedness" ("left"/"right"; "none" or absent: not labelled) and
+  "time" (milliseconds, DOMHighResTimeStamp or epoch ms as handy.js stores it). Other keys
+  (handy.js "names", "headPosition", ...) are ignored.
+- a bare frame: a list of 25 or 26 points.
+
+Every frame is one sample: a recording of static poses (handy.js: 55 snapshots taken over days) is
+one sample per pose at its recorded time, in file order. Equal times are kept (a log's times may
+repeat); a time before the one of the frame before starts a new take (split=True) or is a
+LogFormatError naming the frame (split=False); times="index" instead places frame k at
+k / rate_hz seconds (one clean take, the recorded times dropped), which is also what frames
+without a "time" get.
+
+Units: millimetres as handy.js stores them, or units="m" (WebXR's native metres; a top-level
+"units" says it too). 25 joints are mapped onto openxr26 by inserting OpenXR's palm joint: the
+midpoint of the middle finger's metacarpal and proximal joints (the centre of the middle
+metacarpal bone, as XR_EXT_hand_tracking defines it). Frames are grouped per hand label, one log
+per hand and take; unlabelled frames take the declared hand or their chirality (finger curl).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .format import GloveLog, LogFormatError
+from .joints_import import HANDS, check_hand, hand_logs, load_json, order_logs
+
+__all__ = ["WRIST_LINE", "import_openxr", "import_webxr", "webxr_to_openxr"]
+
+WRIST_LINE = ("the tracker's wrist joint as given (handy.js poses: at the origin); column 0 2/3 "
+              "of the way from it to each finger's proximal joint (MCP; thumb: its metacarpal "
+              "joint, the CMC)")
+_UNITS = {"mm": 1.0, "m": 1000.0}
+# WebXR indices of the middle finger's metacarpal and proximal joints.
+_MIDDLE_METACARPAL, _MIDDLE_PROXIMAL = 10, 11
+
+
+def webxr_to_openxr(joints) -> np.ndarray:
+    """(..., 25, 3) WebXR joints -> (..., 26, 3) OpenXR joints: the palm (midpoint of the middle
+    metacarpal and proximal joints) inserted first."""
+    pts = np.asarray(joints, dtype=np.float64)
+    if pts.shape[-2:] != (25, 3):
+        raise ValueError(f"joints: expected shape (..., 25, 3), got {pts.shape}")
+    palm = 0.5 * (pts[..., _MIDDLE_METACARPAL, :] + pts[..., _MIDDLE_PROXIMAL, :])
+    return np.concatenate([palm[..., None, :], pts], axis=-2)
+
+
+def _points(path, k: int, value) -> np.ndarray:
+    try:
+        pts = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        pts = None
+    if pts is None or pts.ndim != 2 or pts.shape not in ((25, 3), (26, 3)):
+        shape = "?" if pts is None else pts.shape
+        raise LogFormatError(path, None, f"frame {k}: joints: expected 25 or 26 points [x, y, "
+                             f"z], got {str(value)[:60]} (shape {shape})")
+    if not np.isfinite(pts).all():
+        raise LogFormatError(path, None, f"frame {k}: joints: a coordinate is not a finite number")
+    return webxr_to_openxr(pts) if len(pts) == 25 else pts
+
+
+def _frame(path, k: int, frame, default_hand: str | None) -> tuple:
+    """(joints (26, 3), time in ms or None, hand label or None) of frame k."""
+    if isinstance(frame, list):
+        return _points(path, k, frame), None, default_hand
+    if not isinstance(frame, dict):
+        raise LogFormatError(path, None, f"frame {k}: expected an object or a list of joints, "
+                             f"got {type(frame).__name__}")
+    key = "jointPositions" if "jointPositions" in frame else "joints"
+    if key not in frame:
+        raise LogFormatError(path, None, f"frame {k}: no 'jointPositions' or 'joints'")
+    time = frame.get("time")
+    if time is not None and (isinstance(time, bool) or not isinstance(time, (int, float))
+                             or not np.isfinite(time)):
+        raise LogFormatError(path, None, f"frame {k}: 'time': expected a number (ms), got "
+                             f"{str(time)[:40]}")
+    label = frame.get("handedness", default_hand)
+    if label in (None, "none", ""):
+        label = None
+    elif not isinstance(label, str) or label.lower() not in HANDS:
+        raise LogFormatError(path, None, f"frame {k}: 'handedness': expected 'left', 'right' or "
+                             f"'none', got {str(label)[:40]!r}")
+    return _points(path, k, frame[key]), time, label and label.lower()
+
+
+def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: str | None,
+            times: str, rate_hz: float) -> list[GloveLog]:
+    declared = check_hand(hand)
+    if times not in ("recorded", "index"):
+        raise ValueError(f"times: expected 'recorded' or 'index', got {times!r}")
+    if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz: expected a number > 0, got {rate_hz!r}")
+    value = load_json(path)
+    default_hand = None
+    frames = value
+    if isinstance(value, dict):
+        frames = value.get("frames")
+        units = units or value.get("units")
+        default_hand = value.get("handedness")
+    if not isinstance(frames, list) or not frames:
+        raise LogFormatError(path, None, "expected a non-empty list of frames (or an object with "
+                             "a 'frames' list)")
+    units = units or "mm"
+    if units not in _UNITS:
+        raise LogFormatError(path, None, f"units: expected 'mm' or 'm', got {str(units)[:20]!r}")
+    parsed = [_frame(path, k, frame, default_hand) for k, frame in enumerate(frames)]
+    joints = np.array([p[0] for p in parsed]) * _UNITS[units]
+    stamps = [p[1] for p in parsed]
+    if times == "index" or all(t is None for t in stamps):
+        seconds = np.arange(len(parsed)) / float(rate_hz)
+        clock = f"frame index / {rate_hz:g} Hz"
+    else:
+        missing = [k for k, t in enumerate(stamps) if t is None]
+        if missing:
+            raise LogFormatError(path, None, f"frame {missing[0]}: no 'time' (other frames have "
+                                 "one; import with times='index' to number them)")
+        seconds = np.array(stamps, dtype=np.float64) * 1e-3
+        clock = "recorded 'time' (ms) / 1000"
+    labels = np.array([p[2] or "" for p in parsed])
+    logs = []
+    for label in ("left", "right", ""):
+        rows = np.flatnonzero(labels == label)
+        if len(rows):
+            logs += hand_logs(path, fmt=fmt, device=device, layout="openxr26",
+                              times=seconds[rows], joints=joints[rows], frames=rows,
+                              hand=declared, data_hand=label or None, wrist=WRIST_LINE,
+                              split=split, extra={"times_from": clock})
+    return order_logs(logs)
+
+
+def import_webxr(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,
+                 units: str | None = None, times: str = "recorded", rate_hz: float = 60.0
+                 ) -> list[GloveLog]:
+    """Reads WebXR hand joints (25 a frame, or 26 in OpenXR order) into openxr26 joints logs, one
+    per hand and take, left first. units: "mm" (default) or "m"; times: "recorded" (each frame's
+    "time", ms) or "index" (frame k at k / rate_hz s). See the module docstring."""
+    return _import(path, "webxr", "WebXR hand tracking", hand, split, units, times, rate_hz)
+
+
+def import_openxr(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,
+                  units: str | None = None, times: str = "recorded", rate_hz: float = 60.0
+                  ) -> list[GloveLog]:
+    """As import_webxr, for OpenXR (XR_EXT_hand_tracking) recordings of 26 joints a frame (25
+    are taken too, and get the palm inserted)."""
+    return _import(path, "openxr", "OpenXR hand tracking", hand, split, units, times, rate_hz)
