@@ -38,9 +38,11 @@ def geometry_handedness(grids, device_palm_normal=None) -> str | None:
 
 
 def check_handedness(path, grids, handedness: str, frames, *, source: str,
-                     device_palm_normal=None, stacklevel: int = 3) -> int:
+                     device_palm_normal=None, numbered: str = "frame",
+                     stacklevel: int = 3) -> int:
     """Warns HandednessWarning when frames of (n, 5, 5, 3) `grids` show the other hand than
-    `handedness`. frames: (n,) the frames' numbers in the file, as the warning names them;
+    `handedness`. frames: (n,) the frames' numbers in the file, as the warning names them
+    (numbered "frame", or "line" for the lines of a text file);
     source: what `handedness` came from ("declared", "data"), said in the warning. Returns the
     number of disagreeing frames."""
     hands = chirality(grids, device_palm_normal)
@@ -54,6 +56,6 @@ def check_handedness(path, grids, handedness: str, frames, *, source: str,
         cue = "the device's palm normal" if device_palm_normal is not None else "finger curl"
         given = "declared" if source == "declared" else "labelled"
         warnings.warn(f"{path}: hand {given} {handedness}, but the joints of {len(wrong)} of "
-                      f"{decided} frames with a clear chirality ({cue}) are a {other} hand: "
-                      f"frames {shown}{more}", HandednessWarning, stacklevel=stacklevel)
+                      f"{decided} {numbered}s with a clear chirality ({cue}) are a {other} hand: "
+                      f"{numbered}s {shown}{more}", HandednessWarning, stacklevel=stacklevel)
     return len(wrong)

@@ -73,33 +73,40 @@ def _median_rate(times: np.ndarray) -> float | None:
 
 def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames,
               hand: str | None, data_hand: str | None, wrist: str, split: bool,
-              device_palm_normal=None, extra: dict | None = None) -> list[GloveLog]:
+              device_palm_normal=None, extra: dict | None = None,
+              numbered: str = "frame") -> list[GloveLog]:
     """The logs (one per take) of one hand's frames.
 
     times (n,) seconds; joints (n, k, 3) mm in `layout`; frames (n,) the frames' numbers in the
     file, for messages; hand: the user's declared hand or None; data_hand: the file's label or
     None; wrist: the header's "wrist" line; device_palm_normal: (n, 3) or None (the chirality
-    cue). Values that are not finite or beyond the log limits are a LogFormatError naming the
+    cue); numbered: "frame" (frames holds frame numbers) or "line" (line numbers of a text
+    file). Values that are not finite or beyond the log limits are a LogFormatError naming the
     frame; with split False a time that steps back is one too.
     """
+    def error(index: int, reason: str) -> LogFormatError:
+        number = int(frames[index])
+        if numbered == "line":
+            return LogFormatError(path, number, reason)
+        return LogFormatError(path, None, f"frame {number}: {reason}")
+
     check_layout(layout)
     times = np.asarray(times, dtype=np.float64).reshape(-1)
     joints = np.asarray(joints, dtype=np.float64)
     frames = np.asarray(frames)
     bad = ~np.isfinite(joints).all(axis=(1, 2)) | (np.abs(joints) > MAX_COORDINATE).any(axis=(1, 2))
     if bad.any():
-        raise LogFormatError(path, None, f"frame {int(frames[np.argmax(bad)])}: joint coordinates "
-                             f"not finite or beyond ±{MAX_COORDINATE:g} mm")
+        raise error(int(np.argmax(bad)), f"joint coordinates not finite or beyond "
+                    f"±{MAX_COORDINATE:g} mm")
     bad = ~np.isfinite(times) | (np.abs(times) > MAX_TIME)
     if bad.any():
-        raise LogFormatError(path, None, f"frame {int(frames[np.argmax(bad)])}: time "
-                             f"{times[np.argmax(bad)]!r} s is not finite or beyond ±{MAX_TIME:g} s")
+        raise error(int(np.argmax(bad)), f"time {times[np.argmax(bad)]!r} s is not finite or "
+                    f"beyond ±{MAX_TIME:g} s")
     back = np.flatnonzero(np.diff(times) < 0)
     if len(back) and not split:
         k = int(back[0]) + 1
-        raise LogFormatError(path, None, f"frame {int(frames[k])}: time {times[k]!r} s is before "
-                             f"the previous frame's {times[k - 1]!r} s (import with splitting "
-                             "into takes to keep both)")
+        raise error(k, f"time {times[k]!r} s is before the previous {numbered}'s "
+                    f"{times[k - 1]!r} s (import with splitting into takes to keep both)")
     grids = joints_to_grid(joints, layout) if len(joints) else np.zeros((0, 5, 5, 3))
     if hand is not None:
         handedness, source = hand, "declared"
@@ -111,7 +118,8 @@ def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames
         handedness = handedness or "right"
     if source in ("declared", "data"):
         check_handedness(path, grids, handedness, frames, source=source,
-                         device_palm_normal=device_palm_normal, stacklevel=4)
+                         device_palm_normal=device_palm_normal, numbered=numbered,
+                         stacklevel=4)
     header = {"format": FORMAT, "version": VERSION, "kind": "joints", "device": device,
               "joints": joints.shape[1], "layout": layout, "units": "mm",
               "rate_hz": _median_rate(times), "clock": "recording", "calibration": {},

@@ -1,0 +1,245 @@
+"""MediaPipe hand landmarks (21 points, CSV or JSON, image or world coordinates) -> joints logs
+(mediapipe21, mm).
+
+CSV (recognised by a name ending in .csv): a header row, then one row per hand per frame.
+Columns: ``time`` (seconds; time_scale=0.001 for milliseconds), optional ``handedness`` (MediaPipe's
+label "Left"/"Right", any case; empty = not labelled), then ``x0,y0,z0,x1,...,z20`` (landmark k's
+coordinates); other columns (a ``score``, a frame number) are ignored. Two hands in one frame are
+two rows with the same time. Lines starting with '#' are comments.
+
+JSON: a list of frames, or an object with a "frames" list (and optionally "image_size": [W, H]).
+A frame is the Tasks API HandLandmarkerResult as its JSON and Python forms name it:
+``handedness`` (or ``handednesses``) [[{"categoryName" (or "category_name"), "score"}], ...] one
+list per hand; ``landmarks`` (or ``hand_landmarks``) [[{"x", "y", "z"} x 21], ...] image
+coordinates; ``worldLandmarks`` (or ``hand_world_landmarks``) the same in metres; the time as
+``timestamp_ms`` / ``timestampMs`` (ms) or ``time`` (s). A frame without a time is frame k at
+k / rate_hz s; a frame without a hand is skipped and counted (``frames_without_hand``).
+
+Coordinates: "world" (MediaPipe's world landmarks: metres about the hand's centre) are scaled to
+mm. "image" landmarks (x, y normalised to the image's width and height, z depth relative to the
+wrist in about the width's scale) need image_size=(W, H): they become pixels (x W, y H, z W) and
+then mm with one scale per hand for the whole recording, the one that makes the median
+wrist-to-middle-knuckle length of that hand's frames the average adult's (`hand.BONES_MM` middle metacarpal, 64.6 mm,
+or hand_length_mm). Both are x right, y down, z away from the camera: a right-handed frame, so
+chirality survives. JSON takes world landmarks where a frame has them (coordinates=None).
+
+Left and right (the `mirrored` option). MediaPipe labels a hand assuming the image was mirrored
+(a selfie camera's view flipped): a real right hand, which a mirrored image shows as a left one,
+is labelled "Right". mirrored=True (default, MediaPipe's own assumption): the label is the hand,
+and the landmarks, mirrored like the image, are flipped back (x -> -x) so that their geometry is
+that hand. mirrored=False (a camera image as taken, e.g. photos): the landmarks are the real
+geometry and the label is the other hand. Either way the label is then checked against the
+landmarks' chirality (finger curl), which catches a wrong choice on curled hands.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+
+from ..hand import BONES_MM
+from .format import GloveLog, LogFormatError
+from .joints_import import HANDS, check_hand, hand_logs, load_json, order_logs
+
+__all__ = ["WRIST_LINE", "import_mediapipe"]
+
+WRIST_LINE = ("MediaPipe's wrist landmark 0 as given; column 0 2/3 of the way from it to each "
+              "finger's MCP landmark (thumb: CMC, landmark 1)")
+_LANDMARKS = 21
+_COLUMNS = [f"{axis}{k}" for k in range(_LANDMARKS) for axis in "xyz"]
+_OTHER = {"left": "right", "right": "left"}
+
+
+def _label(path, where: str, text) -> str | None:
+    if text in (None, ""):
+        return None
+    name = str(text).strip().lower()
+    if name not in HANDS:
+        raise LogFormatError(path, None, f"{where}: handedness: expected 'Left' or 'Right', got "
+                             f"{str(text)[:40]!r}")
+    return name
+
+
+def _read_csv(path, time_scale: float) -> tuple:
+    """(times (n,), points (n, 21, 3), labels [n], row line numbers (n,)) of a landmark CSV."""
+    with open(path, newline="", encoding="utf-8-sig") as handle:
+        reader = csv.reader(line for line in handle if not line.lstrip().startswith("#"))
+        try:
+            names = [name.strip() for name in next(reader)]
+        except StopIteration:
+            raise LogFormatError(path, None, "no header row") from None
+        except csv.Error as exc:
+            raise LogFormatError(path, 1, f"not valid CSV: {exc}") from None
+        missing = [c for c in ["time", *_COLUMNS] if c not in names]
+        if missing:
+            raise LogFormatError(path, 1, f"columns not in the header: {', '.join(missing[:6])}"
+                                 f"{' ...' if len(missing) > 6 else ''} (expected time, "
+                                 "handedness (optional), x0, y0, z0, ..., z20)")
+        wanted = [names.index(c) for c in ["time", *_COLUMNS]]
+        hand_i = names.index("handedness") if "handedness" in names else None
+        cells, labels, lines = [], [], []
+        try:
+            for row in reader:
+                if not any(cell.strip() for cell in row):
+                    continue
+                if len(row) < len(names):
+                    raise LogFormatError(path, reader.line_num, f"{len(row)} columns, the header "
+                                         f"has {len(names)}")
+                cells.append([row[i] for i in wanted])
+                labels.append(_label(path, f"line {reader.line_num}", row[hand_i])
+                              if hand_i is not None else None)
+                lines.append(reader.line_num)
+        except csv.Error as exc:
+            raise LogFormatError(path, reader.line_num, f"not valid CSV: {exc}") from None
+    try:
+        values = np.array(cells, dtype=np.float64).reshape(-1, 1 + 3 * _LANDMARKS)
+    except ValueError:
+        for row, line in zip(cells, lines):
+            for name, text in zip(["time", *_COLUMNS], row):
+                try:
+                    float(text)
+                except ValueError:
+                    raise LogFormatError(path, line, f"column {name!r}: expected a number, got "
+                                         f"{text[:40]!r}") from None
+        raise
+    bad = ~np.isfinite(values)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise LogFormatError(path, lines[r], f"column {(['time', *_COLUMNS])[c]!r}: not finite")
+    return (values[:, 0] * time_scale, values[:, 1:].reshape(-1, _LANDMARKS, 3), labels,
+            np.array(lines))
+
+
+def _hand_points(path, k: int, hand: int, value, what: str) -> np.ndarray:
+    ok = isinstance(value, list) and len(value) == _LANDMARKS and all(
+        isinstance(p, dict) and all(isinstance(p.get(a), (int, float))
+                                    and not isinstance(p.get(a), bool) for a in "xyz")
+        for p in value)
+    if not ok:
+        raise LogFormatError(path, None, f"frame {k}: {what}[{hand}]: expected {_LANDMARKS} "
+                             f"landmarks {{x, y, z}}, got {str(value)[:60]}")
+    return np.array([[p["x"], p["y"], p["z"]] for p in value], dtype=np.float64)
+
+
+def _first(frame: dict, *keys):
+    return next((frame[key] for key in keys if key in frame), None)
+
+
+def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
+    """(times, points, labels, frame numbers, coordinates, frames without a hand, image size)."""
+    value = load_json(path)
+    frames, size = value, None
+    if isinstance(value, dict):
+        frames, size = value.get("frames"), value.get("image_size")
+    if not isinstance(frames, list):
+        raise LogFormatError(path, None, "expected a list of frames (or an object with a "
+                             "'frames' list)")
+    times, points, labels, numbers, kinds = [], [], [], [], set()
+    without = 0
+    for k, frame in enumerate(frames):
+        if not isinstance(frame, dict):
+            raise LogFormatError(path, None, f"frame {k}: expected an object")
+        image = _first(frame, "landmarks", "hand_landmarks") or []
+        world = _first(frame, "worldLandmarks", "hand_world_landmarks") or []
+        use = coordinates or ("world" if world else "image")
+        hands = world if use == "world" else image
+        what = "worldLandmarks" if use == "world" else "landmarks"
+        if not hands:
+            without += 1
+            continue
+        kinds.add(use)
+        stamp, scale = _first(frame, "timestamp_ms", "timestampMs"), 1e-3
+        if stamp is None:
+            stamp, scale = frame.get("time"), 1.0
+        if stamp is None:
+            stamp, scale = k, 1.0 / rate_hz
+        if isinstance(stamp, bool) or not isinstance(stamp, (int, float)):
+            raise LogFormatError(path, None, f"frame {k}: time: expected a number, got "
+                                 f"{str(stamp)[:40]}")
+        categories = _first(frame, "handedness", "handednesses") or []
+        for h, landmarks in enumerate(hands):
+            label = None
+            if h < len(categories) and categories[h]:
+                best = categories[h][0] if isinstance(categories[h], list) else categories[h]
+                label = _label(path, f"frame {k}", _first(best, "categoryName", "category_name")
+                               if isinstance(best, dict) else best)
+            points.append(_hand_points(path, k, h, landmarks, what))
+            times.append(stamp * scale)
+            labels.append(label)
+            numbers.append(k)
+    if len(kinds) > 1:
+        raise LogFormatError(path, None, "some frames have world landmarks and some only image "
+                             "landmarks: choose coordinates='image' to use image landmarks")
+    return (np.array(times, dtype=np.float64), np.array(points).reshape(-1, _LANDMARKS, 3),
+            labels, np.array(numbers), kinds.pop() if kinds else coordinates, without, size)
+
+
+def _to_mm(path, points: np.ndarray, coordinates: str, image_size, hand_length_mm: float
+           ) -> np.ndarray:
+    if coordinates == "world":
+        return points * 1000.0
+    try:
+        width, height = (float(v) for v in image_size)
+        if not (width > 0 and height > 0 and np.isfinite(width * height)):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise LogFormatError(path, None, f"image coordinates need image_size=(width, height) in "
+                             f"pixels, got {image_size!r}") from None
+    pixels = points * [width, height, width]
+    length = np.median(np.linalg.norm(pixels[:, 9] - pixels[:, 0], axis=-1))
+    if not length > 0:
+        raise LogFormatError(path, None, "image landmarks: the wrist and the middle knuckle "
+                             "coincide, no hand size to scale by")
+    return pixels * (hand_length_mm / length)
+
+
+def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,
+                     coordinates: str | None = None, image_size=None, mirrored: bool = True,
+                     hand_length_mm: float = BONES_MM["middle"][0], time_scale: float = 1.0,
+                     rate_hz: float = 30.0) -> list[GloveLog]:
+    """Reads MediaPipe hand landmarks into mediapipe21 joints logs (mm), one per hand and take,
+    left first. coordinates: "world" or "image" (CSV default "world"; JSON: world landmarks where
+    present); image_size (W, H) pixels for image coordinates; mirrored: whether the images were
+    mirrored (MediaPipe's assumption, default True); hand_length_mm: the wrist-to-middle-MCP
+    length image landmarks are scaled to; time_scale: CSV times to seconds; rate_hz: the rate of
+    JSON frames without a time. See the module docstring."""
+    declared = check_hand(hand)
+    if coordinates not in (None, "world", "image"):
+        raise ValueError(f"coordinates: expected 'world', 'image' or None, got {coordinates!r}")
+    for name, number in (("hand_length_mm", hand_length_mm), ("time_scale", time_scale),
+                         ("rate_hz", rate_hz)):
+        if isinstance(number, bool) or not isinstance(number, (int, float)) or \
+                not (np.isfinite(number) and number > 0):
+            raise ValueError(f"{name}: expected a number > 0, got {number!r}")
+    without = 0
+    if os.fspath(path).lower().endswith(".csv"):
+        times, points, labels, numbers = _read_csv(path, time_scale)
+        coordinates = coordinates or "world"
+        what = "line"
+    else:
+        times, points, labels, numbers, coordinates, without, size = _read_json(
+            path, coordinates, rate_hz)
+        image_size = image_size if image_size is not None else size
+        what = "frame"
+    if not len(times):
+        raise LogFormatError(path, None, "no hand landmarks in the file")
+    if not mirrored:
+        labels = [_OTHER[label] if label else None for label in labels]
+    labels = np.array([label or "" for label in labels])
+    logs = []
+    for label in ("left", "right", ""):
+        rows = np.flatnonzero(labels == label)
+        if len(rows):
+            joints = _to_mm(path, points[rows], coordinates, image_size, hand_length_mm)
+            if mirrored:
+                joints[..., 0] *= -1.0
+            logs += hand_logs(path, fmt="mediapipe", device="MediaPipe Hands", layout="mediapipe21",
+                              times=times[rows], joints=joints, frames=numbers[rows],
+                              hand=declared, data_hand=label or None, wrist=WRIST_LINE,
+                              split=split, extra={"coordinates": coordinates,
+                                                  "mirrored": bool(mirrored),
+                                                  "frames_without_hand": without},
+                              numbered=what)
+    return order_logs(logs)
