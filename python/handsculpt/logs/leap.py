@@ -136,7 +136,7 @@ def import_leap(path: str | os.PathLike, *, hand: str | None = None, split: bool
             if kind in seen:
                 continue
             seen.add(kind)
-            rows[kind].append((k, stamp * 1e-6, *_hand_frame(path, k, h, frame.get("pointables")
+            rows[kind].append((k, stamp / 1e6, *_hand_frame(path, k, h, frame.get("pointables")
                                                              or [])))
     logs = []
     for kind, hand_rows in rows.items():
