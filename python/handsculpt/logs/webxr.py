@@ -122,7 +122,7 @@ def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: s
         if missing:
             raise LogFormatError(path, None, f"frame {missing[0]}: no 'time' (other frames have "
                                  "one; import with times='index' to number them)")
-        seconds = np.array(stamps, dtype=np.float64) * 1e-3
+        seconds = np.array(stamps, dtype=np.float64) / 1000.0
         clock = "recorded 'time' (ms) / 1000"
     labels = np.array([p[2] or "" for p in parsed])
     logs = []
