@@ -29,7 +29,9 @@ is labelled "Right". mirrored=True (default, MediaPipe's own assumption): the la
 and the landmarks, mirrored like the image, are flipped back (x -> -x) so that their geometry is
 that hand. mirrored=False (a camera image as taken, e.g. photos): the landmarks are the real
 geometry and the label is the other hand. Either way the label is then checked against the
-landmarks' chirality (finger curl), which catches a wrong choice on curled hands.
+landmarks' chirality (finger curl): that catches a hand MediaPipe labelled wrongly, not a wrong
+choice of `mirrored`, which no geometry can see (a mirrored right hand is a left hand in every
+way; only the user knows whether the camera flipped its image).
 """
 
 from __future__ import annotations
