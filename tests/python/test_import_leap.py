@@ -11,7 +11,7 @@ import pytest
 
 from handsculpt.handedness import palm_normal
 from handsculpt.joint_layouts import joints_to_grid
-from handsculpt.logs import LogFormatError
+from handsculpt.logs import LogFormatError, read_log, write_log
 from handsculpt.logs.handedness_check import HandednessWarning
 from handsculpt.logs.leap import import_leap, read_leap_json
 from handsculpt.logs.lzstring import LZStringError, decompress_from_base64
@@ -163,3 +163,14 @@ def test_bad_input_is_a_clear_error(tmp_path):
         import_leap(junk)
     with pytest.raises(ValueError, match="hand: expected"):
         import_leap(junk, hand="both")
+
+
+def test_an_imported_recording_writes_and_reads_back_unchanged(tmp_path):
+    (log,) = import_leap(FILES[-1])
+    write_log(log, tmp_path / "wave.hslog.gz")
+    back = read_log(tmp_path / "wave.hslog.gz")
+    np.testing.assert_array_equal(back.joints, log.joints)
+    np.testing.assert_array_equal(back.times, log.times)
+    for key in ("source", "hand_model", "handedness_source", "wrist", "take", "takes",
+                "frames_without_hand", "layout", "units"):
+        assert back.header[key] == log.header[key]
