@@ -153,6 +153,8 @@ def test_bad_input_is_a_clear_error(tmp_path):
         import_leap(_write(tmp_path, [_frame(0, [(hand, broken)])]))
     with pytest.raises(LogFormatError, match="frame 0: hand 'type'"):
         import_leap(_write(tmp_path, [_frame(0, [({**hand, "type": "both"}, pointables)])]))
+    with pytest.raises(LogFormatError, match="frame 0: joint coordinates not finite"):
+        import_leap(_write(tmp_path, [_frame(0, [({**hand, "direction": [0, 0, 0]}, pointables)])]))
     with pytest.raises(LogFormatError, match="no frame with a hand"):
         import_leap(_write(tmp_path, [_frame(0, [])]))
     with pytest.raises(LogFormatError, match="packed playback frames"):

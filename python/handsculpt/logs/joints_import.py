@@ -100,13 +100,13 @@ def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames
                     f"±{MAX_COORDINATE:g} mm")
     bad = ~np.isfinite(times) | (np.abs(times) > MAX_TIME)
     if bad.any():
-        raise error(int(np.argmax(bad)), f"time {times[np.argmax(bad)]!r} s is not finite or "
-                    f"beyond ±{MAX_TIME:g} s")
+        k = int(np.argmax(bad))
+        raise error(k, f"time {float(times[k])!r} s is not finite or beyond ±{MAX_TIME:g} s")
     back = np.flatnonzero(np.diff(times) < 0)
     if len(back) and not split:
         k = int(back[0]) + 1
-        raise error(k, f"time {times[k]!r} s is before the previous {numbered}'s "
-                    f"{times[k - 1]!r} s (import with splitting into takes to keep both)")
+        raise error(k, f"time {float(times[k])!r} s is before the previous {numbered}'s "
+                    f"{float(times[k - 1])!r} s (import with splitting into takes to keep both)")
     grids = joints_to_grid(joints, layout) if len(joints) else np.zeros((0, 5, 5, 3))
     if hand is not None:
         handedness, source = hand, "declared"

@@ -68,7 +68,8 @@ def estimate_wrist(direction, middle_finger) -> np.ndarray:
     """(n, 3) wrists from palm directions (n, 3) and the middle finger's mcp, pip, dip, tip
     (n, 4, 3), as the module docstring says."""
     d = np.asarray(direction, np.float64)
-    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):    # a zero direction: NaN, refused later
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     finger = np.asarray(middle_finger, np.float64)
     length = np.linalg.norm(np.diff(finger, axis=1), axis=-1).sum(axis=1)
     return finger[:, 0] - (METACARPAL_RATIO * length)[:, None] * d
@@ -126,13 +127,13 @@ def import_leap(path: str | os.PathLike, *, hand: str | None = None, split: bool
         stamp = frame.get("timestamp")
         if isinstance(stamp, bool) or not isinstance(stamp, (int, float)):
             raise LogFormatError(path, None, f"frame {k}: 'timestamp': expected a number (µs), "
-                                 f"got {stamp!r}")
+                                 f"got {str(stamp)[:40]}")
         seen = set()
         for h in hands:
             kind = h.get("type") if isinstance(h, dict) else None
             if kind not in HANDS:
                 raise LogFormatError(path, None, f"frame {k}: hand 'type': expected 'left' or "
-                                     f"'right', got {kind!r}")
+                                     f"'right', got {str(kind)[:40]!r}")
             if kind in seen:
                 continue
             seen.add(kind)
