@@ -4,6 +4,7 @@ label convention) on synthetic recordings of the hand model with known answers."
 import csv
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +143,43 @@ def test_a_clock_that_restarts_and_bad_cells(tmp_path):
         import_mediapipe(_write_csv(tmp_path / "empty.csv", []))
     with pytest.raises(ValueError, match="coordinates: expected"):
         import_mediapipe(path, coordinates="pixels")
+
+
+# MediaPipe's own output on the eight shared hand photos (see the file's "source"): real hands
+# with MediaPipe's labels, which assume a mirrored image.
+PHOTOS = Path(__file__).with_name("data") / "mediapipe-hand-photos.json"
+
+
+@pytest.mark.parametrize("coordinates", ["world", "image"])
+def test_real_landmarks_of_the_shared_photos_agree_with_their_labels_either_way(coordinates):
+    frames = json.loads(PHOTOS.read_text())["frames"]
+    labels = [f["handedness"][0][0]["categoryName"].lower() for f in frames]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")       # geometry and labels agree under both conventions
+        as_taken = import_mediapipe(PHOTOS, mirrored=False, coordinates=coordinates)
+        selfie = import_mediapipe(PHOTOS, coordinates=coordinates)
+    # Photos as taken: each hand is the other one than MediaPipe's label.
+    for log in as_taken:
+        side = log.header["hand_model"]["handedness"]
+        assert all(labels[int(t)] != side for t in log.times)
+        assert log.header["coordinates"] == coordinates
+    assert [len(log) for log in as_taken] == [4, 4]
+    # Taken as mirrored, the same joints come back mirrored, the hand the label.
+    for a, b in zip(as_taken, selfie[::-1]):
+        np.testing.assert_array_equal(a.times, b.times)
+        np.testing.assert_allclose(a.joints * MIRROR, b.joints)
+    world = import_mediapipe(PHOTOS, mirrored=False)
+    knuckle = np.concatenate([np.linalg.norm(log.joints[:, 9] - log.joints[:, 0], axis=-1)
+                              for log in world])
+    assert ((knuckle > 60) & (knuckle < 110)).all()          # world landmarks: real sizes, mm
+
+
+def test_a_real_photo_mislabelled_warns_naming_its_frame(tmp_path):
+    data = json.loads(PHOTOS.read_text())
+    category = data["frames"][6]["handedness"][0][0]
+    category["categoryName"] = "Right" if category["categoryName"] == "Left" else "Left"
+    path = tmp_path / "mislabelled.json"
+    path.write_text(json.dumps(data))
+    with pytest.warns(HandednessWarning, match=r"mislabelled\.json: hand labelled .* 1 of \d "
+                      r"frames .*: frames 6$"):
+        import_mediapipe(path, mirrored=False)

@@ -7,7 +7,8 @@ label "Left"/"Right", any case; empty = not labelled), then ``x0,y0,z0,x1,...,z2
 coordinates); other columns (a ``score``, a frame number) are ignored. Two hands in one frame are
 two rows with the same time. Lines starting with '#' are comments.
 
-JSON: a list of frames, or an object with a "frames" list (and optionally "image_size": [W, H]).
+JSON: a list of frames, or an object with a "frames" list (and optionally "image_size": [W, H],
+which a frame's own "image_size" overrides: photos of several sizes).
 A frame is the Tasks API HandLandmarkerResult as its JSON and Python forms name it:
 ``handedness`` (or ``handednesses``) [[{"categoryName" (or "category_name"), "score"}], ...] one
 list per hand; ``landmarks`` (or ``hand_landmarks``) [[{"x", "y", "z"} x 21], ...] image
@@ -130,7 +131,8 @@ def _first(frame: dict, *keys):
 
 
 def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
-    """(times, points, labels, frame numbers, coordinates, frames without a hand, image size)."""
+    """(times, points, labels, frame numbers, coordinates, frames without a hand, image sizes
+    (one per hand found, None where the file gives none))."""
     value = load_json(path)
     frames, size = value, None
     if isinstance(value, dict):
@@ -138,7 +140,7 @@ def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
     if not isinstance(frames, list):
         raise LogFormatError(path, None, "expected a list of frames (or an object with a "
                              "'frames' list)")
-    times, points, labels, numbers, kinds = [], [], [], [], set()
+    times, points, labels, numbers, sizes, kinds = [], [], [], [], [], set()
     without = 0
     for k, frame in enumerate(frames):
         if not isinstance(frame, dict):
@@ -171,25 +173,36 @@ def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
             times.append(stamp * scale)
             labels.append(label)
             numbers.append(k)
+            sizes.append(frame.get("image_size", size))
     if len(kinds) > 1:
         raise LogFormatError(path, None, "some frames have world landmarks and some only image "
                              "landmarks: choose coordinates='image' to use image landmarks")
     return (np.array(times, dtype=np.float64), np.array(points).reshape(-1, _LANDMARKS, 3),
-            labels, np.array(numbers), kinds.pop() if kinds else coordinates, without, size)
+            labels, np.array(numbers), kinds.pop() if kinds else coordinates, without, sizes)
 
 
-def _to_mm(path, points: np.ndarray, coordinates: str, image_size, hand_length_mm: float
-           ) -> np.ndarray:
+def _image_sizes(path, sizes: list, numbers: np.ndarray, what: str) -> np.ndarray:
+    """(n, 2) widths and heights, each a positive finite pair, else a LogFormatError naming the
+    first frame without one."""
+    out = np.zeros((len(sizes), 2))
+    for i, size in enumerate(sizes):
+        try:
+            width, height = (float(v) for v in size)
+            if not (width > 0 and height > 0 and np.isfinite(width * height)):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise LogFormatError(path, None, f"{what} {int(numbers[i])}: image coordinates need "
+                                 f"image_size=(width, height) in pixels, got {str(size)[:40]}"
+                                 ) from None
+        out[i] = width, height
+    return out
+
+
+def _to_mm(path, points: np.ndarray, coordinates: str, sizes: np.ndarray | None,
+           hand_length_mm: float) -> np.ndarray:
     if coordinates == "world":
         return points * 1000.0
-    try:
-        width, height = (float(v) for v in image_size)
-        if not (width > 0 and height > 0 and np.isfinite(width * height)):
-            raise ValueError
-    except (TypeError, ValueError):
-        raise LogFormatError(path, None, f"image coordinates need image_size=(width, height) in "
-                             f"pixels, got {image_size!r}") from None
-    pixels = points * [width, height, width]
+    pixels = points * sizes[:, [0, 1, 0]][:, None, :]
     length = np.median(np.linalg.norm(pixels[:, 9] - pixels[:, 0], axis=-1))
     if not length > 0:
         raise LogFormatError(path, None, "image landmarks: the wrist and the middle knuckle "
@@ -203,7 +216,7 @@ def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split:
                      rate_hz: float = 30.0) -> list[GloveLog]:
     """Reads MediaPipe hand landmarks into mediapipe21 joints logs (mm), one per hand and take,
     left first. coordinates: "world" or "image" (CSV default "world"; JSON: world landmarks where
-    present); image_size (W, H) pixels for image coordinates; mirrored: whether the images were
+    present); image_size (W, H) pixels for image coordinates (default: the JSON's); mirrored: whether the images were
     mirrored (MediaPipe's assumption, default True); hand_length_mm: the wrist-to-middle-MCP
     length image landmarks are scaled to; time_scale: CSV times to seconds; rate_hz: the rate of
     JSON frames without a time. See the module docstring."""
@@ -219,14 +232,16 @@ def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split:
     if os.fspath(path).lower().endswith(".csv"):
         times, points, labels, numbers = _read_csv(path, time_scale)
         coordinates = coordinates or "world"
-        what = "line"
+        what, sizes = "line", [image_size] * len(times)
     else:
-        times, points, labels, numbers, coordinates, without, size = _read_json(
+        times, points, labels, numbers, coordinates, without, sizes = _read_json(
             path, coordinates, rate_hz)
-        image_size = image_size if image_size is not None else size
         what = "frame"
+        if image_size is not None:
+            sizes = [image_size] * len(times)
     if not len(times):
         raise LogFormatError(path, None, "no hand landmarks in the file")
+    sizes = _image_sizes(path, sizes, numbers, what) if coordinates == "image" else None
     if not mirrored:
         labels = [_OTHER[label] if label else None for label in labels]
     labels = np.array([label or "" for label in labels])
@@ -234,7 +249,8 @@ def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split:
     for label in ("left", "right", ""):
         rows = np.flatnonzero(labels == label)
         if len(rows):
-            joints = _to_mm(path, points[rows], coordinates, image_size, hand_length_mm)
+            joints = _to_mm(path, points[rows], coordinates,
+                            None if sizes is None else sizes[rows], hand_length_mm)
             if mirrored:
                 joints[..., 0] *= -1.0
             logs += hand_logs(path, fmt="mediapipe", device="MediaPipe Hands", layout="mediapipe21",
