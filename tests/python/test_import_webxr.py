@@ -105,6 +105,12 @@ def test_two_hands_in_one_file_give_a_log_each_left_first(tmp_path):
     logs = import_webxr(path)
     assert [log.header["hand_model"]["handedness"] for log in logs] == ["left", "right"]
     np.testing.assert_allclose(logs[0].times, [0.01, 0.03])
+    # A frame whose label is missing joins the hand its joints show, in file order.
+    frames.insert(2, {"time": 15, "jointPositions": webxr25(joints21("left", "fist")).tolist()})
+    path.write_text(json.dumps(frames))
+    logs = import_webxr(path)
+    assert [len(log) for log in logs] == [3, 2]
+    np.testing.assert_allclose(logs[0].times, [0.01, 0.015, 0.03])
 
 
 @pytest.mark.parametrize("content, message", [

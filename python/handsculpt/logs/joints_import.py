@@ -21,7 +21,8 @@ from .format import FORMAT, MAX_TIME, VERSION, GloveLog, LogFormatError
 from .handedness_check import check_handedness, geometry_handedness
 from .takes import split_takes
 
-__all__ = ["HANDS", "check_hand", "hand_logs", "load_json", "number_list", "order_logs"]
+__all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
+           "order_logs"]
 
 HANDS = ("left", "right")
 
@@ -130,8 +131,23 @@ def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames
     return split_takes(log)
 
 
+def label_groups(labels, joints, layout: str) -> list[tuple[str | None, np.ndarray]]:
+    """[(label, rows)]: the rows of each hand label ("left", "right"), then the unlabelled ones
+    (label None), each in file order. Unlabelled rows (None or "") join the labelled hand that
+    the majority chirality of their joints (n, k, 3) shows, where the file has that hand, so a
+    hand whose label comes and goes stays one log."""
+    labels = np.array([label or "" for label in labels], dtype="<U5")
+    loose = np.flatnonzero(labels == "")
+    if len(loose) and len(loose) < len(labels):
+        guess = geometry_handedness(joints_to_grid(np.asarray(joints)[loose], layout))
+        if guess is not None and (labels == guess).any():
+            labels[loose] = guess
+    groups = [(label, np.flatnonzero(labels == label)) for label in HANDS]
+    groups.append((None, np.flatnonzero(labels == "")))
+    return [(label, rows) for label, rows in groups if len(rows)]
+
+
 def order_logs(logs: list[GloveLog]) -> list[GloveLog]:
-    """Logs ordered by hand (left first) then take, as the importer interface returns them;
-    the sort is stable, so logs of one hand keep their order."""
-    return sorted(logs, key=lambda log: (log.header["hand_model"]["handedness"] != "left",
-                                         log.header.get("take", 1)))
+    """Logs ordered by hand, left first, as the importer interface returns them; the sort is
+    stable, so the logs of one hand keep their order (by group, then take)."""
+    return sorted(logs, key=lambda log: log.header["hand_model"]["handedness"] != "left")

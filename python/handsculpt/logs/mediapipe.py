@@ -44,7 +44,7 @@ import numpy as np
 
 from ..hand import BONES_MM
 from .format import GloveLog, LogFormatError
-from .joints_import import HANDS, check_hand, hand_logs, load_json, order_logs
+from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["WRIST_LINE", "import_mediapipe"]
 
@@ -244,20 +244,16 @@ def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split:
     sizes = _image_sizes(path, sizes, numbers, what) if coordinates == "image" else None
     if not mirrored:
         labels = [_OTHER[label] if label else None for label in labels]
-    labels = np.array([label or "" for label in labels])
+    # The geometry as the importer keeps it (mirrored images flipped back); scale does not
+    # change chirality, so the grouping can look at it before scaling.
+    flip = np.array([-1.0 if mirrored else 1.0, 1.0, 1.0])
     logs = []
-    for label in ("left", "right", ""):
-        rows = np.flatnonzero(labels == label)
-        if len(rows):
-            joints = _to_mm(path, points[rows], coordinates,
-                            None if sizes is None else sizes[rows], hand_length_mm)
-            if mirrored:
-                joints[..., 0] *= -1.0
-            logs += hand_logs(path, fmt="mediapipe", device="MediaPipe Hands", layout="mediapipe21",
-                              times=times[rows], joints=joints, frames=numbers[rows],
-                              hand=declared, data_hand=label or None, wrist=WRIST_LINE,
-                              split=split, extra={"coordinates": coordinates,
-                                                  "mirrored": bool(mirrored),
-                                                  "frames_without_hand": without},
-                              numbered=what)
+    for label, rows in label_groups(labels, points * flip, "mediapipe21"):
+        joints = _to_mm(path, points[rows], coordinates, None if sizes is None else sizes[rows],
+                        hand_length_mm) * flip
+        logs += hand_logs(path, fmt="mediapipe", device="MediaPipe Hands", layout="mediapipe21",
+                          times=times[rows], joints=joints, frames=numbers[rows], hand=declared,
+                          data_hand=label, wrist=WRIST_LINE, split=split, numbered=what,
+                          extra={"coordinates": coordinates, "mirrored": bool(mirrored),
+                                 "frames_without_hand": without})
     return order_logs(logs)

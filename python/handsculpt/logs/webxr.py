@@ -21,7 +21,8 @@ Units: millimetres as handy.js stores them, or units="m" (WebXR's native metres;
 "units" says it too). 25 joints are mapped onto openxr26 by inserting OpenXR's palm joint: the
 midpoint of the middle finger's metacarpal and proximal joints (the centre of the middle
 metacarpal bone, as XR_EXT_hand_tracking defines it). Frames are grouped per hand label, one log
-per hand and take; unlabelled frames take the declared hand or their chirality (finger curl).
+per hand and take; unlabelled frames join the labelled hand their chirality (finger curl) shows,
+or else form a log of their own, whose hand is the declared one or their chirality.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import os
 import numpy as np
 
 from .format import GloveLog, LogFormatError
-from .joints_import import HANDS, check_hand, hand_logs, load_json, order_logs
+from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["WRIST_LINE", "import_openxr", "import_webxr", "webxr_to_openxr"]
 
@@ -124,15 +125,11 @@ def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: s
                                  "one; import with times='index' to number them)")
         seconds = np.array(stamps, dtype=np.float64) / 1000.0
         clock = "recorded 'time' (ms) / 1000"
-    labels = np.array([p[2] or "" for p in parsed])
     logs = []
-    for label in ("left", "right", ""):
-        rows = np.flatnonzero(labels == label)
-        if len(rows):
-            logs += hand_logs(path, fmt=fmt, device=device, layout="openxr26",
-                              times=seconds[rows], joints=joints[rows], frames=rows,
-                              hand=declared, data_hand=label or None, wrist=WRIST_LINE,
-                              split=split, extra={"times_from": clock})
+    for label, rows in label_groups([p[2] for p in parsed], joints, "openxr26"):
+        logs += hand_logs(path, fmt=fmt, device=device, layout="openxr26", times=seconds[rows],
+                          joints=joints[rows], frames=rows, hand=declared, data_hand=label,
+                          wrist=WRIST_LINE, split=split, extra={"times_from": clock})
     return order_logs(logs)
 
 
