@@ -11,7 +11,7 @@ import pytest
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError
 from handsculpt.logs.handedness_check import HandednessWarning
-from handsculpt.logs.webxr import import_openxr, import_webxr, webxr_to_openxr
+from handsculpt.logs.webxr import POSE_RATE_HZ, import_openxr, import_webxr, webxr_to_openxr
 from joint_hands import joints21, model_grid, rotation, webxr25
 
 DATA = Path("/work/shared/data/webxr-poses")
@@ -29,7 +29,7 @@ def test_shared_pose_files_give_one_sample_per_pose_in_takes_where_time_steps_ba
     poses = json.loads(path.read_text())
     with warnings.catch_warnings():
         warnings.simplefilter("error")      # the labels agree with the joints' chirality
-        logs = import_webxr(path)
+        logs = import_webxr(path, times="recorded")
     times = np.array([p["time"] for p in poses]) / 1000.0
     steps_back = int((np.diff(times) < 0).sum())
     assert len(logs) == steps_back + 1 and steps_back > 0
@@ -51,6 +51,27 @@ def test_shared_pose_files_give_one_sample_per_pose_in_takes_where_time_steps_ba
     one = import_webxr(path, times="index", rate_hz=2.0)
     assert len(one) == 1 and one[0].header["take"] == 1
     np.testing.assert_allclose(one[0].times, np.arange(55) / 2.0)
+    # By default the poses, taken days apart, are snapshots: one pose a second, one take.
+    (auto,) = import_webxr(path)
+    np.testing.assert_array_equal(auto.times, np.arange(55) / POSE_RATE_HZ)
+    np.testing.assert_array_equal(auto.joints, joints)
+    assert auto.header["times_from"].startswith("frame index / 1 Hz (snapshots")
+
+
+def test_auto_times_keep_a_streamed_recording_and_its_restart(tmp_path):
+    frames = [{"time": t, "handedness": "right", "joints": webxr25(joints21("right", "cup")).tolist()}
+              for t in (1000.0, 1016.7, 1033.3, 10.0, 26.7)]       # 60 Hz, restarting
+    path = tmp_path / "stream.json"
+    path.write_text(json.dumps(frames))
+    logs = import_webxr(path)
+    assert [len(log) for log in logs] == [3, 2]
+    np.testing.assert_allclose(np.concatenate([log.times for log in logs]),
+                               [1.0, 1.0167, 1.0333, 0.01, 0.0267])
+    assert logs[0].header["times_from"] == "recorded 'time' (ms) / 1000"
+    gaps = [{"time": 1000.0 * 5 * k, "joints": frames[0]["joints"]} for k in range(3)]
+    path.write_text(json.dumps(gaps))
+    (log,) = import_webxr(path, rate_hz=4.0)
+    np.testing.assert_allclose(log.times, [0.0, 0.25, 0.5])
 
 
 def test_the_shared_left_poses_declared_right_warn_and_no_split_names_the_frame():
@@ -60,7 +81,7 @@ def test_the_shared_left_poses_declared_right_warn_and_no_split_names_the_frame(
         import_webxr(path, hand="right")
     with pytest.raises(LogFormatError, match=r"poses-left\.json: frame 2: time .* before the "
                        "previous frame's"):
-        import_webxr(path, split=False)
+        import_webxr(path, split=False, times="recorded")
 
 
 def test_a_known_rotation_of_a_known_hand_gives_the_rotated_grid(tmp_path):

@@ -10,12 +10,16 @@ optionally "units", "handedness" for every frame):
   (handy.js "names", "headPosition", ...) are ignored.
 - a bare frame: a list of 25 or 26 points.
 
-Every frame is one sample: a recording of static poses (handy.js: 55 snapshots taken over days) is
-one sample per pose at its recorded time, in file order. Equal times are kept (a log's times may
-repeat); a time before the one of the frame before starts a new take (split=True) or is a
-LogFormatError naming the frame (split=False); times="index" instead places frame k at
-k / rate_hz seconds (one clean take, the recorded times dropped), which is also what frames
-without a "time" get.
+Every frame is one sample, in file order. times="recorded" keeps each frame's "time": equal
+times are kept (a log's times may repeat); a time before the one of the frame before starts a new
+take (split=True) or is a LogFormatError naming the frame (split=False). times="index" places frame
+k at k / rate_hz seconds (one clean take, the recorded times dropped; rate_hz defaults to 60),
+which is also what frames without a "time" get. times="auto" (the default) takes the recorded
+times of a recording, and numbers the frames of a set of snapshots: frames whose median gap
+exceeds SNAPSHOT_GAP_S (no hand tracker streams slower than 1 Hz) are poses taken apart, like
+handy.js's 55 poses taken over days, where the recorded times would make takes of one to 19 poses
+spanning eleven days. Snapshots become one pose a second (POSE_RATE_HZ, or rate_hz if given), so
+a replay moves from each pose to the next in a second; the header's "times_from" says which.
 
 Units: millimetres as handy.js stores them, or units="m" (WebXR's native metres; a top-level
 "units" says it too). 25 joints are mapped onto openxr26 by inserting OpenXR's palm joint: the
@@ -34,7 +38,15 @@ import numpy as np
 from .format import GloveLog, LogFormatError
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
-__all__ = ["WRIST_LINE", "import_openxr", "import_webxr", "webxr_to_openxr"]
+__all__ = ["POSE_RATE_HZ", "SNAPSHOT_GAP_S", "WRIST_LINE", "import_openxr", "import_webxr",
+           "webxr_to_openxr"]
+
+# Frames further apart than this (median gap, s) are snapshots, not a stream (see above).
+SNAPSHOT_GAP_S = 1.0
+# Snapshots in times="auto" become one pose per 1 / POSE_RATE_HZ seconds.
+POSE_RATE_HZ = 1.0
+# times="index" without a rate: a typical hand tracker's.
+INDEX_RATE_HZ = 60.0
 
 WRIST_LINE = ("the tracker's wrist joint as given (handy.js poses: at the origin); column 0 2/3 "
               "of the way from it to each finger's proximal joint (MCP; thumb: its metacarpal "
@@ -92,12 +104,22 @@ def _frame(path, k: int, frame, default_hand: str | None) -> tuple:
     return _points(path, k, frame[key]), time, label and label.lower()
 
 
+def _snapshots(stamps: list) -> bool:
+    """Whether recorded times (ms, None where a frame has none) are snapshots: their median gap
+    between consecutive frames exceeds SNAPSHOT_GAP_S."""
+    known = np.array([t for t in stamps if t is not None], dtype=np.float64)
+    if len(known) < 2:
+        return False
+    return float(np.median(np.abs(np.diff(known)))) / 1000.0 > SNAPSHOT_GAP_S
+
+
 def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: str | None,
-            times: str, rate_hz: float) -> list[GloveLog]:
+            times: str, rate_hz: float | None) -> list[GloveLog]:
     declared = check_hand(hand)
-    if times not in ("recorded", "index"):
-        raise ValueError(f"times: expected 'recorded' or 'index', got {times!r}")
-    if not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz) and rate_hz > 0):
+    if times not in ("auto", "recorded", "index"):
+        raise ValueError(f"times: expected 'auto', 'recorded' or 'index', got {times!r}")
+    if rate_hz is not None and not (isinstance(rate_hz, (int, float)) and np.isfinite(rate_hz)
+                                    and rate_hz > 0):
         raise ValueError(f"rate_hz: expected a number > 0, got {rate_hz!r}")
     value = load_json(path)
     default_hand = None
@@ -115,9 +137,15 @@ def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: s
     parsed = [_frame(path, k, frame, default_hand) for k, frame in enumerate(frames)]
     joints = np.array([p[0] for p in parsed]) * _UNITS[units]
     stamps = [p[1] for p in parsed]
-    if times == "index" or all(t is None for t in stamps):
-        seconds = np.arange(len(parsed)) / float(rate_hz)
-        clock = f"frame index / {rate_hz:g} Hz"
+    if times == "auto" and _snapshots(stamps):
+        rate = POSE_RATE_HZ if rate_hz is None else float(rate_hz)
+        seconds = np.arange(len(parsed)) / rate
+        clock = (f"frame index / {rate:g} Hz (snapshots: the recorded times are over "
+                 f"{SNAPSHOT_GAP_S:g} s apart)")
+    elif times == "index" or all(t is None for t in stamps):
+        rate = INDEX_RATE_HZ if rate_hz is None else float(rate_hz)
+        seconds = np.arange(len(parsed)) / rate
+        clock = f"frame index / {rate:g} Hz"
     else:
         missing = [k for k, t in enumerate(stamps) if t is None]
         if missing:
@@ -134,16 +162,16 @@ def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: s
 
 
 def import_webxr(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,
-                 units: str | None = None, times: str = "recorded", rate_hz: float = 60.0
+                 units: str | None = None, times: str = "auto", rate_hz: float | None = None
                  ) -> list[GloveLog]:
     """Reads WebXR hand joints (25 a frame, or 26 in OpenXR order) into openxr26 joints logs, one
-    per hand and take, left first. units: "mm" (default) or "m"; times: "recorded" (each frame's
-    "time", ms) or "index" (frame k at k / rate_hz s). See the module docstring."""
+    per hand and take, left first. units: "mm" (default) or "m"; times: "auto" (default), "recorded"
+    (each frame's "time", ms) or "index" (frame k at k / rate_hz s). See the module docstring."""
     return _import(path, "webxr", "WebXR hand tracking", hand, split, units, times, rate_hz)
 
 
 def import_openxr(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,
-                  units: str | None = None, times: str = "recorded", rate_hz: float = 60.0
+                  units: str | None = None, times: str = "auto", rate_hz: float | None = None
                   ) -> list[GloveLog]:
     """As import_webxr, for OpenXR (XR_EXT_hand_tracking) recordings of 26 joints a frame (25
     are taken too, and get the palm inserted)."""
