@@ -78,6 +78,7 @@ class GloveLog:
     position: np.ndarray | None = None
     orientation: np.ndarray | None = None
     joints: np.ndarray | None = None
+    angles: np.ndarray | None = None
     has_pose: np.ndarray | None = None
     path: str | None = None
     skipped: int = 0                                        # malformed lines skipped

@@ -1,5 +1,11 @@
-"""Replaying glove logs: Replay plays a GloveLog back by time (interpolated frames, hand grids)
-or by recorded sample."""
+"""Replaying logs: Replay plays a GloveLog back by time (interpolated frames, hand grids) or by
+recorded sample.
+
+Between two samples, each kind of log is interpolated in what it measures: glove logs linearly in
+their raw sensor values (so linearly in the calibrated angles), angle logs linearly in the angles,
+joints logs down their bone chains (`bones`: the wrist linear, each bone's direction by slerp and
+its length linearly, so no finger shrinks while it bends), and the wrist pose of any log by
+position (linear) and orientation (slerp)."""
 
 from __future__ import annotations
 
@@ -12,6 +18,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from ..rotations import IDENTITY, slerp
+from .bones import interpolate_joints
 from .format import GloveLog, LogFormatError
 from .reader import read_log
 
@@ -23,7 +30,8 @@ _FRAME_CHUNK = 1024
 class ReplayFrame:
     """One replayed instant. From `Replay.at` the values are interpolated (raw is float64); from
     `Replay.sample` they are the recorded ones (raw is uint8). None where the log has no such data
-    (or, for the pose, no pose near that time)."""
+    (or, for the pose, no pose near that time): raw for glove logs, angles for angle logs, joints
+    for joints logs, only the pose for tracker logs."""
 
     time: float
     index: int                          # the recorded sample at or before `time`
@@ -31,14 +39,16 @@ class ReplayFrame:
     position: np.ndarray | None         # (3,)
     orientation: np.ndarray | None      # (4,) (w, x, y, z)
     joints: np.ndarray | None           # (k, 3)
+    angles: np.ndarray | None = None    # (22,) degrees, hand.SENSOR_NAMES order
 
 
 class Replay:
     """Plays a GloveLog back: by time (`at`, `frames`, `play`) or by sample (`sample`, iteration).
 
-    Interpolation between the samples around t: sensors, positions and joints linearly,
-    orientation by slerp; times before the first sample or after the last are clamped to it. When
-    only one of the two samples has a pose, its pose is held; when neither has, there is none.
+    Interpolation between the samples around t: sensors, angles and positions linearly, joints
+    down their bone chains (lengths kept, see `bones`), orientation by slerp; times before the
+    first sample or after the last are clamped to it. When only one of the two samples has a
+    pose, its pose is held; when neither has, there is none.
     A cursor (`seek`, `time`) is where iteration and `play` start.
     """
 
@@ -93,11 +103,12 @@ class Replay:
             raw=None if log.raw is None else log.raw[i].copy(),
             position=log.position[i].copy() if pose else None,
             orientation=log.orientation[i].copy() if pose else None,
-            joints=None if log.joints is None else log.joints[i].copy())
+            joints=None if log.joints is None else log.joints[i].copy(),
+            angles=None if log.angles is None else log.angles[i].copy())
 
     def _interpolate(self, ts: np.ndarray) -> dict[str, np.ndarray | None]:
-        """Interpolated arrays for the times ts (m,): time, index, raw, position, orientation,
-        joints (NaN pose rows where there is no pose)."""
+        """Interpolated arrays for the times ts (m,): time, index, raw, angles, position,
+        orientation, joints (NaN pose rows where there is no pose)."""
         times, log = self.times, self.log
         n = len(times)
         ts = np.asarray(ts, dtype=np.float64)
@@ -115,12 +126,14 @@ class Replay:
             shape = (-1,) + (1,) * (a.ndim - 1)
             return a + (b - a) * u.reshape(shape)
 
-        out: dict[str, Any] = {"time": ts, "index": i0, "raw": None, "joints": None,
-                               "position": None, "orientation": None}
+        out: dict[str, Any] = {"time": ts, "index": i0, "raw": None, "angles": None,
+                               "joints": None, "position": None, "orientation": None}
         if log.raw is not None:
             out["raw"] = lerp(log.raw)
+        if log.angles is not None:
+            out["angles"] = lerp(log.angles)
         if log.joints is not None:
-            out["joints"] = lerp(log.joints)
+            out["joints"] = interpolate_joints(log.joints[i0], log.joints[i1], u, log.layout)
         if log.position is not None:
             has0, has1 = log.has_pose[i0], log.has_pose[i1]
             position = lerp(np.nan_to_num(log.position))
@@ -150,7 +163,8 @@ class Replay:
 
         return ReplayFrame(time=float(arrays["time"][j]), index=int(arrays["index"][j]),
                            raw=row("raw"), position=row("position"),
-                           orientation=row("orientation"), joints=row("joints"))
+                           orientation=row("orientation"), joints=row("joints"),
+                           angles=row("angles"))
 
     def at(self, t: float) -> ReplayFrame:
         """The interpolated state at time t (clamped to the log)."""
@@ -182,7 +196,8 @@ class Replay:
                end: float | None = None) -> Iterator[ReplayFrame]:
         """Interpolated frames at start, start + 1/rate_hz, ... up to end (default: the whole log).
 
-        The hook for hand-grid conversion: each frame carries raw sensors, pose and joints.
+        The hook for hand-grid conversion: each frame carries raw sensors or angles or joints,
+        and the pose.
         """
         first, count = self._span(rate_hz, start, end)
         for chunk in range(0, count, _FRAME_CHUNK):
@@ -234,20 +249,30 @@ class Replay:
 
     def grids_at(self, times, *, model=None, calibration=None) -> np.ndarray:
         """(m, 5, 5, 3) hand grids in millimetres at the times (m,), vectorised: glove logs
-        through the calibration and hand model, placed by the wrist pose where there is one (in
-        the hand frame where there is none); joint logs mapped onto the grid."""
+        through the calibration and hand model, angle logs through the hand model, both placed
+        by the wrist pose where there is one (in the hand frame where there is none); joint logs
+        mapped onto the grid. A tracker log has no hand: ValueError."""
         from ..hand import UNIT_MM
         from ..joint_layouts import joints_to_grid
 
+        name, kind = self.log.path or "log", self.log.kind
+        if kind == "tracker":
+            raise ValueError(f"{name}: a tracker log holds wrist poses, no hand: it has no hand "
+                             "grids (Replay.at gives the pose; pair it with a glove, angle or "
+                             "joints log for a hand)")
         arrays = self._interpolate(np.atleast_1d(np.asarray(times, dtype=np.float64)))
         model, calibration = self.hand(model, calibration)
         units = self.log.units
         if units not in UNIT_MM:
-            raise ValueError(f"{self.log.path or 'log'}: units {units!r} are not one of "
-                             f"{', '.join(UNIT_MM)}")
-        if self.log.kind == "joints":
+            raise ValueError(f"{name}: units {units!r} are not one of {', '.join(UNIT_MM)}")
+        if kind == "joints":
             return joints_to_grid(arrays["joints"], self.log.layout) * UNIT_MM[units]
-        angles = calibration.angles(arrays["raw"])
+        if kind == "angles":
+            if arrays["angles"] is None:
+                raise ValueError(f"{name}: an angle log without angles")
+            angles = arrays["angles"]
+        else:
+            angles = calibration.angles(arrays["raw"])
         grids = model.grid(angles)
         position, orientation = arrays["position"], arrays["orientation"]
         if position is not None:
