@@ -4,26 +4,34 @@ joints log.
 Linear interpolation of joint positions shortens a finger that bends between two samples (the
 chord of an arc is shorter than the arc: a finger curling 90° at each joint loses half its
 length half way). Here each layout's joints form chains from a root (the wrist), and between
-two samples
+two samples, at the fraction u of the way:
 
 - a root moves linearly in position;
-- each bone (a joint minus its parent) turns from its direction in the first sample towards its
-  direction in the second by the fraction u of the rotation that takes one to the other (the
-  shortest one, about the axis perpendicular to both: slerp of the directions);
+- each bone (a joint minus its parent) turns by the fraction u of the rotation that takes its
+  direction in the first sample to its direction in the second, both seen from its parent bone:
+  the second direction is first turned back by the whole rotation of the parent, and what is left
+  is the shortest rotation between the two (slerp of the directions, about the axis perpendicular
+  to both). The bone then turns by its parent's rotation at u and its own at u. A finger whose
+  joints each flex by a fixed angle about one axis is therefore interpolated as each joint's
+  flexion times u, however far it curls (a world-frame slerp of each bone would turn a phalanx
+  that turns more than 180° in total the short way round, backwards); bones straight from the
+  root (wrist -> knuckle) have no parent bone and turn in the log's frame;
 - each bone's length changes linearly, so bones of equal length in both samples keep that
   length exactly (to rounding) at every u.
 
-Every bone turns on its own, in the log's frame, not relative to its parent: a finger rotating
-rigidly about an axis perpendicular to its bones (flexion) is interpolated as that rotation
-exactly; a rotation about an axis along a bone moves it on the great circle between its two
-directions, which has the same length and end points.
+Only directions are interpolated, not twist about a bone (joint positions do not carry it): a hand
+turning rigidly about an axis perpendicular to its wrist -> knuckle bones (in the palm's plane)
+is interpolated as that rotation exactly; about another axis its bones from the wrist move on the
+great circles between their directions, the rest following their parents.
 
 Two special cases, both continuous with their neighbours:
 - Directions 180° apart have no single shortest rotation. The bone then turns about the axis
-  perpendicular to it and to the coordinate axis (x, y or z, the first on a tie) along which it
-  has its smallest component: a fixed choice, so a replay is the same every time.
+  perpendicular to it and to the coordinate axis (x, y or z, the first on a tie; of the log's
+  frame turned back by the parent's rotation) along which it has its smallest component: a fixed
+  choice, so a replay is the same every time.
 - A bone of zero length in either sample has no direction there: it is interpolated linearly
-  (which is also its direction in the other sample, with its length linear).
+  (which is also its direction in the other sample, with its length linear), and its children
+  turn with its parent.
 
 Positions are the first sample's plus the accumulated change of the root and of the bones above
 each joint, so u = 0 gives the first sample bit for bit.
@@ -73,8 +81,8 @@ _PARENTS = {
                                       (16, 17, 18, 19, 20), (21, 22, 23, 24, 25)), {0: 1}),
     "grid5x5": _grid_parents(),
 }
-# Ancestry matrices by parents (one per layout in practice).
-_ANCESTRY: dict[tuple[int, ...], np.ndarray] = {}
+# Chains by parents (one per layout in practice): see _chains.
+_CHAINS: dict[tuple[int, ...], tuple[np.ndarray, list[np.ndarray]]] = {}
 
 
 def chain_parents(layout: str | None) -> np.ndarray | None:
@@ -88,29 +96,33 @@ def chain_parents(layout: str | None) -> np.ndarray | None:
     return np.array(_PARENTS[layout])
 
 
-def _ancestry(parents) -> np.ndarray:
-    """(k, k) 0/1 matrix: row j has ones at j and at every joint above it (its links from the
-    root), so summing the links' changes through it gives each joint's change. ValueError for
-    parents that loop."""
+def _chains(parents) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(ancestry, levels) of the chains `parents` gives. ancestry (k, k) is 0/1: row j has ones at
+    j and at every joint above it, so summing the changes of a joint's links from the root through
+    it gives the joint's change. levels: the joints one bone below a root, two bones below, ...
+    (each level's parents are in the one before). ValueError for parents that loop."""
     key = tuple(int(p) for p in parents)
-    if key not in _ANCESTRY:
+    if key not in _CHAINS:
         k = len(key)
         matrix = np.zeros((k, k))
+        depth = np.zeros(k, dtype=np.int64)
         for j in range(k):
-            node, steps = j, 0
+            node = j
             while node >= 0:
-                if steps == k or node >= k:
+                if depth[j] > k or node >= k:
                     raise ValueError(f"parents: joint {j} has no root above it")
                 matrix[j, node] = 1.0
-                node, steps = key[node], steps + 1
-        _ANCESTRY[key] = matrix
-    return _ANCESTRY[key]
+                node, depth[j] = key[node], depth[j] + 1
+        depth -= 1
+        levels = [np.flatnonzero(depth == d) for d in range(1, int(depth.max(initial=0)) + 1)]
+        _CHAINS[key] = (matrix, levels)
+    return _CHAINS[key]
 
 
 def _fallback_axes(d: np.ndarray) -> np.ndarray:
     """(..., 3) unit axes perpendicular to the unit directions d: d x e, with e the coordinate
     axis along which d has its smallest component (the first on a tie); zero where d is zero
-    (a bone without length, interpolated linearly)."""
+    (a bone without length, which does not turn)."""
     e = np.eye(3)[np.argmin(np.abs(d), axis=-1)]
     axes = np.cross(d, e)
     # |d x e| >= sqrt(2/3) for a unit d, as e is d's smallest component.
@@ -118,36 +130,38 @@ def _fallback_axes(d: np.ndarray) -> np.ndarray:
     return axes / np.where(norm > 0.0, norm, 1.0)
 
 
-def _bone_changes(b0: np.ndarray, b1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """(..., 3) each bone's change from b0 at the fractions u (...): b0 turned by u of the
-    rotation to b1's direction and scaled to the linearly interpolated length, minus b0."""
-    l0 = np.linalg.norm(b0, axis=-1)
-    l1 = np.linalg.norm(b1, axis=-1)
-    has_length = (l0 > 0) & (l1 > 0)
-    safe0 = np.where(has_length, l0, 1.0)
-    d0 = b0 / safe0[..., None]
-    d1 = b1 / np.where(has_length, l1, 1.0)[..., None]
-    cross = np.cross(d0, d1)
+def _shortest_turn(e0: np.ndarray, e1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(axis (..., 3), angle (...) radians) of the shortest rotation taking the unit directions
+    e0 to e1 (..., 3); the fixed axis of _fallback_axes where they are opposed, or equal."""
+    cross = np.cross(e0, e1)
     sine = np.linalg.norm(cross, axis=-1)
-    cosine = np.sum(d0 * d1, axis=-1)
-    angle = np.arctan2(sine, cosine)
-    # No rotation (sine 0, the axis does not matter) or opposed directions: the fixed axis.
+    cosine = np.sum(e0 * e1, axis=-1)
+    # Equal directions (sine 0: no turn, any axis does) or opposed ones: the fixed axis.
     fixed = (sine == 0.0) | ((sine < ANTIPARALLEL_GAP) & (cosine < 0.0))
-    axis = np.where(fixed[..., None], _fallback_axes(d0),
+    axis = np.where(fixed[..., None], _fallback_axes(e0),
                     cross / np.where(fixed, 1.0, sine)[..., None])
-    turn = u * angle
-    # Rodrigues' rotation of b0 about an axis perpendicular to it: b0 cos + (axis x b0) sin.
-    turned = b0 * np.cos(turn)[..., None] + np.cross(axis, b0) * np.sin(turn)[..., None]
-    scale = (l0 + u * (l1 - l0)) / safe0
-    linear = b0 + u[..., None] * (b1 - b0)
-    return np.where(has_length[..., None], turned * scale[..., None], linear) - b0
+    return axis, np.arctan2(sine, cosine)
+
+
+def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices about the unit axes (..., 3) by the angles (...) radians
+    (Rodrigues); angle 0 gives the identity exactly."""
+    c = np.cos(angle)[..., None, None]
+    s = np.sin(angle)[..., None, None]
+    x, y, z = np.moveaxis(axis, -1, 0)
+    zero = np.zeros_like(x)
+    cross = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                      np.stack([-y, x, zero], -1)], -2)
+    outer = axis[..., :, None] * axis[..., None, :]
+    return c * np.eye(3) + s * cross + (1.0 - c) * outer
 
 
 def interpolate_chains(a, b, u, parents) -> np.ndarray:
     """(m, k, 3) joints between a and b ((m, k, 3) each) at the fractions u (m,) in [0, 1],
     keeping bone lengths down the chains that `parents` ((k,), -1 for a root) gives: roots
-    linear, bones by slerp of their directions with linear lengths (see the module docstring).
-    u = 0 gives a bit for bit."""
+    linear, each bone turned by u of its rotation relative to its parent, its length linear (see
+    the module docstring). u = 0 gives a bit for bit. Vectorised over frames; the loop runs over
+    the levels of the chains (5 for a hand)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
@@ -158,11 +172,31 @@ def interpolate_chains(a, b, u, parents) -> np.ndarray:
                          f"and {b.shape}")
     if u.shape != a.shape[:1]:
         raise ValueError(f"u: expected shape {a.shape[:1]}, got {u.shape}")
-    matrix = _ancestry(parents)
+    matrix, levels = _chains(parents)
     roots = parents < 0
     up = np.where(roots, np.arange(k), parents)
-    # Links: the bone from each joint's parent (a root's own position, handled below).
-    change = _bone_changes(a - a[:, up], b - b[:, up], np.broadcast_to(u[:, None], (len(u), k)))
+    bone0, bone1 = a - a[:, up], b - b[:, up]                # zero for the roots
+    l0 = np.linalg.norm(bone0, axis=-1)
+    l1 = np.linalg.norm(bone1, axis=-1)
+    has_length = (l0 > 0.0) & (l1 > 0.0)
+    safe0 = np.where(has_length, l0, 1.0)
+    safe1 = np.where(has_length, l1, 1.0)
+    # Each joint's bone rotation from the first sample at u and at 1 (the identity at a root).
+    turn_u = np.broadcast_to(np.eye(3), (len(u), k, 3, 3)).copy()
+    turn_1 = turn_u.copy()
+    for level in levels:
+        above_u, above_1 = turn_u[:, up[level]], turn_1[:, up[level]]
+        e0 = bone0[:, level] / safe0[:, level, None]
+        # The second direction as the parent sees it: turned back by the parent's whole turn.
+        e1 = np.einsum("mbji,mbj->mbi", above_1, bone1[:, level]) / safe1[:, level, None]
+        axis, angle = _shortest_turn(e0, e1)
+        angle = np.where(has_length[:, level], angle, 0.0)
+        turn_u[:, level] = above_u @ _rotation(axis, u[:, None] * angle)
+        turn_1[:, level] = above_1 @ _rotation(axis, angle)
+    turned = np.einsum("mkij,mkj->mki", turn_u, bone0)
+    scale = (l0 + u[:, None] * (l1 - l0)) / safe0
+    linear = bone0 + u[:, None, None] * (bone1 - bone0)
+    change = np.where(has_length[..., None], turned * scale[..., None], linear) - bone0
     change[:, roots] = u[:, None, None] * (b[:, roots] - a[:, roots])
     return a + np.einsum("jk,mkc->mjc", matrix, change)
 
