@@ -18,10 +18,14 @@ import numpy as np
 import pytest
 
 from handsculpt import loginfo
-from handsculpt.hand import BONES_MM, GESTURES, Calibration, HandModel
+from handsculpt.hand import GESTURES, Calibration, HandModel
 from handsculpt.logs import GloveLog, LogWriter
 
-WEBXR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "webxr-poses"
+# The shared recordings: shared/ beside the checkout (../shared from the repository root), or
+# inside it where a copy carries one.
+_ROOT = Path(__file__).resolve().parents[2]
+SHARED_DATA = next((p for p in (_ROOT / "shared" / "data", _ROOT.parent / "shared" / "data")
+                    if p.is_dir()), _ROOT.parent / "shared" / "data")
 # Knuckle (grid column 1) to tip per finger of the average adult hand, from the bone table:
 # the thumb's column 1 is its CMC joint (so its metacarpal counts), the fingers' the MCP; 5 mm
 # of fingertip tissue each.
@@ -201,22 +205,29 @@ def test_an_empty_log_is_described(tmp_path):
 # --- the shared recordings --------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("side", ["left", "right"])
-def test_the_webxr_recordings_show_a_real_hand(side):
-    # WebXR's 25 joints are OpenXR's 26 without the palm (unused by the grid): one is put in.
-    poses = json.loads((WEBXR / f"poses-{side}.json").read_text(encoding="utf-8"))
+def webxr_log(side: str, step_s: float = 0.5) -> GloveLog:
+    """The shared WebXR poses of one hand as an openxr26 joints log, a pose every step_s.
+    WebXR's 25 joints are OpenXR's 26 without the palm (which the grid does not use): one is put
+    in, half way from the wrist to the middle metacarpal."""
+    path = SHARED_DATA / "webxr-poses" / f"poses-{side}.json"
+    poses = json.loads(path.read_text(encoding="utf-8"))
     joints = np.array([pose["jointPositions"] for pose in poses], dtype=np.float64)
     palm = (joints[:, :1] + joints[:, 11:12]) / 2
-    log = GloveLog(header={"version": 1, "kind": "joints", "joints": 26, "layout": "openxr26",
-                           "units": "mm", "hand_model": {"handedness": side}},
-                   times=np.arange(len(joints)) * 0.5,
-                   joints=np.concatenate([palm, joints], axis=1))
-    info = loginfo.describe(log)
+    return GloveLog(header={"version": 1, "kind": "joints", "joints": 26, "layout": "openxr26",
+                            "units": "mm", "hand_model": {"handedness": side}},
+                    times=np.arange(len(joints)) * step_s,
+                    joints=np.concatenate([palm, joints], axis=1), path=str(path))
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_the_webxr_recordings_show_a_real_hand(side):
+    info = loginfo.describe(webxr_log(side))
     # The README's measurement: 91, 85, 95, 90, 73 mm.
     assert lengths(info) == pytest.approx(dict(zip(KNOWN_MM, (91, 85, 95, 90, 73))), abs=1.0)
     assert info["hand_size"]["all_in_adult_range"]
     assert info["range_check"]["violations"] == []
     assert info["handedness"] == {"hand": side, "source": "header"}
+    assert info["samples"] == 55 and info["duration_s"] == 27.0
 
 
 # --- the command ------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from handsculpt.hand import BONES_MM, FINGERTIP_TISSUE_MM, GESTURES, Calibration
 from handsculpt.joint_layouts import LAYOUT_JOINTS, joints_to_grid
 from handsculpt.logs import GloveLog, LogWriter, Replay
 from handsculpt.logs.bones import chain_parents, interpolate_chains, interpolate_joints
+from test_info import webxr_log
 
 # The issue's case: poses this far apart, the index finger curling 90° at each of its joints.
 SPAN_S = 0.5
@@ -134,6 +135,25 @@ def test_a_hand_turned_about_a_known_axis_turns_half_way_at_the_middle():
         np.testing.assert_allclose(replay.at(u).joints, want, rtol=0, atol=EXACT_MM)
 
 
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_the_webxr_recordings_replay_with_linear_bone_lengths(side):
+    # 55 real poses played one after the other, 0.5 s apart: half way between two poses every
+    # bone is as long as the mean of its two lengths (linear interpolation of the positions was
+    # up to 27 mm off, the index finger up to 44 mm short).
+    log = webxr_log(side)
+    parents = chain_parents("openxr26")
+    bones = parents >= 0
+
+    def bone_lengths_of(joints):
+        return np.linalg.norm(joints[..., bones, :] - joints[..., parents[bones], :], axis=-1)
+
+    middle = np.stack([frame.joints for frame in map(Replay(log).at, log.times[:-1] + 0.25)])
+    want = (bone_lengths_of(log.joints[:-1]) + bone_lengths_of(log.joints[1:])) / 2
+    np.testing.assert_allclose(bone_lengths_of(middle), want, rtol=0, atol=EXACT_MM)
+    linear = (log.joints[:-1] + log.joints[1:]) / 2
+    assert np.abs(bone_lengths_of(linear) - want).max() > 20.0
+
+
 # --- exactness and the special cases ----------------------------------------------------------
 
 
@@ -233,10 +253,10 @@ def angles_log(angles: np.ndarray, times, *, pose: bool, handedness: str = "righ
               "hand_model": {"handedness": handedness}}
     extra = {}
     if pose:
-        extra = dict(position=np.arange(3 * n, dtype=np.float64).reshape(n, 3),
-                     orientation=np.stack([quaternion_about([0, 0, 1], 60.0 * k)
-                                           for k in range(n)]),
-                     has_pose=np.ones(n, dtype=bool))
+        extra = {"position": np.arange(3 * n, dtype=np.float64).reshape(n, 3),
+                 "orientation": np.stack([quaternion_about([0, 0, 1], 60.0 * k)
+                                          for k in range(n)]),
+                 "has_pose": np.ones(n, dtype=bool)}
     return GloveLog(header=header, times=np.asarray(times, dtype=np.float64), angles=angles,
                     **extra)
 
