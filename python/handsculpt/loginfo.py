@@ -204,7 +204,7 @@ def _hand_size(grids: np.ndarray) -> dict[str, Any]:
 
 
 def _number(value: float | None, unit: str, digits: int = 4) -> str:
-    return "unknown" if value is None else f"{value:.{digits}g} {unit}"
+    return "none" if value is None else f"{value:.{digits}g} {unit}"
 
 
 def format_description(info: dict[str, Any]) -> str:
@@ -213,9 +213,9 @@ def format_description(info: dict[str, Any]) -> str:
     lines = [info["file"] or "(log in memory)",
              f"  kind       {kind}, units {info['units']}, device {info['device'] or 'unknown'}"]
     rate = info["rate_hz"]
-    lines.append(f"  samples    {info['samples']} over {info['duration_s']:.4g} s; rate "
-                 f"{_number(rate['nominal'], 'Hz')} nominal, "
-                 f"{_number(rate['measured_median'], 'Hz')} measured (median)")
+    lines.append(f"  samples    {info['samples']} over {info['duration_s']:.4g} s at "
+                 f"{_number(rate['measured_median'], 'Hz')} (median interval; nominal "
+                 f"{_number(rate['nominal'], 'Hz')})")
     takes = info["takes"]
     take = f"take {takes['take']} of {takes['of']}" if takes["take"] else "no take in the header"
     restarts = takes["clock_restarts"]

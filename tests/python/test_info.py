@@ -245,7 +245,7 @@ def test_the_command_prints_each_log(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.splitlines()[0] == str(glove)
     assert "  kind       glove, units cm" in out
-    assert "5 over 0.04 s; rate 100 Hz nominal, 100 Hz measured (median)" in out
+    assert "5 over 0.04 s at 100 Hz (median interval; nominal 100 Hz)" in out
     assert "thumb 104.5, index 83.0, middle 93.4, ring 89.3, little 71.6 mm" in out
     assert "1 x the average adult; every finger in the adult range" in out
 
