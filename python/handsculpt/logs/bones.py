@@ -101,7 +101,7 @@ def _chains(parents) -> tuple[np.ndarray, list[np.ndarray]]:
     j and at every joint above it, so summing the changes of a joint's links from the root through
     it gives the joint's change. levels: the joints one bone below a root, two bones below, ...
     (each level's parents are in the one before). ValueError for parents that loop."""
-    key = tuple(int(p) for p in parents)
+    key = tuple(np.asarray(parents, dtype=np.int64).tolist())
     if key not in _CHAINS:
         k = len(key)
         matrix = np.zeros((k, k))
@@ -119,41 +119,59 @@ def _chains(parents) -> tuple[np.ndarray, list[np.ndarray]]:
     return _CHAINS[key]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (np.cross without its per-call axis handling, which costs more
+    than the arithmetic for the few bones of one frame)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = ay * bz - az * by
+    out[..., 1] = az * bx - ax * bz
+    out[..., 2] = ax * by - ay * bx
+    return out
+
+
 def _fallback_axes(d: np.ndarray) -> np.ndarray:
     """(..., 3) unit axes perpendicular to the unit directions d: d x e, with e the coordinate
-    axis along which d has its smallest component (the first on a tie); zero where d is zero
-    (a bone without length, which does not turn)."""
-    e = np.eye(3)[np.argmin(np.abs(d), axis=-1)]
-    axes = np.cross(d, e)
+    axis along which d has its smallest component (the first on a tie)."""
+    axes = _cross(d, np.eye(3)[np.argmin(np.abs(d), axis=-1)])
     # |d x e| >= sqrt(2/3) for a unit d, as e is d's smallest component.
-    norm = np.linalg.norm(axes, axis=-1, keepdims=True)
-    return axes / np.where(norm > 0.0, norm, 1.0)
+    return axes / np.linalg.norm(axes, axis=-1, keepdims=True)
 
 
 def _shortest_turn(e0: np.ndarray, e1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(axis (..., 3), angle (...) radians) of the shortest rotation taking the unit directions
-    e0 to e1 (..., 3); the fixed axis of _fallback_axes where they are opposed, or equal."""
-    cross = np.cross(e0, e1)
-    sine = np.linalg.norm(cross, axis=-1)
+    e0 to e1 (..., 3); the fixed axis of _fallback_axes where they are opposed, or equal. Where
+    e0 is zero (a bone without length) the axis is zero and the angle 0 or pi: the caller turns
+    such bones by 0."""
+    cross = _cross(e0, e1)
+    sine = np.sqrt(np.sum(cross * cross, axis=-1))
     cosine = np.sum(e0 * e1, axis=-1)
     # Equal directions (sine 0: no turn, any axis does) or opposed ones: the fixed axis.
     fixed = (sine == 0.0) | ((sine < ANTIPARALLEL_GAP) & (cosine < 0.0))
-    axis = np.where(fixed[..., None], _fallback_axes(e0),
-                    cross / np.where(fixed, 1.0, sine)[..., None])
+    axis = cross / np.where(fixed, 1.0, sine)[..., None]
+    fixed &= np.any(e0 != 0.0, axis=-1)
+    if fixed.any():
+        axis[fixed] = _fallback_axes(e0[fixed])
     return axis, np.arctan2(sine, cosine)
 
 
 def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices about the unit axes (..., 3) by the angles (...) radians
-    (Rodrigues); angle 0 gives the identity exactly."""
-    c = np.cos(angle)[..., None, None]
-    s = np.sin(angle)[..., None, None]
-    x, y, z = np.moveaxis(axis, -1, 0)
-    zero = np.zeros_like(x)
-    cross = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
-                      np.stack([-y, x, zero], -1)], -2)
-    outer = axis[..., :, None] * axis[..., None, :]
-    return c * np.eye(3) + s * cross + (1.0 - c) * outer
+    (Rodrigues: c I + s [axis]x + (1 - c) axis axis^T); angle 0 gives the identity exactly."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    out = (1.0 - c)[..., None, None] * (axis[..., :, None] * axis[..., None, :])
+    for i in range(3):
+        out[..., i, i] += c
+    sx, sy, sz = s * x, s * y, s * z
+    out[..., 0, 1] -= sz
+    out[..., 1, 0] += sz
+    out[..., 0, 2] += sy
+    out[..., 2, 0] -= sy
+    out[..., 1, 2] -= sx
+    out[..., 2, 1] += sx
+    return out
 
 
 def interpolate_chains(a, b, u, parents) -> np.ndarray:
@@ -181,19 +199,18 @@ def interpolate_chains(a, b, u, parents) -> np.ndarray:
     has_length = (l0 > 0.0) & (l1 > 0.0)
     safe0 = np.where(has_length, l0, 1.0)
     safe1 = np.where(has_length, l1, 1.0)
-    # Each joint's bone rotation from the first sample at u and at 1 (the identity at a root).
-    turn_u = np.broadcast_to(np.eye(3), (len(u), k, 3, 3)).copy()
-    turn_1 = turn_u.copy()
+    # Each joint's bone rotation from the first sample, at u ([0]) and at 1 ([1]); the identity
+    # at a root.
+    turns = np.broadcast_to(np.eye(3), (2, len(u), k, 3, 3)).copy()
     for level in levels:
-        above_u, above_1 = turn_u[:, up[level]], turn_1[:, up[level]]
+        above = turns[:, :, up[level]]
         e0 = bone0[:, level] / safe0[:, level, None]
         # The second direction as the parent sees it: turned back by the parent's whole turn.
-        e1 = np.einsum("mbji,mbj->mbi", above_1, bone1[:, level]) / safe1[:, level, None]
+        e1 = np.einsum("mbji,mbj->mbi", above[1], bone1[:, level]) / safe1[:, level, None]
         axis, angle = _shortest_turn(e0, e1)
         angle = np.where(has_length[:, level], angle, 0.0)
-        turn_u[:, level] = above_u @ _rotation(axis, u[:, None] * angle)
-        turn_1[:, level] = above_1 @ _rotation(axis, angle)
-    turned = np.einsum("mkij,mkj->mki", turn_u, bone0)
+        turns[:, :, level] = above @ _rotation(axis, np.stack([u[:, None] * angle, angle]))
+    turned = np.einsum("mkij,mkj->mki", turns[0], bone0)
     scale = (l0 + u[:, None] * (l1 - l0)) / safe0
     linear = bone0 + u[:, None, None] * (bone1 - bone0)
     change = np.where(has_length[..., None], turned * scale[..., None], linear) - bone0
