@@ -108,9 +108,36 @@ def _handedness(header: dict) -> dict:
     return {"hand": hand, "source": source or "header"}
 
 
-def _sensors_given(log: GloveLog) -> list[str] | None:
-    if "sensors_given" in log.header:
-        return list(log.header["sensors_given"])
+def _checked_header(header: dict) -> tuple[dict, list[str]]:
+    """The header fields info reads that a recording application wrote (rate_hz, take, takes,
+    sensors_given), each None where it is missing or not what it should be; and a note naming
+    each field that was not. Info still describes such a log: replay does not need them."""
+    def number(value):
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            bool(np.isfinite(value)) and value > 0
+
+    def count(value):
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+    def names(value):
+        return isinstance(value, list) and all(name in SENSOR_NAMES for name in value)
+
+    fields, notes = {}, []
+    for key, valid, expected in (("rate_hz", number, "a positive number"),
+                                 ("take", count, "a positive integer"),
+                                 ("takes", count, "a positive integer"),
+                                 ("sensors_given", names, "a list of hand.SENSOR_NAMES")):
+        value = header.get(key)
+        if value is not None and not valid(value):
+            notes.append(f"header: {key}: expected {expected} or null, got {value!r:.60}")
+            value = None
+        fields[key] = value
+    return fields, notes
+
+
+def _sensors_given(log: GloveLog, given: list[str] | None) -> list[str] | None:
+    if given is not None:
+        return list(given)
     if log.kind == "glove":
         return list(SENSOR_NAMES) if log.sensors == 22 else [SENSOR_NAMES[k] for k in SENSORS_18]
     return None
@@ -130,10 +157,11 @@ def _grid_chunks(log: GloveLog, replay: Replay):
             yield model.grid(calibration.angles(log.raw[rows]))
 
 
-def _angles_for_ranges(log: GloveLog, replay: Replay, grids: list[np.ndarray]):
+def _angles_for_ranges(log: GloveLog, replay: Replay, grids: list[np.ndarray],
+                       given: list[str] | None):
     """(angles (n, 18 or 22), joints to check, what they are) for the range check, or None."""
     if log.kind == "angles":
-        return log.angles, _sensors_given(log), "the log's angles"
+        return log.angles, given, "the log's angles"
     if log.kind == "glove":
         _, calibration = replay.hand()
         return calibration.angles(log.raw), None, "the raw values through the calibration"
@@ -151,18 +179,20 @@ def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
         log = read_log(log)
     header, n = log.header, len(log)
     name = log.path or "log"
+    fields, notes = _checked_header(header)
+    given = _sensors_given(log, fields["sensors_given"])
     bounds = take_bounds(log.times)
     duration, measured = _rates(log.times, bounds) if n else (0.0, None)
     out: dict[str, Any] = {
         "file": log.path, "kind": log.kind, "layout": log.layout, "units": log.units,
         "device": header.get("device"), "samples": n, "duration_s": duration,
-        "rate_hz": {"nominal": header.get("rate_hz"), "measured_median": measured},
-        "takes": {"take": header.get("take"), "of": header.get("takes"),
+        "rate_hz": {"nominal": fields["rate_hz"], "measured_median": measured},
+        "takes": {"take": fields["take"], "of": fields["takes"],
                   "clock_restarts": max(len(bounds) - 1, 0)},
-        "handedness": _handedness(header), "sensors_given": _sensors_given(log),
+        "handedness": _handedness(header), "sensors_given": given,
         "poses": int(np.count_nonzero(log.has_pose)),
         "skipped_lines": log.skipped, "truncated": log.truncated,
-        "range_check": None, "hand_size": None,
+        "range_check": None, "hand_size": None, "notes": notes,
     }
     if n == 0 or log.kind == "tracker":
         return out
@@ -173,7 +203,7 @@ def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
         grids = list(_grid_chunks(log, replay)) if log.kind != "joints" or log.layout else []
     except ValueError as exc:
         raise ValueError(f"{name}: {exc}") from None
-    checked = _angles_for_ranges(log, replay, grids)
+    checked = _angles_for_ranges(log, replay, grids, given)
     if checked is not None:
         angles, joints, source = checked
         out["range_check"] = {
@@ -253,6 +283,8 @@ def format_description(info: dict[str, Any]) -> str:
                                                          f"{f['adult_range_mm'][1]})")
                             for finger, f in size["fingers"].items())
         lines.append(f"             {figures} mm (knuckle to tip, median)")
+    for note in info["notes"]:
+        lines.append(f"  note       {note}")
     if info["skipped_lines"] or info["truncated"]:
         lines.append(f"  damage     {info['skipped_lines']} malformed line(s) skipped"
                      + ("; the file is cut off" if info["truncated"] else ""))

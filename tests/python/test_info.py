@@ -202,6 +202,27 @@ def test_an_empty_log_is_described(tmp_path):
     assert "0 over 0 s" in loginfo.format_description(info)
 
 
+def test_header_fields_of_the_wrong_type_are_noted_not_fatal():
+    log = angles_log(np.zeros((3, 22)), [0.0, 0.1, 0.2], rate_hz="fast", take=0, takes=True,
+                     sensors_given=["index_mcp", "elbow"])
+    info = loginfo.describe(log)
+    assert info["rate_hz"]["nominal"] is None and info["takes"]["take"] is None
+    assert info["sensors_given"] is None and len(info["notes"]) == 4
+    assert info["notes"][0] == "header: rate_hz: expected a positive number or null, got 'fast'"
+    assert info["notes"][3].startswith("header: sensors_given: expected a list of hand.SENSOR")
+    assert "  note       header: takes: expected a positive integer or null, got True" in \
+        loginfo.format_description(info)
+    assert info["range_check"]["joints"] == list(loginfo.SENSOR_NAMES)
+
+
+def test_joints_of_no_layout_have_no_grid():
+    log = GloveLog(header={"version": 1, "kind": "joints", "joints": 4, "layout": None,
+                           "units": "mm"}, times=np.array([0.0, 1.0]), joints=np.zeros((2, 4, 3)))
+    info = loginfo.describe(log)
+    assert info["hand_size"] is None and info["range_check"] is None
+    assert info["layout"] is None and info["sensors_given"] is None
+
+
 # --- the shared recordings --------------------------------------------------------------------
 
 
