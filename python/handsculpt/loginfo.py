@@ -143,32 +143,55 @@ def _sensors_given(log: GloveLog, given: list[str] | None) -> list[str] | None:
     return None
 
 
-def _grid_chunks(log: GloveLog, replay: Replay):
-    """The log's samples as hand grids (mm) in chunks, or nothing for a log without a hand."""
+def _finger_lengths(grids: np.ndarray) -> np.ndarray:
+    """(m, 5) knuckle (column 1) to tip (column 4) along each row of grids (m, 5, 5, 3)."""
+    return np.linalg.norm(np.diff(grids[:, :, 1:], axis=2), axis=3).sum(axis=2)
+
+
+def _grids(log: GloveLog, replay: Replay):
+    """The log's samples as hand grids (mm), a chunk at a time; nothing for a log without a
+    hand (a tracker log, joints of no layout)."""
     model, calibration = replay.hand()
-    n = len(log)
-    for start in range(0, n, _CHUNK):
-        rows = slice(start, min(start + _CHUNK, n))
+    if log.kind == "tracker" or (log.kind == "joints" and not log.layout):
+        return
+    for start in range(0, len(log), _CHUNK):
+        rows = slice(start, start + _CHUNK)
         if log.kind == "joints":
             yield joints_to_grid(log.joints[rows], log.layout) * UNIT_MM[log.units]
         elif log.kind == "angles":
             yield model.grid(log.angles[rows])
-        elif log.kind == "glove":
+        else:
             yield model.grid(calibration.angles(log.raw[rows]))
 
 
-def _angles_for_ranges(log: GloveLog, replay: Replay, grids: list[np.ndarray],
-                       given: list[str] | None):
-    """(angles (n, 18 or 22), joints to check, what they are) for the range check, or None."""
-    if log.kind == "angles":
-        return log.angles, given, "the log's angles"
-    if log.kind == "glove":
+def _measure(log: GloveLog, given: list[str] | None):
+    """(finger lengths (n, 5) mm or None, (angles (n, 18 or 22), joints to check, what they
+    are) for the range check or None). ValueError naming the log where its layout, units, hand
+    model or calibration cannot be used."""
+    name = log.path or "log"
+    if log.units not in UNIT_MM:
+        raise ValueError(f"{name}: units {log.units!r} are not one of {', '.join(UNIT_MM)}")
+    replay = Replay(log)
+    lengths, flexion = [], []
+    try:
+        for grids in _grids(log, replay):
+            lengths.append(_finger_lengths(grids))
+            if log.kind == "joints":
+                flexion.append(grid_flexion(grids)[0])
         _, calibration = replay.hand()
-        return calibration.angles(log.raw), None, "the raw values through the calibration"
-    if log.kind == "joints" and grids:
-        angles, names = grid_flexion(np.concatenate(grids))
-        return angles, names, "flexion angles of the joints (unsigned)"
-    return None
+    except LogFormatError:
+        raise
+    except ValueError as exc:
+        raise ValueError(f"{name}: {exc}") from None
+    checked = None
+    if log.kind == "angles":
+        checked = log.angles, given, "the log's angles"
+    elif log.kind == "glove":
+        checked = calibration.angles(log.raw), None, "the raw values through the calibration"
+    elif flexion:
+        checked = (np.concatenate(flexion), tuple(n for n, _, _ in _GRID_FLEXION),
+                   "flexion angles of the joints (unsigned)")
+    return (np.concatenate(lengths) if lengths else None), checked
 
 
 def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
@@ -178,7 +201,6 @@ def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
     if not isinstance(log, GloveLog):
         log = read_log(log)
     header, n = log.header, len(log)
-    name = log.path or "log"
     fields, notes = _checked_header(header)
     given = _sensors_given(log, fields["sensors_given"])
     bounds = take_bounds(log.times)
@@ -196,29 +218,22 @@ def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
     }
     if n == 0 or log.kind == "tracker":
         return out
-    if log.units not in UNIT_MM:
-        raise ValueError(f"{name}: units {log.units!r} are not one of {', '.join(UNIT_MM)}")
-    replay = Replay(log)
-    try:
-        grids = list(_grid_chunks(log, replay)) if log.kind != "joints" or log.layout else []
-    except ValueError as exc:
-        raise ValueError(f"{name}: {exc}") from None
-    checked = _angles_for_ranges(log, replay, grids, given)
+    lengths, checked = _measure(log, given)
     if checked is not None:
         angles, joints, source = checked
         out["range_check"] = {
             "source": source, "margin_deg": RANGE_MARGIN_DEG,
             "joints": list(SENSOR_NAMES if joints is None else joints),
             "violations": [v.to_dict() for v in check_ranges(angles, joints)]}
-    if grids:
-        out["hand_size"] = _hand_size(np.concatenate(grids))
+    if lengths is not None:
+        out["hand_size"] = _hand_size(lengths)
     return out
 
 
-def _hand_size(grids: np.ndarray) -> dict[str, Any]:
-    """Median knuckle-to-tip length per finger (mm), each against its adult range, and the
-    median ratio to the hand model's average adult (a HandModel.size that fits)."""
-    lengths = np.linalg.norm(np.diff(grids[:, :, 1:], axis=2), axis=3).sum(axis=2)  # (m, 5)
+def _hand_size(lengths: np.ndarray) -> dict[str, Any]:
+    """Median knuckle-to-tip length per finger (mm) of lengths (n, 5), each against its adult
+    range, and the median ratio to the hand model's average adult (a HandModel.size that
+    fits)."""
     median = np.median(lengths, axis=0)
     model = model_finger_lengths()
     fingers = {}

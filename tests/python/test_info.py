@@ -296,6 +296,17 @@ def test_the_command_names_bad_files_and_describes_the_rest(tmp_path, capsys):
     assert captured.out.splitlines()[0] == str(good)
 
 
+def test_a_calibration_that_does_not_fit_is_named(tmp_path, capsys):
+    path = tmp_path / "mismatch.hslog"
+    with LogWriter(path, sensors=22, calibration=Calibration.default(18).to_dict()) as writer:
+        writer.write(0.0, np.full(22, 100, np.uint8))
+    with pytest.raises(ValueError, match="mismatch.hslog: calibration: has 18 sensors"):
+        loginfo.describe(path)
+    assert run([str(path)]) == 1
+    assert capsys.readouterr().err == \
+        f"handsculpt info: {path}: calibration: has 18 sensors, the log 22\n"
+
+
 def test_the_command_reports_a_cut_off_file(tmp_path, capsys):
     path = glove_file(tmp_path / "cut.hslog.gz")
     data = gzip.decompress(path.read_bytes())
