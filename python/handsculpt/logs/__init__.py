@@ -65,7 +65,8 @@ past the csv module's field limit and a used cell that is not UTF-8 (each naming
 scales that are not finite or are zero.
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
-limits, warnings, LogFormatError, GloveLog), `writer` (LogWriter, write_log, Recorder), `reader`
+limits, warnings, LogFormatError, GloveLog), `bones` (joints between two samples with their bone
+lengths kept, for replay), `writer` (LogWriter, write_log, Recorder), `reader`
 (read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
 (CsvColumns, import_csv). Every name is
 also here, as `handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
