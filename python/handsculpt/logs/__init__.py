@@ -81,7 +81,8 @@ that restarts splits the file, see `takes`), headers with source, hand_model, ha
 wrist, take/takes, sensors_given and range_warnings (joint_ranges: reported, never clipped).
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
-limits, warnings, LogFormatError, GloveLog), `writer` (LogWriter, write_log, Recorder), `reader`
+limits, warnings, LogFormatError, GloveLog), `bones` (joints between two samples with their bone
+lengths kept, for replay), `writer` (LogWriter, write_log, Recorder), `reader`
 (read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
 (CsvColumns, read_columns, import_csv, import_csv_logs, load_csv_columns), `angle_map`
 (AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles). Every name is
