@@ -96,7 +96,6 @@ class GloveLog:
     joints: np.ndarray | None = None
     angles: np.ndarray | None = None
     has_pose: np.ndarray | None = None
-    angles: np.ndarray | None = None
     path: str | None = None
     skipped: int = 0                                        # malformed lines skipped
     skipped_lines: list = dataclasses.field(default_factory=list)   # (line number, reason)
