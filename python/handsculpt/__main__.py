@@ -2,6 +2,8 @@
 
 Subcommands:
     batch   deform a mesh from recorded glove logs into point caches (handsculpt.batch)
+    import  turn recordings of other tools into HandSculpt logs (handsculpt.importing)
+    info    what a log holds: duration, rate, takes, handedness, ranges, hand size (handsculpt.loginfo)
 """
 
 from __future__ import annotations
@@ -15,12 +17,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="handsculpt", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND")
     sub.required = True
-    from . import batch
+    from . import batch, importing, loginfo
 
-    batch_parser = sub.add_parser("batch", help="deform a mesh from glove logs into point caches",
-                                  description=batch.__doc__.split("\n")[0])
-    batch.add_arguments(batch_parser)
-    batch_parser.set_defaults(run=batch.run_from_args)
+    for name, module, help_ in (
+            ("batch", batch, "deform a mesh from glove logs into point caches"),
+            ("import", importing, "turn recordings of other tools into HandSculpt logs"),
+            ("info", loginfo, "what a log holds")):
+        command = sub.add_parser(name, help=help_, description=module.__doc__.split("\n")[0])
+        module.add_arguments(command)
+        command.set_defaults(run=module.run_from_args)
     args = parser.parse_args(argv)
     return int(args.run(args) or 0)
 

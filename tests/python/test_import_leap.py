@@ -16,10 +16,9 @@ from handsculpt.logs.handedness_check import HandednessWarning
 from handsculpt.logs.leap import import_leap, read_leap_json
 from handsculpt.logs.lzstring import LZStringError, decompress_from_base64
 from joint_hands import joints21, leap_hand, model_grid, rotation
+from recordings import LEAP
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "leap-playback"
-if not DATA.is_dir():  # a worktree beside main
-    DATA = Path("/work/shared/data/leap-playback")
+DATA = LEAP
 FILES = sorted(DATA.glob("*.json.lz"))
 # Knuckle-to-tip lengths measured on the shared files (data README), thumb..little, mm.
 LENGTHS = ((92, 96), (84, 89), (88, 93), (84, 89), (66, 69))

@@ -13,12 +13,9 @@ from handsculpt.logs import LogFormatError
 from handsculpt.logs.handedness_check import HandednessWarning
 from handsculpt.logs.webxr import POSE_RATE_HZ, import_openxr, import_webxr, webxr_to_openxr
 from joint_hands import joints21, model_grid, rotation, webxr25
+from recordings import WEBXR
 
-DATA = Path("/work/shared/data/webxr-poses")
-for _parent in Path(__file__).resolve().parents:
-    if (_parent / "shared" / "data" / "webxr-poses").is_dir():
-        DATA = _parent / "shared" / "data" / "webxr-poses"
-        break
+DATA = WEBXR
 # Knuckle-to-tip lengths measured on the shared files (data README), thumb..little, mm.
 LENGTHS = (91, 85, 95, 90, 73)
 

@@ -20,12 +20,10 @@ import pytest
 from handsculpt import loginfo
 from handsculpt.hand import GESTURES, Calibration, HandModel
 from handsculpt.logs import GloveLog, LogWriter
+from recordings import RECORDINGS
 
-# The shared recordings: shared/ beside the checkout (../shared from the repository root), or
-# inside it where a copy carries one.
-_ROOT = Path(__file__).resolve().parents[2]
-SHARED_DATA = next((p for p in (_ROOT / "shared" / "data", _ROOT.parent / "shared" / "data")
-                    if p.is_dir()), _ROOT.parent / "shared" / "data")
+# The recordings of real hands made by others (tests/data/recordings: the shared data's copies).
+SHARED_DATA = RECORDINGS
 # Knuckle (grid column 1) to tip per finger of the average adult hand, from the bone table:
 # the thumb's column 1 is its CMC joint (so its metacarpal counts), the fingers' the MCP; 5 mm
 # of fingertip tissue each.

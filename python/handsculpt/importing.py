@@ -1,0 +1,262 @@
+"""Imports recordings made by other tools as HandSculpt logs, one per hand and take.
+
+`handsculpt import FORMAT FILE... --out DIR` writes HSLOG files (gzip) and prints what it wrote.
+
+Every format has an importer in `handsculpt.logs` that reads one file into logs in memory
+(`import_FORMAT(path, *, hand=None, split=True, **options) -> list[GloveLog]`); this module only
+chooses the importer, names the files and writes them. Names: the input's stem, then
+``.left``/``.right`` (or ``.station2``) when one file holds several hands (stations), then
+``.takeK`` when its clock restarts (`logs.takes.take_name`), then ``.hslog.gz``.
+
+Nothing is written for a file that fails to import, and nothing is overwritten unless
+``--overwrite`` is given; two inputs that would write the same name are refused before anything
+is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import os
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+__all__ = ["FORMATS", "ImportedLog", "add_arguments", "import_file", "output_names",
+           "run_from_args"]
+
+# FORMAT -> (module, function, help). Imported on use, so one importer's dependencies never
+# slow or break the others.
+FORMATS: dict[str, tuple[str, str, str]] = {
+    "csv": ("handsculpt.logs.csv_import", "import_csv_logs",
+            "CSV of raw sensor bytes (columns from --map)"),
+    "angles": ("handsculpt.logs.angles_import", "import_angles",
+               "CSV of joint angles in deg/rad/raw (an angle map: --map)"),
+    "leap": ("handsculpt.logs.leap", "import_leap", "Leap Motion playback (.json, .json.lz)"),
+    "webxr": ("handsculpt.logs.webxr", "import_webxr", "WebXR hand joints (25 per hand, JSON)"),
+    "openxr": ("handsculpt.logs.webxr", "import_openxr", "OpenXR hand joints (26, JSON)"),
+    "mediapipe": ("handsculpt.logs.mediapipe", "import_mediapipe",
+                  "MediaPipe hand landmarks (21, CSV or JSON)"),
+    "fastrak": ("handsculpt.logs.fastrak_capture", "import_fastrak",
+                "a raw FASTRAK serial capture (wrist poses)"),
+}
+# Suffixes dropped from an input's name to make the stem of its logs.
+_INPUT_SUFFIXES = (".gz", ".lz", ".json", ".csv", ".txt", ".raw", ".bin", ".dat", ".hslog")
+
+
+@dataclasses.dataclass
+class ImportedLog:
+    """One log an import produced, and the name it is written under."""
+
+    log: Any          # GloveLog
+    name: str
+
+
+def importer(fmt: str) -> Callable[..., list]:
+    """The import function of a format."""
+    try:
+        module, function, _ = FORMATS[fmt]
+    except KeyError:
+        raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}") from None
+    return getattr(importlib.import_module(module), function)
+
+
+def _stem(path: str | os.PathLike) -> str:
+    name = Path(path).name
+    while True:
+        for suffix in _INPUT_SUFFIXES:
+            if name.lower().endswith(suffix) and len(name) > len(suffix):
+                name = name[: -len(suffix)]
+                break
+        else:
+            return name
+
+
+def _part(log: Any) -> str:
+    """What tells one hand (or tracker station) of a file from another: 'left', 'right',
+    'station2', or '' when the log says neither."""
+    if "station" in log.header and log.kind == "tracker":
+        return f"station{log.header['station']}"
+    return (log.header.get("hand_model") or {}).get("handedness", "")
+
+
+def output_names(path: str | os.PathLike, logs: Sequence[Any]) -> list[str]:
+    """The file name of each of one input's logs (see the module docstring)."""
+    from .logs.takes import take_name
+
+    stem = _stem(path)
+    parts = [_part(log) for log in logs]
+    several = len(set(parts)) > 1
+    names = []
+    for log, part in zip(logs, parts):
+        base = f"{stem}.{part}" if several and part else stem
+        take, takes = int(log.header.get("take", 1)), int(log.header.get("takes", 1))
+        names.append(take_name(base, take, takes))
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: its logs would share file names {names}")
+    return names
+
+
+def import_file(fmt: str, path: str | os.PathLike, **options) -> list[ImportedLog]:
+    """Imports one file: its logs and their file names. Importer errors (LogFormatError,
+    ValueError, OSError) pass through."""
+    logs = importer(fmt)(path, **options)
+    if not logs:
+        raise ValueError(f"{path}: no samples to import")
+    return [ImportedLog(log, name) for log, name in zip(logs, output_names(path, logs))]
+
+
+# Command-line flag -> the importer keyword it sets (only flags given are passed).
+_FLAGS = {"hand": "hand", "map": "map", "units": "units", "rate": "rate_hz", "times": "times",
+          "coordinates": "coordinates", "image_size": "image_size", "mirrored": "mirrored",
+          "items": "items", "binary": "binary"}
+
+
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    """The importer keyword arguments the command line gave: only those given, so each importer
+    sees just the options it takes; a flag its format does not take is refused by name."""
+    import inspect
+
+    options: dict[str, Any] = {"split": not args.no_split}
+    for flag, keyword in _FLAGS.items():
+        value = getattr(args, flag, None)
+        if value is not None:
+            options[keyword] = value
+    accepted = inspect.signature(importer(args.format)).parameters
+    flags = {keyword: flag for flag, keyword in _FLAGS.items()}
+    for keyword in options:
+        if keyword not in accepted:
+            name = "--no-split" if keyword == "split" else "--" + flags[keyword].replace("_", "-")
+            raise ValueError(f"{name} does not apply to format {args.format}")
+    return options
+
+
+def _image_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive size, got {text!r}")
+    return w, h
+
+
+def _items(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected item numbers like 2,11,1, got {text!r}") \
+            from None
+
+
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < 1e6:
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz above 0, got {text!r}")
+    return value
+
+
+def _describe(log: Any) -> str:
+    n = len(log)
+    span = float(log.times[-1] - log.times[0]) if n else 0.0
+    bits = [f"{n} samples", f"{span:.3f} s", log.kind]
+    hand = (log.header.get("hand_model") or {}).get("handedness")
+    if hand and log.kind != "tracker":
+        bits.append(f"{hand} hand ({log.header.get('handedness_source', 'default')})")
+    if log.header.get("takes", 1) > 1:
+        bits.append(f"take {log.header['take']} of {log.header['takes']}")
+    warnings_ = log.header.get("range_warnings") or []
+    if warnings_:
+        bits.append(f"{len(warnings_)} joint(s) out of range")
+    return ", ".join(bits)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("format", choices=list(FORMATS), metavar="FORMAT",
+                        help="; ".join(f"{k}: {v[2]}" for k, v in FORMATS.items()))
+    parser.add_argument("files", nargs="+", metavar="FILE", help="recordings to import")
+    parser.add_argument("--out", required=True, help="output folder (made if missing)")
+    parser.add_argument("--map", help="csv/angles: the JSON map naming the columns (required)")
+    parser.add_argument("--hand", choices=("left", "right"),
+                        help="declare the hand (default: from the data); a declared hand that "
+                             "the joints' chirality contradicts is warned about")
+    parser.add_argument("--no-split", action="store_true",
+                        help="refuse a clock that restarts instead of splitting it into takes")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing logs")
+    group = parser.add_argument_group("format options")
+    group.add_argument("--units", choices=("mm", "cm", "m", "in"),
+                       help="webxr/openxr: the joints' units, mm or m (default mm); "
+                            "fastrak: the capture's units (default cm)")
+    group.add_argument("--rate", type=_rate, help="Hz: webxr/openxr with --times index, "
+                       "mediapipe without times, fastrak (default: its update rate)")
+    group.add_argument("--times", choices=("auto", "recorded", "index"),
+                       help="webxr/openxr: the frames' recorded times, or one per 1/RATE s "
+                            "(default auto: recorded, unless the frames are snapshots taken over "
+                            "a second apart, which become one pose a second)")
+    group.add_argument("--coordinates", choices=("world", "image"),
+                       help="mediapipe: which landmarks (default: world where the file has them)")
+    group.add_argument("--image-size", type=_image_size, metavar="WxH",
+                       help="mediapipe image landmarks: the image size in pixels")
+    group.add_argument("--not-mirrored", dest="mirrored", action="store_false", default=None,
+                       help="mediapipe: the images are not mirrored (a photo or a rear camera; "
+                            "the labels assume a mirrored selfie view)")
+    group.add_argument("--items", type=_items, help="fastrak: the output list, e.g. 2,11,1 "
+                       "(default: detected from the records)")
+    group.add_argument("--binary", action="store_true", default=None,
+                       help="fastrak: binary records (default: detected)")
+    group.add_argument("--ascii", dest="binary", action="store_false",
+                       help="fastrak: ASCII records (default: detected)")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Imports every file; returns 0 when all imported, 1 when any failed (the others are
+    still written)."""
+    from .logs import LogFormatError, write_log
+
+    out = Path(args.out)
+    try:
+        options = _options(args)
+    except ValueError as exc:
+        print(f"handsculpt import: {exc}", file=sys.stderr)
+        return 2
+    planned: dict[Path, str] = {}
+    results: list[tuple[str, list[ImportedLog]]] = []
+    failed = 0
+    for path in args.files:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                imported = import_file(args.format, path, **options)
+            except (LogFormatError, ValueError, OSError, TypeError) as exc:
+                print(f"handsculpt import: {exc}", file=sys.stderr)
+                failed += 1
+                continue
+        for w in caught:
+            print(f"warning: {w.message}", file=sys.stderr)
+        for item in imported:
+            target = out / item.name
+            if target in planned:
+                print(f"handsculpt import: {path} and {planned[target]} would both write "
+                      f"{target}", file=sys.stderr)
+                return 1
+            planned[target] = str(path)
+        results.append((str(path), imported))
+    if results:
+        out.mkdir(parents=True, exist_ok=True)
+    if not args.overwrite:
+        existing = [str(t) for t in planned if t.exists()]
+        if existing:
+            print(f"handsculpt import: would overwrite {', '.join(existing)} "
+                  "(give --overwrite)", file=sys.stderr)
+            return 1
+    for path, imported in results:
+        for item in imported:
+            target = out / item.name
+            write_log(item.log, target, overwrite=True)
+            print(f"wrote {target}: {_describe(item.log)}")
+    return 1 if failed else 0
