@@ -21,8 +21,9 @@ import importlib
 import os
 import sys
 import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 __all__ = ["FORMATS", "ImportedLog", "add_arguments", "import_file", "output_names",
            "run_from_args"]

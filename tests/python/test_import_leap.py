@@ -4,11 +4,9 @@ recordings as they are, and on synthetic recordings of the hand model with known
 import json
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from handsculpt.handedness import palm_normal
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError, read_log, write_log

@@ -3,11 +3,9 @@ recordings of the hand model with known answers."""
 
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError
 from handsculpt.logs.handedness_check import HandednessWarning

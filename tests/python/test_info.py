@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from handsculpt import loginfo
 from handsculpt.hand import GESTURES, Calibration, HandModel
 from handsculpt.logs import GloveLog, LogWriter
