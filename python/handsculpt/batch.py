@@ -60,8 +60,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .batch_checks import Displacement, JobFigures
+from .batch_mesh import AXES, AXIS_FORMATS, BatchError, _clean, _operator, check_axes, \
+    load_mesh, mesh_axes
+
 __all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "OutputLock", "PC2Writer",
-           "PlanLimits", "FORMATS", "add_arguments", "frame_count", "frame_times", "load_mesh",
+           "PlanLimits", "FORMATS", "JobFigures", "add_arguments", "frame_count", "frame_times", "load_mesh",
            "make_jobs", "planned_bytes", "read_pc2", "run_batch", "run_job", "main"]
 
 FORMATS = ("pc2", "ply", "blend", "abc", "usd")
@@ -105,24 +109,6 @@ MAX_LENGTH_MM = 1e6
 # The lock file of an output folder (OutputLock).
 LOCK_NAME = ".handsculpt-batch.lock"
 
-# File suffix -> Blender import operators to try, newest first (Blender 4.2 to 5.0).
-IMPORTERS: dict[str, tuple[tuple[str, str], ...]] = {
-    ".obj": (("wm", "obj_import"), ("import_scene", "obj")),
-    ".ply": (("wm", "ply_import"), ("import_mesh", "ply")),
-    ".stl": (("wm", "stl_import"), ("import_mesh", "stl")),
-    ".gltf": (("import_scene", "gltf"),),
-    ".glb": (("import_scene", "gltf"),),
-    ".usd": (("wm", "usd_import"),),
-    ".usda": (("wm", "usd_import"),),
-    ".usdc": (("wm", "usd_import"),),
-    ".usdz": (("wm", "usd_import"),),
-    ".abc": (("wm", "alembic_import"),),
-}
-
-
-class BatchError(Exception):
-    """A job cannot go on; the message names the file and what is wrong."""
-
 
 # ---------------------------------------------------------------------------------------------
 # Settings and jobs
@@ -149,6 +135,8 @@ class BatchSettings:
     formats: tuple[str, ...] = ("pc2",)
     method: str = "ray"                 # "ray" (the paper's) or "earlier" (§2)
     alpha: float = 0.5                  # earlier method: normal blend, 0..1
+    up_axis: str | None = None          # mesh import axes (batch_mesh.AXES names; None: the
+    forward_axis: str | None = None     # importer's default)
 
     def __post_init__(self):
         if not (math.isfinite(float(self.fps)) and float(self.fps) > 0):
@@ -185,6 +173,7 @@ class BatchSettings:
             self.anchor = anchor
         self.method = str(self.method)
         self.alpha = float(self.alpha)
+        check_axes(None, self.up_axis, self.forward_axis)
         self.bind_settings()                 # validates mode, ramp, parameterisation, method, numbers
         self.center_distance_mm = float(self.center_distance_mm)
         self.border_mm = float(self.border_mm)
@@ -210,6 +199,9 @@ class BatchSettings:
         d = dataclasses.asdict(self)
         d["formats"] = list(self.formats)
         d["anchor"] = None if self.anchor is None else list(self.anchor)
+        for name in ("up_axis", "forward_axis"):     # unset: the fingerprint of earlier runs
+            if d[name] is None:
+                del d[name]
         return d
 
 
@@ -241,6 +233,7 @@ class Job:
     name: str
     settings: BatchSettings
     limits: PlanLimits = dataclasses.field(default_factory=PlanLimits)
+    strict: bool = False      # an empty result (batch_checks) fails the job instead of a warning
 
     def path(self, suffix: str) -> Path:
         return Path(self.out_dir) / f"{self.name}{suffix}"
@@ -261,6 +254,7 @@ class JobResult:
     planned_bytes: int = 0           # the outputs' planned size (checked against the free disk)
     outputs: list[str] = dataclasses.field(default_factory=list)
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    figures: JobFigures | None = None    # mapped fraction, largest displacement, mesh axes
 
 
 def _log_stem(path: str) -> str:
@@ -273,9 +267,9 @@ def _log_stem(path: str) -> str:
 
 def make_jobs(logs: Sequence[str | os.PathLike], mesh: str | os.PathLike,
               out_dir: str | os.PathLike, settings: BatchSettings,
-              limits: PlanLimits | None = None) -> list[Job]:
+              limits: PlanLimits | None = None, strict: bool = False) -> list[Job]:
     """One job per log, named after the log's file name (without .hslog / .gz); repeated names
-    get -2, -3, ..."""
+    get -2, -3, ...; strict: an empty result fails the job (batch_checks)."""
     jobs, seen = [], {}
     limits = limits or PlanLimits()
     for log in logs:
@@ -285,7 +279,7 @@ def make_jobs(logs: Sequence[str | os.PathLike], mesh: str | os.PathLike,
         name = stem if count == 1 else f"{stem}-{count}"
         jobs.append(Job(log=str(Path(log).absolute()), mesh=str(Path(mesh).absolute()),
                         out_dir=str(Path(out_dir).absolute()), name=name, settings=settings,
-                        limits=limits))
+                        limits=limits, strict=strict))
     return jobs
 
 
@@ -392,77 +386,6 @@ def read_pc2(path: str | os.PathLike) -> tuple[dict[str, Any], np.ndarray]:
 
 # ---------------------------------------------------------------------------------------------
 # Blender side
-
-
-def _operator(module: str, name: str):
-    import bpy  # noqa: PLC0415
-
-    op = getattr(getattr(bpy.ops, module), name)
-    try:
-        op.get_rna_type()
-    except KeyError:
-        return None
-    return op
-
-
-def load_mesh(path: str | os.PathLike, object_name: str | None = None):
-    """Loads the mesh into a fresh Blender session and returns the object: a .blend is opened
-    (the object named object_name, or its only mesh object), other files are imported into an
-    empty scene through the first import operator this Blender has. BatchError naming the file
-    and what went wrong."""
-    import bpy  # noqa: PLC0415
-
-    import handsculpt.blender as hsb  # noqa: PLC0415
-
-    path = Path(path)
-    hsb.clear_cache()
-    if not path.is_file():
-        raise BatchError(f"{path}: no such mesh file")
-    suffix = path.suffix.lower()
-    if suffix == ".blend":
-        try:
-            bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
-        except RuntimeError as exc:
-            raise BatchError(f"{path}: Blender could not open it ({_clean(exc)})") from None
-        hsb.clear_cache()
-    else:
-        if suffix not in IMPORTERS:
-            raise BatchError(f"{path}: unknown mesh format {suffix!r} (expected .blend or one of "
-                             f"{', '.join(sorted(IMPORTERS))})")
-        ops = [op for op in (_operator(m, n) for m, n in IMPORTERS[suffix]) if op is not None]
-        if not ops:
-            raise BatchError(f"{path}: this Blender has no importer for {suffix} files")
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        hsb.clear_cache()
-        try:
-            result = ops[0](filepath=str(path))
-        except RuntimeError as exc:
-            raise BatchError(f"{path}: Blender could not import it ({_clean(exc)})") from None
-        if "FINISHED" not in result:
-            raise BatchError(f"{path}: Blender's importer did not finish ({sorted(result)})")
-    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
-    if object_name is not None:
-        obj = bpy.data.objects.get(object_name)
-        if obj is None or obj.type != "MESH":
-            names = ", ".join(sorted(o.name for o in meshes)) or "none"
-            what = "no object" if obj is None else f"a {obj.type} object, not a mesh,"
-            raise BatchError(f"{path}: {what} named {object_name!r} (mesh objects: {names})")
-    elif len(meshes) == 1:
-        obj = meshes[0]
-    elif not meshes:
-        raise BatchError(f"{path}: no mesh in the file (is it a valid {suffix} file?)")
-    else:
-        names = ", ".join(sorted(o.name for o in meshes))
-        raise BatchError(f"{path}: several mesh objects ({names}); pass --object NAME")
-    if len(obj.data.vertices) == 0:
-        raise BatchError(f"{path}: the mesh {obj.name!r} has no vertices")
-    if obj.name not in bpy.context.scene.objects:
-        bpy.context.scene.collection.objects.link(obj)
-    return obj
-
-
-def _clean(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
 
 
 def _find_anchor(obj):
@@ -882,14 +805,17 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
             result.skipped = True
             result.outputs = list(manifest["outputs"])
             result.vertices = int(manifest.get("vertices", 0))
+            result.figures = JobFigures.from_dict(manifest.get("checks"))
             if progress:
                 progress(job.name, frames, frames)
+            _check_figures(job, result)
             return
     timings["log_s"] = time.perf_counter() - t0
 
     # The mesh, then the plan: refused here, before the frame times, the bind or any file.
     t = time.perf_counter()
-    obj = load_mesh(job.mesh, settings.object_name)
+    obj = load_mesh(job.mesh, settings.object_name, settings.up_axis, settings.forward_axis)
+    axes = mesh_axes(job.mesh, settings.up_axis, settings.forward_axis)
     timings["import_s"] = time.perf_counter() - t
     triangles = _triangle_count(obj.data) if "ply" in settings.formats else 0
     planned = _check_plan(job, replay, start, end, frames, len(obj.data.vertices), triangles)
@@ -935,6 +861,11 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                                  np.asarray(binding.params_v))
     faces = _triangles(mesh) if "ply" in settings.formats else None
     timings["bind_s"] = time.perf_counter() - t
+    figures = result.figures = JobFigures(vertices=n, mapped=int(binding.mapped_count),
+                                          axes=str(axes), axes_hint=axes.hint())
+    if job.strict and figures.few_mapped():      # nothing worth writing
+        raise BatchError(f"job {job.name} ({job.log}, mesh {job.mesh}), --strict: "
+                         f"{figures.few_mapped()}; nothing written")
 
     # Resume state, the disk, then the first writes.
     pc2_path, part_path = job.path(".pc2"), job.path(".pc2.part")
@@ -958,6 +889,10 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     writer = PC2Writer(part_path, n, len(times), start_frame=start * settings.fps,
                        sample_rate=1.0, resume_frames=done)
     out = np.empty_like(rest)
+    moved = Displacement(rest, matrix)
+    if done:
+        moved.show_frames(np.memmap(part_path, dtype="<f4", mode="r", offset=PC2_HEADER.size,
+                                    shape=(done, n, 3)))
     border = settings.border_mm
     t_frames = time.perf_counter()
     t_write = 0.0
@@ -983,6 +918,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                 else:
                     surface.refit(grid_now)
                     hs.deform(binding, rest, surface, projection, out=out)
+                moved.show(out, chunk_start + j)
                 tw = time.perf_counter()
                 writer.write(out)
                 if faces is not None:
@@ -1008,6 +944,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     finally:
         writer.close()
     result.frames_written = written
+    figures.largest_mm, figures.largest_frame = moved.largest_mm, moved.frame
     timings["frames_s"] = time.perf_counter() - t_frames
     timings["write_s"] = t_write
     os.replace(part_path, pc2_path)
@@ -1025,9 +962,24 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     timings["export_s"] = time.perf_counter() - t
     timings["total_s"] = time.perf_counter() - t0
     result.outputs = outputs
+    result.warnings += figures.problems()
     _write_json(manifest_path, {"complete": True, "fingerprint": fingerprint, "vertices": n,
                                 "frames": len(times), "outputs": outputs, "timings": timings,
-                                "warnings": result.warnings})
+                                "warnings": result.warnings, "checks": figures.to_dict()})
+    _check_figures(job, result, warn=False)
+
+
+def _check_figures(job: Job, result: JobResult, warn: bool = True) -> None:
+    """The empty-result checks of batch_checks on a finished (or skipped) job: warnings (warn:
+    added to result.warnings here), and with job.strict a BatchError naming the job and the
+    figure. The outputs stay: they are what the settings give; NAME.json records the checks."""
+    figures = result.figures
+    problems = figures.problems() if figures is not None else []
+    if warn:
+        result.warnings += problems
+    if job.strict and problems:
+        raise BatchError(f"job {job.name} ({job.log}, mesh {job.mesh}), --strict: "
+                         f"{'; '.join(problems)}")
 
 
 def _blender_outputs(job: Job, obj, pc2_path: Path, frames: int) -> list[str]:
@@ -1251,6 +1203,8 @@ def _report(result: JobResult, stream, quiet: bool) -> None:
         size = f" ({_size(result.planned_bytes)})" if result.planned_bytes else ""
         print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices{size}, "
               f"{how}: {', '.join(result.outputs)}", file=stream, flush=True)
+        if result.figures is not None:
+            print(f"{result.name}: {result.figures.line()}", file=stream, flush=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1302,7 +1256,15 @@ _OPTIONS = {"fps": "--fps", "start": "--start", "end": "--end", "bind_time": "--
             "mode": "--mode", "center_distance_mm": "--dc", "border_mm": "--border",
             "ramp": "--ramp", "parameterization": "--parameterization", "anchor": "--anchor",
             "object_name": "--object", "format": "--format", "method": "--method",
-            "alpha": "--alpha"}
+            "alpha": "--alpha", "up_axis": "--up-axis", "forward_axis": "--forward-axis"}
+
+
+def _axis(text: str) -> str:
+    """An axis (argparse type): X Y Z -X -Y -Z, or Blender's NEGATIVE_X ... (any case)."""
+    name = text.strip().upper().replace("NEGATIVE_", "-")
+    if name not in AXES:
+        raise argparse.ArgumentTypeError(f"expected one of {' '.join(AXES)}, got {text!r}")
+    return name
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -1345,6 +1307,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-gb", type=_gigabytes, default=MAX_GB,
                         help=f"refuse a job whose outputs would pass this many GB (default "
                         f"{MAX_GB:g})")
+    formats = "/".join(AXIS_FORMATS.values())
+    parser.add_argument("--up-axis", type=_axis, metavar="AXIS",
+                        help=f"{formats} meshes: the file's up axis, X Y Z -X -Y -Z (default: "
+                        "the importer's: Y for OBJ, Z for PLY/STL); write a negative one as "
+                        "--up-axis=-Y. Other meshes (glTF, USD, Alembic, .blend) take no axes "
+                        "and give an error")
+    parser.add_argument("--forward-axis", type=_axis, metavar="AXIS",
+                        help=f"{formats} meshes: the file's forward axis (default: the "
+                        "importer's: -Z for OBJ, Y for PLY/STL). A mesh written Z-up as OBJ: "
+                        "--up-axis Z --forward-axis Y")
+    parser.add_argument("--strict", action="store_true",
+                        help="fail a job whose result is empty: under 1%% of the vertices "
+                        "mapped, or a largest displacement of 0 (default: a warning)")
     parser.add_argument("--resume", action="store_true", help="keep finished jobs and frames")
     parser.add_argument("--quiet", action="store_true", help="errors and warnings only")
     parser.set_defaults(_batch_parser=parser)    # run_from_args' errors name the option
@@ -1366,7 +1341,9 @@ def run_from_args(args: argparse.Namespace) -> int:
             mode=args.mode, center_distance_mm=args.dc, border_mm=args.border, ramp=args.ramp,
             refine=not args.no_refine, parameterization=args.parameterization,
             anchor=args.anchor, object_name=args.object, formats=tuple(args.format),
-            method=args.method, alpha=args.alpha)
+            method=args.method, alpha=args.alpha, up_axis=getattr(args, "up_axis", None),
+            forward_axis=getattr(args, "forward_axis", None))
+        check_axes(args.mesh, settings.up_axis, settings.forward_axis)
     except ValueError as exc:
         field, _, problem = str(exc).partition(": ")
         option = _OPTIONS.get(field)
@@ -1376,7 +1353,8 @@ def run_from_args(args: argparse.Namespace) -> int:
     # Past 1e12 GB (a zettabyte) a limit is no limit; the cap keeps the int finite.
     limits = PlanLimits(max_frames=args.max_frames,
                         max_bytes=max(int(min(args.max_gb, 1e12) * 1e9), 1))
-    jobs = make_jobs(args.logs, args.mesh, args.out, settings, limits)
+    jobs = make_jobs(args.logs, args.mesh, args.out, settings, limits,
+                     strict=getattr(args, "strict", False))
     try:
         results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet)
     except BatchError as exc:                # the output folder is another run's

@@ -1,0 +1,131 @@
+"""Batch checks: is a job's result empty or suspicious?
+
+A job can finish without an error and still have done nothing: the mesh lies off the hand (an
+importer turned it, the anchor is elsewhere) and no vertex maps, or the hand never moves from
+its bind pose. Each job's summary therefore names the mapped fraction (vertices the bind mapped
+onto the hand / all vertices) and the largest displacement of any vertex in any frame, in the
+hand's millimetres (the mesh's local units through the anchor transform). A mapped fraction
+under MIN_MAPPED_FRACTION or a largest displacement under ZERO_DISPLACEMENT_MM is a warning,
+and with --strict a failure of the job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+__all__ = ["MIN_MAPPED_FRACTION", "ZERO_DISPLACEMENT_MM", "Displacement", "JobFigures"]
+
+# Under 1% of the vertices mapped is a mesh that (almost) misses the hand: the issue's OBJ
+# mapped 0 of 1,500; a mesh meant to be sculpted only in a small patch still maps more.
+MIN_MAPPED_FRACTION = 0.01
+# A largest displacement under this is "0": a hand held in its bind pose still moves each
+# vertex by the float32 rounding of its refit (about 1e-4 mm at metre scale), while glove noise
+# alone moves a mapped vertex by a tenth of a millimetre or more.
+ZERO_DISPLACEMENT_MM = 0.01
+# Singular values of the local -> mm map equal to this (relative) count as a similarity: the
+# displacement in mm is then its length in local units times one factor.
+_SIMILAR = 1e-6
+
+
+class Displacement:
+    """The largest |frame - rest| over the frames it is shown, in mm: local_from_mm is the
+    (4, 4) transform from hand mm to the mesh's local space (batch's M); its inverse linear
+    part turns a local displacement into mm, as one scale factor where M is a similarity (the
+    usual anchor: rotation and uniform scale), per vertex otherwise."""
+
+    def __init__(self, rest: np.ndarray, local_from_mm: np.ndarray):
+        self.rest = np.asarray(rest, dtype=np.float32)
+        linear = np.linalg.inv(np.asarray(local_from_mm, dtype=np.float64)[:3, :3])
+        s = np.linalg.svd(linear, compute_uv=False)
+        self.scale = float(s[0]) if s[0] - s[-1] <= _SIMILAR * s[0] else None
+        self.linear = linear.astype(np.float32)
+        self._d = np.empty_like(self.rest)
+        self.largest_mm = 0.0
+        self.frame = -1                      # the frame of the largest (absolute index)
+
+    def show(self, positions: np.ndarray, frame: int) -> None:
+        d = np.subtract(positions, self.rest, out=self._d)
+        if self.scale is None:
+            d = d @ self.linear.T
+        largest = float(np.sqrt(np.einsum("ij,ij->i", d, d).max())) * (self.scale or 1.0)
+        if largest > self.largest_mm:
+            self.largest_mm, self.frame = largest, int(frame)
+
+    def show_frames(self, frames: np.ndarray, first: int = 0) -> None:
+        """Frames already on disk (a resumed .part), one at a time."""
+        for k in range(len(frames)):
+            self.show(np.asarray(frames[k]), first + k)
+
+
+@dataclasses.dataclass
+class JobFigures:
+    """A job's figures for its summary and NAME.json: mapped / vertices, the largest
+    displacement (mm) and its frame, and the mesh's axis convention (batch_mesh.MeshAxes's
+    line and hint)."""
+
+    vertices: int
+    mapped: int
+    largest_mm: float | None = None
+    largest_frame: int | None = None
+    axes: str = ""
+    axes_hint: str = ""
+
+    @property
+    def mapped_fraction(self) -> float:
+        return self.mapped / self.vertices if self.vertices else 0.0
+
+    def few_mapped(self) -> str | None:
+        """The warning for a mapped fraction under MIN_MAPPED_FRACTION, or None."""
+        if self.mapped_fraction >= MIN_MAPPED_FRACTION:
+            return None
+        return (f"only {self.mapped:,} of {self.vertices:,} vertices "
+                f"({100 * self.mapped_fraction:.2f}%) map onto the hand (under "
+                f"{100 * MIN_MAPPED_FRACTION:g}%): the result is (nearly) the undeformed mesh. "
+                f"Likely cause: {self.axes_hint}")
+
+    def no_displacement(self) -> str | None:
+        """The warning for a largest displacement under ZERO_DISPLACEMENT_MM, or None (also
+        while no frame has been shown)."""
+        if self.largest_mm is None or self.largest_mm >= ZERO_DISPLACEMENT_MM:
+            return None
+        why = "no vertex maps onto the hand" if self.mapped == 0 else \
+            "the hand never moves from its bind pose in the range (check --start / --end " \
+            "/ --bind-time and the log)"
+        return (f"the largest displacement over all frames is {self.largest_mm:.3g} mm (under "
+                f"{ZERO_DISPLACEMENT_MM:g} mm): no frame moves the mesh; {why}")
+
+    def problems(self) -> list[str]:
+        return [m for m in (self.few_mapped(), self.no_displacement()) if m]
+
+    def line(self) -> str:
+        """'mapped 1,203/1,510 (79.7%), largest displacement 147.2 mm (frame 29); mesh axes
+        up=Y forward=-Z (the OBJ importer's default)'."""
+        text = (f"mapped {self.mapped:,}/{self.vertices:,} "
+                f"({100 * self.mapped_fraction:.1f}%)")
+        if self.largest_mm is not None:
+            text += f", largest displacement {self.largest_mm:.3g} mm"
+            if self.largest_frame is not None and self.largest_frame >= 0:
+                text += f" (frame {self.largest_frame})"
+        return f"{text}; mesh axes {self.axes}" if self.axes else text
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"vertices": self.vertices, "mapped": self.mapped,
+                "mapped_fraction": self.mapped_fraction,
+                "largest_displacement_mm": self.largest_mm,
+                "largest_displacement_frame": self.largest_frame, "mesh_axes": self.axes,
+                "axes_hint": self.axes_hint, "warnings": self.problems()}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> JobFigures | None:
+        """From NAME.json's "checks" (None where it has none: a job finished before them)."""
+        try:
+            return cls(vertices=int(d["vertices"]), mapped=int(d["mapped"]),
+                       largest_mm=None if d["largest_displacement_mm"] is None
+                       else float(d["largest_displacement_mm"]),
+                       largest_frame=d.get("largest_displacement_frame"),
+                       axes=str(d.get("mesh_axes", "")), axes_hint=str(d.get("axes_hint", "")))
+        except (KeyError, TypeError, ValueError):
+            return None
