@@ -21,9 +21,10 @@ __all__ = ["MIN_MAPPED_FRACTION", "ZERO_DISPLACEMENT_MM", "Displacement", "JobFi
 # Under 1% of the vertices mapped is a mesh that (almost) misses the hand: the issue's OBJ
 # mapped 0 of 1,500; a mesh meant to be sculpted only in a small patch still maps more.
 MIN_MAPPED_FRACTION = 0.01
-# A largest displacement under this is "0": a hand held in its bind pose still moves each
-# vertex by the float32 rounding of its refit (about 1e-4 mm at metre scale), while glove noise
-# alone moves a mapped vertex by a tenth of a millimetre or more.
+# A largest displacement under this is "0": a hand held in its bind pose still moves a vertex
+# by the float32 rounding of its refit (2e-5 mm measured at the default metre scale:
+# test_batch_empty's still hand), while glove noise alone moves a mapped vertex by a tenth of a
+# millimetre or more.
 ZERO_DISPLACEMENT_MM = 0.01
 # Singular values of the local -> mm map equal to this (relative) count as a similarity: the
 # displacement in mm is then its length in local units times one factor.

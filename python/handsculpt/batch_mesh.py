@@ -1,7 +1,9 @@
 """Batch meshes: a mesh file into a fresh Blender scene, and the axis convention it came in with.
 
-Blender is Z-up. Its OBJ importer reads a file as Y-up (up Y, forward -Z) and turns it to Z-up,
-so a mesh another tool wrote in Z-up coordinates lands rotated by 90 degrees about X; the PLY
+Blender is Z-up. Its OBJ importer reads a file as Y-up (up Y, forward -Z) and turns it to Z-up
+(by the object's rotation: the mesh keeps the file's numbers, and batch binds in the object's
+local space through its world matrix, so the hand meets the turned mesh), so a mesh another tool
+wrote in Z-up coordinates lands rotated by 90 degrees about X; the PLY
 and STL importers read a file as Z-up (up Z, forward Y: the file's own coordinates). These three
 take up_axis / forward_axis options (Blender's names X Y Z -X -Y -Z here); glTF, USD and
 Alembic importers take none (glTF is Y-up by its specification, USD says its up axis in the
@@ -98,9 +100,13 @@ def check_axes(mesh: str | os.PathLike | None, up_axis: str | None,
     suffix = Path(mesh).suffix.lower()
     given = "up_axis" if up_axis is not None else "forward_axis" if forward_axis else None
     if given and suffix not in AXIS_FORMATS:
-        why = NO_AXES.get(suffix, f"{suffix} is not a mesh format batch reads")
-        raise ValueError(f"{given}: {Path(mesh).name}: this importer takes no axis options "
-                         f"({why}); axes apply to {', '.join(AXIS_FORMATS.values())} files")
+        raise ValueError(f"{given}: {Path(mesh).name}: {_no_axes(suffix)}")
+
+
+def _no_axes(suffix: str) -> str:
+    why = NO_AXES.get(suffix, f"{suffix} is not a mesh format batch reads")
+    return (f"this importer takes no axis options ({why}); axes apply to "
+            f"{', '.join(AXIS_FORMATS.values())} files")
 
 
 def _operator(module: str, name: str):
@@ -165,11 +171,13 @@ def load_mesh(path: str | os.PathLike, object_name: str | None = None,
     hsb.clear_cache()
     if not path.is_file():
         raise BatchError(f"{path}: no such mesh file")
-    try:
-        check_axes(path, up_axis, forward_axis)
-    except ValueError as exc:
-        raise BatchError(f"{path}: {str(exc).partition(': ')[2]}") from None
     suffix = path.suffix.lower()
+    try:
+        check_axes(None, up_axis, forward_axis)
+    except ValueError as exc:
+        raise BatchError(f"{path}: {exc}") from None
+    if (up_axis or forward_axis) and suffix not in AXIS_FORMATS:
+        raise BatchError(f"{path}: {_no_axes(suffix)}")
     if suffix == ".blend":
         try:
             bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
