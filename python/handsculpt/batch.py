@@ -912,13 +912,14 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
             grids = replay.grids_at(chunk, model=model, calibration=calibration)
             for j in range(max(done - chunk_start, 0), len(chunk)):
                 grid_now = transform_points(matrix, hs.extend_grid(grids[j], border))
+                moved.wait()                 # the last frame's measure is done with out
                 if earlier:
                     hs.deform_earlier(binding, rest, grid_now, alpha=bind_settings.alpha,
                                       out=out)
                 else:
                     surface.refit(grid_now)
                     hs.deform(binding, rest, surface, projection, out=out)
-                moved.show(out, chunk_start + j)
+                moved.start(out, chunk_start + j)    # beside the writes
                 tw = time.perf_counter()
                 writer.write(out)
                 if faces is not None:
@@ -941,7 +942,9 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                           file=sys.stderr, flush=True)
                     time.sleep(PAUSE_SECONDS)
         writer.close()
+        moved.wait()
     finally:
+        moved.close()
         writer.close()
     result.frames_written = written
     figures.largest_mm, figures.largest_frame = moved.largest_mm, moved.frame

@@ -12,6 +12,7 @@ and with --strict a failure of the job.
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,11 @@ class Displacement:
     """The largest |frame - rest| over the frames it is shown, in mm: local_from_mm is the
     (4, 4) transform from hand mm to the mesh's local space (batch's M); its inverse linear
     part turns a local displacement into mm, as one scale factor where M is a similarity (the
-    usual anchor: rotation and uniform scale), per vertex otherwise."""
+    usual anchor: rotation and uniform scale), per vertex otherwise.
+
+    start / wait measure a frame in a thread of its own while the caller writes it out (numpy
+    and the file write both release the GIL), so that the check costs the frame loop little:
+    the positions must not change until wait() returns; close() ends the thread."""
 
     def __init__(self, rest: np.ndarray, local_from_mm: np.ndarray):
         self.rest = np.asarray(rest, dtype=np.float32)
@@ -44,14 +49,42 @@ class Displacement:
         self.scale = float(s[0]) if s[0] - s[-1] <= _SIMILAR * s[0] else None
         self.linear = linear.astype(np.float32)
         self._d = np.empty_like(self.rest)
+        self._squares = np.empty(len(self.rest), dtype=np.float32)
         self.largest_mm = 0.0
         self.frame = -1                      # the frame of the largest (absolute index)
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: Future | None = None
+
+    def start(self, positions: np.ndarray, frame: int) -> None:
+        """show(positions, frame) in the background; wait() before positions change."""
+        self.wait()
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="batch-displacement")
+        self._pending = self._pool.submit(self.show, positions, frame)
+
+    def wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def close(self) -> None:
+        """Ends the thread (after the frame it measures, if any)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        self._pending = None
 
     def show(self, positions: np.ndarray, frame: int) -> None:
+        # In place, the sum of squares by two column adds: about 0.5 ms per frame of 100k
+        # vertices (einsum took twice as long; a BLAS product as long, but its threads spin
+        # beside the kernel's).
         d = np.subtract(positions, self.rest, out=self._d)
         if self.scale is None:
             d = d @ self.linear.T
-        largest = float(np.sqrt(np.einsum("ij,ij->i", d, d).max())) * (self.scale or 1.0)
+        np.square(d, out=d)
+        squares = np.add(d[:, 0], d[:, 1], out=self._squares)
+        np.add(squares, d[:, 2], out=squares)
+        largest = float(np.sqrt(squares.max())) * (self.scale or 1.0)
         if largest > self.largest_mm:
             self.largest_mm, self.frame = largest, int(frame)
 
