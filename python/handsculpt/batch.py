@@ -36,6 +36,13 @@ whose outputs would not fit the free disk space. One run at a time per output fo
 holds an OutputLock (fcntl.flock, dropped by the kernel however the run ends, SIGKILL included)
 and the process running a job one on the job; a second run fails at once naming the first (pid,
 host, start time).
+
+Empty results (handsculpt.batch_checks): each job's summary, on stderr and in NAME.json
+("checks"), names the mapped fraction and the largest displacement over all frames (mm); under
+1% mapped or a largest displacement of 0 is a warning, and with --strict a failed job. Mesh axes
+(handsculpt.batch_mesh): --up-axis / --forward-axis go to the OBJ, PLY and STL importers (glTF,
+USD, Alembic and .blend take none: an error), and the summary says which convention each mesh
+was read with.
 """
 
 from __future__ import annotations

@@ -73,15 +73,16 @@ class MeshAxes:
 
     def hint(self) -> str:
         """What to try when the mesh maps to little or nothing, given this convention."""
+        place = "it lies away from the palm: check its position and size against the " \
+            "anchor (--anchor)"
         if self.up is None:
-            return (f"the mesh was read as {self.text}; check that it lies in front of the "
-                    f"palm in the anchor's space (--anchor)")
+            return f"{place} (the axes: {self.text})"
         if self.up == "Z" and self.forward == "Y":
             other = "a mesh written Y-up (most OBJ exporters) lands rotated: try --up-axis Y " \
                     "--forward-axis=-Z"
         else:
             other = "a mesh written Z-up lands rotated: try --up-axis Z --forward-axis Y"
-        return f"the mesh was imported with {self.text}; {other}"
+        return f"the mesh was imported with {self.text}; {other}; or {place}"
 
 
 def check_axes(mesh: str | os.PathLike | None, up_axis: str | None,

@@ -260,3 +260,16 @@ def test_displacement_in_mm_through_the_anchor():
     d.show(np.array([[1.0, 0, 0], [0, 1.5, 0], [0, 0, 0]], np.float32), 2)
     assert d.largest_mm == pytest.approx(2.0) and d.frame == 2
     assert MIN_MAPPED_FRACTION == 0.01
+
+
+def test_hints_name_the_convention_used(data):
+    ply = mesh_axes(data["ply"]).hint()
+    assert ply.startswith("the mesh was imported with up=Z forward=Y (the PLY importer's "
+                          "default); a mesh written Y-up (most OBJ exporters) lands rotated: "
+                          "try --up-axis Y --forward-axis=-Z; or it lies away from the palm")
+    obj = mesh_axes(data["obj"], "Z", "Y")
+    assert obj.up == "Z" and obj.forward == "Y" and not obj.default
+    glb = mesh_axes(data["root"] / "hand.glb")
+    assert glb.up is None and glb.hint() == (
+        "it lies away from the palm: check its position and size against the anchor "
+        "(--anchor) (the axes: glTF is Y-up by its specification; the importer converts it)")
