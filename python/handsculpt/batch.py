@@ -985,11 +985,12 @@ def _check_figures(job: Job, result: JobResult, warn: bool = True) -> None:
     figure. The outputs stay: they are what the settings give; NAME.json records the checks."""
     figures = result.figures
     problems = figures.problems() if figures is not None else []
-    if warn:
-        result.warnings += problems
-    if job.strict and problems:
+    if job.strict and problems:              # said once, as the error
+        result.warnings = [w for w in result.warnings if w not in problems]
         raise BatchError(f"job {job.name} ({job.log}, mesh {job.mesh}), --strict: "
                          f"{'; '.join(problems)}")
+    if warn:
+        result.warnings += problems
 
 
 def _blender_outputs(job: Job, obj, pc2_path: Path, frames: int) -> list[str]:

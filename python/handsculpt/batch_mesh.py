@@ -47,6 +47,8 @@ _NAMES = {v: k for k, v in AXES.items()}
 # Suffixes whose importers take up_axis / forward_axis (bpy 4.2 and 5.3 both), with the file
 # format's name for messages.
 AXIS_FORMATS = {".obj": "OBJ", ".ply": "PLY", ".stl": "STL"}
+# Their importers' defaults (up, forward) in bpy 4.2 and 5.3; mesh_axes reads the live ones.
+AXIS_DEFAULTS = {".obj": ("Y", "-Z"), ".ply": ("Z", "Y"), ".stl": ("Z", "Y")}
 # Why the others take none, for --help and the error of an axis option given for one.
 NO_AXES = {".gltf": "glTF is Y-up by its specification; the importer converts it",
            ".glb": "glTF is Y-up by its specification; the importer converts it",
@@ -88,20 +90,30 @@ class MeshAxes:
 def check_axes(mesh: str | os.PathLike | None, up_axis: str | None,
                forward_axis: str | None) -> None:
     """ValueError ("up_axis: ..." / "forward_axis: ...") for an axis that is not one of AXES,
-    the same axis twice, or (mesh given) axes for a mesh whose importer takes none."""
+    the same axis twice, or (mesh given) axes for a mesh whose importer takes none, or one
+    axis that meets the importer's default for the other (--forward-axis Y for an OBJ, whose
+    default up is Y)."""
     for name, value in (("up_axis", up_axis), ("forward_axis", forward_axis)):
         if value is not None and value not in AXES:
             raise ValueError(f"{name}: expected one of {' '.join(AXES)}, got {value!r}")
     if up_axis is not None and forward_axis is not None and \
             up_axis.lstrip("-") == forward_axis.lstrip("-"):
-        raise ValueError(f"forward_axis: expected an axis other than the up axis "
-                         f"({up_axis}), got {forward_axis}")
+        raise ValueError(f"forward_axis: expected an axis other than the up axis ({up_axis}), "
+                         f"got {forward_axis}")
     if mesh is None:
         return
     suffix = Path(mesh).suffix.lower()
     given = "up_axis" if up_axis is not None else "forward_axis" if forward_axis else None
     if given and suffix not in AXIS_FORMATS:
         raise ValueError(f"{given}: {Path(mesh).name}: {_no_axes(suffix)}")
+    if given and (up_axis is None or forward_axis is None) and suffix in AXIS_DEFAULTS:
+        default = dict(zip(("up_axis", "forward_axis"), AXIS_DEFAULTS[suffix]))
+        other = "forward_axis" if given == "up_axis" else "up_axis"
+        value = up_axis or forward_axis
+        if value.lstrip("-") == default[other].lstrip("-"):
+            raise ValueError(f"{given}: expected an axis other than the {other.split('_')[0]} "
+                             f"axis ({default[other]}, the {AXIS_FORMATS[suffix]} importer's "
+                             f"default), got {value}; give --{other.replace('_', '-')} too")
 
 
 def _no_axes(suffix: str) -> str:
@@ -173,12 +185,12 @@ def load_mesh(path: str | os.PathLike, object_name: str | None = None,
     if not path.is_file():
         raise BatchError(f"{path}: no such mesh file")
     suffix = path.suffix.lower()
-    try:
-        check_axes(None, up_axis, forward_axis)
-    except ValueError as exc:
-        raise BatchError(f"{path}: {exc}") from None
     if (up_axis or forward_axis) and suffix not in AXIS_FORMATS:
         raise BatchError(f"{path}: {_no_axes(suffix)}")
+    try:
+        check_axes(path, up_axis, forward_axis)
+    except ValueError as exc:
+        raise BatchError(f"{path}: {exc}") from None
     if suffix == ".blend":
         try:
             bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)

@@ -134,6 +134,15 @@ def test_axis_options_checked(data, tmp_path):
     blend = tmp_path / "empty.blend"
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    # One axis given, the importer's default for the other the same axis: OBJ's up is Y.
+    proc = cli(data["take"], "--mesh", data["obj"], "--out", tmp_path / "out",
+               "--forward-axis=-Y")
+    assert proc.returncode == 2 and "argument --forward-axis: expected an axis other than " \
+        "the up axis (Y, the OBJ importer's default), got -Y; give --up-axis too" \
+        in proc.stderr, proc.stderr
+    with pytest.raises(batch.BatchError, match=r"sphere.ply: up_axis: expected an axis other "
+                                               r"than the forward axis \(Y, the PLY importer"):
+        load_mesh(data["ply"], up_axis="-Y")
     with pytest.raises(batch.BatchError, match=r"empty.blend: this importer takes no axis "
                                                 r"options \(a .blend is opened as it is"):
         load_mesh(blend, up_axis="Z")
@@ -217,6 +226,7 @@ def test_still_hand_warns_and_strict_fails_after_writing(data, tmp_path):
     assert f"error: still: job still ({data['still']}, mesh {data['ply']}), --strict: the " \
         "largest displacement over all frames is" in strict.stderr
     assert (out / "still.pc2").exists()                                  # the outputs stay
+    assert "warning:" not in strict.stderr                               # said once
 
 
 def test_figures_of_a_resumed_job_count_the_frames_on_disk(data, tmp_path):
