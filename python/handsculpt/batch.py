@@ -72,8 +72,8 @@ from .batch_mesh import AXES, AXIS_FORMATS, BatchError, _clean, _operator, check
     load_mesh, mesh_axes
 
 __all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "OutputLock", "PC2Writer",
-           "PlanLimits", "FORMATS", "JobFigures", "add_arguments", "frame_count", "frame_times", "load_mesh",
-           "make_jobs", "planned_bytes", "read_pc2", "run_batch", "run_job", "main"]
+           "PlanLimits", "FORMATS", "JobFigures", "add_arguments", "frame_count", "frame_times",
+           "load_mesh", "make_jobs", "planned_bytes", "read_pc2", "run_batch", "run_job", "main"]
 
 FORMATS = ("pc2", "ply", "blend", "abc", "usd")
 # Frames whose grids are computed together; chunks start at multiples of this absolute frame

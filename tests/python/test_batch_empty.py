@@ -21,7 +21,8 @@ bpy = pytest.importorskip("bpy")
 
 import handsculpt as hs  # noqa: E402
 from handsculpt import batch, sample  # noqa: E402
-from handsculpt.batch_checks import MIN_MAPPED_FRACTION, ZERO_DISPLACEMENT_MM, Displacement  # noqa: E402
+from handsculpt.batch_checks import (  # noqa: E402
+    MIN_MAPPED_FRACTION, ZERO_DISPLACEMENT_MM, Displacement)
 from handsculpt.batch_mesh import load_mesh, mesh_axes  # noqa: E402
 from handsculpt.blender._common import read_positions  # noqa: E402
 from handsculpt.devices.simulated import SimulatedGlove  # noqa: E402
@@ -105,7 +106,7 @@ def test_obj_axes_against_the_files_coordinates(data):
     assert str(mesh_axes(data["obj"])) == "up=Y forward=-Z (the OBJ importer's default)"
     obj = load_mesh(data["obj"], up_axis="Z", forward_axis="Y")  # the file's own coordinates
     np.testing.assert_allclose(world_positions(obj), v, atol=1e-9)
-    # A negative axis: up -Z, forward Y turns the file upside down about Y: (x, y, z) -> (-x, y, -z).
+    # A negative axis: up -Z, forward Y turns the file over about Y: (x, y, z) -> (-x, y, -z).
     obj = load_mesh(data["obj"], up_axis="-Z", forward_axis="Y")
     np.testing.assert_allclose(world_positions(obj), v * [-1, 1, -1], atol=1e-7)
     obj = load_mesh(data["ply"])                                 # PLY: Z-up by default
