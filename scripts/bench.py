@@ -183,6 +183,9 @@ def main() -> None:
         rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
         rows += other_blender_rows(args.blender_sizes)
         rows += bench_batch.rows(fmt=fmt_time)
+    import bench_import
+
+    rows += bench_import.rows(fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")

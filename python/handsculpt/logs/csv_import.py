@@ -301,7 +301,16 @@ def read_columns(path: str | os.PathLike, spec: CsvColumns, *, delimiter: str = 
             last = t
             times.append(t)
             lines.append(line)
-            values.append([table.cell(row, line, i) for i in sensor_i])
+            # The common case at C speed: every value cell a finite number. Anything else (a
+            # missing, empty, non-numeric, non-finite or non-UTF-8 cell) is read again cell by
+            # cell, which names the first bad one.
+            try:
+                row_values = [float(row[i]) for i in sensor_i]
+                if not all(map(math.isfinite, row_values)):
+                    raise ValueError
+            except (ValueError, IndexError):
+                row_values = [table.cell(row, line, i) for i in sensor_i]
+            values.append(row_values)
             pose_cells = [table.cell(row, line, i, optional=True, limit=MAX_COORDINATE)
                           for i in quat_i] + \
                 [table.cell(row, line, i, optional=True, scale=position_scale,
