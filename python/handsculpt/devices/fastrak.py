@@ -20,7 +20,6 @@ last_error. A port that vanishes makes the read fail, and the base class reconne
 from __future__ import annotations
 
 import re
-import struct
 import threading
 import time
 from typing import Iterable, Sequence
@@ -32,6 +31,15 @@ from .base import LiveSource, TrackerSample
 from .ports import check_port
 from .serial_util import PollClock, close_port
 from ..rotations import euler_zyx_to_quaternion
+from .fastrak_records import (CRLF, DEFAULT_ITEMS, ERROR_MARK, HEADER_SIZE, ITEM_ANGLES,
+                              ITEM_POSITION, ITEM_QUATERNION, MAX_STATIONS, MAX_STATUS_LENGTH,
+                              RECORD_DATA, RECORD_STATUS, STATION_DIGITS, RecordLayout,
+                              check_items, mismatch_text)
+# Protocol names kept importable from here, where they were first defined (`X as X`).
+from .fastrak_records import ITEM_CRLF as ITEM_CRLF
+from .fastrak_records import ITEM_SPACE as ITEM_SPACE
+from .fastrak_records import MAX_POSITION as MAX_POSITION
+from .fastrak_records import SUPPORTED_ITEMS as SUPPORTED_ITEMS
 
 __all__ = ["Fastrak", "RecordLayout"]
 
@@ -45,110 +53,19 @@ CMD_BINARY = b"f"
 CMD_INCHES = b"U"
 CMD_CENTIMETRES = b"u"
 
-ITEM_SPACE = 0
-ITEM_CRLF = 1
-ITEM_POSITION = 2
-ITEM_ANGLES = 4
-ITEM_QUATERNION = 11
-SUPPORTED_ITEMS = (ITEM_SPACE, ITEM_CRLF, ITEM_POSITION, ITEM_ANGLES, ITEM_QUATERNION)
-DEFAULT_ITEMS = (ITEM_POSITION, ITEM_QUATERNION, ITEM_CRLF)
-MAX_STATIONS = 4
-
-RECORD_DATA = ord("0")            # first byte of a data record
-RECORD_STATUS = ord("2")          # first byte of a status or error record
-STATION_DIGITS = b"1234"
-HEADER_SIZE = 3                   # record type, station digit, error character
-CRLF = b"\r\n"
-ERROR_MARK = b"*ERROR*"
-ASCII_FIELD_WIDTH = 7             # Sxxx.xx and Sx.xxxx alike
-BINARY_FIELD_SIZE = 4             # float32
-VALUES_PER_ITEM = {ITEM_POSITION: 3, ITEM_ANGLES: 3, ITEM_QUATERNION: 4}
-# A field is spaces, an optional sign, digits, the point and a fixed number of decimals.
-ASCII_FIELD = {
-    ITEM_POSITION: re.compile(rb" *[-+]?\d+\.\d{2}"),
-    ITEM_ANGLES: re.compile(rb" *[-+]?\d+\.\d{2}"),
-    ITEM_QUATERNION: re.compile(rb" *[-+]?\d\.\d{4}"),
-}
-
-# Plausibility limits that reject records a resync landed in the middle of.
-MAX_POSITION = 1000.0             # no FASTRAK reaches 10 m or 1000 in
-ANGLE_SLACK = 0.01                # rounding beyond ±180 / ±90 degrees
-MAX_QUATERNION_NORM_ERROR = 0.01  # four decimals leave about 2e-4
-
 # Link timing, in seconds.
 READ_TIMEOUT = 0.05               # one _read step waits at most this long for bytes
 WRITE_TIMEOUT = 0.5
 SETTLE_TIME = 0.05                # after `c`, for records already on the way
-# Longest status record and the most unframed ASCII kept while waiting for a line end.
-MAX_STATUS_LENGTH = 80
+# The most unframed ASCII kept while waiting for a line end.
 MAX_UNFRAMED = 512
-
-
-class RecordLayout:
-    """Where each item of an output list sits in a record, and how to read it back."""
-
-    def __init__(self, items: Sequence[int], binary: bool):
-        self.items = tuple(items)
-        self.binary = binary
-        self.fields: list[tuple[int, int, int]] = []   # (item, offset, values)
-        offset = HEADER_SIZE
-        width = BINARY_FIELD_SIZE if binary else ASCII_FIELD_WIDTH
-        for item in self.items:
-            if item == ITEM_SPACE:
-                self.fields.append((item, offset, 0))
-                offset += 1
-            elif item == ITEM_CRLF:
-                self.fields.append((item, offset, 0))
-                offset += 2
-            else:
-                count = VALUES_PER_ITEM[item]
-                self.fields.append((item, offset, count))
-                offset += count * width
-        self.size = offset
-
-    def parse(self, record: bytes) -> dict[int, np.ndarray]:
-        """{item: values} of one complete record; raises ValueError naming what is wrong."""
-        if len(record) != self.size:
-            raise ValueError(f"record of {len(record)} bytes, expected {self.size}")
-        values: dict[int, np.ndarray] = {}
-        for item, offset, count in self.fields:
-            if item == ITEM_SPACE:
-                if record[offset:offset + 1] != b" ":
-                    raise ValueError(f"no space at byte {offset}")
-            elif item == ITEM_CRLF:
-                if record[offset:offset + 2] != CRLF:
-                    raise ValueError(f"no CR LF at byte {offset}")
-            elif self.binary:
-                # struct, not numpy: a signalling NaN from line noise must not raise a warning.
-                values[item] = np.array(struct.unpack_from(f"<{count}f", record, offset))
-            else:
-                numbers = []
-                for k in range(count):
-                    start = offset + k * ASCII_FIELD_WIDTH
-                    text = record[start:start + ASCII_FIELD_WIDTH]
-                    if not ASCII_FIELD[item].fullmatch(text):
-                        raise ValueError(f"bad field {text!r} at byte {start}")
-                    numbers.append(float(text))
-                values[item] = np.array(numbers)
-        _check_plausible(values)
-        return values
-
-
-def _check_plausible(values: dict[int, np.ndarray]) -> None:
-    for item, v in values.items():
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"item {item}: non-finite value")
-    if ITEM_POSITION in values and np.any(np.abs(values[ITEM_POSITION]) > MAX_POSITION):
-        raise ValueError("position out of range")
-    if ITEM_ANGLES in values:
-        azimuth, elevation, roll = values[ITEM_ANGLES]
-        if (abs(azimuth) > 180 + ANGLE_SLACK or abs(roll) > 180 + ANGLE_SLACK
-                or abs(elevation) > 90 + ANGLE_SLACK):
-            raise ValueError("angles out of range")
-    if ITEM_QUATERNION in values:
-        norm = float(np.linalg.norm(values[ITEM_QUATERNION]))
-        if abs(norm - 1.0) > MAX_QUATERNION_NORM_ERROR:
-            raise ValueError(f"quaternion of length {norm:.4f}")
+# Framed data records in a row, all of one length the output list does not give, before
+# last_error names the mismatch: line noise rarely repeats a wrong length this often, a device
+# sending another output list does at once.
+MISMATCH_RECORDS = 8
+# Bytes a binary reader waits for after a record that failed, to find where the next one starts
+# and so measure the failed one: more than the longest output list's record.
+MAX_RECORD_LENGTH = 128
 
 
 def _status_text(record: bytes) -> str:
@@ -198,7 +115,7 @@ class Fastrak(LiveSource):
             raise ValueError(f"poll_hz: expected a positive rate, got {poll_hz}")
         self.poll_hz = float(poll_hz)
         self._poll = PollClock(self.poll_hz)  # polls at poll_hz in the polled mode
-        self.items = _check_items(items)
+        self.items = check_items(items)
         self.select_stations = select_stations
         self.layout = RecordLayout(self.items, self.binary)
         self._serial: serial.SerialBase | None = None
@@ -208,6 +125,8 @@ class Fastrak(LiveSource):
         self._station_lock = threading.Lock()
         self._latest_by_station: dict[int, TrackerSample] = {}
         self.last_status: str | None = None   # the last non-error status record, as text
+        # station -> (length, records in a row, message) of data records that did not decode
+        self._mismatch: dict[int, tuple[int | None, int, str | None]] = {}
 
     # --- the caller side ----------------------------------------------------------------------
 
@@ -231,6 +150,7 @@ class Fastrak(LiveSource):
         self._serial = port
         self._rx.clear()
         self._in_junk = False
+        self._mismatch.clear()
         self._poll.reset()
 
     def _configure(self, port: serial.SerialBase) -> None:
@@ -312,6 +232,8 @@ class Fastrak(LiveSource):
                 if sample is not _IGNORED:
                     samples.append(sample)
                 return
+        if line[0] == RECORD_DATA and line[1:2] in _STATION_BYTES:
+            self._mismatched(line)
         self._corrupt()
 
     def _parse_binary(self) -> list[TrackerSample]:
@@ -329,6 +251,13 @@ class Fastrak(LiveSource):
                         samples.append(sample)
                     i += size
                     continue
+                # Measure the failed record up to the next record start, waiting for it a
+                # little; the scan below still resynchronises byte by byte.
+                start = self._next_start(i)
+                if start is None and len(rx) - i < MAX_RECORD_LENGTH:
+                    break
+                if start is not None:
+                    self._mismatched(bytes(rx[i:start]))
             elif kind == RECORD_STATUS and (station in STATION_DIGITS or station == ord(" ")):
                 end = rx.find(CRLF, i, i + MAX_STATUS_LENGTH)
                 if end < 0 and len(rx) - i < MAX_STATUS_LENGTH:
@@ -343,6 +272,35 @@ class Fastrak(LiveSource):
         del rx[:i]
         return samples
 
+    def _next_start(self, i: int) -> int | None:
+        """Where the record after the one at rx[i] starts: the first CR LF after its header
+        that a data or status header follows, within MAX_RECORD_LENGTH; None if not there."""
+        rx = self._rx
+        end = min(len(rx), i + MAX_RECORD_LENGTH)
+        j = rx.find(CRLF, i + HEADER_SIZE, end)
+        while 0 <= j and j + 4 <= len(rx):
+            kind, station = rx[j + 2], rx[j + 3:j + 4]
+            if ((kind == RECORD_DATA and station in _STATION_BYTES)
+                    or (kind == RECORD_STATUS and (station in _STATION_BYTES or station == b" "))):
+                return j + 2
+            j = rx.find(CRLF, j + 1, end)
+        return None
+
+    def _mismatched(self, record: bytes) -> None:
+        """Counts a framed data record that did not decode. After MISMATCH_RECORDS of one
+        station in a row, all of one length, last_error says why when the cause is the output
+        list (see fastrak_records.mismatch_text), and says it again every MISMATCH_RECORDS."""
+        station = record[1] - ord("0")
+        length, run, text = self._mismatch.get(station, (None, 0, None))
+        if len(record) != length:
+            length, run, text = len(record), 0, None
+        run += 1
+        if run == MISMATCH_RECORDS:
+            text = mismatch_text(record, self.layout)
+        if text is not None and run % MISMATCH_RECORDS == 0:
+            self._error(f"FASTRAK station {station}: {text}")
+        self._mismatch[station] = (length, run, text)
+
     def _data_record(self, record: bytes):
         """A TrackerSample, _IGNORED for a station not asked for, or None when corrupt."""
         if record[0] != RECORD_DATA or record[1] not in STATION_DIGITS:
@@ -355,6 +313,7 @@ class Fastrak(LiveSource):
         except ValueError:
             return None
         station = record[1] - ord("0")
+        self._mismatch.pop(station, None)
         if station not in self.stations:
             return _IGNORED
         if error != b" ":
@@ -379,25 +338,6 @@ class Fastrak(LiveSource):
             self.last_status = text
 
 
+_STATION_BYTES = tuple(bytes([digit]) for digit in STATION_DIGITS)
 # Returned by _data_record for a well-formed record of a station the caller did not ask for.
 _IGNORED = object()
-
-
-def _check_items(items: Sequence[int]) -> tuple[int, ...]:
-    items = tuple(int(item) for item in items)
-    unsupported = [item for item in items if item not in SUPPORTED_ITEMS]
-    if unsupported:
-        raise ValueError(f"items: output list items {unsupported} are not supported "
-                         f"(supported: {SUPPORTED_ITEMS})")
-    if not items or items[-1] != ITEM_CRLF or items.count(ITEM_CRLF) != 1:
-        raise ValueError(f"items: the output list must end with 1 (CR LF), once, so records "
-                         f"can be framed; got {items}")
-    if ITEM_POSITION not in items:
-        raise ValueError(f"items: the output list needs 2 (position); got {items}")
-    if ITEM_ANGLES not in items and ITEM_QUATERNION not in items:
-        raise ValueError(f"items: the output list needs 4 (Euler angles) or 11 (quaternion);"
-                         f" got {items}")
-    for item in (ITEM_POSITION, ITEM_ANGLES, ITEM_QUATERNION):
-        if items.count(item) > 1:
-            raise ValueError(f"items: item {item} appears more than once in {items}")
-    return items
