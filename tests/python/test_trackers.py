@@ -465,6 +465,52 @@ def test_a_missing_port_is_a_status_then_connects(stack, tmp_path, driver):
     assert time.monotonic() - started < 1.0
 
 
+@pytest.mark.parametrize("binary, sent, expected", [
+    (False, (2, 4, 11, 1), "records are 75 bytes, the configured output list [2,11,1] ascii gives "
+                           "54; they decode as [2,4,11,1] ascii"),
+    (True, (2, 4, 1), "records are 29 bytes, the configured output list [2,11,1] binary gives "
+                      "33; they decode as [2,4,1] binary"),
+    (False, (2, 0, 11, 1), "records are 55 bytes, the configured output list [2,11,1] ascii gives "
+                           "54; they decode as [2,0,11,1] ascii"),
+])
+def test_fastrak_names_an_output_list_mismatch(stack, binary, sent, expected):
+    # The device sends another output list than the driver set: no sample comes through, and
+    # last_error says why (the stream gave 0 samples and last_error None).
+    emulator = stack.enter_context(FastrakEmulator(poses={1: POSE_CM}, fixed_items=sent))
+    tracker = stack.enter_context(Fastrak(emulator.path, binary=binary))
+    assert wait_until(lambda: tracker.stats.last_error is not None)
+    assert tracker.stats.last_error.startswith(f"FASTRAK station 1: {expected}")
+    assert tracker.stats.samples == 0 and tracker.stats.corrupt_frames >= 8
+    assert emulator.sent and emulator.sent[-1].binary == binary
+
+
+@pytest.mark.parametrize("record, expected", [
+    # 51 bytes: 6 fields and 4 letters; the length fits two lists but neither decodes it.
+    (b"01 " + b"   1.00" * 6 + b"xyxy\r\n",
+     "records are 51 bytes, the configured output list [2,11,1] ascii gives 54; fits [2,4,1] "
+     "ascii with 4 spaces (item 0); [4,2,1] ascii with 4 spaces (item 0)"),
+    # 60 bytes: no list of up to 4 spaces gives it.
+    (b"01 " + b"   1.00" * 7 + b"123456\r\n",
+     "records are 60 bytes, the configured output list [2,11,1] ascii gives 54; fits no output "
+     "list of items 2, 4, 11 with up to 4 spaces"),
+])
+def test_fastrak_mismatch_lists_the_lists_a_length_fits(stack, record, expected):
+    port = stack.enter_context(PtyPort())
+    tracker = stack.enter_context(Fastrak(port.path))
+    assert serve_raw_records(port, record, lambda: tracker.stats.last_error is not None) is not None
+    assert tracker.stats.last_error.startswith(f"FASTRAK station 1: {expected}")
+
+
+def test_fastrak_noise_of_the_right_length_is_not_called_a_mismatch(stack):
+    port = stack.enter_context(PtyPort())
+    tracker = stack.enter_context(Fastrak(port.path))
+    good, _ = encode_record(1, (2, 11, 1), (1, 2, 3), None, (1, 0, 0, 0), binary=False)
+    bad = good[:10] + b"x" + good[11:]                 # damaged, still 54 bytes
+    assert serve_raw_records(port, bad, lambda: tracker.stats.corrupt_frames >= 20) is not None
+    assert tracker.stats.last_error is None
+    assert serve_raw_records(port, good, lambda: tracker.stats.samples >= 1) is not None
+
+
 def test_fastrak_rejects_bad_settings():
     with pytest.raises(ValueError, match="stations"):
         Fastrak("/dev/null", stations=(1, 5))

@@ -258,6 +258,7 @@ class Fastrak(LiveSource):
                     break
                 if start is not None:
                     self._mismatched(bytes(rx[i:start]))
+                    self._in_junk = False          # each framed record counts as one frame
             elif kind == RECORD_STATUS and (station in STATION_DIGITS or station == ord(" ")):
                 end = rx.find(CRLF, i, i + MAX_STATUS_LENGTH)
                 if end < 0 and len(rx) - i < MAX_STATUS_LENGTH:

@@ -275,12 +275,15 @@ class FastrakEmulator(SerialEmulator):
     """A FASTRAK with receivers on `stations` (a count from station 1, or station numbers).
 
     The device state starts as at power-up: ASCII, inches, output list 2,4,1 for every station,
-    records only on `P`. Stations with a receiver start enabled.
+    records only on `P`. Stations with a receiver start enabled. `fixed_items`: every station
+    sends this output list whatever `O` commands say (they are accepted and ignored), a device
+    that disagrees with what a driver configured.
     """
 
     def __init__(self, link: str | None = None, *, stations: int | Iterable[int] = 1,
                  rate_hz: float = 120.0, seed: int = 0,
-                 poses: dict[int, PoseSource] | None = None):
+                 poses: dict[int, PoseSource] | None = None,
+                 fixed_items: Sequence[int] | None = None):
         if isinstance(stations, int):
             if not 1 <= stations <= MAX_STATIONS:
                 raise ValueError(f"stations: expected 1..{MAX_STATIONS} receivers, "
@@ -296,6 +299,9 @@ class FastrakEmulator(SerialEmulator):
         super().__init__(link, seed=seed)
         self.receivers = receivers
         self.rate_hz = float(rate_hz)
+        self.fixed_items = None if fixed_items is None else tuple(fixed_items)
+        if self.fixed_items is not None and not all(i in SUPPORTED_ITEMS for i in self.fixed_items):
+            raise ValueError(f"fixed_items: expected items of {SUPPORTED_ITEMS}, got {fixed_items}")
         self._sources: dict[int, PoseSource] = {
             station: ((10.0 * station, -5.0 * station, 20.0), (0.0, 0.0, 0.0))
             for station in receivers}
@@ -309,7 +315,8 @@ class FastrakEmulator(SerialEmulator):
         self.binary = False
         self.metric = False
         self.continuous = False
-        self.output_lists = {station: DEFAULT_ITEMS for station in range(1, MAX_STATIONS + 1)}
+        self.output_lists = {station: self.fixed_items or DEFAULT_ITEMS
+                             for station in range(1, MAX_STATIONS + 1)}
         self.enabled = {station: station in self.receivers
                         for station in range(1, MAX_STATIONS + 1)}
         self._pending = None
@@ -408,7 +415,7 @@ class FastrakEmulator(SerialEmulator):
                 self._write(RECORD_STATUS + str(station).encode() + b"O"
                             + listing.encode() + b"\r\n")
             elif all(item in SUPPORTED_ITEMS for item in items):
-                self.output_lists[station] = items
+                self.output_lists[station] = self.fixed_items or items
             else:
                 self._write(error_record(ERROR_BAD_VALUE, station))
         else:                                # station state
