@@ -466,12 +466,12 @@ def test_a_missing_port_is_a_status_then_connects(stack, tmp_path, driver):
 
 
 @pytest.mark.parametrize("binary, sent, expected", [
-    (False, (2, 4, 11, 1), "records are 75 bytes, the configured output list [2,11,1] ascii gives "
-                           "54; they decode as [2,4,11,1] ascii"),
-    (True, (2, 4, 1), "records are 29 bytes, the configured output list [2,11,1] binary gives "
-                      "33; they decode as [2,4,1] binary"),
-    (False, (2, 0, 11, 1), "records are 55 bytes, the configured output list [2,11,1] ascii gives "
-                           "54; they decode as [2,0,11,1] ascii"),
+    (False, (2, 4, 11, 1), ("records are 75 bytes, the configured output list [2,11,1] ascii "
+                            "gives 54; they decode as [2,4,11,1] ascii")),
+    (True, (2, 4, 1), ("records are 29 bytes, the configured output list [2,11,1] binary gives "
+                       "33; they decode as [2,4,1] binary")),
+    (False, (2, 0, 11, 1), ("records are 55 bytes, the configured output list [2,11,1] ascii "
+                            "gives 54; they decode as [2,0,11,1] ascii")),
 ])
 def test_fastrak_names_an_output_list_mismatch(stack, binary, sent, expected):
     # The device sends another output list than the driver set: no sample comes through, and
@@ -487,17 +487,18 @@ def test_fastrak_names_an_output_list_mismatch(stack, binary, sent, expected):
 @pytest.mark.parametrize("record, expected", [
     # 51 bytes: 6 fields and 4 letters; the length fits two lists but neither decodes it.
     (b"01 " + b"   1.00" * 6 + b"xyxy\r\n",
-     "records are 51 bytes, the configured output list [2,11,1] ascii gives 54; fits [2,4,1] "
-     "ascii with 4 spaces (item 0); [4,2,1] ascii with 4 spaces (item 0)"),
+     ("records are 51 bytes, the configured output list [2,11,1] ascii gives 54; fits [2,4,1] "
+      "ascii with 4 spaces (item 0); [4,2,1] ascii with 4 spaces (item 0)")),
     # 60 bytes: no list of up to 4 spaces gives it.
     (b"01 " + b"   1.00" * 7 + b"123456\r\n",
-     "records are 60 bytes, the configured output list [2,11,1] ascii gives 54; fits no output "
-     "list of items 2, 4, 11 with up to 4 spaces"),
+     ("records are 60 bytes, the configured output list [2,11,1] ascii gives 54; fits no "
+      "output list of items 2, 4, 11 with up to 4 spaces")),
 ])
 def test_fastrak_mismatch_lists_the_lists_a_length_fits(stack, record, expected):
     port = stack.enter_context(PtyPort())
     tracker = stack.enter_context(Fastrak(port.path))
-    assert serve_raw_records(port, record, lambda: tracker.stats.last_error is not None) is not None
+    served = serve_raw_records(port, record, lambda: tracker.stats.last_error is not None)
+    assert served is not None
     assert tracker.stats.last_error.startswith(f"FASTRAK station 1: {expected}")
 
 

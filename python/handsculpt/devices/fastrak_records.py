@@ -16,7 +16,7 @@ and can touch; binary values are little-endian float32.
 from __future__ import annotations
 
 import itertools
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
