@@ -15,6 +15,7 @@ import pytest
 from handsculpt import rotations as rot
 from handsculpt.devices.emulate.fastrak import encode_record, error_record
 from handsculpt.devices.fastrak import Fastrak
+from handsculpt.devices.fastrak_records import RecordLayout
 from handsculpt.logs import LogFormatError, LogTruncatedWarning, LogWarning
 from handsculpt.logs.fastrak_capture import import_fastrak, parse_items
 
@@ -268,3 +269,33 @@ def test_the_capture_decodes_as_the_live_driver_decodes_the_same_bytes(tmp_path,
         mine = [s for s in samples if s.station == log.header["station"]]
         np.testing.assert_array_equal(log.position, [s.position for s in mine])
         np.testing.assert_allclose(log.orientation, [s.orientation for s in mine], atol=1e-15)
+
+
+# --- one record at a time and in arrays: the same rules ----------------------------------------
+
+@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
+@pytest.mark.parametrize("items", [(2, 11, 1), (0, 2, 4, 0, 11, 1)], ids=["2,11,1", "spaces"])
+def test_the_driver_parse_and_the_array_decode_agree_on_damaged_records(items, binary):
+    # The driver's per-record parse (regex, struct) and the capture's array decode are two
+    # codings of one set of rules: every single-byte change past the header gets the same
+    # verdict, the same reason and the same values from both.
+    layout = RecordLayout(items, binary)
+    good, _ = encode_record(2, items, (-24.74, 14.23, 999.99), (-180, 89.99, 12.5),
+                            (0.5225, -0.7601, -0.2656, 0.2805), binary=binary)
+    replacements = b" -+.09x\r\n\x00\xff\x7f\x80"
+    records = [good] + [good[:k] + bytes([r]) + good[k + 1:] for k in range(3, len(good))
+                        for r in replacements if r != good[k]]
+    values, problems = layout.decode(np.frombuffer(b"".join(records), np.uint8)
+                                     .reshape(len(records), -1))
+    verdicts = set()
+    for k, record in enumerate(records):
+        try:
+            parsed = layout.parse(record)
+        except ValueError as error:
+            assert problems[k] == str(error), record
+        else:
+            assert problems[k] == "", record
+            for item, v in parsed.items():
+                np.testing.assert_array_equal(values[item][k], v)
+        verdicts.add(problems[k].split(" at byte")[0])
+    assert "" in verdicts and len(verdicts) >= 4           # good ones, and several kinds of bad

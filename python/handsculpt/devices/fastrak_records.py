@@ -16,6 +16,8 @@ and can touch; binary values are little-endian float32.
 from __future__ import annotations
 
 import itertools
+import re
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -59,6 +61,10 @@ ITEM_ORDERS = ((2, 11), (2, 4), (2, 4, 11), (2, 11, 4), (4, 2), (11, 2), (4, 2, 
 MAX_SPACES = 4
 
 _SPACE, _SIGN, _DIGIT, _OTHER = 0, 1, 2, 9     # character classes of an ASCII field
+# The same fields as regular expressions: spaces, an optional sign, digits, the point and a
+# fixed number of decimals.
+ASCII_FIELD = {item: re.compile(rb" *[-+]?\d+\.\d{%d}" % decimals)
+               for item, decimals in ASCII_DECIMALS.items()}
 
 
 class RecordLayout:
@@ -133,13 +139,54 @@ class RecordLayout:
         return values, problems
 
     def parse(self, record: bytes) -> dict[int, np.ndarray]:
-        """{item: values} of one complete record; raises ValueError naming what is wrong."""
+        """{item: values} of one complete record (the header is the caller's to check); raises
+        ValueError naming what is wrong.
+
+        The same rules as `decode`, one record at a time without array overhead (a regex and
+        struct take ~15-50 us a record, decode ~300-1000 us for one): this is the live
+        driver's path. Tests hold the two to the same answers on damaged records."""
         if len(record) != self.size:
             raise ValueError(f"record of {len(record)} bytes, expected {self.size}")
-        values, problems = self.decode(np.frombuffer(record, dtype=np.uint8)[None, :])
-        if problems[0]:
-            raise ValueError(problems[0])
-        return {item: v[0] for item, v in values.items()}
+        values: dict[int, np.ndarray] = {}
+        for item, offset, count in self.fields:
+            if item == ITEM_SPACE:
+                if record[offset:offset + 1] != b" ":
+                    raise ValueError(f"no space at byte {offset}")
+            elif item == ITEM_CRLF:
+                if record[offset:offset + 2] != CRLF:
+                    raise ValueError(f"no CR LF at byte {offset}")
+            elif self.binary:
+                # struct, not numpy: a signalling NaN from line noise must not raise a warning.
+                values[item] = np.array(struct.unpack_from(f"<{count}f", record, offset))
+            else:
+                numbers = []
+                for k in range(count):
+                    start = offset + k * ASCII_FIELD_WIDTH
+                    text = record[start:start + ASCII_FIELD_WIDTH]
+                    if not ASCII_FIELD[item].fullmatch(text):
+                        raise ValueError(f"bad {ITEM_NAMES[item]} field at byte {start}")
+                    numbers.append(float(text))
+                values[item] = np.array(numbers)
+        _check_plausible(values)
+        return values
+
+
+def _check_plausible(values: dict[int, np.ndarray]) -> None:
+    """`_flag_implausible` for one record: raises ValueError with the same reasons."""
+    for item, v in values.items():
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{ITEM_NAMES[item]}: non-finite value")
+    if ITEM_POSITION in values and np.any(np.abs(values[ITEM_POSITION]) > MAX_POSITION):
+        raise ValueError("position out of range")
+    if ITEM_ANGLES in values:
+        azimuth, elevation, roll = values[ITEM_ANGLES]
+        if (abs(azimuth) > 180 + ANGLE_SLACK or abs(roll) > 180 + ANGLE_SLACK
+                or abs(elevation) > 90 + ANGLE_SLACK):
+            raise ValueError("angles out of range")
+    if ITEM_QUATERNION in values:
+        norm = float(np.linalg.norm(values[ITEM_QUATERNION]))
+        if abs(norm - 1.0) > MAX_QUATERNION_NORM_ERROR:
+            raise ValueError("quaternion not of unit length")
 
 
 def _ascii_numbers(chars: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
