@@ -121,6 +121,28 @@ def test_a_known_rotation_decodes_to_the_known_quaternion(tmp_path, binary, angl
         np.testing.assert_allclose(np.linalg.norm(log.orientation, axis=1), 1.0, atol=1e-12)
 
 
+def test_stations_with_their_own_output_lists(tmp_path):
+    # The device keeps an output list per station: each station's is detected on its own.
+    data, wires = bytearray(), {1: [], 2: []}
+    for k in range(12):
+        for station, items in ((1, (2, 4, 1)), (2, (2, 0, 11, 1))):
+            record, wire = encode_record(station, items, *pose(k, station), binary=False)
+            data += record
+            wires[station].append(wire)
+    one, two = import_fastrak(write(tmp_path, bytes(data)))
+    assert one.header["output_list"] == [2, 4, 1] and two.header["output_list"] == [2, 0, 11, 1]
+    assert_matches(one, wires[1])
+    assert_matches(two, wires[2])
+
+
+def test_a_few_stray_headers_of_a_station_that_does_not_decode_are_ignored(tmp_path):
+    data, sent = capture((2, 11, 1), True, records=20)
+    noise = b"03 " + bytes(range(100, 140)) + b"\r\n"       # looks like station 3, is not
+    (log,) = import_fastrak(write(tmp_path, data[:330] + noise + data[330:]))
+    assert log.header["capture"]["ignored_stations"] == [3]
+    assert_matches(log, sent[1])
+
+
 @pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
 def test_status_and_error_records_inside_are_listed_and_skipped(tmp_path, binary):
     data, sent = capture((2, 11, 1), binary, (1, 2), records=20)

@@ -249,18 +249,15 @@ def import_fastrak(path: str | os.PathLike, *, hand: str | None = None, split: b
         try:
             layouts[station] = _choose_layout(path, station, data, starts[mine & (lengths == size)],
                                               size, items, binary)
-        except LogFormatError:
+        except LogFormatError as error:
             if mine.sum() >= MIN_STATION_RECORDS:
                 raise
-            ignored.append(station)
+            ignored.append((station, error))
     if not layouts:
-        if ignored:                     # only stray headers: report the first as the error
-            station = ignored[0]
-            mine = (stations_of == station) & complete
-            _choose_layout(path, station, data, starts[mine], int(lengths[mine][0]), items,
-                           binary)
+        if ignored:                     # only a few records, none decoding: the first's error
+            raise ignored[0][1]
         raise LogFormatError(path, None, "no complete FASTRAK data record")
-    capture["ignored_stations"] = ignored
+    capture["ignored_stations"] = [station for station, _ in ignored]
 
     # Slots of the update cycle: one per data record of a decoded station (two for a damaged
     # run as long as two records, and so on); status records and empty lines take none.
