@@ -6,14 +6,17 @@ the live driver decoding the same bytes as a cross-check."""
 from __future__ import annotations
 
 import math
+import os
 import re
+import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+import serial
 from handsculpt import rotations as rot
-from handsculpt.devices.emulate.fastrak import encode_record, error_record
+from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record, error_record
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.fastrak_records import RecordLayout
 from handsculpt.logs import LogFormatError, LogTruncatedWarning, LogWarning
@@ -321,3 +324,36 @@ def test_the_driver_parse_and_the_array_decode_agree_on_damaged_records(items, b
                 np.testing.assert_array_equal(values[item][k], v)
         verdicts.add(problems[k].split(" at byte")[0])
     assert "" in verdicts and len(verdicts) >= 4           # good ones, and several kinds of bad
+
+
+# --- a capture saved from the emulator's serial port -------------------------------------------
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
+@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
+def test_a_capture_saved_from_the_serial_port_decodes_to_what_was_sent(tmp_path, binary):
+    # What `cat /dev/ttyUSB0 > capture.raw` would save, started while records were flowing.
+    poses = {s: (lambda t, s=s: ((5.0 * s + 3.0 * math.sin(9 * t), -2.0, 10.0 * t),
+                                 (50.0 * math.sin(5 * t), 10.0 * s, 0.0))) for s in (1, 2)}
+    with FastrakEmulator(stations=2, rate_hz=480, poses=poses) as emulator, \
+            serial.serial_for_url(emulator.path, timeout=0.05) as port:
+        port.write((b"f" if binary else b"F") + b"uO1,2,4,1\rO2,2,11,1\rC")
+        time.sleep(0.1)
+        port.reset_input_buffer()                     # the capture starts mid-stream
+        data = bytearray()
+        deadline = time.monotonic() + 0.4
+        while time.monotonic() < deadline:
+            data += port.read(4096)
+        port.write(b"c")
+        sent = list(emulator.sent)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LogTruncatedWarning)     # it may stop mid-record
+        one, two = import_fastrak(write(tmp_path, bytes(data)))
+    assert one.header["output_list"] == [2, 4, 1] and two.header["output_list"] == [2, 11, 1]
+    assert one.header["binary"] is binary and len(one) >= 20 and len(two) >= 20
+    for log in (one, two):
+        wire = {tuple(r.position): r for r in sent if r.station == log.header["station"]}
+        matched = [wire[tuple(p)] for p in log.position]   # each decoded position was sent
+        times = [r.time for r in matched]
+        assert times == sorted(times)                       # in the order it was sent
+        assert_matches(log, [{"position": r.position, "angles": r.angles,
+                              "quaternion": r.quaternion} for r in matched])

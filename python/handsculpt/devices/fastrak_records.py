@@ -283,9 +283,12 @@ def fits_text(size: int) -> str:
                 fits.append(name + (f" with {spaces} space{'s' * (spaces > 1)} (item 0)"
                                     if spaces else ""))
     if not fits:
+        def sizes(binary: bool) -> str:
+            found = sorted({_base_size(order, binary) for order in ITEM_ORDERS})
+            return ", ".join(str(size) for size in found[:-1]) + f" or {found[-1]}"
         return (f"fits no output list of items 2, 4, 11 with up to {MAX_SPACES} spaces "
-                f"(ascii lists are 47, 54 or 75 bytes and binary ones 29, 33 or 45, each plus "
-                f"one per space)")
+                f"(ascii lists are {sizes(False)} bytes and binary ones {sizes(True)}, each "
+                f"plus one per space)")
     return "fits " + "; ".join(fits)
 
 
