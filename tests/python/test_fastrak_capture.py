@@ -158,6 +158,7 @@ def test_status_and_error_records_inside_are_listed_and_skipped(tmp_path, binary
     assert one.header["capture"]["status_records"] == [
         {"offset": middle, "text": "21O  2 11  1"},
         {"offset": middle + len(status), "text": "2 E*ERROR* EC -5"}]
+    assert one.header["capture"]["status_count"] == 2
     assert_matches(one, sent[1])
     assert_matches(two, sent[2])
     assert one.skipped == two.skipped == 0

@@ -149,9 +149,8 @@ def _choose_layout(path, station: int, data: np.ndarray, starts: np.ndarray, siz
                                  f"first at byte offset {int(starts[0])}), the output list gives "
                                  f"{sizes}; the length {fits_text(size)}")
         return fitting[0], []            # one at most: ASCII and binary sizes always differ
-    else:
-        fitting = sorted((c for b in formats for c in layouts_of_size(size, b)),
-                         key=lambda c: c.items.count(0))
+    fitting = sorted((c for b in formats for c in layouts_of_size(size, b)),
+                     key=lambda c: c.items.count(0))
     pick = np.unique(np.linspace(0, len(starts) - 1, min(len(starts), DETECTION_RECORDS))
                      .astype(np.int64))
     rows = _rows(data, starts[pick], size)
@@ -171,20 +170,24 @@ def _choose_layout(path, station: int, data: np.ndarray, starts: np.ndarray, siz
 
 
 def _status_records(path, data: bytes, starts, ends, statuses) -> tuple[list, list]:
-    """(status records, malformed offsets) of the segments starting with `2`."""
-    found, bad = [], []
+    """(status records, malformed offsets) of the segments starting with `2`; one warning
+    for the error records among them, naming the first and the count."""
+    found, bad, errors = [], [], []
     for k in statuses:
         start, end = int(starts[k]), int(ends[k])
         text = data[start:end]
         if (text.endswith(CRLF) and len(text) <= MAX_STATUS_LENGTH
                 and all(32 <= b < 127 for b in text[:-2])):
             entry = {"offset": start, "text": text[:-2].decode("ascii")}
-            if ERROR_MARK in text:
-                warnings.warn(f"{path}: byte offset {start}: the FASTRAK sent an error record "
-                              f"{entry['text']!r}", LogWarning, stacklevel=3)
             found.append(entry)
+            if ERROR_MARK in text:
+                errors.append(entry)
         else:
             bad.append(start)
+    if errors:
+        more = f" ({len(errors)} error records in all)" if len(errors) > 1 else ""
+        warnings.warn(f"{path}: byte offset {errors[0]['offset']}: the FASTRAK sent an error "
+                      f"record {errors[0]['text']!r}{more}", LogWarning, stacklevel=3)
     return found, bad
 
 
@@ -237,7 +240,8 @@ def import_fastrak(path: str | os.PathLike, *, hand: str | None = None, split: b
     status, bad_status = _status_records(path, raw, starts, ends,
                                          np.flatnonzero((kinds == RECORD_STATUS) & complete))
     capture = {"bytes": len(raw), "leading_bytes": int(starts[0]),
-               "status_records": status[:MAX_LISTED], "malformed_status": len(bad_status)}
+               "status_records": status[:MAX_LISTED], "status_count": len(status),
+               "malformed_status": len(bad_status)}
 
     layouts: dict[int, tuple[RecordLayout, list]] = {}
     ignored = []
