@@ -76,6 +76,9 @@ MAX_CAPTURE_BYTES = 1 << 30
 # Detection: the records each candidate list is tried on (spread over the station's records),
 # and the share of them the chosen list must decode.
 DETECTION_RECORDS = 2048
+# Records each candidate is screened on before it sees DETECTION_RECORDS; one decoding less than
+# half of MIN_DECODED_SHARE of these is out.
+SCREEN_RECORDS = 64
 MIN_DECODED_SHARE = 0.5
 # Non-zero binary values below this are not a tracker's: text or misaligned bytes read as floats.
 TINY_VALUE = 1e-6
@@ -154,7 +157,10 @@ def _choose_layout(path, station: int, data: np.ndarray, starts: np.ndarray, siz
     pick = np.unique(np.linspace(0, len(starts) - 1, min(len(starts), DETECTION_RECORDS))
                      .astype(np.int64))
     rows = _rows(data, starts[pick], size)
-    scores = [float(_decoded(c, rows)[1].mean()) for c in fitting]
+    # A few records first: most candidates fail on every record, and need not see them all.
+    few = rows[::max(1, len(rows) // SCREEN_RECORDS)]
+    scores = [float(_decoded(c, rows)[1].mean())
+              if _decoded(c, few)[1].mean() >= MIN_DECODED_SHARE / 2 else 0.0 for c in fitting]
     best = max(scores, default=0.0)
     if best < MIN_DECODED_SHARE:
         tried = (f"; none of these decodes them (the best, {fitting[scores.index(best)].name}, "
