@@ -14,7 +14,12 @@ elevation about Y, then roll about X) are converted. ASCII records are cut by fi
 7-character fields can touch, as in `0.5225-0.7601`), binary ones read as little-endian float32.
 Records that fail framing or plausibility checks are counted as corrupt and skipped; the reader
 re-synchronises on the next record header. Error records (`2 E*ERROR* ...`) become the source's
-last_error. A port that vanishes makes the read fail, and the base class reconnects.
+last_error. When a station's records keep failing at one length (MISMATCH_RECORDS in a row), the
+cause is usually an output list other than the configured one (a unit set up by other software,
+a station not configured): last_error then says so, "FASTRAK station 1: records are 75 bytes,
+the configured output list [2,11,1] ascii gives 54; they decode as [2,4,11,1] ascii", naming the
+lists that decode the record or, failing that, the lists its length fits (fastrak_records). A
+port that vanishes makes the read fail, and the base class reconnects.
 """
 
 from __future__ import annotations
