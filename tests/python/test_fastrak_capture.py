@@ -146,6 +146,17 @@ def test_a_few_stray_headers_of_a_station_that_does_not_decode_are_ignored(tmp_p
     assert_matches(log, sent[1])
 
 
+@pytest.mark.parametrize("angles", [(180, 0, 0), (0, 0, 180), (90, 0, 0)])
+def test_float_residues_of_a_half_turn_do_not_hide_the_list(tmp_path, angles):
+    # cos(90 deg) is 6.1e-17 in float64 and goes out as that float32: tiny, yet real.
+    quaternion = rot.euler_zyx_to_quaternion(*angles)
+    data = b"".join(encode_record(1, (2, 11, 1), (1, 2, 3), None, quaternion, binary=True)[0]
+                    for _ in range(10))
+    (log,) = import_fastrak(write(tmp_path, data))
+    assert log.header["output_list"] == [2, 11, 1] and log.header["binary"]
+    np.testing.assert_allclose(log.orientation, [quaternion] * 10, atol=1e-7)
+
+
 @pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
 def test_status_and_error_records_inside_are_listed_and_skipped(tmp_path, binary):
     data, sent = capture((2, 11, 1), binary, (1, 2), records=20)

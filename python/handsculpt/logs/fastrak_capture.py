@@ -16,9 +16,10 @@ What the file holds decides everything it can:
   order of position, angles and quaternion, up to 4 spaces anywhere, ASCII and binary) that
   decode the most records: ASCII fields 7 wide with the point where the item puts it, binary
   float32 that are plausible (positions within 1000, angles within ±180/±90, quaternions of
-  unit length; tiny non-zero values such as 1e-30, which text read as floats gives, count as
-  implausible here). Ties go to fewer spaces, then to the common orders (2,11 and 2,4 first);
-  the header lists lists that decode as well ("output_list_alternatives").
+  unit length). Ties go to the list with fewer tiny non-zero binary values (misaligned bytes
+  read as floats give values such as 1e-30), then to fewer spaces, then to the common orders
+  (2,11 and 2,4 first); the header names lists that decode as well
+  ("output_list_alternatives").
   When none decodes at least half of them, LogFormatError says which lists the length fits.
   `items` and `binary` skip the guess; then records of another length are an error naming the
   byte offset of the first.
@@ -80,7 +81,7 @@ DETECTION_RECORDS = 2048
 # half of MIN_DECODED_SHARE of these is out.
 SCREEN_RECORDS = 64
 MIN_DECODED_SHARE = 0.5
-# Non-zero binary values below this are not a tracker's: text or misaligned bytes read as floats.
+# Non-zero binary values below this are seldom a tracker's: misaligned bytes read as floats.
 TINY_VALUE = 1e-6
 # A station with fewer data records than this that no list decodes is line noise that looked
 # like a header, when another station decodes; with none decoding it is an error.
@@ -124,19 +125,18 @@ def _rows(data: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
     return data[starts[:, None] + np.arange(size)]
 
 
-def _tiny(values: dict[int, np.ndarray]) -> np.ndarray:
-    """(m,) records with a non-zero value below TINY_VALUE: not a tracker's floats."""
-    with np.errstate(invalid="ignore"):
-        return np.any([((v != 0) & (np.abs(v) < TINY_VALUE)).any(axis=1)
-                       for v in values.values()], axis=0)
-
-
-def _decoded(layout: RecordLayout, rows: np.ndarray) -> tuple[dict, np.ndarray]:
+def _score(layout: RecordLayout, rows: np.ndarray) -> tuple[float, float]:
+    """(share of `rows` that decode, minus the share of decoded binary values that are tiny):
+    the first decides, the second breaks ties between lists that decode alike (misaligned
+    float32 bytes often read as 1e-30; a real rotation's 6e-17 is rarer, and only a tie-break)."""
     values, problems = layout.decode(rows)
     good = problems == ""
-    if layout.binary:
-        good &= ~_tiny(values)
-    return values, good
+    if not layout.binary or not good.any():
+        return float(good.mean()), 0.0
+    with np.errstate(invalid="ignore"):
+        tiny = np.mean([((v[good] != 0) & (np.abs(v[good]) < TINY_VALUE)).mean()
+                        for v in values.values()])
+    return float(good.mean()), -float(tiny)
 
 
 def _choose_layout(path, station: int, data: np.ndarray, starts: np.ndarray, size: int,
@@ -159,12 +159,12 @@ def _choose_layout(path, station: int, data: np.ndarray, starts: np.ndarray, siz
     rows = _rows(data, starts[pick], size)
     # A few records first: most candidates fail on every record, and need not see them all.
     few = rows[::max(1, len(rows) // SCREEN_RECORDS)]
-    scores = [float(_decoded(c, rows)[1].mean())
-              if _decoded(c, few)[1].mean() >= MIN_DECODED_SHARE / 2 else 0.0 for c in fitting]
-    best = max(scores, default=0.0)
-    if best < MIN_DECODED_SHARE:
+    scores = [_score(c, rows) if _score(c, few)[0] >= MIN_DECODED_SHARE / 2 else (0.0, 0.0)
+              for c in fitting]
+    best = max(scores, default=(0.0, 0.0))
+    if best[0] < MIN_DECODED_SHARE:
         tried = (f"; none of these decodes them (the best, {fitting[scores.index(best)].name}, "
-                 f"{best:.0%})" if fitting else "")
+                 f"{best[0]:.0%})" if fitting else "")
         raise LogFormatError(path, None, f"station {station}: records are {size} bytes "
                              f"({len(starts)} of them, the first at byte offset "
                              f"{int(starts[0])}): {fits_text(size)}{tried}; give the output "
