@@ -369,3 +369,38 @@ def test_a_capture_saved_from_the_serial_port_decodes_to_what_was_sent(tmp_path,
         assert times == sorted(times)                       # in the order it was sent
         assert_matches(log, [{"position": r.position, "angles": r.angles,
                               "quaternion": r.quaternion} for r in matched])
+
+
+def test_damaged_captures_give_logs_or_a_named_error_never_a_crash(tmp_path):
+    # Seeded damage (changed, lost and added bytes, cut ends, noise) on captures of each list:
+    # every result is a LogFormatError or logs with finite poses, unit quaternions, rising times.
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for trial in range(100):
+        items = LISTS[trial % len(LISTS)]
+        data = bytearray(capture(items, bool(trial % 2), (1, 2), records=int(rng.integers(1, 12)),
+                                 cut=int(rng.integers(0, 30)))[0])
+        for _ in range(int(rng.integers(0, 8))):
+            at = int(rng.integers(0, len(data) + 1))
+            kind = rng.integers(0, 3)
+            if kind == 0 and at < len(data):
+                data[at] = int(rng.integers(0, 256))
+            elif kind == 1 and at < len(data):
+                del data[at]
+            else:
+                data[at:at] = rng.integers(0, 256, int(rng.integers(1, 20)), np.uint8).tobytes()
+        path = write(tmp_path, bytes(data))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LogWarning)
+            try:
+                logs = import_fastrak(path)
+            except LogFormatError as error:
+                assert error.path == str(path)
+                outcomes.add("error")
+                continue
+        for log in logs:
+            assert np.isfinite(log.position).all() and np.isfinite(log.orientation).all()
+            np.testing.assert_allclose(np.linalg.norm(log.orientation, axis=1), 1.0, atol=1e-9)
+            assert np.all(np.diff(log.times) > 0)
+        outcomes.add("logs")
+    assert outcomes == {"error", "logs"}
