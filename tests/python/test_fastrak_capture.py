@@ -23,7 +23,9 @@ from handsculpt.logs import LogFormatError, LogTruncatedWarning, LogWarning
 from handsculpt.logs.fastrak_capture import import_fastrak, parse_items
 
 C45 = math.sqrt(0.5)
-DEVICES_MD = Path(__file__).resolve().parents[3] / "shared" / "reference" / "devices.md"
+# The example record of the project's device notes (shared/reference/devices.md, "cm, list 2
+# then 11"), as the notes print it.
+DEVICES_MD_EXAMPLE = "01   -24.74  14.23  16.78   0.5225-0.7601-0.2656 0.2805"
 LISTS = [(2, 11, 1), (2, 4, 1), (2, 4, 11, 1), (2, 0, 11, 1), (0, 2, 4, 0, 1), (11, 2, 1)]
 
 
@@ -91,8 +93,7 @@ def test_detects_the_output_list_and_decodes_the_wire_values(tmp_path, items, bi
 def test_the_example_record_of_devices_md_decodes(tmp_path):
     # `01   -24.74  14.23  16.78   0.5225-0.7601-0.2656 0.2805`: 55 characters and CR LF, which
     # is the list 2, 11 with a space before the position and two before the quaternion.
-    line = re.search(r"`(01 .*)`", DEVICES_MD.read_text()).group(1)
-    (log,) = import_fastrak(write(tmp_path, (line + "\r\n").encode() * 4))
+    (log,) = import_fastrak(write(tmp_path, (DEVICES_MD_EXAMPLE + "\r\n").encode() * 4))
     assert log.header["output_list"] == [0, 2, 0, 0, 11, 1] and log.header["record_bytes"] == 57
     np.testing.assert_array_equal(log.position[0], [-24.74, 14.23, 16.78])
     np.testing.assert_allclose(log.orientation[0],

@@ -153,3 +153,35 @@ def test_file_names_per_hand_station_and_take():
         ["trials.take1.hslog.gz", "trials.take2.hslog.gz"]
     with pytest.raises(ValueError, match="would share file names"):
         names("rec.json", [_log("right"), _log("right")])
+
+
+def test_a_fastrak_capture_of_two_stations_imports_as_one_tracker_log_each(tmp_path):
+    from handsculpt.devices.emulate.fastrak import encode_record
+    from handsculpt.rotations import euler_zyx_to_quaternion
+
+    data = bytearray()
+    for k in range(30):
+        for station in (1, 2):
+            angles = (10.0 * station, 0.0, 0.0)
+            record, _ = encode_record(station, (2, 11, 1), (1.0 * k, 2.0 * station, -3.0),
+                                      angles, euler_zyx_to_quaternion(*angles), binary=True)
+            data += record
+    capture = tmp_path / "session.raw"
+    capture.write_bytes(bytes(data[5:]))          # saved from mid-record, as `cat` saves it
+    done = cli("import", "fastrak", capture, "--out", tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    for station in (1, 2):
+        log = read_log(tmp_path / "out" / f"session.station{station}.hslog.gz")
+        assert log.kind == "tracker" and log.header["station"] == station
+        assert log.header["clock"] == "assumed" and log.header["rate_hz"] == 60.0
+        first = 1 if station == 1 else 0                  # station 1's first record was cut
+        np.testing.assert_array_equal(log.position[:, 0], np.arange(first, 30, dtype=float))
+        half = np.radians(5.0 * station)
+        np.testing.assert_allclose(log.orientation, [[np.cos(half), 0, 0, np.sin(half)]] *
+                                   len(log), atol=1e-6)
+    info = cli("info", tmp_path / "out" / "session.station2.hslog.gz")
+    assert info.returncode == 0, info.stderr
+    assert "tracker" in info.stdout
+    forced = cli("import", "fastrak", capture, "--out", tmp_path / "o2", "--items", "2,4,1",
+                 "--binary")
+    assert forced.returncode == 1 and "session.raw" in forced.stderr
