@@ -225,42 +225,45 @@ class LogWriter:
             line = f"{t!r} {values.tobytes().hex()}"
             self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
 
+    @staticmethod
+    def _finite(values: Any, name: str, shape: tuple, finite: str, limit: float,
+                beyond: str) -> np.ndarray:
+        """values as float64 of `shape`, finite and within ±limit; else a ValueError naming
+        `name` (finite: what the values should be; beyond: the limit's unit and reason)."""
+        array = np.asarray(values, dtype=np.float64)
+        if array.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name}: expected {finite}")
+        if array.size and np.abs(array).max() > limit:
+            raise ValueError(f"{name}: values beyond ±{limit:g}{beyond}, the limit the reader "
+                             "takes")
+        return array
+
+    def _write_numbers(self, time: float, numbers: list, position: Any,
+                       orientation: Any) -> None:
+        pose = _check_pose(position, orientation)
+        with self._lock:
+            t = self._check_time(time)
+            line = f"{t!r} {_fmt(numbers)}"
+            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+
     def write_joints(self, time: float, joints: Any, position: Any = None,
                      orientation: Any = None) -> None:
         """Appends one joints sample: joints (k, 3), optional wrist pose."""
         self._expect_kind("joints")
-        pts = np.asarray(joints, dtype=np.float64)
-        if pts.shape != (self.joints, 3):
-            raise ValueError(f"joints: expected shape ({self.joints}, 3), got {pts.shape}")
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("joints: expected finite values")
-        if pts.size and np.abs(pts).max() > MAX_COORDINATE:
-            raise ValueError(f"joints: values beyond ±{MAX_COORDINATE:g}, the limit the reader "
-                             "takes")
-        pose = _check_pose(position, orientation)
-        with self._lock:
-            t = self._check_time(time)
-            line = f"{t!r} {_fmt(pts.ravel().tolist())}"
-            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+        pts = self._finite(joints, "joints", (self.joints, 3), "finite values", MAX_COORDINATE,
+                           "")
+        self._write_numbers(time, pts.ravel().tolist(), position, orientation)
 
     def write_angles(self, time: float, angles: Any, position: Any = None,
                      orientation: Any = None) -> None:
         """Appends one angles sample: the 22 joint angles in degrees (hand.SENSOR_NAMES order),
         optional wrist pose."""
         self._expect_kind("angles")
-        values = np.asarray(angles, dtype=np.float64)
-        if values.shape != (ANGLES,):
-            raise ValueError(f"angles: expected shape ({ANGLES},), got {values.shape}")
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f"angles: expected finite degrees, got {values.tolist()}")
-        if np.abs(values).max() > MAX_ANGLE:
-            raise ValueError(f"angles: values beyond ±{MAX_ANGLE:g} degrees, the limit the "
-                             "reader takes")
-        pose = _check_pose(position, orientation)
-        with self._lock:
-            t = self._check_time(time)
-            line = f"{t!r} {_fmt(values.tolist())}"
-            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+        values = self._finite(angles, "angles", (ANGLES,), "finite degrees", MAX_ANGLE,
+                              " degrees")
+        self._write_numbers(time, values.tolist(), position, orientation)
 
     def write_pose(self, time: float, position: Any, orientation: Any) -> None:
         """Appends one tracker sample: position (3,) in `units` and orientation (w, x, y, z)."""
