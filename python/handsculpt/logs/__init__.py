@@ -82,11 +82,16 @@ wrist, take/takes, sensors_given and range_warnings (joint_ranges: reported, nev
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
 limits, warnings, LogFormatError, GloveLog), `bones` (joints between two samples with their bone
-lengths kept, for replay), `writer` (LogWriter, write_log, Recorder), `reader`
+lengths kept, for replay), `writer` (LogWriter, write_log), `recorder` (Recorder), `reader`
 (read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
 (CsvColumns, read_columns, import_csv, import_csv_logs, load_csv_columns), `angle_map`
-(AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles). Every name is
-also here, as `handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
+(AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles); the joint
+recordings' importers: `lzstring` (the LZString base64 decoder), `handedness_check`
+(HandednessWarning), `joints_import` (what they share: handedness, header, takes), `leap`
+(import_leap), `webxr` (import_webxr, import_openxr), `mediapipe` (import_mediapipe); and
+`fastrak_capture` (import_fastrak: a saved FASTRAK serial stream). The importers are imported
+on use (`handsculpt.importing` holds their registry), the other names are also here, as
+`handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
 only in the module that reads them, so a test patches them there.
 """
 
@@ -118,7 +123,8 @@ from .reader import read_log
 from .replay import Replay, ReplayFrame
 from .takes import split_takes, take_bounds, take_name
 from .writer import FLUSH_BYTES as FLUSH_BYTES
-from .writer import FLUSH_INTERVAL, LogWriter, Recorder, write_log
+from .recorder import Recorder
+from .writer import FLUSH_INTERVAL, LogWriter, write_log
 
 __all__ = [
     "AngleMap",
