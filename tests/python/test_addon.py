@@ -913,6 +913,45 @@ def test_log_replay_follows_the_timeline(addon, scene, tmp_path):
     assert moved(evaluated_positions(obj), rest) < ATOL
 
 
+def test_an_imported_left_hand_recording_replays_with_its_own_palm(addon, scene, tmp_path):
+    """A real recording imported with `handsculpt import` (the Quest poses of a left hand) drives
+    the Log Replay source with the log's own hand: P_c on the left palm's side, the sphere in
+    front of that palm following the core's answer for palm sign +1."""
+    from handsculpt import importing
+    from handsculpt.logs import Replay, write_log
+    from recordings import WEBXR
+
+    (item,) = importing.import_file("webxr", WEBXR / "poses-left.json")
+    path = tmp_path / item.name
+    write_log(item.log, path)
+    scene.render.fps, scene.render.fps_base = 24, 1.0
+    scene.frame_start = 1
+    scene.frame_set(1)
+    assert bpy.ops.handsculpt.load_log(filepath=str(path)) == {'FINISHED'}
+    replay = Replay(path)
+
+    def grid_at(frame):
+        return replay.grids_at([replay.start + (frame - 1) / 24.0])[0]
+
+    center, normal = palm_frame_mm(grid_at(1), +1.0)
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.035,
+                                         location=tuple((center + 55.0 * normal) / 1000.0))
+    obj = bpy.context.active_object
+    bpy.context.view_layer.update()
+    rest = rest_positions(obj)
+    bind_selected()
+    settings = scene.handsculpt
+    oracle = Oracle(obj, settings.anchor, grid_at(1), rest, palm_sign=+1.0)
+    assert oracle.binding.mapped_count > 0.5 * len(rest)
+    for frame in (30, 90, 30):
+        scene.frame_set(frame)
+        np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid_at(frame)),
+                                   atol=ATOL)
+    assert moved(oracle.positions(grid_at(90)), rest) > 0.002
+    wrong = Oracle(obj, settings.anchor, grid_at(1), rest, palm_sign=-1.0)
+    assert moved(wrong.positions(grid_at(90)), oracle.positions(grid_at(90))) > 0.002
+
+
 def render_frames(scene, folder: Path, frames: tuple[int, int]) -> list[np.ndarray]:
     """Renders an animation (Workbench, 32 x 32) over two frames; their pixels."""
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
