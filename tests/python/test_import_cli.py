@@ -72,7 +72,7 @@ def _angles_csv(path: Path) -> np.ndarray:
         for k in range(5):
             a = 18.0 * k
             degrees.append(a)
-            rows.append(f"{0.02 * k!r},{-np.radians(a)!r},{np.radians(10.0)!r}")
+            rows.append(f"{0.02 * k!r},{float(-np.radians(a))!r},{float(np.radians(10.0))!r}")
     path.write_text("\n".join(rows) + "\n")
     return np.array(degrees)
 
