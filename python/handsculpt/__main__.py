@@ -3,6 +3,8 @@
 Subcommands:
     batch   deform a mesh from recorded glove logs into point caches (handsculpt.batch)
     import  turn recordings of other tools into HandSculpt logs (handsculpt.importing)
+    camera  the camera tracker: a webcam or a video -> the hand over OSC and/or a joints log
+            (handsculpt.camera.cli; needs the camera part: OpenCV and MediaPipe)
     info    what a log holds: duration, rate, takes, handedness, ranges, hand size (handsculpt.loginfo)
 """
 
@@ -18,9 +20,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND")
     sub.required = True
     from . import batch, importing, loginfo
+    from .camera import cli as camera     # imports OpenCV and MediaPipe only when it runs
 
     for name, module, help_ in (
             ("batch", batch, "deform a mesh from glove logs into point caches"),
+            ("camera", camera, "track a hand with a webcam (or a video file)"),
             ("import", importing, "turn recordings of other tools into HandSculpt logs"),
             ("info", loginfo, "what a log holds")):
         command = sub.add_parser(name, help=help_, description=module.__doc__.split("\n")[0])
