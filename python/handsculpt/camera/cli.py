@@ -171,7 +171,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         tracker.close()
     print(f"handsculpt camera: {totals.frames} frames, a hand found in {totals.detected} "
           f"({100.0 * totals.detection_rate:.1f} %), median latency {latency:.1f} ms, "
-          f"{totals.samples} samples of the {tracker.hand or 'no'} hand"
+          f"{totals.samples} samples{f' of the {tracker.hand} hand' if tracker.hand else ''}"
           f"{f', {totals.other_hand} frames with the other hand' if totals.other_hand else ''}"
           f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}",
           flush=True)

@@ -16,11 +16,13 @@ landmarks are the projection of the placed world landmarks within a few percent 
 size, tests/python/test_camera_tracker.py).
 
 The hand's size: MediaPipe's world scale is its own guess and jumps from frame to frame (the sum
-of its 20 bone lengths ran 549-881 mm over the shared photos of one-size hands), and depth is
-proportional to it. So the world landmarks are first scaled so that the sum of their 20 bones
-(wrist to each finger's base joint, and the three bones of each finger: every one rigid, so the sum
-does not change with the pose) is the hand model's (`hand.HandModel`, `size` 1 = the average
-adult, 723 mm); the shape stays MediaPipe's. A hand 10 % larger than told is placed 10 % too far.
+of its finger lengths ran from 0.7 to 1.1 of one another over the shared photos), and depth is
+proportional to it. So the world landmarks are first scaled so that the sum of their 15 finger
+bones (knuckle to tip along each finger, the thumb from its CMC: rigid bones, so the sum does not
+change with the pose) is the hand model's (`hand.HandModel`, `size` 1 = the average adult,
+442 mm); the shape, the palm included, stays MediaPipe's. The wrist is left out of the measure:
+MediaPipe's wrist landmark lies nearer the forearm than the hand model's wrist. A hand 10 %
+larger than told is placed 10 % too far.
 
 The field of view: a typical webcam's is 60-70 degrees across (the Logitech C920's 70.4 diagonal
 is about 62 horizontal); 60 is the default. The principal point is the image's centre, pixels are
@@ -49,9 +51,8 @@ DEFAULT_FOV_DEG = 60.0
 MIN_DEPTH_MM = 50.0
 # MediaPipe's axes -> the camera frame.
 _FLIP = np.array([1.0, -1.0, -1.0])
-# The 20 bones of mediapipe21: wrist to each finger's base joint, then along each finger.
-_BONES = np.array([(0, 1), (0, 5), (0, 9), (0, 13), (0, 17)]
-                  + [(4 * f + k, 4 * f + k + 1) for f in range(5) for k in (1, 2, 3)])
+# The 15 finger bones of mediapipe21: along each finger from its base joint to its tip.
+_BONES = np.array([(4 * f + k, 4 * f + k + 1) for f in range(5) for k in (1, 2, 3)])
 
 
 def focal_length_px(width: float, fov_deg: float = DEFAULT_FOV_DEG) -> float:
@@ -64,7 +65,8 @@ def focal_length_px(width: float, fov_deg: float = DEFAULT_FOV_DEG) -> float:
 
 
 def skeleton_length(points) -> np.ndarray:
-    """(...) the sum of the 20 bone lengths of (..., 21, 3) mediapipe21 points (see above)."""
+    """(...) the sum of the 15 finger bone lengths of (..., 21, 3) mediapipe21 points (see
+    the module docstring)."""
     p = np.asarray(points, dtype=np.float64)
     return np.linalg.norm(p[..., _BONES[:, 0], :] - p[..., _BONES[:, 1], :], axis=-1).sum(axis=-1)
 

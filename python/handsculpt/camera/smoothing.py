@@ -3,7 +3,7 @@ with speed, so a still hand does not jitter and a moving hand does not lag.
 
 Per value x (all coordinates at once, as arrays), with the time step dt between samples:
 
-    dx  = (x - x_prev) / dt, smoothed by a low-pass of cutoff d_cutoff (Hz)
+    dx  = (x - x_prev) / dt (x_prev the previous raw value), smoothed by a low-pass of cutoff d_cutoff (Hz)
     fc  = min_cutoff + beta * |dx|                       (Hz; beta in 1 / (units of x))
     out = out_prev + alpha(fc) * (x - out_prev),         alpha(fc) = 1 / (1 + 1 / (2 pi fc dt))
 
@@ -46,19 +46,20 @@ class OneEuroFilter:
 
     def reset(self) -> None:
         self._t = None
-        self._x = None
+        self._x = None              # the last output
+        self._raw = None            # the last input
         self._dx = None
 
     def filter(self, t: float, x) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         if self._t is None:
-            self._t, self._x, self._dx = float(t), x.copy(), np.zeros_like(x)
+            self._t, self._x, self._raw, self._dx = float(t), x.copy(), x.copy(), np.zeros_like(x)
             return x.copy()
         dt = float(t) - self._t
         if not dt > 0:
             return self._x.copy()
-        dx = self._dx + _alpha(self.d_cutoff, dt) * ((x - self._x) / dt - self._dx)
+        dx = self._dx + _alpha(self.d_cutoff, dt) * ((x - self._raw) / dt - self._dx)
         cutoff = self.min_cutoff + self.beta * np.abs(dx)
         self._x = self._x + _alpha(cutoff, dt) * (x - self._x)
-        self._t, self._dx = float(t), dx
+        self._t, self._raw, self._dx = float(t), x.copy(), dx
         return self._x.copy()
