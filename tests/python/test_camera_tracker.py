@@ -1,0 +1,218 @@
+"""The camera source end to end, on videos made from the shared hand photos: the tracker process
+(`handsculpt camera`) in a real subprocess sending to a real OscHand and recording a log that
+reads back; a video without a hand; the hand lost and found again without a jump; SIGTERM; and
+the claim the placement rests on (MediaPipe's world landmarks are turned like the camera),
+checked on the photos. Needs the camera part (OpenCV, MediaPipe) and the model
+(handsculpt/data/hand_landmarker.task or $HANDSCULPT_HAND_MODEL)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import mediapipe  # noqa: F401  (the camera part must be installed: no skipping)
+import numpy as np
+import pytest
+from pythonosc.osc_message import OscMessage
+
+import handsculpt as hs
+from handsculpt.camera.landmarker import Landmarker
+from handsculpt.camera.placement import place_hand, project, reference_length_mm
+from handsculpt.camera.source import CameraSource
+from handsculpt.devices.osc import OscHand
+from handsculpt.handedness import chirality
+from handsculpt.joint_layouts import joints_to_grid
+from handsculpt.loginfo import describe
+from handsculpt.logs import read_log
+
+import camera_video
+
+PYTHONPATH = str(Path(hs.__file__).parent.parent)
+SUMMARY = re.compile(r"(\d+) frames, a hand found in (\d+) \(([\d.]+) %\), median latency "
+                     r"([\d.]+) ms, (\d+) samples")
+
+
+def tracker(*args, **popen):
+    env = dict(os.environ, PYTHONPATH=PYTHONPATH)
+    return subprocess.Popen([sys.executable, "-m", "handsculpt", "camera", *map(str, args)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **popen)
+
+
+def finish(process, timeout=120):
+    out, err = process.communicate(timeout=timeout)
+    assert process.returncode == 0, err[-2000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    root = tmp_path_factory.mktemp("camera")
+    photo = camera_video.photos()[0]
+    image, blank = cv2.imread(str(photo)), np.full((512, 512, 3), 128, np.uint8)
+    return {"root": root, "photos": camera_video.photo_clip(root / "photos.avi"),
+            "blank": camera_video.blank_clip(root / "blank.avi"),
+            "gap": camera_video.write_video(root / "gap.avi", [image, blank, image], hold=10)}
+
+
+@pytest.fixture(scope="module")
+def photo_run(clips):
+    """The photo clip through the tracker process into a real OscHand and a log."""
+    log = clips["root"] / "hand.hslog.gz"
+    with OscHand(port=0) as hand:
+        assert hand.wait_listening(2.0)
+        out = finish(tracker("--video", clips["photos"], "--record", log,
+                             "--osc", f"127.0.0.1:{hand.port}"))
+        deadline = time.monotonic() + 2.0
+        received = []
+        while time.monotonic() < deadline:
+            received += hand.drain()
+            if len(received) >= len(read_log(log)):
+                break
+            time.sleep(0.02)
+    return {"out": out, "log": log, "received": received}
+
+
+def test_photo_clip_through_the_tracker_process(photo_run):
+    frames, found, percent, latency, samples = SUMMARY.search(photo_run["out"]).groups()
+    assert int(frames) == 8 * 5
+    assert int(found) / int(frames) > 0.8
+    assert 0.0 < float(latency) < 500.0
+    log = read_log(photo_run["log"])
+    assert (log.kind, log.layout, log.units) == ("joints", "mediapipe21", "mm")
+    assert log.header["device"] == "camera (MediaPipe)"
+    assert len(log) == int(samples) > 0
+    # Times are the video's frame times (30 fps, from 0).
+    np.testing.assert_allclose(log.times * 30.0, np.round(log.times * 30.0), atol=1e-3)
+    # The hand in front of the camera (z < 0), at a distance a hand in a photo can be.
+    assert np.all(log.joints[..., 2] < -200.0) and np.all(log.joints[..., 2] > -5000.0)
+    # The header's hand is the hand the geometry shows, wherever the geometry decides.
+    decided = chirality(joints_to_grid(log.joints, "mediapipe21"))
+    hand = log.header["hand_model"]["handedness"]
+    assert hand in ("left", "right") and set(decided[decided != ""]) <= {hand}
+    # The real OscHand got every sample, as sent (OSC floats are float32).
+    received = photo_run["received"]
+    assert len(received) == len(log)
+    np.testing.assert_allclose(np.array([s.joints for s in received]), log.joints, atol=1e-3,
+                               rtol=1e-5)
+    assert all(s.layout == "mediapipe21" for s in received)
+    assert "status fps" in photo_run["out"]
+
+
+def test_recorded_hand_has_an_adult_hands_fingers(photo_run):
+    info = describe(photo_run["log"])
+    size = info["hand_size"]
+    assert size["all_in_adult_range"], size["fingers"]
+    assert info["handedness"] == {"hand": read_log(photo_run["log"]).header[
+        "hand_model"]["handedness"], "source": "data"}
+
+
+def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
+    log = clips["root"] / "blank.hslog"
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.2)
+    try:
+        out = finish(tracker("--video", clips["blank"], "--record", log, "--osc",
+                             f"127.0.0.1:{listener.getsockname()[1]}"))
+        messages = []
+        while True:
+            try:
+                messages.append(OscMessage(listener.recv(65536)))
+            except socket.timeout:
+                break
+    finally:
+        listener.close()
+    assert [m.address for m in messages] == ["/handsculpt/camera/status"] * len(messages)
+    assert messages, "no status message"
+    fps, detection, latency, hand = messages[-1].params
+    assert (detection, hand) == (0.0, 0.0) and fps > 0.0 and latency > 0.0
+    assert "hand no hand" in out and SUMMARY.search(out).group(2) == "0"
+    assert len(read_log(log)) == 0
+
+
+def test_a_lost_hand_holds_then_returns_without_a_jump(clips):
+    samples = []
+    with CameraSource(video=clips["gap"]) as source:
+        deadline = time.monotonic() + 60.0
+        while not source.ended and time.monotonic() < deadline:
+            samples += source.drain()
+            time.sleep(0.01)
+        samples += source.drain()
+        stats = source.camera_stats
+    assert stats.frames == 30 and stats.samples == len(samples)
+    times = np.array([s.time for s in samples])
+    # No sample while the hand is away (frames 10-19), samples before and after.
+    assert not np.any((times > 9.5 / 30) & (times < 19.5 / 30))
+    before, after = times < 9.5 / 30, times > 19.5 / 30
+    assert before.sum() >= 8 and after.sum() >= 8
+    joints = np.array([s.joints for s in samples])
+    # The same photo again: the hand comes back where it was, not from a default pose. (A fresh
+    # detection differs from the tracked frames by MediaPipe's own scatter, up to ~10 % of the
+    # depth on this photo; a default pose would be a metre off.)
+    depth = -joints[before][-1][:, 2].mean()
+    jump = np.linalg.norm(joints[after][0] - joints[before][-1], axis=1).mean()
+    assert jump < 0.15 * depth
+    grids = joints_to_grid(joints, "mediapipe21")
+    fingers = np.linalg.norm(np.diff(grids[:, :, 1:], axis=2), axis=3).sum(axis=2)   # (n, 5)
+    np.testing.assert_allclose(fingers[after][0], fingers[before][-1], rtol=0.2)
+    assert source.handedness in ("left", "right")
+
+
+def test_sigterm_ends_cleanly_with_the_log_closed(clips):
+    log = clips["root"] / "term.hslog.gz"
+    long_clip = camera_video.photo_clip(clips["root"] / "long.avi", hold=60)
+    process = tracker("--video", long_clip, "--record", log, "--osc", "127.0.0.1:9")
+    line = process.stdout.readline()
+    while line and not line.startswith("status"):
+        line = process.stdout.readline()
+    process.send_signal(signal.SIGTERM)
+    out = finish(process)
+    frames = int(SUMMARY.search(out).group(1))
+    assert 0 < frames < 8 * 60
+    recorded = read_log(log)
+    assert not recorded.truncated and len(recorded) > 0
+
+
+def test_max_frames(clips):
+    out = finish(tracker("--video", clips["photos"], "--max-frames", 7, "--osc", "127.0.0.1:9",
+                         "--quiet"))
+    assert SUMMARY.search(out).group(1) == "7"
+
+
+def test_bad_video_is_a_clear_error(tmp_path):
+    process = tracker("--video", tmp_path / "none.avi")
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and "none.avi: no such video file" in err
+
+
+def test_world_landmarks_are_camera_aligned_on_the_photos():
+    """The placement solves for a translation only. On each photo, the placed world landmarks
+    project onto the image landmarks within a few percent of the hand's size in the image, and
+    MediaPipe's label agrees with the geometry wherever the geometry decides."""
+    with Landmarker(hands=1) as landmarker:
+        for k, photo in enumerate(camera_video.photos()):
+            rgb = cv2.cvtColor(camera_video.letterbox(cv2.imread(str(photo))), cv2.COLOR_BGR2RGB)
+            found = []
+            for repeat in range(3):          # VIDEO mode: a new photo may need a frame
+                found = landmarker.detect(rgb, k + repeat / 30.0)
+                if found:
+                    break
+            assert found, photo.name
+            detection = found[0]
+            size = (rgb.shape[1], rgb.shape[0])
+            placed = place_hand(detection.world, detection.image, size,
+                                skeleton_mm=reference_length_mm())
+            pixels = detection.image[:, :2] * size
+            error = np.linalg.norm(project(placed, size) * size - pixels, axis=1)
+            span = np.linalg.norm(pixels.max(axis=0) - pixels.min(axis=0))
+            assert np.sqrt(np.mean(error ** 2)) < 0.08 * span, photo.name
+            geometry = str(chirality(joints_to_grid(placed, "mediapipe21")))
+            assert geometry in ("", detection.label.lower()), photo.name
