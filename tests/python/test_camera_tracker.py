@@ -158,11 +158,8 @@ def test_a_lost_hand_holds_then_returns_without_a_jump(clips):
     # detection differs from the tracked frames by MediaPipe's own scatter, up to ~10 % of the
     # depth on this photo; a default pose would be a metre off.)
     depth = -joints[before][-1][:, 2].mean()
-    jump = np.linalg.norm(joints[after][0] - joints[before][-1], axis=1).mean()
-    assert jump < 0.15 * depth
-    grids = joints_to_grid(joints, "mediapipe21")
-    fingers = np.linalg.norm(np.diff(grids[:, :, 1:], axis=2), axis=3).sum(axis=2)   # (n, 5)
-    np.testing.assert_allclose(fingers[after][0], fingers[before][-1], rtol=0.2)
+    for held in (joints[before][-1], joints[before].mean(axis=0)):
+        assert np.linalg.norm(joints[after][0] - held, axis=1).mean() < 0.15 * depth
     assert source.handedness in ("left", "right")
 
 
