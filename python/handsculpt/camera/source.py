@@ -185,6 +185,7 @@ class CameraSource(LiveSource):
         self._options = options
         self._tracker: Tracker | None = None
         self._last_stats = CameraStats()
+        self._hand: str | None = options.get("hand")
         self.ended = False
 
     @property
@@ -196,8 +197,11 @@ class CameraSource(LiveSource):
 
     @property
     def handedness(self) -> str | None:
+        """The hand followed: the one asked for, or the first one seen (None before)."""
         tracker = self._tracker
-        return None if tracker is None else tracker.hand
+        if tracker is not None:
+            self._hand = tracker.hand
+        return self._hand
 
     def _open(self) -> None:
         self._tracker = Tracker(**self._where, **self._options)
@@ -218,5 +222,5 @@ class CameraSource(LiveSource):
     def _close(self) -> None:
         tracker, self._tracker = self._tracker, None
         if tracker is not None:
-            self._last_stats = tracker.stats
+            self._last_stats, self._hand = tracker.stats, tracker.hand
             tracker.close()
