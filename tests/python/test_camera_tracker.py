@@ -40,7 +40,8 @@ SUMMARY = re.compile(r"(\d+) frames, a hand found in (\d+) \(([\d.]+) %\), media
 
 
 def tracker(*args, **popen):
-    env = dict(os.environ, PYTHONPATH=PYTHONPATH)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [PYTHONPATH, os.environ.get(
+        "PYTHONPATH")])))
     return subprocess.Popen([sys.executable, "-m", "handsculpt", "camera", *map(str, args)],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             **popen)
