@@ -198,6 +198,8 @@ def test_find_model_env_package_and_missing(tmp_path, monkeypatch):
 
 
 def test_missing_packages_give_one_clear_import_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "mediapipe", None)      # import mediapipe -> ImportError
-    with pytest.raises(ImportError, match="the camera part is not installed: missing mediapipe"):
+    for name in ("cv2", "mediapipe"):
+        monkeypatch.setitem(sys.modules, name, None)         # import NAME -> ImportError
+    with pytest.raises(ImportError, match="the camera part is not installed: missing "
+                                          "opencv-python-headless .*; mediapipe .*scripts/setup"):
         camera_model.require_packages()
