@@ -214,3 +214,27 @@ def test_world_landmarks_are_camera_aligned_on_the_photos():
             assert np.sqrt(np.mean(error ** 2)) < 0.08 * span, photo.name
             geometry = str(chirality(joints_to_grid(placed, "mediapipe21")))
             assert geometry in ("", detection.label.lower()), photo.name
+
+
+def test_an_existing_log_is_refused_before_anything_starts(tmp_path):
+    log = tmp_path / "kept.hslog"
+    log.write_text("keep me")
+    process = tracker("--video", tmp_path / "none.avi", "--record", log)
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and "kept.hslog: the log exists already" in err
+    assert log.read_text() == "keep me"
+
+
+def test_following_the_right_hand(clips):
+    log = clips["root"] / "right.hslog"
+    out = finish(tracker("--video", clips["photos"], "--record", log, "--hand", "right",
+                         "--quiet"))
+    recorded = read_log(log)
+    assert recorded.header["hand_model"]["handedness"] == "right"
+    assert recorded.header["handedness_source"] == "declared"
+    # The five right-hand photos are frames 15-39 (the clip is in name order: call, four, none,
+    # rock, two each; call and the first four are left hands).
+    assert len(recorded) >= 15 and np.all(recorded.times >= 14.5 / 30.0)
+    decided = chirality(joints_to_grid(recorded.joints, "mediapipe21"))
+    assert set(decided[decided != ""]) <= {"right"}
+    assert int(SUMMARY.search(out).group(5)) == len(recorded)

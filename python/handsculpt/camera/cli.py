@@ -18,12 +18,16 @@ closed); prints a summary: frames, detection rate, median latency.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
 import time
 
 import numpy as np
+from pythonosc.udp_client import SimpleUDPClient
+
+from ..devices.osc import DEFAULT_HOST, DEFAULT_PORT, OscSender
 
 __all__ = ["ADDRESS_STATUS", "add_arguments", "run", "run_from_args"]
 
@@ -72,59 +76,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
-def _open_log(path, hand: str, video: bool, mirrored: bool, fov: float, rate_hz):
+def _open_log(path, hand: str, source: str, video: bool, mirrored: bool, fov: float,
+              rate_hz):
     from ..logs import LogWriter
     from .placement import CAMERA_FRAME
     return LogWriter(path, kind="joints", layout="mediapipe21", units="mm",
                      device="camera (MediaPipe)", rate_hz=rate_hz,
                      clock="video" if video else "monotonic",
                      hand_model={"handedness": hand},
-                     extra={"handedness_source": "data", "mirrored": mirrored, "fov_deg": fov,
+                     extra={"handedness_source": source, "mirrored": mirrored, "fov_deg": fov,
                             "frame": CAMERA_FRAME,
                             "wrist": "MediaPipe's wrist landmark 0, placed by the pinhole "
                                      "camera; column 0 2/3 of the way from it to each "
                                      "finger's base landmark"})
 
 
-def _Sender(host: str, port: int):
-    """OscSender (the joints) that also sends the status message."""
-    from pythonosc.udp_client import SimpleUDPClient
+class _Sender(OscSender):
+    """The OscSender of the joints, which also sends the status message."""
 
-    from ..devices.osc import OscSender
+    def __init__(self, host: str, port: int):
+        super().__init__(host, port)
+        self._status = SimpleUDPClient(host, port)
 
-    class Sender(OscSender):
-        def __init__(self):
-            super().__init__(host, port)
-            self._status = SimpleUDPClient(host, port)
+    def send_status(self, values: list[float]) -> None:
+        self._status.send_message(ADDRESS_STATUS, [float(v) for v in values])
 
-        def send_message(self, address: str, values: list[float]) -> None:
-            self._status.send_message(address, [float(v) for v in values])
-
-        def close(self) -> None:
-            super().close()
-            self._status.close()
-
-    return Sender()
+    def close(self) -> None:
+        super().close()
+        self._status.close()
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    from ..devices.osc import DEFAULT_HOST, DEFAULT_PORT
     from .placement import DEFAULT_FOV_DEG
     from .smoothing import OneEuroFilter
     from .source import LAYOUT, Tracker
 
-    stop = stop or threading.Event()
+    stop = stop or threading.Event()       # set by SIGTERM/SIGINT, or by the caller
     fov = DEFAULT_FOV_DEG if args.fov is None else args.fov
     osc = args.osc or (None if args.record else (DEFAULT_HOST, DEFAULT_PORT))
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
     smoothing = OneEuroFilter(args.min_cutoff, args.beta) if args.smoothing else None
     device = 0 if args.device is None and args.video is None else args.device
-    try:
-        tracker = Tracker(device=device, video=args.video, model=args.model, fov_deg=fov,
-                          hand=args.hand, hand_size=args.hand_size, mirrored=args.mirrored,
-                          smoothing=smoothing)
-    except (ImportError, OSError, ValueError) as exc:
-        print(f"handsculpt camera: {exc}", file=sys.stderr)
+    if args.record and os.path.exists(args.record):
+        print(f"handsculpt camera: {args.record}: the log exists already", file=sys.stderr)
         return 2
     handlers = {}
     for number in (signal.SIGTERM, signal.SIGINT):
@@ -132,6 +126,15 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             handlers[number] = signal.signal(number, lambda *_: stop.set())
         except ValueError:          # not the main thread (tests): the caller's stop event
             pass
+    try:
+        tracker = Tracker(device=device, video=args.video, model=args.model, fov_deg=fov,
+                          hand=args.hand, hand_size=args.hand_size, mirrored=args.mirrored,
+                          smoothing=smoothing)
+    except (ImportError, OSError, ValueError) as exc:
+        _restore(handlers)
+        print(f"handsculpt camera: {exc}", file=sys.stderr)
+        return 2
+    source = "declared" if args.hand else "data"
     sender = _Sender(*osc) if osc else None
     writer = None
     next_status = time.monotonic() + _STATUS_EVERY_S
@@ -148,8 +151,9 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                 if sender is not None:
                     sender.send_joints(result.joints, LAYOUT)
                 if args.record and writer is None:
-                    writer = _open_log(args.record, result.hand, tracker.frames.is_file,
-                                       args.mirrored, fov, tracker.frames.fps)
+                    writer = _open_log(args.record, result.hand, source,
+                                       tracker.frames.is_file, args.mirrored, fov,
+                                       tracker.frames.fps)
                 if writer is not None:
                     writer.write_joints(result.time, result.joints)
             if time.monotonic() >= next_status:
@@ -157,10 +161,10 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                 _status(tracker, sender, say)
         _status(tracker, sender, say)
     finally:
-        for number, handler in handlers.items():
-            signal.signal(number, handler)
+        _restore(handlers)
         if args.record and writer is None:      # no hand at all: an empty log says so
-            writer = _open_log(args.record, args.hand or "right", tracker.frames.is_file,
+            writer = _open_log(args.record, args.hand or "right",
+                               source if args.hand else "default", tracker.frames.is_file,
                                args.mirrored, fov, tracker.frames.fps)
         if writer is not None:
             writer.close()
@@ -178,11 +182,16 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     return 0
 
 
+def _restore(handlers: dict) -> None:
+    for number, handler in handlers.items():
+        signal.signal(number, handler)
+
+
 def _status(tracker, sender, say) -> None:
     stats = tracker.stats
     values = [stats.fps, stats.detection, stats.latency_ms, 1.0 if stats.hand else 0.0]
     if sender is not None:
-        sender.send_message(ADDRESS_STATUS, values)
+        sender.send_status(values)
     say(f"status fps {values[0]:.1f} detection {values[1]:.2f} latency {values[2]:.1f} ms "
         f"hand {'yes' if stats.hand else 'no hand'}")
 
