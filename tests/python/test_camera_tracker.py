@@ -36,7 +36,7 @@ import camera_video
 
 PYTHONPATH = str(Path(hs.__file__).parent.parent)
 SUMMARY = re.compile(r"(\d+) frames, a hand found in (\d+) \(([\d.]+) %\), median latency "
-                     r"([\d.]+) ms, (\d+) samples")
+                     r"([\d.]+) ms \(landmarks ([\d.]+) ms\), (\d+) samples")
 
 
 def tracker(*args, **popen):
@@ -82,10 +82,11 @@ def photo_run(clips):
 
 
 def test_photo_clip_through_the_tracker_process(photo_run):
-    frames, found, percent, latency, samples = SUMMARY.search(photo_run["out"]).groups()
+    frames, found, percent, latency, landmarks, samples = SUMMARY.search(
+        photo_run["out"]).groups()
     assert int(frames) == 8 * 5
     assert int(found) / int(frames) > 0.8
-    assert 0.0 < float(latency) < 500.0
+    assert 0.0 < float(landmarks) <= float(latency) < 500.0
     log = read_log(photo_run["log"])
     assert (log.kind, log.layout, log.units) == ("joints", "mediapipe21", "mm")
     assert log.header["device"] == "camera (MediaPipe)"
@@ -135,7 +136,7 @@ def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
     assert messages, "no status message"
     fps, detection, latency, hand = messages[-1].params
     assert (detection, hand) == (0.0, 0.0) and fps > 0.0 and latency > 0.0
-    assert "hand no hand" in out and SUMMARY.search(out).group(2) == "0"
+    assert "ms, no hand" in out and SUMMARY.search(out).group(2) == "0"
     assert len(read_log(log)) == 0
 
 
@@ -237,4 +238,4 @@ def test_following_the_right_hand(clips):
     assert len(recorded) >= 15 and np.all(recorded.times >= 14.5 / 30.0)
     decided = chirality(joints_to_grid(recorded.joints, "mediapipe21"))
     assert set(decided[decided != ""]) <= {"right"}
-    assert int(SUMMARY.search(out).group(5)) == len(recorded)
+    assert int(SUMMARY.search(out).group(6)) == len(recorded)

@@ -12,7 +12,8 @@ of frames where a hand was found, the median latency from frame read to placed j
 frame gave a sample of the hand followed, 0.0 for "no hand") is sent and printed. The log (kind joints, layout
 mediapipe21, mm) is opened at the first hand, so its header's hand_model handedness is the hand
 followed. Ends at the end of a video, after --max-frames, or on SIGTERM/SIGINT (exit 0, the log
-closed); prints a summary: frames, detection rate, median latency.
+closed); prints a summary: frames, detection rate, median latency (and the part of it until
+MediaPipe's landmarks).
 """
 
 from __future__ import annotations
@@ -172,9 +173,12 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             sender.close()
         totals = tracker.stats
         latency = np.median(tracker.latencies) * 1000.0 if tracker.latencies else 0.0
+        inference = (np.median(tracker.landmark_latencies) * 1000.0
+                     if tracker.landmark_latencies else 0.0)
         tracker.close()
     print(f"handsculpt camera: {totals.frames} frames, a hand found in {totals.detected} "
-          f"({100.0 * totals.detection_rate:.1f} %), median latency {latency:.1f} ms, "
+          f"({100.0 * totals.detection_rate:.1f} %), median latency {latency:.1f} ms "
+          f"(landmarks {inference:.1f} ms), "
           f"{totals.samples} samples{f' of the {tracker.hand} hand' if tracker.hand else ''}"
           f"{f', {totals.other_hand} frames with the other hand' if totals.other_hand else ''}"
           f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}",
@@ -192,8 +196,8 @@ def _status(tracker, sender, say) -> None:
     values = [stats.fps, stats.detection, stats.latency_ms, 1.0 if stats.hand else 0.0]
     if sender is not None:
         sender.send_status(values)
-    say(f"status fps {values[0]:.1f} detection {values[1]:.2f} latency {values[2]:.1f} ms "
-        f"hand {'yes' if stats.hand else 'no hand'}")
+    say(f"status fps {values[0]:.1f} detection {values[1]:.2f} latency {values[2]:.1f} ms, "
+        f"{'hand' if stats.hand else 'no hand'}")
 
 
 def run_from_args(args: argparse.Namespace) -> int:

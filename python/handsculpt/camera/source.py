@@ -48,6 +48,8 @@ class FrameResult:
     hand: str | None                # "left"/"right" of the sample, None: no sample
     detected: bool                  # MediaPipe found a hand (perhaps the other one)
     latency_s: float                # frame read -> joints placed and smoothed
+    landmarks_s: float              # frame read -> MediaPipe's landmarks (the part of latency_s
+                                    # that is inference)
 
 
 @dataclasses.dataclass
@@ -96,7 +98,8 @@ class Tracker:
         except BaseException:
             self.frames.close()
             raise
-        self.latencies: list[float] = []
+        self.latencies: list[float] = []            # per frame: read -> placed (s)
+        self.landmark_latencies: list[float] = []   # per frame: read -> landmarks (s)
         self._totals = CameraStats()
         self._window: collections.deque = collections.deque()   # (host time, detected, latency)
         self._last_sample_time: float | None = None
@@ -105,6 +108,7 @@ class Tracker:
 
     def _joints(self, frame: Frame) -> tuple[np.ndarray | None, str | None, bool]:
         detections = self.landmarker.detect(frame.rgb, frame.time)
+        self.landmark_latencies.append(time.monotonic() - frame.captured)
         size = frame.rgb.shape[1], frame.rgb.shape[0]
         stats = self._totals
         for detection in detections:
@@ -147,7 +151,8 @@ class Tracker:
         stats.samples += joints is not None
         stats.hand = joints is not None
         self._window.append((now, detected, latency))
-        return FrameResult(frame.index, frame.time, joints, which, detected, latency)
+        return FrameResult(frame.index, frame.time, joints, which, detected, latency,
+                           self.landmark_latencies[-1])
 
     @property
     def stats(self) -> CameraStats:
