@@ -13,7 +13,9 @@ picture, a selfie video saved as shown). OpenCV reads what the sensor sees, so f
 the landmarks are flipped back (x -> -x in the camera frame) so that their geometry is that
 hand's. Where the geometry decides (fingers curled enough, see `handedness.MIN_CURL`) and
 disagrees with the label, the geometry wins (it is what sets the palm side of the deformation),
-and the frame is counted; a flat hand keeps the label.
+and the frame is counted; a flat hand keeps the label. No check catches MediaPipe turning a hand
+into its mirror image, label and landmarks together: it did so on one shared photo (3 of 5
+frames in VIDEO mode); following one hand (`--hand`) keeps such frames out.
 """
 
 from __future__ import annotations

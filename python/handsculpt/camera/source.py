@@ -36,6 +36,8 @@ __all__ = ["CameraSource", "CameraStats", "FrameResult", "Tracker"]
 LAYOUT = "mediapipe21"
 # A hand lost for longer than this (s) starts the filter afresh where it reappears.
 RESET_AFTER_S = 0.5
+# Per-frame latencies kept for the summary's median: an hour at 30 frames/s.
+KEEP_LATENCIES = 108_000
 # The window (s) of the rolling figures (fps, detection, latency) in the status.
 WINDOW_S = 1.0
 
@@ -98,8 +100,9 @@ class Tracker:
         except BaseException:
             self.frames.close()
             raise
-        self.latencies: list[float] = []            # per frame: read -> placed (s)
-        self.landmark_latencies: list[float] = []   # per frame: read -> landmarks (s)
+        # Per frame, the last KEEP_LATENCIES: read -> placed, read -> landmarks (s).
+        self.latencies: collections.deque = collections.deque(maxlen=KEEP_LATENCIES)
+        self.landmark_latencies: collections.deque = collections.deque(maxlen=KEEP_LATENCIES)
         self._totals = CameraStats()
         self._window: collections.deque = collections.deque()   # (host time, detected, latency)
         self._last_sample_time: float | None = None
@@ -111,6 +114,7 @@ class Tracker:
         self.landmark_latencies.append(time.monotonic() - frame.captured)
         size = frame.rgb.shape[1], frame.rgb.shape[0]
         stats = self._totals
+        other = False
         for detection in detections:
             placed = place_hand(detection.world, detection.image, size, self.fov_deg,
                                 self.skeleton_mm)
@@ -122,11 +126,11 @@ class Tracker:
             if self.hand is None:
                 self.hand = which
             if which != self.hand:
+                other = True
                 continue
             stats.label_disagreements += not agreed
             return points, which, True
-        if detections:
-            stats.other_hand += 1
+        stats.other_hand += other
         return None, None, bool(detections)
 
     def step(self) -> FrameResult | None:
