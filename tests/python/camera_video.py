@@ -11,9 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-PHOTOS = Path(__file__).resolve().parents[3] / "shared" / "data" / "hand-photos"
-if not PHOTOS.is_dir():
-    PHOTOS = Path("/work/shared/data/hand-photos")
+from recordings import PHOTOS
 SIZE = (512, 512)          # width, height
 FPS = 30.0
 

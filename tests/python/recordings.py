@@ -9,6 +9,7 @@ ROOT = Path(__file__).resolve().parents[2]
 RECORDINGS = ROOT / "tests" / "data" / "recordings"
 LEAP = RECORDINGS / "leap-playback"
 WEBXR = RECORDINGS / "webxr-poses"
+PHOTOS = RECORDINGS / "hand-photos"
 # The project's shared data beside the checkout, where this machine has it.
 SHARED = next((p for p in (ROOT / "shared" / "data", ROOT.parent / "shared" / "data",
                            Path("/work/shared/data")) if p.is_dir()), None)

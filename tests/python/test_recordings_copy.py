@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from recordings import LEAP, RECORDINGS, SHARED, WEBXR
+from recordings import LEAP, PHOTOS, RECORDINGS, SHARED, WEBXR
 
 
 def test_each_copied_folder_keeps_its_licence_and_its_recordings():
@@ -14,11 +14,13 @@ def test_each_copied_folder_keeps_its_licence_and_its_recordings():
     assert (WEBXR / "LICENSE").read_text().startswith("MIT License")
     assert len(list(LEAP.glob("*.json.lz"))) == 4
     assert len(list(WEBXR.glob("poses-*.json"))) == 2
+    assert "Apache License" in (PHOTOS / "LICENSE").read_text()
+    assert len(list(PHOTOS.glob("*.jpg"))) == 8
 
 
 @pytest.mark.skipif(SHARED is None, reason="this machine has no shared data folder to compare with")
 def test_the_copies_are_the_shared_files_byte_for_byte():
-    for folder in ("leap-playback", "webxr-poses"):
+    for folder in ("leap-playback", "webxr-poses", "hand-photos"):
         shared = sorted(p.name for p in (SHARED / folder).iterdir())
         copied = sorted(p.name for p in (RECORDINGS / folder).iterdir())
         assert copied == shared, folder
