@@ -17,6 +17,9 @@ from pathlib import Path
 
 from pythonosc import osc_message_builder
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from fuzz.import_seeds import IMPORT_SEEDS
+
 ROOT = Path(__file__).resolve().parent.parent
 CORPUS = ROOT / "tests" / "fuzz"
 
@@ -35,6 +38,23 @@ def _joints_log() -> bytes:
     return (header + "1.0 0 0 0 10 20 30\n1.5 1 2 3 11 21 31 0 0 0 0 0 0 1\n").encode()
 
 
+def _v2_log(kind: str, keys: str, lines: str) -> bytes:
+    header = (f'#handsculpt-log {{"format":"HSLOG","version":2,"kind":"{kind}","device":"seed",'
+              f'{keys},"units":"cm","rate_hz":null,"clock":"recording",'
+              '"created":"2025-01-01T00:00:00Z","calibration":{},"hand_model":{}}\n')
+    return (header + lines).encode()
+
+
+def _angles_log() -> bytes:
+    angles = " ".join(f"{1.5 * k:g}" for k in range(22))
+    return _v2_log("angles", '"sensors":22,"sensors_given":["index_mcp","wrist_yaw"]',
+                   f"0.0 {angles}\n0.01 {angles} 1 2 3 1 0 0 0\n")
+
+
+def _tracker_log() -> bytes:
+    return _v2_log("tracker", '"station":2', "0.0 1 2 3 1 0 0 0\n0.02 1.5 2 3 0.7071 0.7071 0 0\n")
+
+
 def _log_seeds() -> dict[str, bytes]:
     glove = _glove_log()
     return {
@@ -42,6 +62,8 @@ def _log_seeds() -> dict[str, bytes]:
         "seed-joints.hslog": _joints_log(),
         "seed-crlf-bom.hslog": b"\xef\xbb\xbf" + glove.replace(b"\n", b"\r\n"),
         "seed-cut-off.hslog": glove[:-7],
+        "seed-angles-v2.hslog": _angles_log(),
+        "seed-tracker-v2.hslog": _tracker_log(),
     }
 
 
@@ -200,6 +222,7 @@ def _core_validate_seeds() -> dict[str, bytes]:
 
 
 SEEDS = {
+    **IMPORT_SEEDS,
     "log": _log_seeds,
     "log_gz": _log_gz_seeds,
     "csv": _csv_seeds,

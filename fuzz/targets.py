@@ -9,7 +9,9 @@ escaping is a finding, and so is a numpy RuntimeWarning (an overflow or an inval
 way: the targets run with RuntimeWarning as an error, as the test suite does). The readers' own
 warnings (`LogWarning`: a truncated log, clipped CSV values) are documented and ignored. What a
 caller relies on in the results (finite values, unit quaternions, times that never decrease,
-rejections that are counted) is checked as well, and a violation raises `InvariantError`.
+rejections that are counted) is checked as well (fuzz/checks.py), and a violation raises
+`InvariantError`. The importers' targets (Leap, WebXR, MediaPipe, angle maps, LZString) are in
+fuzz/import_targets.py and join TARGETS here.
 
 The corpus of each target is `tests/fuzz/<name>/`: plain files of the kind the target reads (a log,
 a CSV, a datagram, a stream of device bytes), so a finding is a file that reproduces it with the
@@ -19,130 +21,31 @@ replays every corpus file.
 
 from __future__ import annotations
 
-import atexit
-import dataclasses
-import functools
 import gzip
-import shutil
 import struct
-import tempfile
-import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from handsculpt import logs
 from handsculpt.devices import cyberglove, fastrak, flock, osc
 
-# Relative slack on a quaternion's length after the decoder normalised it (float64 rounding).
-UNIT_TOLERANCE = 1e-9
-# The shortest quaternion the readers accept (the log format's floor): shorter cannot be normalised.
-MIN_QUATERNION_NORM = 1e-9
+from fuzz.checks import (
+    InvariantError,
+    Target,
+    check,
+    check_log,
+    check_unit,
+    scratch,
+    warnings_policy,
+)
+from fuzz.import_targets import IMPORT_TARGETS
+
 # A pyserial URL that the drivers accept without opening anything: the decoders are fed directly.
 _NO_PORT = "loop://"
 # Byte counts of the chunks a stream is fed in after the whole: byte by byte for short inputs
 # (where it is cheap), and two odd sizes that cut records anywhere.
 _CHUNKS = (5, 64)
 _BYTEWISE_MAX = 128
-
-
-class InvariantError(AssertionError):
-    """A result the code under test returned without complaint, but that breaks its contract."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Target:
-    name: str
-    run: Callable[[bytes], None]
-    max_len: int  # the largest input the fuzzer makes (bytes), to keep the corpus small
-
-
-_scratch_dir: Path | None = None
-
-
-def _scratch(name: str) -> Path:
-    """A path in a private scratch folder (on /dev/shm where there is one), removed at exit."""
-    global _scratch_dir
-    if _scratch_dir is None:
-        shm = Path("/dev/shm")
-        _scratch_dir = Path(tempfile.mkdtemp(prefix="handsculpt-fuzz-",
-                                             dir=shm if shm.is_dir() else None))
-        atexit.register(shutil.rmtree, _scratch_dir, ignore_errors=True)
-    return _scratch_dir / name
-
-
-def _warnings_policy(target: Callable[[bytes], None]) -> Callable[[bytes], None]:
-    """The target with numpy's RuntimeWarning raised as an error and the readers' LogWarning
-    ignored."""
-    @functools.wraps(target)
-    def run(data: bytes) -> None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", RuntimeWarning)
-            warnings.simplefilter("ignore", logs.LogWarning)
-            target(data)
-    return run
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise InvariantError(message)
-
-
-def _norms(q: np.ndarray) -> np.ndarray:
-    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is what is being checked
-        return np.linalg.norm(q, axis=-1)
-
-
-def _check_unit(q: np.ndarray, what: str) -> None:
-    _check(q.shape[-1] == 4 and bool(np.all(np.isfinite(q))), f"{what}: not a finite quaternion: "
-           f"{q!r}")
-    norms = _norms(q)
-    _check(bool(np.all(np.abs(norms - 1.0) <= UNIT_TOLERANCE)),
-           f"{what}: quaternion of length {norms!r}, expected 1")
-
-
-def _check_times(times: np.ndarray, what: str) -> None:
-    _check(times.dtype == np.float64 and times.ndim == 1, f"{what}: times {times.dtype} "
-           f"{times.shape}")
-    _check(bool(np.all(np.isfinite(times))), f"{what}: non-finite times")
-    _check(bool(np.all(np.diff(times) >= 0)), f"{what}: times decrease")
-
-
-def _check_poses(log: logs.GloveLog, what: str, unit: bool) -> None:
-    n = len(log)
-    _check(log.has_pose.shape == (n,), f"{what}: has_pose of shape {log.has_pose.shape}")
-    if not log.has_pose.any():
-        _check(log.position is None and log.orientation is None, f"{what}: poses without has_pose")
-        return
-    _check(log.position.shape == (n, 3) and log.orientation.shape == (n, 4),
-           f"{what}: pose arrays of shapes {log.position.shape}, {log.orientation.shape}")
-    _check(bool(np.all(np.isfinite(log.position[log.has_pose]))), f"{what}: non-finite position")
-    q = log.orientation[log.has_pose]
-    if unit:
-        _check_unit(q, f"{what}: orientation")
-        return
-    # A log keeps its quaternions as written; whoever uses one normalises it (rotations.normalize),
-    # so its length must be finite and not zero in float64.
-    norms = _norms(q)
-    _check(bool(np.all(np.isfinite(norms) & (norms >= MIN_QUATERNION_NORM))),
-           f"{what}: orientation of length {norms!r} cannot be normalised")
-
-
-def check_log(log: logs.GloveLog, what: str, unit: bool = False) -> None:
-    """The contract of a GloveLog that read_log or import_csv (unit=True: quaternions already
-    normalised) returned."""
-    _check_times(log.times, what)
-    n = len(log)
-    if log.kind == "glove":
-        _check(log.raw is not None and log.raw.dtype == np.uint8
-               and log.raw.shape == (n, log.sensors), f"{what}: raw sensor array {log.raw!r}")
-    else:
-        _check(log.joints is not None and log.joints.shape == (n, log.header["joints"], 3),
-               f"{what}: joints array of shape {getattr(log.joints, 'shape', None)}")
-        _check(bool(np.all(np.isfinite(log.joints))), f"{what}: non-finite joints")
-    _check(log.skipped == len(log.skipped_lines), f"{what}: skipped {log.skipped} lines but "
-           f"lists {len(log.skipped_lines)}")
-    _check_poses(log, what, unit)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -158,24 +61,24 @@ def _read_log_both_modes(path: Path) -> None:
         check_log(log, f"read_log(on_error={mode!r})")
         if mode == "skip":
             continue
-        _check(log.skipped == 0, "read_log(on_error='raise') skipped lines")
+        check(log.skipped == 0, "read_log(on_error='raise') skipped lines")
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_log(data: bytes) -> None:
     """read_log on the bytes as a plain log file."""
-    path = _scratch("input.hslog")
+    path = scratch("input.hslog")
     path.write_bytes(data)
     _read_log_both_modes(path)
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_log_gz(data: bytes) -> None:
     """read_log on a gzip log: the bytes as they are when they start with gzip's magic (damaged
     streams, several members), else the bytes compressed (the log text through the gzip path)."""
     if not data.startswith(b"\x1f\x8b"):
         data = gzip.compress(data, mtime=0)
-    path = _scratch("input.hslog.gz")
+    path = scratch("input.hslog.gz")
     path.write_bytes(data)
     _read_log_both_modes(path)
 
@@ -196,10 +99,10 @@ CSV_SPECS = (
 )
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_csv(data: bytes) -> None:
     """import_csv on the bytes as a CSV file, with each spec of CSV_SPECS."""
-    path = _scratch("input.csv")
+    path = scratch("input.csv")
     path.write_bytes(data)
     for spec, delimiter in CSV_SPECS:
         try:
@@ -236,7 +139,7 @@ def _bundle_broken(data: bytes) -> bool:
     return False
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_osc(data: bytes) -> None:
     """OscHand's datagram decoder on the bytes as one UDP datagram."""
     hand = osc.OscHand(port=0, scale=10.0)
@@ -245,19 +148,19 @@ def fuzz_osc(data: bytes) -> None:
     corrupt = hand.stats.corrupt_frames
     for sample in samples:
         count = osc.LAYOUT_JOINTS.get(sample.layout)
-        _check(count is not None, f"joints sample of unknown layout {sample.layout!r}")
-        _check(sample.joints.shape == (count, 3), f"joints of shape {sample.joints.shape}")
-        _check(bool(np.all(np.isfinite(sample.joints))), "non-finite joints")
+        check(count is not None, f"joints sample of unknown layout {sample.layout!r}")
+        check(sample.joints.shape == (count, 3), f"joints of shape {sample.joints.shape}")
+        check(bool(np.all(np.isfinite(sample.joints))), "non-finite joints")
     for wrist in wrists:
-        _check(wrist.position.shape == (3,) and bool(np.all(np.isfinite(wrist.position))),
+        check(wrist.position.shape == (3,) and bool(np.all(np.isfinite(wrist.position))),
                f"wrist position {wrist.position!r}")
-        _check_unit(wrist.orientation, "wrist orientation")
+        check_unit(wrist.orientation, "wrist orientation")
     used = len(samples) + len(wrists)
     if not data.startswith(_BUNDLE_TAG):
         # One message: it is a sample, a wrist pose or a counted rejection, never two, never none.
-        _check(used + corrupt == 1, f"a message gave {used} samples and {corrupt} rejections")
+        check(used + corrupt == 1, f"a message gave {used} samples and {corrupt} rejections")
     elif _bundle_broken(data):
-        _check(corrupt >= 1, f"a bundle with broken framing was not counted as corrupt "
+        check(corrupt >= 1, f"a bundle with broken framing was not counted as corrupt "
                f"({used} samples)")
 
 
@@ -286,24 +189,24 @@ CYBERGLOVE_FORMATS = (
 
 def _check_glove_frames(frames, form: cyberglove.RecordFormat) -> None:
     for record, code, bad in frames:
-        _check(bad in (0, 1), f"framer counted {bad} corrupt frames for one frame")
-        _check(code is None or ord(code) in cyberglove._ERROR_CODES, f"unknown error code {code!r}")
+        check(bad in (0, 1), f"framer counted {bad} corrupt frames for one frame")
+        check(code is None or ord(code) in cyberglove._ERROR_CODES, f"unknown error code {code!r}")
         if record is None:
             continue
         raw, ticks, status = record
-        _check(len(raw) == form.sensors and 0 not in raw, f"record of {len(raw)} sensor bytes "
+        check(len(raw) == form.sensors and 0 not in raw, f"record of {len(raw)} sensor bytes "
                f"{raw!r}, expected {form.sensors} non-zero bytes")
-        _check((ticks is not None) == form.timestamp, f"ticks {ticks!r} with timestamp="
+        check((ticks is not None) == form.timestamp, f"ticks {ticks!r} with timestamp="
                f"{form.timestamp}")
         if ticks is not None:
-            _check(0 <= ticks < 1 << 32, f"ticks {ticks} outside 32 bits")
-        _check((status is not None) == form.status, f"status {status!r} with status={form.status}")
+            check(0 <= ticks < 1 << 32, f"ticks {ticks} outside 32 bits")
+        check((status is not None) == form.status, f"status {status!r} with status={form.status}")
         if status is not None:
-            _check(bool(status & cyberglove.STATUS_ALWAYS), f"status byte 0x{status:02x} lacks "
+            check(bool(status & cyberglove.STATUS_ALWAYS), f"status byte 0x{status:02x} lacks "
                    "bit7")
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_cyberglove(data: bytes) -> None:
     """The CyberGlove framer and sample builder on the bytes as a serial stream, fed whole and in
     chunks, for each of CYBERGLOVE_FORMATS."""
@@ -314,14 +217,14 @@ def fuzz_cyberglove(data: bytes) -> None:
             frames = [f for chunk in _chunks(data, size) for f in framer.feed(chunk)]
             _check_glove_frames(frames, form)
             samples = glove._samples(frames, 0.0)
-            _check(glove.stats.corrupt_frames == sum(bad for _, _, bad in frames),
+            check(glove.stats.corrupt_frames == sum(bad for _, _, bad in frames),
                    "corrupt frames not counted")
             for sample in samples:
-                _check(sample.raw.dtype == np.uint8 and sample.raw.shape == (form.sensors,),
+                check(sample.raw.dtype == np.uint8 and sample.raw.shape == (form.sensors,),
                        f"glove sample raw {sample.raw!r}")
                 plugged = sample.status is None or bool(
                     sample.status & cyberglove.STATUS_GLOVE_PLUGGED)
-                _check(plugged, "a sample delivered while the status byte says unplugged")
+                check(plugged, "a sample delivered while the status byte says unplugged")
 
 
 # FASTRAK configurations: the default output list in ASCII and binary, Euler angles with spaces.
@@ -336,15 +239,15 @@ FASTRAK_CONFIGS = (
 
 
 def _check_tracker(sample, stations, max_position: float, what: str) -> None:
-    _check(sample.station in stations, f"{what}: sample of station {sample.station}")
-    _check(sample.position.shape == (3,) and bool(np.all(np.isfinite(sample.position))),
+    check(sample.station in stations, f"{what}: sample of station {sample.station}")
+    check(sample.position.shape == (3,) and bool(np.all(np.isfinite(sample.position))),
            f"{what}: position {sample.position!r}")
-    _check(bool(np.all(np.abs(sample.position) <= max_position)),
+    check(bool(np.all(np.abs(sample.position) <= max_position)),
            f"{what}: position {sample.position!r} beyond {max_position}")
-    _check_unit(sample.orientation, f"{what}: orientation")
+    check_unit(sample.orientation, f"{what}: orientation")
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_fastrak(data: bytes) -> None:
     """The FASTRAK record decoders on the bytes as a serial stream, fed whole and in chunks, for
     each of FASTRAK_CONFIGS (stations 1 and 3 asked for)."""
@@ -365,7 +268,7 @@ def fuzz_fastrak(data: bytes) -> None:
             pass
 
 
-@_warnings_policy
+@warnings_policy
 def fuzz_flock(data: bytes) -> None:
     """The Flock of Birds record decoder on the bytes as a serial stream, fed whole and in chunks,
     for each record format."""
@@ -384,18 +287,18 @@ def _check_flock(sample, record: str, full_scale: float) -> None:
     """Records without a position carry NaN positions, POSITION records a NaN orientation (the
     module's documented layout); the rest holds as for any tracker."""
     what = f"Flock {record}"
-    _check(sample.station == 2, f"{what}: sample of station {sample.station}")
+    check(sample.station == 2, f"{what}: sample of station {sample.station}")
     if record in ("position", "position_angles"):
-        _check(bool(np.all(np.isfinite(sample.position)))
+        check(bool(np.all(np.isfinite(sample.position)))
                and bool(np.all(np.abs(sample.position) <= full_scale)),
                f"{what}: position {sample.position!r} outside +-{full_scale}")
     else:
-        _check(bool(np.all(np.isnan(sample.position))), f"{what}: position {sample.position!r}")
+        check(bool(np.all(np.isnan(sample.position))), f"{what}: position {sample.position!r}")
     if record == "position":
-        _check(bool(np.all(np.isnan(sample.orientation))), f"{what}: orientation "
+        check(bool(np.all(np.isnan(sample.orientation))), f"{what}: orientation "
                f"{sample.orientation!r}")
     else:
-        _check_unit(sample.orientation, f"{what}: orientation")
+        check_unit(sample.orientation, f"{what}: orientation")
 
 
 TARGETS = {t.name: t for t in (
@@ -406,6 +309,7 @@ TARGETS = {t.name: t for t in (
     Target("cyberglove", fuzz_cyberglove, 1024),
     Target("fastrak", fuzz_fastrak, 1024),
     Target("flock", fuzz_flock, 1024),
+    *IMPORT_TARGETS,
 )}
 
 __all__ = ["CSV_SPECS", "TARGETS", "InvariantError", "Target", "check_log"]
