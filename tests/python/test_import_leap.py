@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from handsculpt.handedness import palm_normal
 from handsculpt.joint_layouts import joints_to_grid
-from handsculpt.logs import LogFormatError, read_log, write_log
+from handsculpt.logs import LogFormatError, lzstring, read_log, write_log
 from handsculpt.logs.handedness_check import HandednessWarning
 from handsculpt.logs.leap import import_leap, read_leap_json
 from handsculpt.logs.lzstring import LZStringError, decompress_from_base64
@@ -46,6 +46,36 @@ def test_lzstring_refuses_damage_with_its_position():
         decompress_from_base64(text[:5] + "*" + text[6:])
     assert decompress_from_base64("") == ""
     assert decompress_from_base64("  \n") == ""
+
+
+_BASE64 = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/"
+
+
+def _lz_bomb(codes: int) -> str:
+    """LZString base64 of 'a' then `codes` codes each naming the entry about to be made (the
+    string before plus its own first character): 'a' * (1 + 2 + ... + (codes + 1)) out."""
+    bits = [0, 0] + [(97 >> k) & 1 for k in range(8)]     # code 0, then the literal 'a'
+    entries, width, enlarge = 4, 3, 4
+    for _ in range(codes):
+        bits += [(entries >> k) & 1 for k in range(width)]
+        entries += 1
+        enlarge -= 1
+        if enlarge == 0:
+            enlarge, width = 1 << width, width + 1
+    bits += [(2 >> k) & 1 for k in range(width)] + [0] * 6
+    return "".join(_BASE64[int("".join(map(str, bits[i:i + 6])), 2)]
+                   for i in range(0, len(bits) - 5, 6))
+
+
+def test_lzstring_output_is_capped_against_a_quadratic_blow_up():
+    # 1000 codes (2 KB of text) make 501501 characters; each code one longer than the last.
+    bomb = _lz_bomb(1000)
+    assert len(bomb) < 2100
+    assert decompress_from_base64(bomb) == "a" * (1001 * 1002 // 2)
+    with pytest.raises(LZStringError, match=r"character \d+: the text decompresses to more than "
+                       "100000 characters"):
+        decompress_from_base64(bomb, max_length=100_000)
+    assert decompress_from_base64(bomb, max_length=1001 * 1002 // 2) == "a" * 501501
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
@@ -162,6 +192,37 @@ def test_bad_input_is_a_clear_error(tmp_path):
         import_leap(junk)
     with pytest.raises(ValueError, match="hand: expected"):
         import_leap(junk, hand="both")
+
+
+def test_hostile_fields_are_clear_errors_not_crashes(tmp_path):
+    # Fuzzing found each (tests/fuzz/leap/finding-*): a TypeError, an OverflowError, a numpy
+    # overflow or Python's int-parsing ValueError escaped instead of a LogFormatError.
+    hand, pointables = leap_hand(joints21(), np.eye(3), np.zeros(3), 1, "right")
+    with pytest.raises(LogFormatError, match="frame 0: 'pointables': expected a list, got 5"):
+        import_leap(_write(tmp_path, [{"timestamp": 0, "hands": [hand], "pointables": 5}]))
+    # A finger whose type is not a number is no finger (here the thumb is then missing).
+    odd = [{**p, "type": [p["type"]]} if p["type"] == 0 else p for p in pointables]
+    with pytest.raises(LogFormatError, match="frame 0: hand 1: no finger of type 0"):
+        import_leap(_write(tmp_path, [_frame(0, [(hand, odd)])]))
+    far = [{**p, "tipPosition": [1e308, -1e308, 0.0]} if p["type"] == 2 else p for p in pointables]
+    with pytest.raises(LogFormatError, match=r"hand 1 finger 2: 'tipPosition': expected 3 finite "
+                       r"numbers within ±1e\+12"):
+        import_leap(_write(tmp_path, [_frame(0, [(hand, far)])]))
+    huge = tmp_path / "huge.json"
+    for digits in (400, 4400):      # past float's range; past Python's int-parsing limit
+        huge.write_text(json.dumps({"frames": [_frame(0, [(hand, pointables)])]}).replace(
+            '"timestamp": 0', '"timestamp": ' + "9" * digits))
+        with pytest.raises(LogFormatError, match="frame 0: time inf s is not finite"):
+            import_leap(huge)
+
+
+def test_a_file_made_to_blow_up_is_refused_at_the_cap(tmp_path, monkeypatch):
+    monkeypatch.setattr(lzstring, "MAX_LENGTH", 100_000)
+    bomb = tmp_path / "bomb.json.lz"
+    bomb.write_text(_lz_bomb(1000))
+    with pytest.raises(LogFormatError, match=r"bomb\.json\.lz: neither JSON nor LZString base64: "
+                       r"character \d+: the text decompresses to more than 100000"):
+        import_leap(bomb)
 
 
 def test_an_imported_recording_writes_and_reads_back_unchanged(tmp_path):

@@ -37,14 +37,21 @@ def check_hand(hand: str | None) -> str | None:
     return name
 
 
+def _json_int(text: str) -> int | float:
+    """A JSON integer: an int, or a float past 18 digits (inf past float's range), so that an
+    integer too long for Python's int parser or for float arithmetic is a number the finite
+    checks refuse, not an OverflowError on the way."""
+    return int(text) if len(text.lstrip("-")) <= 18 else float(text)
+
+
 def load_json(path, text: str | None = None):
     """The JSON value of a file (or of `text` decoded from it), with a parse error as
-    LogFormatError naming the file and line."""
+    LogFormatError naming the file and line. Integers of more than 18 digits become floats."""
     try:
         if text is None:
             with open(path, encoding="utf-8-sig") as handle:
                 text = handle.read()
-        return json.loads(text)
+        return json.loads(text, parse_int=_json_int)
     except UnicodeDecodeError as exc:
         raise LogFormatError(path, None, f"not UTF-8 text (byte {exc.start})") from None
     except RecursionError:
@@ -55,14 +62,17 @@ def load_json(path, text: str | None = None):
 
 
 def number_list(path, frame: int, obj, name: str, count: int, what: str) -> list[float]:
-    """obj[name], which must be a list of `count` finite numbers, else a LogFormatError naming the
-    file, the frame, `what` (the object: "hand 3 finger 1") and the field."""
+    """obj[name], which must be a list of `count` finite numbers within ±MAX_COORDINATE (so that
+    no arithmetic on them overflows), else a LogFormatError naming the file, the frame, `what`
+    (the object: "hand 3 finger 1") and the field."""
     value = obj.get(name) if isinstance(obj, dict) else None
     ok = isinstance(value, list) and len(value) == count and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in value)
+        isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= MAX_COORDINATE
+        for x in value)
     if not ok:
         raise LogFormatError(path, None, f"frame {frame}: {what}: {name!r}: expected {count} "
-                             f"finite numbers, got {str(value)[:60]}")
+                             f"finite numbers within ±{MAX_COORDINATE:g}, got "
+                             f"{str(value)[:60]}")
     return value
 
 

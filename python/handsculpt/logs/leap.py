@@ -90,10 +90,15 @@ def _hand_frame(path, k: int, hand: dict, pointables: list) -> tuple:
         return number_list(path, k, obj, name, 3, what)
 
     hid = hand.get("id")
+    if not isinstance(pointables, list):
+        raise LogFormatError(path, None, f"frame {k}: 'pointables': expected a list, got "
+                             f"{str(pointables)[:40]}")
     fingers = {}
     for p in pointables:
         if isinstance(p, dict) and p.get("handId") == hid and not p.get("tool", False):
-            fingers.setdefault(p.get("type"), p)
+            kind = p.get("type")
+            if isinstance(kind, int) and not isinstance(kind, bool):
+                fingers.setdefault(kind, p)
     joints = np.full((21, 3), np.nan)
     for f in range(5):
         if f not in fingers:

@@ -15,14 +15,23 @@ Strings are built of UTF-16 code units, as in JavaScript, and joined into a Pyth
 end (surrogate pairs combined), so non-BMP characters survive.
 
 Errors (a character outside the alphabet, a stream that ends before its end code, a code naming
-no entry) raise `LZStringError` with the character position.
+no entry, an output past `MAX_LENGTH`) raise `LZStringError` with the character position.
+
+The output is bounded: each code names a string at most one longer than the one before, so a
+hostile text of n characters can decompress to some n^2 / 10 characters (a 60 KB file to hundreds
+of megabytes, 1 MB to tens of gigabytes, with work to match). MAX_LENGTH caps it at 2^28 code
+units (a 256 MB JSON text: over ten minutes of 110 fps Leap playback frames), and the work is
+linear in the output.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LZStringError", "decompress_from_base64"]
+__all__ = ["MAX_LENGTH", "LZStringError", "decompress_from_base64"]
+
+# The most UTF-16 code units decompress_from_base64 makes (see the module docstring).
+MAX_LENGTH = 1 << 28
 
 _ALPHABET = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/"
 # Byte -> 6-bit value, 255 for a byte outside the alphabet ('=' padding is cut off first).
@@ -46,11 +55,13 @@ def _bit_string(text: str) -> str:
     return (bits.reshape(-1) + ord("0")).astype(np.uint8).tobytes().decode("ascii")
 
 
-def decompress_from_base64(text: str) -> str:
+def decompress_from_base64(text: str, max_length: int | None = None) -> str:
     """Decompresses LZString `compressToBase64` output back to the original string.
 
-    Whitespace around the text and '=' padding are ignored. An empty text gives "".
+    Whitespace around the text and '=' padding are ignored. An empty text gives "". An output of
+    more than max_length code units (default MAX_LENGTH) is an LZStringError.
     """
+    limit = MAX_LENGTH if max_length is None else max_length
     text = text.strip().rstrip("=")
     if not text:
         return ""
@@ -82,6 +93,7 @@ def decompress_from_base64(text: str) -> str:
         raise LZStringError("character 0: the stream does not start with a literal")
     entries: list[str] = ["", "", "", w]         # 0..2 are the codes, not strings
     out = [w]
+    length = len(w)
     width, enlarge = 3, 4
     while True:
         start = pos
@@ -101,6 +113,10 @@ def decompress_from_base64(text: str) -> str:
         else:
             raise LZStringError(f"character {start // 6}: code {code} names no dictionary "
                                 f"entry (there are {len(entries)})")
+        length += len(entry)
+        if length > limit:
+            raise LZStringError(f"character {start // 6}: the text decompresses to more than "
+                                f"{limit} characters (damaged, or made to blow up)")
         out.append(entry)
         entries.append(w + entry[0])
         enlarge -= 1
