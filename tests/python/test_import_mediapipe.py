@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError
 from handsculpt.logs.handedness_check import HandednessWarning
@@ -143,6 +142,41 @@ def test_a_clock_that_restarts_and_bad_cells(tmp_path):
         import_mediapipe(_write_csv(tmp_path / "empty.csv", []))
     with pytest.raises(ValueError, match="coordinates: expected"):
         import_mediapipe(path, coordinates="pixels")
+
+
+def test_hostile_json_and_csv_are_clear_errors_not_crashes(tmp_path):
+    # Found by fuzzing (tests/fuzz/mediapipe_*/finding-*): a TypeError, a KeyError, an
+    # OverflowError or a numpy overflow escaped instead of a LogFormatError.
+    pts = _camera("left", "fist") * MIRROR / 1000.0
+    world = [{"x": x, "y": y, "z": z} for x, y, z in pts]
+    path = tmp_path / "hostile.json"
+
+    def refused(frame, message, **options):
+        path.write_text(json.dumps([frame]).replace('"HUGE"', "9" * 400))
+        with pytest.raises(LogFormatError, match=message):
+            import_mediapipe(path, **options)
+
+    refused({"worldLandmarks": 5}, "frame 0: worldLandmarks: expected a list of hands, got 5")
+    for categories in (7, {"a": 1}):
+        refused({"worldLandmarks": [world], "handedness": categories},
+                "frame 0: handedness: expected a list")
+    refused({"worldLandmarks": [world], "timestamp_ms": "HUGE"}, "frame 0: time inf s")
+    far = [dict(p) for p in world]
+    far[4]["x"] = "HUGE"
+    refused({"worldLandmarks": [far]}, r"frame 0: worldLandmarks\[0\]: expected 21 landmarks "
+            r"\{x, y, z\} of finite numbers within ±1e\+12")
+    far[4]["x"] = 1e12                                      # 1e15 mm: past the log limit
+    refused({"worldLandmarks": [far]}, "frame 0: joint coordinates not finite or beyond")
+    refused({"landmarks": [world], "image_size": ["HUGE", 480]},
+            r"frame 0: image coordinates need image_size")
+    rows = [_row(0, "Left", pts)]
+    rows[0][5] = "1e308"                                    # x1: chirality's products overflowed
+    with pytest.raises(LogFormatError, match=r"line 2: column 'x1': not finite or beyond ±1e\+12"):
+        import_mediapipe(_write_csv(tmp_path / "far.csv", rows))
+    text = _write_csv(tmp_path / "latin.csv", [_row(0, "Left", pts)] * 2).read_bytes()
+    (tmp_path / "latin.csv").write_bytes(text.replace(b"Left", b"Gauche \xe0", 1))
+    with pytest.raises(LogFormatError, match=r"latin\.csv, line 2: not UTF-8 text \(byte \d+\)"):
+        import_mediapipe(tmp_path / "latin.csv")
 
 
 # MediaPipe's own output on the eight shared hand photos (see the file's "source"): real hands

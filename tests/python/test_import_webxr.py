@@ -138,6 +138,16 @@ def test_two_hands_in_one_file_give_a_log_each_left_first(tmp_path):
     ('[{"joints": %s, "handedness": "up"}]', "frame 0: 'handedness': expected"),
     ('{"units": "ft", "frames": [%s]}', "units: expected 'mm' or 'm'"),
     ('[{"joints": %s, "time": 1}, {"joints": %s}]', "frame 1: no 'time'"),
+    # Found by fuzzing (tests/fuzz/webxr/finding-*): each escaped as a TypeError, an
+    # OverflowError or a numpy overflow instead.
+    ('{"units": ["m"], "frames": [%s]}', "units: expected 'mm' or 'm', got .\\['m'\\]"),
+    ('[{"joints": %s, "time": 1%s}]'.replace("1%s", "9" * 400),
+     r"'time': expected a number \(ms\) within ±1e\+13"),
+    ('[{"joints": %s, "time": 1e308}, {"joints": %s, "time": -1e308}]', "frame 0: 'time'"),
+    ("[[[" + "9" * 400 + ", 0, 0]" + ", [0, 0, 0]" * 24 + "]]",
+     r"frame 0: joints: a coordinate is not a finite number within ±1e\+12"),
+    ("[[[0, 0, 0]" + ", [0, 0, 0]" * 9 + ", [1.5e308, 0, 0]" * 2 + ", [0, 0, 0]" * 13 + "]]",
+     "frame 0: joints: a coordinate is not a finite number"),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, content, message):
     points = json.dumps(webxr25(joints21()).tolist())

@@ -38,11 +38,13 @@ way; only the user knows whether the camera flipped its image).
 from __future__ import annotations
 
 import csv
+import io
 import os
 
 import numpy as np
 
 from ..hand import BONES_MM
+from ..rotations import MAX_COORDINATE
 from .format import GloveLog, LogFormatError
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
@@ -67,7 +69,14 @@ def _label(path, where: str, text) -> str | None:
 
 def _read_csv(path, time_scale: float) -> tuple:
     """(times (n,), points (n, 21, 3), labels [n], row line numbers (n,)) of a landmark CSV."""
-    with open(path, newline="", encoding="utf-8-sig") as handle:
+    with open(path, "rb") as handle:
+        data = handle.read()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(path, data[:exc.start].count(b"\n") + 1, f"not UTF-8 text (byte "
+                             f"{exc.start})") from None
+    with io.StringIO(text, newline="") as handle:      # lines as open(newline="") gives them
         reader = csv.reader(line for line in handle if not line.lstrip().startswith("#"))
         try:
             names = [name.strip() for name in next(reader)]
@@ -107,12 +116,16 @@ def _read_csv(path, time_scale: float) -> tuple:
                     raise LogFormatError(path, line, f"column {name!r}: expected a number, got "
                                          f"{text[:40]!r}") from None
         raise
+    # Landmarks within ±MAX_COORDINATE, so that no arithmetic on them overflows.
     bad = ~np.isfinite(values)
+    bad[:, 1:] |= ~(np.abs(values[:, 1:]) <= MAX_COORDINATE)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise LogFormatError(path, lines[r], f"column {(['time', *_COLUMNS])[c]!r}: not finite")
-    return (values[:, 0] * time_scale, values[:, 1:].reshape(-1, _LANDMARKS, 3), labels,
-            np.array(lines))
+        raise LogFormatError(path, lines[r], f"column {(['time', *_COLUMNS])[c]!r}: not finite"
+                             + (f" or beyond ±{MAX_COORDINATE:g}" if c else ""))
+    with np.errstate(over="ignore"):                # an infinite time is refused by hand_logs
+        times = values[:, 0] * time_scale
+    return times, values[:, 1:].reshape(-1, _LANDMARKS, 3), labels, np.array(lines)
 
 
 def _hand_points(path, k: int, hand: int, value, what: str) -> np.ndarray:
@@ -120,10 +133,12 @@ def _hand_points(path, k: int, hand: int, value, what: str) -> np.ndarray:
         isinstance(p, dict) and all(isinstance(p.get(a), (int, float))
                                     and not isinstance(p.get(a), bool) for a in "xyz")
         for p in value)
-    if not ok:
+    points = np.array([[p["x"], p["y"], p["z"]] for p in value], dtype=np.float64) if ok else None
+    if points is None or not (np.abs(points) <= MAX_COORDINATE).all():
         raise LogFormatError(path, None, f"frame {k}: {what}[{hand}]: expected {_LANDMARKS} "
-                             f"landmarks {{x, y, z}}, got {str(value)[:60]}")
-    return np.array([[p["x"], p["y"], p["z"]] for p in value], dtype=np.float64)
+                             f"landmarks {{x, y, z}} of finite numbers within "
+                             f"±{MAX_COORDINATE:g}, got {str(value)[:60]}")
+    return points
 
 
 def _first(frame: dict, *keys):
@@ -153,6 +168,9 @@ def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
         if not hands:
             without += 1
             continue
+        if not isinstance(hands, list):
+            raise LogFormatError(path, None, f"frame {k}: {what}: expected a list of hands, got "
+                                 f"{str(hands)[:40]}")
         kinds.add(use)
         stamp, scale = _first(frame, "timestamp_ms", "timestampMs"), 1e-3
         if stamp is None:
@@ -163,6 +181,9 @@ def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
             raise LogFormatError(path, None, f"frame {k}: time: expected a number, got "
                                  f"{str(stamp)[:40]}")
         categories = _first(frame, "handedness", "handednesses") or []
+        if not isinstance(categories, list):
+            raise LogFormatError(path, None, f"frame {k}: handedness: expected a list (one per "
+                                 f"hand), got {str(categories)[:40]}")
         for h, landmarks in enumerate(hands):
             label = None
             if h < len(categories) and categories[h]:
@@ -188,9 +209,9 @@ def _image_sizes(path, sizes: list, numbers: np.ndarray, what: str) -> np.ndarra
     for i, size in enumerate(sizes):
         try:
             width, height = (float(v) for v in size)
-            if not (width > 0 and height > 0 and np.isfinite(width * height)):
+            if not (0 < width <= MAX_COORDINATE and 0 < height <= MAX_COORDINATE):
                 raise ValueError
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise LogFormatError(path, None, f"{what} {int(numbers[i])}: image coordinates need "
                                  f"image_size=(width, height) in pixels, got {str(size)[:40]}"
                                  ) from None
@@ -207,7 +228,8 @@ def _to_mm(path, points: np.ndarray, coordinates: str, sizes: np.ndarray | None,
     if not length > 0:
         raise LogFormatError(path, None, "image landmarks: the wrist and the middle knuckle "
                              "coincide, no hand size to scale by")
-    return pixels * (hand_length_mm / length)
+    with np.errstate(over="ignore", invalid="ignore"):   # a vast scale: refused by hand_logs
+        return pixels * (hand_length_mm / length)
 
 
 def import_mediapipe(path: str | os.PathLike, *, hand: str | None = None, split: bool = True,

@@ -35,7 +35,8 @@ import os
 
 import numpy as np
 
-from .format import GloveLog, LogFormatError
+from ..rotations import MAX_COORDINATE
+from .format import MAX_TIME, GloveLog, LogFormatError
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["POSE_RATE_HZ", "SNAPSHOT_GAP_S", "WRIST_LINE", "import_openxr", "import_webxr",
@@ -75,8 +76,9 @@ def _points(path, k: int, value) -> np.ndarray:
         shape = "?" if pts is None else pts.shape
         raise LogFormatError(path, None, f"frame {k}: joints: expected 25 or 26 points [x, y, "
                              f"z], got {str(value)[:60]} (shape {shape})")
-    if not np.isfinite(pts).all():
-        raise LogFormatError(path, None, f"frame {k}: joints: a coordinate is not a finite number")
+    if not (np.abs(pts) <= MAX_COORDINATE).all():     # also no arithmetic on them overflows
+        raise LogFormatError(path, None, f"frame {k}: joints: a coordinate is not a finite number "
+                             f"within ±{MAX_COORDINATE:g}")
     return webxr_to_openxr(pts) if len(pts) == 25 else pts
 
 
@@ -92,9 +94,9 @@ def _frame(path, k: int, frame, default_hand: str | None) -> tuple:
         raise LogFormatError(path, None, f"frame {k}: no 'jointPositions' or 'joints'")
     time = frame.get("time")
     if time is not None and (isinstance(time, bool) or not isinstance(time, (int, float))
-                             or not np.isfinite(time)):
-        raise LogFormatError(path, None, f"frame {k}: 'time': expected a number (ms), got "
-                             f"{str(time)[:40]}")
+                             or not abs(time) <= MAX_TIME * 1000.0):
+        raise LogFormatError(path, None, f"frame {k}: 'time': expected a number (ms) within "
+                             f"±{MAX_TIME * 1000.0:g}, got {str(time)[:40]}")
     label = frame.get("handedness", default_hand)
     if label in (None, "none", ""):
         label = None
@@ -132,7 +134,7 @@ def _import(path, fmt: str, device: str, hand: str | None, split: bool, units: s
         raise LogFormatError(path, None, "expected a non-empty list of frames (or an object with "
                              "a 'frames' list)")
     units = units or "mm"
-    if units not in _UNITS:
+    if not isinstance(units, str) or units not in _UNITS:
         raise LogFormatError(path, None, f"units: expected 'mm' or 'm', got {str(units)[:20]!r}")
     parsed = [_frame(path, k, frame, default_hand) for k, frame in enumerate(frames)]
     joints = np.array([p[0] for p in parsed]) * _UNITS[units]
