@@ -197,6 +197,24 @@ def test_pose_columns_and_a_calibration_file(tmp_path):
     assert log.header["units"] == "cm" and log.header["sensors_given"] == ["index_pip"]
 
 
+def test_a_take_without_a_pose_has_none_and_a_csv_without_rows_is_refused(tmp_path):
+    # Found by fuzzing (tests/fuzz/angles/finding-*): the second take kept all-NaN pose arrays
+    # while none of its rows had a pose, and a header-only CSV gave one empty log.
+    (tmp_path / "map.json").write_text(json.dumps({
+        "time": "t", "sensors": {"index_pip": "F"}, "quaternion": ["qw", "qx", "qy", "qz"]}))
+    (tmp_path / "rec.csv").write_text("t,F,qw,qx,qy,qz\n0,1,1,0,0,0\n1,2,1,0,0,0\n0.5,3,,,,\n")
+    first, second = import_angles(tmp_path / "rec.csv", tmp_path / "map.json")
+    np.testing.assert_array_equal(first.orientation, [[1.0, 0.0, 0.0, 0.0]] * 2)
+    assert second.times.tolist() == [0.5] and second.has_pose.tolist() == [False]
+    assert second.position is None and second.orientation is None
+    (tmp_path / "rec.csv").write_text("t,F,qw,qx,qy,qz\n# nothing recorded\n")
+    with pytest.raises(LogFormatError, match=r"rec\.csv: no data rows to import"):
+        import_angles(tmp_path / "rec.csv", tmp_path / "map.json")
+    (tmp_path / "cols.json").write_text(json.dumps({"time": "t", "sensors": ["F"]}))
+    with pytest.raises(LogFormatError, match=r"rec\.csv: no data rows to import"):
+        import_csv_logs(tmp_path / "rec.csv", map=tmp_path / "cols.json")
+
+
 def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     (tmp_path / "m.json").write_text(json.dumps({"time": "t", "sensors": sensors, **top})
                                      if isinstance(sensors, dict) else sensors)

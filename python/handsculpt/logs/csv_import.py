@@ -441,9 +441,12 @@ def finish_takes(log: GloveLog, path: Any, lines: np.ndarray, split: bool, angle
     """The takes of an imported glove log (split where its clock restarts; with split=False a
     step back is a LogFormatError naming the file and line), each with "range_warnings": the
     joints among `given` that leave their range in `angles` (n, 22) degrees, also warned as a
-    LogWarning, one line per joint, and "rate_hz" measured over the take alone."""
+    LogWarning, one line per joint, and "rate_hz" measured over the take alone. A file without
+    a data row is a LogFormatError: no take to give."""
     from ..joint_ranges import check_ranges
 
+    if not len(log):
+        raise LogFormatError(path, None, "no data rows to import (a header and comments only)")
     back = np.flatnonzero(np.diff(log.times) < 0)
     if len(back) and not split:
         k = back[0] + 1

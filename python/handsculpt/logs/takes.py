@@ -54,7 +54,10 @@ def split_takes(log: GloveLog) -> list[GloveLog]:
     takes = []
     for k, (start, stop) in enumerate(bounds, 1):
         header = {**log.header, "take": k, "takes": len(bounds)}
-        takes.append(dataclasses.replace(log, header=header, **_rows(log, start, stop)))
+        rows = _rows(log, start, stop)
+        if "has_pose" in rows and not rows["has_pose"].any():
+            rows.update(position=None, orientation=None)    # no pose: None, as GloveLog says
+        takes.append(dataclasses.replace(log, header=header, **rows))
     return takes
 
 
