@@ -236,6 +236,9 @@ def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     ({"index_mcp": "A"}, {"time_scale": 0}, "time_scale: expected a finite number > 0"),
     ({"index_mcp": "A"}, {"calibration": "none.json"}, "calibration: cannot read"),
     ({}, {}, "sensors: expected an object"),
+    # Found by fuzzing (tests/fuzz/angles/finding-*): a ValueError naming no file escaped.
+    ({"index_mcp": "A"}, {"quaternion": ["A", "B"]}, r"quaternion: expected 4 columns, got \["),
+    ({"index_mcp": "A"}, {"position": ["A"]}, "position: expected 3 columns"),
 ])
 def test_bad_maps_name_the_map_file_and_the_key(tmp_path, sensors, top, reason):
     csv_path, map_path = write_case(tmp_path, sensors, **top)
@@ -339,6 +342,18 @@ def test_csv_column_maps_name_the_file_and_key(tmp_path):
     with pytest.raises(LogFormatError, match="cols.json: columns.sensor_scale: expected finite "
                        "non-zero"):
         load_csv_columns(tmp_path / "cols.json")
+    # Found by fuzzing (tests/fuzz/angles/finding-*): the pose fields were checked only when
+    # the CSV was read, a ValueError (or AttributeError) naming no file.
+    for fields, reason in (({"quaternion": ["q0", "q1", "q2"]}, "columns.quaternion: expected 4"),
+                           ({"quaternion_order": 5}, "columns.quaternion_order: expected a "
+                            "permutation of 'wxyz', got 5"),
+                           ({"position_scale": "1" + "0" * 400}, "columns.position_scale: "
+                            "expected a finite number")):
+        text = json.dumps({"time": "t", "sensors": ["a"], **fields}).replace('"1' + "0" * 400
+                                                                             + '"', "1" + "0" * 400)
+        (tmp_path / "cols.json").write_text(text)
+        with pytest.raises(LogFormatError, match=r"cols\.json: " + reason):
+            load_csv_columns(tmp_path / "cols.json")
     with pytest.raises(ValueError, match="not both or neither"):
         import_csv_logs(tmp_path / "x.csv")
 

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..hand import NEUTRAL_ANGLES, SENSOR_NAMES, SENSORS_18, Calibration
-from .csv_import import CsvColumns, load_json_map
+from .csv_import import CsvColumns, check_pose_columns, load_json_map
 from .format import LogFormatError
 
 __all__ = ["ANGLE_UNITS", "AngleMap", "SensorMap", "load_angle_map", "parse_angle_map"]
@@ -210,6 +210,10 @@ def parse_angle_map(data: Mapping[str, Any], path: str | os.PathLike) -> AngleMa
         raise bad("delimiter", f"expected one character other than CR, LF and '\"', "
                   f"got {delimiter!r}")
     columns = CsvColumns(time=data["time"], sensors=sources, time_scale=time_scale, **pose)
+    try:
+        check_pose_columns(columns)
+    except ValueError as exc:       # "columns.quaternion: ...": the map's key is "quaternion"
+        raise LogFormatError(path, None, str(exc).removeprefix("columns.")) from None
     return AngleMap(path=str(path), sensors=ordered, columns=columns, calibration=calibration,
                     position_units=position_units, device=device, delimiter=delimiter)
 

@@ -87,7 +87,7 @@ def _scale(value: Any, name: str, positive: bool) -> float:
     """A scale factor from CsvColumns: finite and non-zero (and > 0 where `positive`)."""
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         number = math.nan
     if not math.isfinite(number) or number == 0 or (positive and number < 0):
         raise ValueError(f"{name}: expected a finite number {'> 0' if positive else '!= 0'}, "
@@ -183,9 +183,34 @@ def load_csv_columns(path: str | os.PathLike) -> CsvColumns:
     try:
         columns = _columns_spec(data, "map")
         _check_columns(columns)
+        check_pose_columns(columns)
     except ValueError as exc:
         raise LogFormatError(path, None, str(exc)) from None
     return columns
+
+
+def check_pose_columns(spec: CsvColumns) -> tuple[str, list, list, float, float]:
+    """(quaternion order, quaternion columns, position columns, time scale, position scale) of
+    `spec`, checked: a ValueError naming the field ("columns.quaternion") for a bad one. The map
+    readers check with it too, so that a bad map is refused naming the map, not the CSV."""
+    order = spec.quaternion_order.lower() if isinstance(spec.quaternion_order, str) else ""
+    if sorted(order) != sorted("wxyz"):
+        raise ValueError(f"columns.quaternion_order: expected a permutation of 'wxyz', "
+                         f"got {spec.quaternion_order!r}")
+    columns = []
+    for name, value, count in (("quaternion", spec.quaternion, 4), ("position", spec.position, 3)):
+        try:
+            listed = [] if isinstance(value, (str, bytes)) else list(value or [])
+        except TypeError:           # a number from a map file
+            listed = []
+        if value is not None and len(listed) != count:
+            raise ValueError(f"columns.{name}: expected {count} columns, got {value!r}")
+        columns.append(listed)
+    quat_cols, pos_cols = columns
+    # NaN would make every time NaN, 0 every time the same, a negative scale turn time around.
+    time_scale = _scale(spec.time_scale, "columns.time_scale", positive=True)
+    position_scale = _scale(spec.position_scale, "columns.position_scale", positive=False)
+    return order, quat_cols, pos_cols, time_scale, position_scale
 
 
 def _check_columns(spec: CsvColumns) -> list:
@@ -229,19 +254,7 @@ def read_columns(path: str | os.PathLike, spec: CsvColumns, *, delimiter: str = 
     if not isinstance(delimiter, str) or len(delimiter) != 1 or delimiter in '\r\n"':
         raise ValueError(f"delimiter: expected one character other than CR, LF and '\"', "
                          f"got {delimiter!r}")
-    order = spec.quaternion_order.lower()
-    if sorted(order) != sorted("wxyz"):
-        raise ValueError(f"columns.quaternion_order: expected a permutation of 'wxyz', "
-                         f"got {spec.quaternion_order!r}")
-    quat_cols = list(spec.quaternion) if spec.quaternion is not None else []
-    pos_cols = list(spec.position) if spec.position is not None else []
-    if spec.quaternion is not None and len(quat_cols) != 4:
-        raise ValueError(f"columns.quaternion: expected 4 columns, got {len(quat_cols)}")
-    if spec.position is not None and len(pos_cols) != 3:
-        raise ValueError(f"columns.position: expected 3 columns, got {len(pos_cols)}")
-    # NaN would make every time NaN, 0 every time the same, a negative scale turn time around.
-    time_scale = _scale(spec.time_scale, "columns.time_scale", positive=True)
-    position_scale = _scale(spec.position_scale, "columns.position_scale", positive=False)
+    order, quat_cols, pos_cols, time_scale, position_scale = check_pose_columns(spec)
     wanted = [spec.time] + sensors + quat_cols + pos_cols
     if has_header is None:
         has_header = any(isinstance(column, str) for column in wanted)
