@@ -345,10 +345,10 @@ def test_csv_column_maps_name_the_file_and_key(tmp_path):
     # Found by fuzzing (tests/fuzz/angles/finding-*): the pose fields were checked only when
     # the CSV was read, a ValueError (or AttributeError) naming no file.
     for fields, reason in (({"quaternion": ["q0", "q1", "q2"]}, "columns.quaternion: expected 4"),
-                           ({"quaternion_order": 5}, "columns.quaternion_order: expected a "
-                            "permutation of 'wxyz', got 5"),
-                           ({"position_scale": "1" + "0" * 400}, "columns.position_scale: "
-                            "expected a finite number")):
+                           ({"quaternion_order": 5},
+                            "columns.quaternion_order: expected a permutation of 'wxyz', got 5"),
+                           ({"position_scale": "1" + "0" * 400},
+                            "columns.position_scale: expected a finite number")):
         text = json.dumps({"time": "t", "sensors": ["a"], **fields}).replace('"1' + "0" * 400
                                                                              + '"', "1" + "0" * 400)
         (tmp_path / "cols.json").write_text(text)
