@@ -235,6 +235,8 @@ def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     ({"index_mcp": "-"}, {}, "sensors.index_mcp.column: expected a column name"),
     ({"index_mcp": "A"}, {"time_scale": 0}, "time_scale: expected a finite number > 0"),
     ({"index_mcp": "A"}, {"calibration": "none.json"}, "calibration: cannot read"),
+    ({"index_mcp": "A"}, {"calibration": "/dev/zero"},
+     "calibration: cannot read /dev/zero: not a file"),
     ({}, {}, "sensors: expected an object"),
     # Found by fuzzing (tests/fuzz/angles/finding-*): a ValueError naming no file escaped.
     ({"index_mcp": "A"}, {"quaternion": ["A", "B"]}, r"quaternion: expected 4 columns, got \["),

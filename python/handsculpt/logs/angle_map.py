@@ -174,6 +174,8 @@ def parse_angle_map(data: Mapping[str, Any], path: str | os.PathLike) -> AngleMa
         if not isinstance(where, str) or not where:
             raise bad("calibration", f"expected the path of a calibration file, got {where!r}")
         file = Path(path).parent / where
+        if not file.is_file():          # /dev/zero or a FIFO would be read without end
+            raise bad("calibration", f"cannot read {file}: not a file")
         try:
             calibration = Calibration.load(file)
         except (OSError, ValueError) as exc:
