@@ -74,6 +74,8 @@ def _imports(path, importer, layout: str, option_sets) -> None:
 # grows at most quadratically in its input (each code names a string one longer than the one
 # before); an input of max_len characters stays far below this, unless a bound is missing.
 _LZ_MAX_OUTPUT = 1 << 22
+# A small cap the decoder is run with as well: past it, an error; below it, the same text.
+_LZ_CAP = 1000
 
 
 @warnings_policy
@@ -87,6 +89,12 @@ def fuzz_lzstring(data: bytes) -> None:
         out = ""
     check(isinstance(out, str) and len(out) <= _LZ_MAX_OUTPUT,
           f"decompress_from_base64 made {len(out)} characters of {len(text)}")
+    try:                                # the cap holds wherever it is set
+        capped = lzstring.decompress_from_base64(text, max_length=_LZ_CAP)
+    except lzstring.LZStringError:
+        capped = out[:_LZ_CAP]
+    check(capped == out[:_LZ_CAP], f"max_length={_LZ_CAP} gave {len(capped)} characters, "
+          f"not the first {_LZ_CAP} of {len(out)} (or an error)")
     plain = data.decode("utf-8", "replace")
     back = lzstring.decompress_from_base64(compress_to_base64(plain))
     check(back == plain, f"round trip changed the text: {plain[:40]!r} -> {back[:40]!r}")
