@@ -197,6 +197,24 @@ def test_pose_columns_and_a_calibration_file(tmp_path):
     assert log.header["units"] == "cm" and log.header["sensors_given"] == ["index_pip"]
 
 
+def test_a_take_without_a_pose_has_none_and_a_csv_without_rows_is_refused(tmp_path):
+    # Found by fuzzing (tests/fuzz/angles/finding-*): the second take kept all-NaN pose arrays
+    # while none of its rows had a pose, and a header-only CSV gave one empty log.
+    (tmp_path / "map.json").write_text(json.dumps({
+        "time": "t", "sensors": {"index_pip": "F"}, "quaternion": ["qw", "qx", "qy", "qz"]}))
+    (tmp_path / "rec.csv").write_text("t,F,qw,qx,qy,qz\n0,1,1,0,0,0\n1,2,1,0,0,0\n0.5,3,,,,\n")
+    first, second = import_angles(tmp_path / "rec.csv", tmp_path / "map.json")
+    np.testing.assert_array_equal(first.orientation, [[1.0, 0.0, 0.0, 0.0]] * 2)
+    assert second.times.tolist() == [0.5] and second.has_pose.tolist() == [False]
+    assert second.position is None and second.orientation is None
+    (tmp_path / "rec.csv").write_text("t,F,qw,qx,qy,qz\n# nothing recorded\n")
+    with pytest.raises(LogFormatError, match=r"rec\.csv: no data rows to import"):
+        import_angles(tmp_path / "rec.csv", tmp_path / "map.json")
+    (tmp_path / "cols.json").write_text(json.dumps({"time": "t", "sensors": ["F"]}))
+    with pytest.raises(LogFormatError, match=r"rec\.csv: no data rows to import"):
+        import_csv_logs(tmp_path / "rec.csv", map=tmp_path / "cols.json")
+
+
 def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     (tmp_path / "m.json").write_text(json.dumps({"time": "t", "sensors": sensors, **top})
                                      if isinstance(sensors, dict) else sensors)
@@ -217,7 +235,12 @@ def write_case(tmp_path, sensors, csv_text="t,A,B\n0,1,2\n0.1,3,4\n", **top):
     ({"index_mcp": "-"}, {}, "sensors.index_mcp.column: expected a column name"),
     ({"index_mcp": "A"}, {"time_scale": 0}, "time_scale: expected a finite number > 0"),
     ({"index_mcp": "A"}, {"calibration": "none.json"}, "calibration: cannot read"),
+    ({"index_mcp": "A"}, {"calibration": "/dev/zero"},
+     "calibration: cannot read /dev/zero: not a file"),
     ({}, {}, "sensors: expected an object"),
+    # Found by fuzzing (tests/fuzz/angles/finding-*): a ValueError naming no file escaped.
+    ({"index_mcp": "A"}, {"quaternion": ["A", "B"]}, r"quaternion: expected 4 columns, got \["),
+    ({"index_mcp": "A"}, {"position": ["A"]}, "position: expected 3 columns"),
 ])
 def test_bad_maps_name_the_map_file_and_the_key(tmp_path, sensors, top, reason):
     csv_path, map_path = write_case(tmp_path, sensors, **top)
@@ -321,6 +344,18 @@ def test_csv_column_maps_name_the_file_and_key(tmp_path):
     with pytest.raises(LogFormatError, match="cols.json: columns.sensor_scale: expected finite "
                        "non-zero"):
         load_csv_columns(tmp_path / "cols.json")
+    # Found by fuzzing (tests/fuzz/angles/finding-*): the pose fields were checked only when
+    # the CSV was read, a ValueError (or AttributeError) naming no file.
+    for fields, reason in (({"quaternion": ["q0", "q1", "q2"]}, "columns.quaternion: expected 4"),
+                           ({"quaternion_order": 5},
+                            "columns.quaternion_order: expected a permutation of 'wxyz', got 5"),
+                           ({"position_scale": "1" + "0" * 400},
+                            "columns.position_scale: expected a finite number")):
+        text = json.dumps({"time": "t", "sensors": ["a"], **fields}).replace('"1' + "0" * 400
+                                                                             + '"', "1" + "0" * 400)
+        (tmp_path / "cols.json").write_text(text)
+        with pytest.raises(LogFormatError, match=r"cols\.json: " + reason):
+            load_csv_columns(tmp_path / "cols.json")
     with pytest.raises(ValueError, match="not both or neither"):
         import_csv_logs(tmp_path / "x.csv")
 
