@@ -67,13 +67,20 @@ def _log_seeds() -> dict[str, bytes]:
     }
 
 
+def _gzip(data: bytes) -> bytes:
+    """gzip with a fixed header: mtime 0 and the OS byte 3 (Unix), which CPython 3.11 writes and
+    3.13 does not (it writes 255), so the seeds are the same bytes from either."""
+    out = bytearray(gzip.compress(data, mtime=0))
+    out[9] = 3
+    return bytes(out)
+
+
 def _log_gz_seeds() -> dict[str, bytes]:
     glove, joints = _glove_log(), _joints_log()
-    whole = gzip.compress(glove, mtime=0)
+    whole = _gzip(glove)
     return {
         "seed-glove.hslog.gz": whole,
-        "seed-two-members.hslog.gz": gzip.compress(glove[:120], mtime=0)
-        + gzip.compress(glove[120:], mtime=0),
+        "seed-two-members.hslog.gz": _gzip(glove[:120]) + _gzip(glove[120:]),
         "seed-no-trailer.hslog.gz": whole[:-8],
         "seed-joints-text.hslog": joints,  # compressed by the target
     }
