@@ -83,8 +83,9 @@ wrist, take/takes, sensors_given and range_warnings (joint_ranges: reported, nev
 Modules, one per job, each importing only those above it in this list: `format` (constants,
 limits, warnings, LogFormatError, GloveLog), `bones` (joints between two samples with their bone
 lengths kept, for replay), `writer` (LogWriter, write_log), `recorder` (Recorder), `reader`
-(read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_import`
-(CsvColumns, read_columns, import_csv, import_csv_logs, load_csv_columns), `angle_map`
+(read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_table`
+(CsvColumns, read_columns, load_csv_columns: CSV tables), `csv_import` (import_csv,
+import_csv_logs), `angle_map`
 (AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles); the joint
 recordings' importers: `lzstring` (the LZString base64 decoder), `handedness_check`
 (HandednessWarning), `joints_import` (what they share: handedness, header, takes), `leap`
@@ -98,7 +99,8 @@ only in the module that reads them, so a test patches them there.
 # Names beyond __all__ (`X as X`) are here because the single module had them.
 from .angle_map import AngleMap, load_angle_map
 from .angles_import import import_angles
-from .csv_import import CsvColumns, import_csv, import_csv_logs, load_csv_columns
+from .csv_import import import_csv, import_csv_logs
+from .csv_table import CsvColumns, load_csv_columns
 from .format import FORMAT as FORMAT
 from .format import KINDS as KINDS
 from .format import (
@@ -120,10 +122,10 @@ from .format import (
 from .format import POSE_FIELDS as POSE_FIELDS
 from .format import POSE_VALUES as POSE_VALUES
 from .reader import read_log
+from .recorder import Recorder
 from .replay import Replay, ReplayFrame
 from .takes import split_takes, take_bounds, take_name
 from .writer import FLUSH_BYTES as FLUSH_BYTES
-from .recorder import Recorder
 from .writer import FLUSH_INTERVAL, LogWriter, write_log
 
 __all__ = [

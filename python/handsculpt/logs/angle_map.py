@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..hand import NEUTRAL_ANGLES, SENSOR_NAMES, SENSORS_18, Calibration
-from .csv_import import CsvColumns, check_pose_columns, load_json_map
+from .csv_table import CsvColumns, check_pose_columns, load_json_map
 from .format import LogFormatError
 
 __all__ = ["ANGLE_UNITS", "AngleMap", "SensorMap", "load_angle_map", "parse_angle_map"]

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..hand import SENSOR_NAMES
 from .angle_map import AngleMap, load_angle_map
-from .csv_import import ANGLES_WRIST, finish_takes, handedness, median_rate, read_columns
+from .csv_import import ANGLES_WRIST, finish_takes, handedness
+from .csv_table import median_rate, read_columns
 from .format import (
     ANGLES,
     FORMAT,
