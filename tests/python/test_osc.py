@@ -120,6 +120,28 @@ def test_wrist_alone_makes_no_joints_sample(hand, sender, rng):
     np.testing.assert_array_equal(hand.wrist.latest().position, [1.0, 2.0, 3.0])
 
 
+def test_camera_status_is_a_side_channel_not_a_sample_nor_corrupt(hand, sender, rng):
+    """The tracker's once-a-second status lands on camera_status with its four figures (exact
+    float32 values here), makes no JointsSample and counts as nothing bad; the newest wins."""
+    assert hand.camera_status is None
+    before = time.monotonic()
+    sender.send_camera_status(29.5, 0.75, 23.25, True)
+    sender.send_camera_status(30.5, 0.625, 21.5, False)
+    sender.send_joints(random_joints(rng, 21), "mediapipe21")
+    assert arrived(hand) is not None           # sent last on the same socket: read last
+    status = hand.camera_status
+    assert (status.fps, status.detection, status.latency_ms, status.hand) == \
+        (30.5, 0.625, 21.5, False)
+    assert before <= status.time <= time.monotonic()
+    assert hand.stats.samples == 1 and hand.stats.corrupt_frames == 0
+    assert status.summary() == "camera 30 fps · 62% detected · 22 ms · no hand"
+    sender.send_camera_status(30.0, 1.0, 20.0, True)
+    deadline = time.monotonic() + ARRIVAL
+    while hand.camera_status is status and time.monotonic() < deadline:
+        time.sleep(0.002)
+    assert hand.camera_status.hand and "no hand" not in hand.camera_status.summary()
+
+
 def test_scale_multiplies_coordinates():
     with OscHand(port=0, scale=1000.0) as hand:
         assert hand.wait_listening(ARRIVAL)
@@ -198,6 +220,11 @@ MALFORMED = {
     "short wrist": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 1.0, 0.0, 0.0),
     "zero quaternion": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0),
     "bundle of bad": bad_bundle(),
+    "short status": message("/handsculpt/camera/status", 30.0, 0.9, 25.0),
+    "status detection past 1": message("/handsculpt/camera/status", 30.0, 1.5, 25.0, 1.0),
+    "status negative latency": message("/handsculpt/camera/status", 30.0, 0.5, -1.0, 1.0),
+    "status hand 0.5": message("/handsculpt/camera/status", 30.0, 0.5, 25.0, 0.5),
+    "status nan fps": message("/handsculpt/camera/status", float("nan"), 0.5, 25.0, 1.0),
 }
 
 
@@ -220,6 +247,8 @@ def test_malformed_packets_are_counted_and_the_source_keeps_going(hand):
     ("too few values", "needs 63 values"), ("unknown layout", "unknown layout 'leap22'"),
     ("unknown address", "unknown address '/other/thing'"), ("nan", "finite"),
     ("garbage", "unparsable datagram"), ("zero quaternion", "zero length"),
+    ("short status", "needs 4 values"), ("status detection past 1", "detection 1.5"),
+    ("status negative latency", "must not be negative"), ("status hand 0.5", "hand 0.5"),
 ])
 def test_last_error_says_what_was_wrong(hand, name, reason):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:

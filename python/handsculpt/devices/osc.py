@@ -18,6 +18,12 @@ Address patterns (all arguments are OSC floats `f`; doubles `d` and integers `i`
     The wrist pose: a position and a rotation quaternion (w, x, y, z; normalised on arrival). It
     does not make a `JointsSample`; it is kept on the side channel `OscHand.wrist`
     (`latest()`, `drain()`, as `TrackerSample`s with station 0).
+``/handsculpt/camera/status fps detection latency_ms hand``
+    What a camera tracker process (`handsculpt camera`) reports about itself about once a second:
+    frames per second, the fraction of frames with a hand (0..1), the per-frame latency in
+    milliseconds, and whether the last frame had a hand (1.0) or not (0.0). It does not make a
+    `JointsSample` either; the newest one is kept on `OscHand.camera_status` (a `CameraStatus`,
+    None before the first).
 
 Messages may arrive alone or inside OSC bundles (a sender can bundle joints and wrist so they arrive
 together); bundle time tags are ignored, every message is applied on arrival. A datagram that does
@@ -40,6 +46,7 @@ Layouts and the grid: `handsculpt.joint_layouts` (`joints_to_grid` is also here)
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import socket
 import threading
@@ -54,8 +61,10 @@ from ..rotations import MAX_COORDINATE
 from .base import JointsSample, LiveSource, TrackerSample
 
 __all__ = [
+    "ADDRESS_CAMERA_STATUS",
     "ADDRESS_JOINTS",
     "ADDRESS_WRIST",
+    "CameraStatus",
     "DEFAULT_HOST",
     "DEFAULT_PORT",
     "LAYOUT_JOINTS",
@@ -69,6 +78,7 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 9400
 ADDRESS_JOINTS = "/handsculpt/joints"
 ADDRESS_WRIST = "/handsculpt/wrist"
+ADDRESS_CAMERA_STATUS = "/handsculpt/camera/status"
 
 # Largest UDP payload; a datagram is read whole or not at all.
 _MAX_DATAGRAM = 65536
@@ -171,6 +181,41 @@ def _numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int =
     return values
 
 
+@dataclasses.dataclass(frozen=True)
+class CameraStatus:
+    """A camera tracker's report on itself (ADDRESS_CAMERA_STATUS), as received."""
+
+    time: float                 # host clock (time.monotonic()) at arrival
+    fps: float                  # frames per second the tracker processes
+    detection: float            # fraction of recent frames with a hand, 0..1
+    latency_ms: float           # per-frame latency, frame read to message sent
+    hand: bool                  # the last frame had a hand (False: "no hand")
+
+    def summary(self) -> str:
+        """One line for a status display: rate, detection, latency, or "no hand"."""
+        text = (f"camera {self.fps:.0f} fps · {100.0 * self.detection:.0f}% detected · "
+                f"{self.latency_ms:.0f} ms")
+        return text if self.hand else text + " · no hand"
+
+
+def _camera_status(args: Sequence[Any], now: float) -> CameraStatus:
+    """A CameraStatus from the message's arguments; _Malformed for values no tracker sends."""
+    if len(args) != 4:
+        raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: needs 4 values (fps detection latency_ms "
+                         f"hand), got {len(args)}")
+    fps, detection, latency, hand = _numbers(args, ADDRESS_CAMERA_STATUS)
+    if fps < 0.0 or latency < 0.0:
+        raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: fps {fps:g} and latency_ms {latency:g} "
+                         "must not be negative")
+    if not 0.0 <= detection <= 1.0:
+        raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: detection {detection:g} is not a fraction "
+                         "from 0 to 1")
+    if hand not in (0.0, 1.0):
+        raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: hand {hand:g} is neither 0 (no hand) nor 1")
+    return CameraStatus(time=now, fps=fps, detection=detection, latency_ms=latency,
+                        hand=hand == 1.0)
+
+
 class WristChannel:
     """The wrist poses an `OscHand` received: a bounded buffer with `latest()` and `drain()`.
 
@@ -218,6 +263,8 @@ class OscHand(LiveSource):
         self.scale = float(scale)
         self.units = units
         self.wrist = WristChannel()
+        # The newest camera tracker status; one reference assignment, atomic in CPython.
+        self.camera_status: CameraStatus | None = None
         self._socket: socket.socket | None = None
         self._listening = threading.Event()
 
@@ -323,6 +370,9 @@ class OscHand(LiveSource):
         if address == ADDRESS_WRIST:
             self._parse_wrist(args, now)
             return None
+        if address == ADDRESS_CAMERA_STATUS:
+            self.camera_status = _camera_status(args, now)
+            return None
         if address == ADDRESS_JOINTS:
             if not args or not isinstance(args[0], str):
                 raise _Malformed(f"{address}: first argument must be the layout name "
@@ -427,6 +477,12 @@ class OscSender:
     def send_wrist(self, position: Any, orientation: Any) -> None:
         """Sends a wrist pose: position (3,) and quaternion (w, x, y, z)."""
         self._client.send(self._wrist_message(position, orientation))
+
+    def send_camera_status(self, fps: float, detection: float, latency_ms: float,
+                           hand: bool) -> None:
+        """Sends a camera tracker's status (ADDRESS_CAMERA_STATUS), four floats."""
+        self._client.send(self._message(ADDRESS_CAMERA_STATUS,
+                                        (fps, detection, latency_ms, 1.0 if hand else 0.0)))
 
     def send_sample(self, sample: JointsSample, tracker: TrackerSample | None = None) -> None:
         """Bridges another source: sends a JointsSample (and a wrist TrackerSample with it)."""
