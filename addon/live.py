@@ -139,7 +139,11 @@ def source_config(settings) -> sources.SourceConfig:
         glove_baud=settings.glove_baud, tracker=settings.tracker,
         tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
         tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
-        osc_port=settings.osc_port)
+        osc_port=settings.osc_port,
+        camera=sources.camera.CameraConfig(
+            device=settings.camera_device, mirror=settings.camera_mirror,
+            video=bpy.path.abspath(settings.camera_video)
+            if settings.camera_input == "VIDEO" else ""))
 
 
 # --- the hand now --------------------------------------------------------------------------
@@ -506,7 +510,8 @@ def _tick(session_: Session, scene) -> None:
     else:
         frame = session_.hand.poll(drain=not session_.recording)
         if frame is None:
-            session_.message = session_.hand.error() or "Waiting for the first sample"
+            session_.message = session_.hand.error() or _with_status(
+                "Waiting for the first sample", session_.hand.status())
             _write_status(session_, settings)
             return
         grid = frame.grid
@@ -524,7 +529,15 @@ def _tick(session_: Session, scene) -> None:
             session_.mapped = mapped
         session_.message = "Recording" if session_.recording else (
             "Live" if settings.engaged else "Released: the shape is frozen")
+    if session_.hand is not None:
+        session_.message = _with_status(session_.message, session_.hand.status())
     _write_status(session_, settings)
+
+
+def _with_status(message: str, status: str | None) -> str:
+    """The loop's message with the source's own report (the camera's figures) after it."""
+    base = message.split(" · ", 1)[0]
+    return base if not status else f"{base} · {status}"
 
 
 def _write_status(session_: Session, settings) -> None:

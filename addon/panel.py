@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import live
+from . import camera, live
 from .properties import CUSTOM_PORT, LIVE_SOURCES
 
 
@@ -106,17 +106,19 @@ class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
         elif source == 'OSC':
             col.prop(settings, "osc_host")
             col.prop(settings, "osc_port")
+        elif source == 'CAMERA':
+            _draw_camera(layout, col, settings)
         elif source == 'LOG':
             col.prop(settings, "log_path")
             col.prop(settings, "log_offset_s")
         elif source == 'ARMATURE':
             col.prop(settings, "armature")
-        if source in {'SIMULATED', 'GLOVE', 'ARMATURE'}:
+        if source in {'SIMULATED', 'GLOVE', 'ARMATURE', 'CAMERA'}:
             col.prop(settings, "handedness")
         if source in {'SIMULATED', 'GLOVE'}:
             col.prop(settings, "hand_size")
 
-        if source in {'SIMULATED', 'GLOVE', 'OSC'}:
+        if source in {'SIMULATED', 'GLOVE', 'OSC', 'CAMERA'}:
             session = live.session()
             row = layout.row(align=True)
             if session is not None and session.recording:
@@ -124,6 +126,23 @@ class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
             else:
                 row.operator("handsculpt.record", icon='REC')
             layout.prop(settings, "record_directory")
+
+
+def _draw_camera(layout, col, settings) -> None:
+    """The camera's input and mirror choice, and a warning where the camera part is missing."""
+    col.prop(settings, "camera_input")
+    if settings.camera_input == 'VIDEO':
+        col.prop(settings, "camera_video")
+    else:
+        col.prop(settings, "camera_device")
+    col.prop(settings, "camera_mirror")
+    missing = camera.missing_parts() if camera.TRACKER_PREFIX is None else []
+    if missing:
+        warn = layout.box()
+        warn.alert = True
+        warn.label(text="The camera part is not installed", icon='ERROR')
+        warn.label(text="Install the HandSculpt Camera extension zip (missing "
+                   f"{', '.join(missing)})")
 
 
 class VIEW3D_PT_handsculpt_binding(_SubPanel, bpy.types.Panel):

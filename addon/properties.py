@@ -35,9 +35,16 @@ SOURCES = (
      "time)", "TIME", 3),
     ("ARMATURE", "Armature", "The finger bone chains of a hand rig in the scene", "ARMATURE_DATA",
      4),
+    ("CAMERA", "Camera", "A webcam or a video file, tracked by a separate process (MediaPipe "
+     "hand landmarker) that sends the hand over OSC", "OUTLINER_OB_CAMERA", 5),
 )
 # Sources that stream by themselves and need Connect; the others follow the timeline.
-LIVE_SOURCES = {"SIMULATED", "GLOVE", "OSC", "ARMATURE"}
+LIVE_SOURCES = {"SIMULATED", "GLOVE", "OSC", "ARMATURE", "CAMERA"}
+
+CAMERA_INPUTS = (
+    ("DEVICE", "Camera", "A camera by its index (0: the first one)"),
+    ("VIDEO", "Video File", "A video file, played as if it were a camera"),
+)
 
 GESTURES = (
     ("flat", "Flat", "An open, flat hand"),
@@ -220,6 +227,17 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                              default="127.0.0.1")
     osc_port: IntProperty(name="OSC Port", description="UDP port to listen on", min=0,
                           max=65535, default=9400)
+
+    # Camera (a tracker process started by Connect)
+    camera_input: EnumProperty(name="Input", description="Where the tracker reads frames",
+                               items=CAMERA_INPUTS, default="DEVICE")
+    camera_device: IntProperty(name="Camera Index", description="Which camera (0: the first)",
+                               min=0, max=63, default=0)
+    camera_video: StringProperty(name="Video", description="A video file the tracker plays "
+                                 "instead of a camera", subtype='FILE_PATH', default="")
+    camera_mirror: BoolProperty(name="Mirror", description="A selfie view: the image is "
+                                "flipped left to right, so the hand moves like a mirror image",
+                                default=True)
 
     # Log replay and recording
     log_path: StringProperty(name="Log", description="The glove log the timeline replays",

@@ -9,6 +9,8 @@ through the same calibration and hand model as a real CyberGlove.
 from __future__ import annotations
 
 import dataclasses
+import os
+import time
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,10 @@ from handsculpt.devices.rig import HandFrame, Rig
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
 
+from . import camera
+
 __all__ = [
+    "CameraHand",
     "LiveHand",
     "PanelGlove",
     "SourceConfig",
@@ -88,7 +93,7 @@ class PanelGlove(SimulatedGlove):
 class SourceConfig:
     """What a live source needs, copied out of the scene's settings."""
 
-    kind: str                           # "SIMULATED", "GLOVE", "OSC"
+    kind: str                           # "SIMULATED", "GLOVE", "OSC", "CAMERA"
     handedness: str = "right"
     hand_size: float = 1.0
     calibration_path: str = ""
@@ -102,6 +107,7 @@ class SourceConfig:
     tracker_baud: int = 115200
     osc_host: str = "127.0.0.1"
     osc_port: int = 9400
+    camera: camera.CameraConfig = dataclasses.field(default_factory=camera.CameraConfig)
 
     def model(self) -> HandModel:
         return HandModel(handedness=self.handedness, size=self.hand_size)
@@ -151,6 +157,10 @@ class LiveHand:
     def stats(self):
         return self.rig.glove.stats
 
+    def status(self) -> str | None:
+        """What the source says about itself beyond the rate (the camera's figures), or None."""
+        return None
+
     def error(self) -> str | None:
         """The last error either device reported, for the status line."""
         for device in (self.rig.glove, self.rig.tracker):
@@ -159,6 +169,65 @@ class LiveHand:
                 if not stats.connected and stats.last_error:
                     return f"{device.name}: {stats.last_error}"
         return None
+
+
+class CameraHand(LiveHand):
+    """The camera source: a tracker process sending to this OscHand on a free loopback port.
+
+    Frames with no hand send no joints, so the mesh holds its last shape; the tracker's status
+    messages (OscHand.camera_status) say "no hand". A tracker that died makes poll() return None
+    and error() say why (its exit code and last stderr line)."""
+
+    # Seconds without a status message after which the status line says the tracker is silent
+    # (it sends one a second).
+    STATUS_STALE_S = 3.0
+
+    def __init__(self, osc, config: camera.CameraConfig):
+        super().__init__("CAMERA", Rig(osc), None)
+        self.config = config
+        self.process: camera.TrackerProcess | None = None
+
+    def start(self) -> "CameraHand":
+        super().start()
+        osc = self.rig.glove
+        try:
+            if not osc.wait_listening(2.0):
+                raise OSError(f"camera: no loopback port to listen on "
+                              f"({osc.stats.last_error or 'timed out'})")
+            self.process = camera.TrackerProcess(
+                camera.tracker_argv(self.config, osc.port)).start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def stop(self) -> None:
+        try:
+            if self.process is not None:
+                self.process.stop()
+        finally:
+            super().stop()
+
+    def poll(self, drain: bool = True) -> HandFrame | None:
+        if self.process is not None and self.process.error() is not None:
+            return None
+        return super().poll(drain)
+
+    def error(self) -> str | None:
+        if self.process is not None:
+            died = self.process.error()
+            if died is not None:
+                return died
+        return super().error()
+
+    def status(self) -> str | None:
+        report = self.rig.glove.camera_status
+        if report is None:
+            return "camera: starting"
+        age = time.monotonic() - report.time
+        if age > self.STATUS_STALE_S:
+            return f"camera: no status for {age:.0f} s"
+        return report.summary()
 
 
 def open_source(config: SourceConfig) -> LiveHand:
@@ -186,6 +255,18 @@ def open_source(config: SourceConfig) -> LiveHand:
         from handsculpt.devices.osc import OscHand
 
         hand = LiveHand(config.kind, Rig(OscHand(config.osc_host, int(config.osc_port))), None)
+    elif config.kind == "CAMERA":
+        from handsculpt.devices.osc import OscHand
+
+        if camera.TRACKER_PREFIX is None:
+            missing = camera.missing_parts()
+            if missing:
+                raise ValueError("Camera: the camera part is not installed (missing "
+                                 f"{', '.join(missing)}); see docs/camera-blender.md")
+        if config.camera.video and not os.path.isfile(config.camera.video):
+            raise ValueError(f"Camera: no video file {config.camera.video}")
+        # Port 0: a free loopback port, passed to the tracker with --osc.
+        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera"), config.camera)
     else:
         raise ValueError(f"source: {config.kind!r} is not a live device")
     return hand.start()

@@ -1,0 +1,183 @@
+"""The camera source's tracker process, started and stopped by the add-on: no bpy in here.
+
+Hand tracking runs in a separate process (`handsculpt camera`, issue 12) so that Blender never
+waits for inference. `TrackerProcess` starts it with the Python Blender runs (sys.executable),
+with PYTHONPATH set so that the child finds the handsculpt package and the extensions' wheels
+(this process's sys.path), and tells it where to send the hand with `--osc 127.0.0.1:PORT`: the
+port of the add-on's own OscHand, which receives the joints and the tracker's status messages.
+
+Stopping is terminate, wait STOP_WAIT_S, then kill and wait: the process is always reaped.
+Every started process is in `_running` until it is stopped, and `stop_all` (registered with
+atexit by `register`) stops what is left when Blender exits, so no tracker outlives the add-on.
+The child's stderr is read by a thread (a full pipe would block it) and its last lines kept, so
+a tracker that dies is reported with what it said.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import dataclasses
+import importlib.util
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+__all__ = ["CameraConfig", "TrackerProcess", "missing_parts", "stop_all", "tracker_argv"]
+
+# Seconds a tracker has to exit after SIGTERM before it is killed.
+STOP_WAIT_S = 3.0
+# Lines of the tracker's stderr kept for the status line and the console.
+STDERR_LINES = 20
+# The command before the tracker's options; None: this Python running `handsculpt camera`.
+# (The add-on's tests put a stand-in tracker here until the real one is merged.)
+TRACKER_PREFIX: list[str] | None = None
+# The modules the real tracker imports (find_spec only: importing them costs seconds).
+CAMERA_MODULES = ("mediapipe", "cv2", "handsculpt.camera")
+MODEL_ENV = "HANDSCULPT_HAND_MODEL"
+MODEL_NAME = "hand_landmarker.task"
+# Seconds the answer of missing_parts is reused (the panel asks on every redraw).
+PARTS_TTL_S = 5.0
+
+_running: set["TrackerProcess"] = set()
+_parts_cache: dict = {"time": -1.0, "missing": []}
+
+
+@dataclasses.dataclass
+class CameraConfig:
+    """What the tracker is told: a camera index or a video file, and the mirror choice."""
+
+    device: int = 0
+    video: str = ""                     # a file path: play it instead of a camera
+    mirror: bool = True                 # a selfie view (the image flipped left to right)
+
+
+def missing_parts() -> list[str]:
+    """What the real tracker needs and this Python lacks: modules (mediapipe, cv2,
+    handsculpt.camera) and the hand model (env HANDSCULPT_HAND_MODEL, else the package's
+    data/hand_landmarker.task). Empty when the camera part is installed."""
+    now = time.monotonic()
+    if now - _parts_cache["time"] < PARTS_TTL_S:
+        return list(_parts_cache["missing"])
+    missing = []
+    for name in CAMERA_MODULES:
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            missing.append(name)
+    import handsculpt
+
+    model = os.environ.get(MODEL_ENV) or str(Path(handsculpt.__file__).parent / "data" /
+                                             MODEL_NAME)
+    if not os.path.isfile(model):
+        missing.append(f"the hand model ({model})")
+    _parts_cache.update(time=now, missing=missing)
+    return list(missing)
+
+
+def tracker_argv(config: CameraConfig, port: int, host: str = "127.0.0.1") -> list[str]:
+    """The tracker's command line, sending to host:port."""
+    prefix = TRACKER_PREFIX or [sys.executable, "-m", "handsculpt", "camera"]
+    source = ["--video", config.video] if config.video else ["--device", str(int(config.device))]
+    return [*prefix, *source, "--osc", f"{host}:{int(port)}",
+            "--mirror" if config.mirror else "--no-mirror"]
+
+
+def child_environment() -> dict[str, str]:
+    """This environment with PYTHONPATH naming the handsculpt package's folder first, then every
+    folder on this process's sys.path (where Blender put the extensions' wheels)."""
+    import handsculpt
+
+    folders = [str(Path(handsculpt.__file__).resolve().parent.parent)]
+    folders += [p for p in sys.path if p and os.path.isdir(p)]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(folders))
+    env.setdefault("PYTHONUNBUFFERED", "1")         # its stderr lines arrive as written
+    return env
+
+
+class TrackerProcess:
+    """One running tracker: start, alive, error, stop (idempotent)."""
+
+    def __init__(self, argv: list[str]):
+        self.argv = list(argv)
+        self._process: subprocess.Popen | None = None
+        self._stderr: collections.deque = collections.deque(maxlen=STDERR_LINES)
+        self._reader: threading.Thread | None = None
+        self._stopping = False
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._process is None else self._process.pid
+
+    def start(self) -> "TrackerProcess":
+        """Starts the process; OSError (no such program) is raised to the caller."""
+        self._process = subprocess.Popen(
+            self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, env=child_environment(), text=True, errors="replace")
+        _running.add(self)
+        self._reader = threading.Thread(target=self._read_stderr, daemon=True,
+                                        name=f"handsculpt-camera-stderr-{self._process.pid}")
+        self._reader.start()
+        return self
+
+    def _read_stderr(self) -> None:
+        for line in self._process.stderr:
+            if line.strip():
+                self._stderr.append(line.rstrip())
+
+    def alive(self) -> bool:
+        return self._process is not None and self._process.poll() is None
+
+    def last_stderr(self) -> str:
+        return self._stderr[-1] if self._stderr else ""
+
+    def error(self) -> str | None:
+        """Why the tracker is gone, for the status line, or None while it runs (or after stop)."""
+        if self._process is None or self._stopping or self.alive():
+            return None
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)          # its last words, before the message
+        said = self.last_stderr()
+        return (f"camera tracker exited with code {self._process.returncode}"
+                + (f": {said}" if said else ""))
+
+    def stop(self, timeout: float = STOP_WAIT_S) -> int | None:
+        """Terminates the process, waits, kills it after `timeout`; returns its exit code."""
+        process = self._process
+        _running.discard(self)
+        if process is None:
+            return None
+        self._stopping = True
+        if process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
+        if process.stderr is not None:
+            process.stderr.close()
+        return process.returncode
+
+
+def stop_all() -> None:
+    """Stops every tracker still running (unregister, Blender's exit)."""
+    for process in list(_running):
+        process.stop()
+
+
+def register():
+    atexit.register(stop_all)
+
+
+def unregister():
+    stop_all()
+    atexit.unregister(stop_all)

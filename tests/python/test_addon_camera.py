@@ -1,0 +1,258 @@
+"""The add-on's Camera source in real bpy: a tracker process, started and stopped by the add-on.
+
+Until the real tracker (`handsculpt camera`) is merged, the process is a stand-in written here:
+a real child process, started by the add-on's own command line and environment (the add-on's
+TRACKER_PREFIX points at it), that speaks the tracker's OSC over real UDP: `/handsculpt/joints`
+(mediapipe21, mm) and `/handsculpt/camera/status`. Its "video" is a .npy file of hand poses,
+and files beside it tell it what to do next, so the test knows which hand the add-on got.
+Processes are checked by pid: os.kill(pid, 0) fails and /proc/<pid> is gone once reaped.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+# First: it keeps Blender's extensions out of the user's configuration before bpy loads.
+from test_addon import (_TMP, ADDON_DIR, ATOL, Addon, Oracle, add_sphere, bind_selected,
+                        evaluated_positions, moved, rest_positions)
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
+from handsculpt.joint_layouts import joints_to_grid  # noqa: E402
+
+# Seconds the stand-in and the add-on get for each step on loopback.
+WAIT_S = 5.0
+# The figures the stand-in reports, exactly representable in float32.
+FPS, DETECTION, LATENCY_MS = 25.0, 0.75, 12.5
+
+STANDIN = textwrap.dedent("""
+    import argparse, os, signal, sys, time
+    import numpy as np
+    from handsculpt.devices.osc import OscSender
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--device", type=int)
+    parser.add_argument("--video")
+    parser.add_argument("--osc")
+    parser.add_argument("--mirror", action="store_true")
+    parser.add_argument("--no-mirror", action="store_true")
+    args = parser.parse_args()
+    video = args.video
+    with open(video + ".argv", "w") as fh:
+        fh.write(" ".join(sys.argv[1:]))
+    if video.endswith("die.npy"):
+        print("reading frames", file=sys.stderr)
+        print("error: cannot open the camera", file=sys.stderr)
+        sys.exit(3)
+    if video.endswith("stubborn.npy"):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    poses = np.load(video)
+    host, port = args.osc.rsplit(":", 1)
+    sender = OscSender(host, int(port))
+    last_status = 0.0
+    while True:
+        hand = not os.path.exists(video + ".nohand")
+        if hand:
+            sender.send_joints(poses[1 if os.path.exists(video + ".go") else 0], "mediapipe21")
+        now = time.monotonic()
+        if now - last_status > 0.1:
+            sender.send_camera_status(%r, %r, %r, hand)
+            last_status = now
+        time.sleep(0.02)
+""" % (FPS, DETECTION, LATENCY_MS))
+
+
+def joints21(blend: float) -> np.ndarray:
+    """(21, 3) mm MediaPipe-order joints of the right model hand, flat (0) to grasp (1)."""
+    flat = gesture_angles("flat")
+    grid = HandModel("right").grid(flat + blend * (gesture_angles("grasp") - flat))
+    return np.concatenate([np.zeros((1, 3)), grid[:, 1:].reshape(20, 3)])
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return not Path(f"/proc/{pid}").exists()
+    return False
+
+
+@pytest.fixture(scope="module")
+def addon():
+    repo_dir = _TMP / "dev-camera"
+    repo_dir.mkdir()
+    (repo_dir / "handsculpt").symlink_to(ADDON_DIR, target_is_directory=True)
+    repos = bpy.context.preferences.extensions.repos
+    assert bpy.ops.preferences.extension_repo_add(
+        name="HandSculpt camera", type='LOCAL', use_custom_directory=True,
+        custom_directory=str(repo_dir)) == {'FINISHED'}
+    index = len(repos) - 1
+    added = Addon(f"bl_ext.{repos[index].module}.handsculpt")
+    added.enable()
+    yield added
+    added.live.stop_all()
+    added.disable()
+    bpy.ops.preferences.extension_repo_remove(index=index, remove_files=False)
+
+
+@pytest.fixture
+def camera(addon, tmp_path, monkeypatch):
+    """The add-on's camera module, its tracker the stand-in."""
+    script = tmp_path / "standin_tracker.py"
+    script.write_text(STANDIN)
+    module = sys.modules[addon.name + ".camera"]
+    monkeypatch.setattr(module, "TRACKER_PREFIX", [sys.executable, str(script)])
+    return module
+
+
+@pytest.fixture
+def scene(addon, camera):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    yield bpy.context.scene
+    addon.live.stop_all()
+    assert camera._running == set()
+
+
+def video(tmp_path: Path, name: str = "poses.npy") -> Path:
+    path = tmp_path / name
+    np.save(path, np.stack([joints21(0.0), joints21(0.875)]))
+    return path
+
+
+def connect_camera(scene, path: Path, mirror: bool = False):
+    settings = scene.handsculpt
+    settings.source, settings.camera_input = 'CAMERA', 'VIDEO'
+    settings.camera_video, settings.camera_mirror = str(path), mirror
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+
+
+def tick_until(addon, predicate, timeout=WAIT_S):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        addon.live.tick()
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_camera_source_drives_a_mesh_shows_the_status_and_disconnect_reaps(addon, scene,
+                                                                           tmp_path):
+    settings = scene.handsculpt
+    path = video(tmp_path)
+    connect_camera(scene, path)
+    hand = addon.live.session().hand
+    pid, osc = hand.process.pid, hand.rig.glove
+    assert hand.process.alive()
+    # Its command line: this Python, the video, the add-on's own free loopback port, no mirror.
+    assert hand.process.argv[0] == sys.executable
+    assert tick_until(addon, lambda: Path(str(path) + ".argv").exists())
+    assert Path(str(path) + ".argv").read_text().split() == \
+        ["--video", str(path), "--osc", f"127.0.0.1:{osc.port}", "--no-mirror"]
+    assert osc.port != 0 and osc.host == "127.0.0.1"
+    assert tick_until(addon, lambda: osc.latest() is not None)
+
+    obj = add_sphere()
+    rest = rest_positions(obj)
+    bind_selected()                           # at pose 0, the only one sent so far
+    grid0 = joints_to_grid(joints21(0.0).astype(np.float32).astype(np.float64), "mediapipe21")
+    oracle = Oracle(obj, settings.anchor, grid0, rest)
+    Path(str(path) + ".go").touch()           # now pose 1
+    grid1 = joints_to_grid(joints21(0.875).astype(np.float32).astype(np.float64), "mediapipe21")
+    expected = oracle.positions(grid1)
+    assert moved(expected, rest) > 0.002
+    assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+    figures = f"camera {FPS:.0f} fps · {100 * DETECTION:.0f}% detected · {LATENCY_MS:.0f} ms"
+    assert tick_until(addon, lambda: settings.status_message == f"Live · {figures}"), \
+        settings.status_message
+    # The joints' rate (the stand-in sends about 50 a second), from the OscHand.
+    assert tick_until(addon, lambda: settings.status_rate_hz > 10), settings.status_rate_hz
+
+    # No hand: the status says so, the mesh holds its last shape.
+    Path(str(path) + ".nohand").touch()
+    assert tick_until(addon, lambda: settings.status_message.endswith(" · no hand")), \
+        settings.status_message
+    held = evaluated_positions(obj)
+    np.testing.assert_allclose(held, expected, atol=ATOL)
+    tick_until(addon, lambda: False, timeout=0.3)
+    np.testing.assert_array_equal(evaluated_positions(obj), held)
+
+    assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+    assert gone(pid)
+    assert addon.live.session() is None
+    assert not any(t.name.startswith("handsculpt-") and t.is_alive()
+                   for t in threading.enumerate())
+
+
+def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, camera):
+    path = video(tmp_path)
+    connect_camera(scene, path, mirror=True)
+    pid = addon.live.session().hand.process.pid
+    assert "--mirror" in addon.live.session().hand.process.argv
+    bpy.ops.wm.read_homefile(use_empty=True)          # load_pre stops the session
+    assert gone(pid) and camera._running == set()
+
+    connect_camera(bpy.context.scene, path)
+    pid = addon.live.session().hand.process.pid
+    addon.disable()
+    try:
+        assert gone(pid)
+    finally:
+        addon.enable()
+    assert sys.modules[addon.name + ".camera"]._running == set()
+
+
+def test_a_tracker_that_dies_is_an_error_with_its_last_stderr_line(addon, scene, tmp_path):
+    settings = scene.handsculpt
+    connect_camera(scene, video(tmp_path, "die.npy"))
+    pid = addon.live.session().hand.process.pid
+    message = "camera tracker exited with code 3: error: cannot open the camera"
+    assert tick_until(addon, lambda: settings.status_message == message), \
+        settings.status_message
+    assert gone(pid)                          # reaped by poll(), nothing left to stop
+    assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+
+
+def test_stop_kills_a_tracker_that_ignores_sigterm(camera, tmp_path):
+    path = video(tmp_path, "stubborn.npy")
+    process = camera.TrackerProcess(
+        camera.tracker_argv(camera.CameraConfig(video=str(path)), 9)).start()
+    deadline = time.monotonic() + WAIT_S       # SIGTERM is ignored once the script says so
+    while not Path(str(path) + ".argv").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert process.alive() and camera._running == {process}
+    started = time.monotonic()
+    assert process.stop(timeout=0.5) == -9    # killed after the wait
+    assert 0.5 <= time.monotonic() - started < 3.0
+    assert gone(process.pid) and camera._running == set()
+    assert process.stop() == -9               # idempotent
+    # What atexit runs at Blender's exit: every tracker still running is stopped.
+    other = camera.TrackerProcess(
+        camera.tracker_argv(camera.CameraConfig(video=str(video(tmp_path))), 9)).start()
+    camera.stop_all()
+    assert gone(other.pid) and camera._running == set()
+
+
+def test_connect_refuses_clearly_where_the_camera_part_is_missing(addon, scene, camera,
+                                                                  monkeypatch, tmp_path):
+    monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
+    monkeypatch.setattr(camera, "CAMERA_MODULES", ("cv2", "handsculpt_no_such_module"))
+    monkeypatch.setenv(camera.MODEL_ENV, str(tmp_path / "missing.task"))
+    camera._parts_cache["time"] = -1.0
+    missing = camera.missing_parts()
+    assert "handsculpt_no_such_module" in missing
+    assert any("missing.task" in m for m in missing)
+    scene.handsculpt.source = 'CAMERA'
+    with pytest.raises(RuntimeError, match="the camera part is not installed.*"
+                                           "handsculpt_no_such_module"):
+        bpy.ops.handsculpt.connect()
+    assert addon.live.session() is None and camera._running == set()
+    camera._parts_cache["time"] = -1.0
