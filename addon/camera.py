@@ -9,8 +9,9 @@ port of the add-on's own OscHand, which receives the joints and the tracker's st
 Stopping is terminate, wait STOP_WAIT_S, then kill and wait: the process is always reaped.
 Every started process is in `_running` until it is stopped, and `stop_all` (registered with
 atexit by `register`) stops what is left when Blender exits, so no tracker outlives the add-on.
-The child's stderr is read by a thread (a full pipe would block it) and its last lines kept, so
-a tracker that dies is reported with what it said.
+The child's output (stdout and stderr in one pipe) is read by a thread (a full pipe would block
+it) and its last lines kept, so a tracker that ends or dies is reported with what it said last:
+its summary at the end of a video, its error message or the last line of a traceback.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ __all__ = ["CameraConfig", "TrackerProcess", "missing_parts", "stop_all", "track
 
 # Seconds a tracker has to exit after SIGTERM before it is killed.
 STOP_WAIT_S = 3.0
-# Lines of the tracker's stderr kept for the status line and the console.
-STDERR_LINES = 20
+# Lines of the tracker's output kept for the status line.
+OUTPUT_LINES = 20
 # The command before the tracker's options; None: this Python running `handsculpt camera`.
 # (The add-on's tests put a stand-in tracker here until the real one is merged.)
 TRACKER_PREFIX: list[str] | None = None
@@ -52,7 +53,7 @@ class CameraConfig:
 
     device: int = 0
     video: str = ""                     # a file path: play it instead of a camera
-    mirror: bool = True                 # a selfie view (the image flipped left to right)
+    mirror: bool = False                # the frames are mirror images (a flipping camera)
 
 
 def missing_parts() -> list[str]:
@@ -97,7 +98,7 @@ def child_environment() -> dict[str, str]:
     folders += [p for p in sys.path if p and os.path.isdir(p)]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(folders))
-    env.setdefault("PYTHONUNBUFFERED", "1")         # its stderr lines arrive as written
+    env.setdefault("PYTHONUNBUFFERED", "1")         # its lines arrive as written
     return env
 
 
@@ -107,7 +108,7 @@ class TrackerProcess:
     def __init__(self, argv: list[str]):
         self.argv = list(argv)
         self._process: subprocess.Popen | None = None
-        self._stderr: collections.deque = collections.deque(maxlen=STDERR_LINES)
+        self._output: collections.deque = collections.deque(maxlen=OUTPUT_LINES)
         self._reader: threading.Thread | None = None
         self._stopping = False
 
@@ -118,24 +119,25 @@ class TrackerProcess:
     def start(self) -> "TrackerProcess":
         """Starts the process; OSError (no such program) is raised to the caller."""
         self._process = subprocess.Popen(
-            self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE, env=child_environment(), text=True, errors="replace")
+            self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, env=child_environment(), text=True, errors="replace")
         _running.add(self)
-        self._reader = threading.Thread(target=self._read_stderr, daemon=True,
-                                        name=f"handsculpt-camera-stderr-{self._process.pid}")
+        self._reader = threading.Thread(target=self._read_output, daemon=True,
+                                        name=f"handsculpt-camera-output-{self._process.pid}")
         self._reader.start()
         return self
 
-    def _read_stderr(self) -> None:
-        for line in self._process.stderr:
+    def _read_output(self) -> None:
+        for line in self._process.stdout:
             if line.strip():
-                self._stderr.append(line.rstrip())
+                self._output.append(line.rstrip())
 
     def alive(self) -> bool:
         return self._process is not None and self._process.poll() is None
 
-    def last_stderr(self) -> str:
-        return self._stderr[-1] if self._stderr else ""
+    def last_line(self) -> str:
+        """The last line the tracker wrote (stdout or stderr), or ""."""
+        return self._output[-1] if self._output else ""
 
     def error(self) -> str | None:
         """Why the tracker is gone, for the status line, or None while it runs (or after stop)."""
@@ -143,9 +145,10 @@ class TrackerProcess:
             return None
         if self._reader is not None:
             self._reader.join(timeout=1.0)          # its last words, before the message
-        said = self.last_stderr()
-        return (f"camera tracker exited with code {self._process.returncode}"
-                + (f": {said}" if said else ""))
+        said = self.last_line()
+        code = self._process.returncode
+        what = "camera tracker ended" if code == 0 else f"camera tracker exited with code {code}"
+        return what + (f": {said}" if said else "")
 
     def stop(self, timeout: float = STOP_WAIT_S) -> int | None:
         """Terminates the process, waits, kills it after `timeout`; returns its exit code."""
@@ -163,8 +166,8 @@ class TrackerProcess:
                 process.wait()
         if self._reader is not None:
             self._reader.join(timeout=1.0)
-        if process.stderr is not None:
-            process.stderr.close()
+        if process.stdout is not None:
+            process.stdout.close()
         return process.returncode
 
 

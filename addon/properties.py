@@ -235,9 +235,10 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                min=0, max=63, default=0)
     camera_video: StringProperty(name="Video", description="A video file the tracker plays "
                                  "instead of a camera", subtype='FILE_PATH', default="")
-    camera_mirror: BoolProperty(name="Mirror", description="A selfie view: the image is "
-                                "flipped left to right, so the hand moves like a mirror image",
-                                default=True)
+    camera_mirror: BoolProperty(name="Mirrored Frames", description="The frames are mirror "
+                                "images (a camera set to flip its picture, a selfie view): "
+                                "left and right hands are told apart accordingly",
+                                default=False)
 
     # Log replay and recording
     log_path: StringProperty(name="Log", description="The glove log the timeline replays",

@@ -176,7 +176,7 @@ class CameraHand(LiveHand):
 
     Frames with no hand send no joints, so the mesh holds its last shape; the tracker's status
     messages (OscHand.camera_status) say "no hand". A tracker that died makes poll() return None
-    and error() say why (its exit code and last stderr line)."""
+    and error() say why (its exit code and the last line it wrote)."""
 
     # Seconds without a status message after which the status line says the tracker is silent
     # (it sends one a second).

@@ -49,9 +49,12 @@ STANDIN = textwrap.dedent("""
     with open(video + ".argv", "w") as fh:
         fh.write(" ".join(sys.argv[1:]))
     if video.endswith("die.npy"):
-        print("reading frames", file=sys.stderr)
+        print("reading frames", flush=True)
         print("error: cannot open the camera", file=sys.stderr)
         sys.exit(3)
+    if video.endswith("end.npy"):
+        print("handsculpt camera: 12 frames, a hand found in 12", flush=True)
+        sys.exit(0)
     if video.endswith("stubborn.npy"):
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     poses = np.load(video)
@@ -210,7 +213,7 @@ def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, cam
     assert sys.modules[addon.name + ".camera"]._running == set()
 
 
-def test_a_tracker_that_dies_is_an_error_with_its_last_stderr_line(addon, scene, tmp_path):
+def test_a_tracker_that_dies_is_an_error_with_its_last_line(addon, scene, tmp_path):
     settings = scene.handsculpt
     connect_camera(scene, video(tmp_path, "die.npy"))
     pid = addon.live.session().hand.process.pid
@@ -219,6 +222,11 @@ def test_a_tracker_that_dies_is_an_error_with_its_last_stderr_line(addon, scene,
         settings.status_message
     assert gone(pid)                          # reaped by poll(), nothing left to stop
     assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+    # The end of a video is no error, and says what the tracker's summary said.
+    connect_camera(scene, video(tmp_path, "end.npy"))
+    message = "camera tracker ended: handsculpt camera: 12 frames, a hand found in 12"
+    assert tick_until(addon, lambda: settings.status_message == message), \
+        settings.status_message
 
 
 def test_stop_kills_a_tracker_that_ignores_sigterm(camera, tmp_path):
