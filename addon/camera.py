@@ -27,7 +27,8 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ["CameraConfig", "TrackerProcess", "missing_parts", "stop_all", "tracker_argv"]
+__all__ = ["CameraConfig", "TrackerProcess", "find_model", "missing_parts", "stop_all",
+           "tracker_argv"]
 
 # Seconds a tracker has to exit after SIGTERM before it is killed.
 STOP_WAIT_S = 3.0
@@ -40,6 +41,8 @@ TRACKER_PREFIX: list[str] | None = None
 CAMERA_MODULES = ("mediapipe", "cv2", "handsculpt.camera")
 MODEL_ENV = "HANDSCULPT_HAND_MODEL"
 MODEL_NAME = "hand_landmarker.task"
+# The optional extension that carries the camera's wheels and the model (addon/camera_extension).
+CAMERA_EXTENSION = "handsculpt_camera"
 # Seconds the answer of missing_parts is reused (the panel asks on every redraw).
 PARTS_TTL_S = 5.0
 
@@ -58,8 +61,8 @@ class CameraConfig:
 
 def missing_parts() -> list[str]:
     """What the real tracker needs and this Python lacks: modules (mediapipe, cv2,
-    handsculpt.camera) and the hand model (env HANDSCULPT_HAND_MODEL, else the package's
-    data/hand_landmarker.task). Empty when the camera part is installed."""
+    handsculpt.camera) and the hand model (find_model). Empty when the camera part is
+    installed."""
     now = time.monotonic()
     if now - _parts_cache["time"] < PARTS_TTL_S:
         return list(_parts_cache["missing"])
@@ -71,14 +74,30 @@ def missing_parts() -> list[str]:
             found = False
         if not found:
             missing.append(name)
-    import handsculpt
-
-    model = os.environ.get(MODEL_ENV) or str(Path(handsculpt.__file__).parent / "data" /
-                                             MODEL_NAME)
-    if not os.path.isfile(model):
-        missing.append(f"the hand model ({model})")
+    if find_model() is None:
+        missing.append(f"the hand model ({os.environ.get(MODEL_ENV) or MODEL_NAME})")
     _parts_cache.update(time=now, missing=missing)
     return list(missing)
+
+
+def find_model() -> str | None:
+    """The hand model file: $HANDSCULPT_HAND_MODEL if set, else the package's
+    data/hand_landmarker.task (a source checkout after scripts/setup), else the one of the
+    enabled HandSculpt Camera extension (its MODEL); None where there is none."""
+    import handsculpt
+
+    named = os.environ.get(MODEL_ENV)
+    if named:
+        return named if os.path.isfile(named) else None
+    package = Path(handsculpt.__file__).resolve().parent / "data" / MODEL_NAME
+    if package.is_file():
+        return str(package)
+    for name, module in list(sys.modules.items()):
+        if name.startswith("bl_ext.") and name.endswith("." + CAMERA_EXTENSION):
+            model = getattr(module, "MODEL", None)
+            if isinstance(model, str) and os.path.isfile(model):
+                return model
+    return None
 
 
 def tracker_argv(config: CameraConfig, port: int, host: str = "127.0.0.1") -> list[str]:
@@ -99,6 +118,9 @@ def child_environment() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(folders))
     env.setdefault("PYTHONUNBUFFERED", "1")         # its lines arrive as written
+    model = find_model()
+    if model is not None:
+        env[MODEL_ENV] = model                      # the camera extension's, for one
     return env
 
 

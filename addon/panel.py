@@ -141,8 +141,8 @@ def _draw_camera(layout, col, settings) -> None:
         warn = layout.box()
         warn.alert = True
         warn.label(text="The camera part is not installed", icon='ERROR')
-        warn.label(text="Install the HandSculpt Camera extension zip (missing "
-                   f"{', '.join(missing)})")
+        warn.label(text="Install and enable the HandSculpt Camera extension")
+        warn.label(text=f"(missing {', '.join(missing)})")
 
 
 class VIEW3D_PT_handsculpt_binding(_SubPanel, bpy.types.Panel):
