@@ -14,6 +14,14 @@ Run by scripts/build-extension, which sets up both environments first. For each 
    (extension_checks.py).
 
 Zip names say what they cover: dist/handsculpt-<version>-blender<range>-<platform>.zip.
+
+The camera part is a second, optional zip per target, dist/handsculpt_camera-<version>-...zip
+(the extension addon/camera_extension): the wheels of requirements-camera.txt and mediapipe
+(resolved beside the numpy of that target's bpy, which Blender bundles and the zip leaves out),
+and the hand model with its notice from python/handsculpt/data (scripts/setup builds them). It is
+about 120 MB against HandSculpt's 1 MB, so it is kept out of the main zip, whose handsculpt wheel
+leaves the model out too. Built where the model exists and on Linux x86-64 (the wheels are
+fetched for that platform); --no-camera skips it.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -63,6 +72,18 @@ MAX_GLIBC = (2, 28)
 MAX_GLIBCXX = (3, 4, 25)
 DEPENDENCIES = ("pyserial", "python-osc")
 MARKER = "# BUILD-EXTENSION: wheels and platforms"
+# The camera zip: its sources, its requirements, the model files it carries.
+CAMERA_SOURCES = ROOT / "addon" / "camera_extension"
+CAMERA_REQUIREMENTS = ROOT / "requirements-camera.txt"
+MEDIAPIPE = "mediapipe==1.2.3"
+MODEL_DIR = ROOT / "python" / "handsculpt" / "data"
+MODEL_FILES = ("hand_landmarker.task",)
+# The model's notice: any file beside it whose name has NOTICE in it.
+NOTICE_GLOB = "*NOTICE*"
+# Where the handsculpt wheel would pick the model up as package data (pyproject's sdist.include).
+MODEL_IN_WHEEL = ("handsculpt/data/hand_landmarker*", "handsculpt/data/*NOTICE*")
+# The wheel platforms pip may choose for the camera's Linux wheels (oldest tags included).
+CAMERA_PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64")
 
 
 def fail(message: str) -> None:
@@ -99,8 +120,10 @@ def build_wheel(target: Target, work: Path) -> Path:
         shutil.rmtree(d, ignore_errors=True)
         d.mkdir(parents=True)
     say(f"building the handsculpt wheel for CPython {target.python}")
+    # The hand model belongs to the camera zip, not to every HandSculpt install.
     run(python, "-m", "pip", "wheel", "-q", "--disable-pip-version-check", "--no-deps",
-        "--no-build-isolation", "-w", raw, ROOT)
+        "--no-build-isolation", "-C", "wheel.exclude=" + ";".join(MODEL_IN_WHEEL), "-w", raw,
+        ROOT)
     (wheel,) = raw.glob("handsculpt-*.whl")
     if sys.platform.startswith("linux"):
         say(f"auditwheel: {wheel.name} -> {MANYLINUX}")
@@ -114,6 +137,10 @@ def build_wheel(target: Target, work: Path) -> Path:
         wheel = repaired / wheel.name
     if f"-{target.tag}-{target.tag}-" not in wheel.name:
         fail(f"{wheel.name}: expected a {target.tag} wheel")
+    with zipfile.ZipFile(wheel) as zf:
+        model = [n for n in zf.namelist() if n.startswith("handsculpt/data/hand_landmarker")]
+    if model:
+        fail(f"{wheel.name} holds {model}: the model is for the camera zip only")
     return wheel
 
 
@@ -129,17 +156,45 @@ def fetch_dependencies(target: Target, into: Path) -> list[Path]:
     return sorted(into.glob("*.whl"))
 
 
-def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str) -> dict:
+def fetch_camera_wheels(target: Target, into: Path) -> list[Path]:
+    """The camera's wheels for target's Python on Linux x86-64: requirements-camera.txt resolved
+    with that environment's numpy pinned (Blender bundles numpy: its wheel is dropped), then
+    mediapipe without its declared requirements (as scripts/setup installs it)."""
+    python = python_of(target)
+    shutil.rmtree(into, ignore_errors=True)
+    into.mkdir(parents=True)
+    numpy = subprocess.check_output([python, "-c", "import numpy; print(numpy.__version__)"],
+                                    text=True).strip()
+    common = ["-m", "pip", "download", "-q", "--disable-pip-version-check",
+              "--only-binary=:all:", "--python-version", target.python,
+              *[f"--platform={p}" for p in CAMERA_PLATFORMS], "-d", into]
+    say(f"fetching the camera's wheels for CPython {target.python} (numpy {numpy} as bpy's)")
+    run(python, *common, "-r", CAMERA_REQUIREMENTS, f"numpy=={numpy}", quiet=True)
+    run(python, *common, "--no-deps", MEDIAPIPE, quiet=True)
+    for wheel in into.glob("numpy-*.whl"):
+        wheel.unlink()
+    return sorted(into.glob("*.whl"))
+
+
+def copy_sources(source: Path, stage_dir: Path, skip: tuple[Path, ...] = ()) -> None:
+    """source's files into stage_dir, without caches, hidden files and the folders in skip."""
     shutil.rmtree(stage_dir, ignore_errors=True)
-    addon = ROOT / "addon"
-    for path in sorted(addon.rglob("*")):
-        rel = path.relative_to(addon)
+    for path in sorted(source.rglob("*")):
+        rel = path.relative_to(source)
         if path.is_dir() or "__pycache__" in rel.parts or path.suffix == ".pyc" or \
-                any(p.startswith(".") for p in rel.parts):
+                any(p.startswith(".") for p in rel.parts) or \
+                any(path.is_relative_to(s) for s in skip):
             continue
         dest = stage_dir / rel
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, dest)
+
+
+def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str,
+          source: Path = ROOT / "addon") -> dict:
+    """source (default addon/, without the camera extension's folder) and the wheels in
+    stage_dir, with the manifest filled in; returns the manifest."""
+    copy_sources(source, stage_dir, skip=(CAMERA_SOURCES,) if source != CAMERA_SOURCES else ())
     (stage_dir / "wheels").mkdir()
     for wheel in wheels:
         shutil.copy2(wheel, stage_dir / "wheels" / wheel.name)
@@ -147,14 +202,14 @@ def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str) -> 
     manifest_path = stage_dir / "blender_manifest.toml"
     text = manifest_path.read_text(encoding="utf-8")
     manifest = tomllib.loads(text)
+    where = (source / "blender_manifest.toml").relative_to(ROOT)
     if manifest.get("version") != version:
-        fail(f"addon/blender_manifest.toml has version {manifest.get('version')!r}, "
+        fail(f"{where} has version {manifest.get('version')!r}, "
              f"pyproject.toml {version!r}: make them agree")
     if MARKER not in text:
-        fail(f"addon/blender_manifest.toml lacks the line {MARKER!r} where wheels go")
+        fail(f"{where} lacks the line {MARKER!r} where wheels go")
     if re.search(r"^(wheels|platforms|blender_version_max)\s*=", text, flags=re.M):
-        fail("addon/blender_manifest.toml sets wheels, platforms or blender_version_max: "
-             "leave them to the build")
+        fail(f"{where} sets wheels, platforms or blender_version_max: leave them to the build")
     names = sorted(w.name for w in wheels)
     platforms = extension_checks.blender_platforms(names)
     if not platforms:
@@ -167,7 +222,7 @@ def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str) -> 
     text, count = re.subn(r'^blender_version_min\s*=.*$',
                           f'blender_version_min = "{target.blender_min}"', text, flags=re.M)
     if count != 1:
-        fail("addon/blender_manifest.toml: expected one blender_version_min line")
+        fail(f"{where}: expected one blender_version_min line")
     manifest_path.write_text(text, encoding="utf-8")
     return tomllib.loads(text)
 
@@ -221,12 +276,47 @@ def build_zip(stage_dir: Path, zip_path: Path) -> None:
         fail(f"{zip_path.name} is not valid:\n  " + "\n  ".join(errors))
 
 
+def model_files() -> list[Path] | None:
+    """The model and its notice from python/handsculpt/data, or None when either is missing."""
+    files = [MODEL_DIR / name for name in MODEL_FILES]
+    notices = sorted(MODEL_DIR.glob(NOTICE_GLOB))
+    if not all(f.is_file() for f in files) or not notices:
+        return None
+    return files + notices
+
+
+def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span: str) -> None:
+    """dist/handsculpt_camera-<version>-<range>-<platform>.zip: addon/camera_extension, the
+    camera's wheels and the model with its notice."""
+    model = model_files()
+    if model is None:
+        say(f"no hand model and notice in {MODEL_DIR.relative_to(ROOT)} (scripts/setup builds "
+            "them with scripts/build_hand_model.py): the camera zip is skipped")
+        return
+    if not sys.platform.startswith("linux"):
+        say("the camera zip is built on Linux x86-64 only (its wheels are fetched for it)")
+        return
+    wheels = fetch_camera_wheels(target, work / "camera-wheels")
+    stage_dir = work / "handsculpt_camera"
+    manifest = stage(target, wheels, stage_dir, version, source=CAMERA_SOURCES)
+    for path in model:
+        shutil.copy2(path, stage_dir / path.name)
+    suffix = "-".join(p.replace("-", "_") for p in manifest["platforms"])
+    zip_path = dist / f"handsculpt_camera-{version}-{target.label}-{suffix}.zip"
+    build_zip(stage_dir, zip_path)
+    say(f"{zip_path.relative_to(ROOT)} ({zip_path.stat().st_size / 1e6:.1f} MB): the camera "
+        f"part for Blender {span}; {', '.join(p.name for p in model)}; wheels "
+        f"{', '.join(w.name for w in wheels)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("pythons", nargs="*", default=list(TARGETS), choices=list(TARGETS),
                         help="the Pythons to build for (default: all)")
     parser.add_argument("--tested", action="store_true",
                         help="print the bpy releases the zips of these Pythons are tested on")
+    parser.add_argument("--no-camera", dest="camera", action="store_false",
+                        help="skip the camera zips (dist/handsculpt_camera-...)")
     args = parser.parse_args()
     if args.tested:
         for name in args.pythons:
@@ -251,7 +341,10 @@ def main() -> None:
         say(f"{zip_path.relative_to(ROOT)} ({zip_path.stat().st_size / 1e6:.1f} MB): Blender "
             f"{span} (CPython {target.python}), {', '.join(manifest['platforms'])}; wheels "
             f"{', '.join(w.name for w in wheels)}")
-    say("install a zip in Blender with Edit > Preferences > Get Extensions > Install from Disk")
+        if args.camera:
+            build_camera_zip(target, work, dist, version, span)
+    say("install a zip in Blender with Edit > Preferences > Get Extensions > Install from Disk "
+        "(the camera zip beside the HandSculpt one, for the Camera source)")
 
 
 if __name__ == "__main__":

@@ -125,8 +125,10 @@ def check_zip(zip_path: Path) -> list[str]:
     platforms = manifest.get("platforms", [])
     if wheels and sorted(platforms) != blender_platforms(os.path.basename(w) for w in wheels):
         errors.append(f"platforms: {platforms} do not match the wheels' platforms")
-    pythons = {os.path.basename(w)[:-4].split("-")[-3] for w in wheels}
-    compiled = {p for p in pythons if p.startswith("cp")}
+    # (python tag, abi tag) of each wheel; abi3 wheels (cp37-abi3: any CPython from 3.7) load
+    # on every Python and name no particular one.
+    tags = {tuple(os.path.basename(w)[:-4].split("-")[-3:-1]) for w in wheels}
+    compiled = {p for p, abi in tags if p.startswith("cp") and abi != "abi3"}
     if len(compiled) > 1:
         errors.append(f"wheels: several CPython versions {sorted(compiled)} in one zip (Blender "
                       "4.2.0 to 4.2.x picks one by name, not by the running Python)")

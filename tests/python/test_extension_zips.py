@@ -5,6 +5,11 @@ the running Python can load (scripts/build_extension.py's TARGETS: the first rel
 the newest), each in a separate process whose sys.path holds that bpy and what it requires, and
 nothing of this environment, so that the add-on must import the wheels it bundles. The install
 must enable the add-on, bind a mesh and deform it, and print no traceback or error.
+
+The camera zip (dist/handsculpt_camera-..., built where scripts/setup made the hand model) is
+checked the same way, and installed beside the main zip into the newest release of this Python:
+MediaPipe's Tasks API and OpenCV import from its wheels inside Blender, and the add-on finds the
+model it carries.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ def _sources() -> list[Path]:
             *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
             ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").glob("*"),
             ROOT / "scripts" / "build-extension", ROOT / "scripts" / "build_extension.py",
-            ROOT / "scripts" / "extension_checks.py"]
+            ROOT / "scripts" / "extension_checks.py", ROOT / "requirements-camera.txt"]
 
 
 def built_zip(target) -> Path:
@@ -52,6 +57,16 @@ def built_zip(target) -> Path:
                               capture_output=True, text=True, timeout=1200)
         assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
         found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-*.zip"))
+    assert len(found) == 1, found
+    return found[0]
+
+
+def camera_zip(target) -> Path:
+    """target's camera zip, built with the main one; skips where there is no hand model."""
+    built_zip(target)
+    found = sorted((ROOT / "dist").glob(f"handsculpt_camera-{VERSION}-{target.label}-*.zip"))
+    if not found and build_extension.model_files() is None:
+        pytest.skip("no hand model in python/handsculpt/data (scripts/setup): no camera zip")
     assert len(found) == 1, found
     return found[0]
 
@@ -122,14 +137,15 @@ INSTALL_SCRIPT = textwrap.dedent("""
 """)
 
 
-def install(zip_path: Path, site: Path, tmp_path: Path) -> subprocess.CompletedProcess:
+def install(zip_path: Path, site: Path, tmp_path: Path,
+            script: str = INSTALL_SCRIPT, **extra: str) -> subprocess.CompletedProcess:
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "HS_SITE": str(site),
-           "HS_ZIP": str(zip_path), "HS_REPO": str(tmp_path / "repo"),
+           "HS_ZIP": str(zip_path), "HS_REPO": str(tmp_path / "repo"), **extra,
            "BLENDER_USER_EXTENSIONS": str(tmp_path / "extensions"),
            "BLENDER_USER_CONFIG": str(tmp_path / "config"),
            "BLENDER_USER_SCRIPTS": str(tmp_path / "scripts")}
     # -S -s -E: no site-packages of this environment, no user site, no PYTHON* variables.
-    return subprocess.run([sys.executable, "-S", "-s", "-E", "-c", INSTALL_SCRIPT], env=env,
+    return subprocess.run([sys.executable, "-S", "-s", "-E", "-c", script], env=env,
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
 
 
@@ -143,6 +159,10 @@ def test_zip_holds_only_its_own_pythons_wheels_and_claims_its_range():
     assert len(ours) == 1 and f"-{TARGET.tag}-{TARGET.tag}-" in ours[0]
     assert "manylinux_2_28_x86_64" in ours[0] or sys.platform != "linux"
     assert all(w.endswith("-none-any.whl") for w in wheels if w not in ours)
+    with zipfile.ZipFile(zip_path) as zf, zipfile.ZipFile(zf.open(ours[0])) as wheel:
+        # The camera part (its extension's sources, the model) is the camera zip's alone.
+        assert not [n for n in zf.namelist() if n.startswith("camera_extension/")]
+        assert not [n for n in wheel.namelist() if "hand_landmarker" in n]
     assert manifest["blender_version_min"] == TARGET.blender_min
     assert manifest.get("blender_version_max") == TARGET.blender_max
     assert manifest["platforms"] == extension_checks.blender_platforms(wheels)
@@ -183,3 +203,69 @@ def test_the_other_pythons_zip_is_refused_by_its_version_range(tmp_path):
                      re.IGNORECASE), done.stdout[-2000:] + done.stderr[-2000:]
     assert not (tmp_path / "extensions").exists() or \
         not any((tmp_path / "extensions").rglob("_core*"))
+
+
+def test_camera_zip_holds_the_camera_wheels_and_the_model_and_claims_the_same_range():
+    zip_path = camera_zip(TARGET)
+    assert extension_checks.check_zip(zip_path) == []
+    with zipfile.ZipFile(zip_path) as zf:
+        manifest = tomllib.loads(zf.read("blender_manifest.toml").decode())
+        names = zf.namelist()
+        model = zf.getinfo("hand_landmarker.task").file_size
+    wheels = {n.split("/")[-1].split("-")[0].lower() for n in names if n.endswith(".whl")}
+    assert {"mediapipe", "opencv_python_headless", "absl_py", "flatbuffers",
+            "matplotlib"} <= wheels
+    # Blender bundles numpy; HandSculpt's own wheels are in the main zip.
+    assert not wheels & {"numpy", "handsculpt", "pyserial", "python_osc"}
+    assert model > 1_000_000 and any("NOTICE" in n for n in names if "/" not in n)
+    assert manifest["id"] == "handsculpt_camera"
+    assert manifest["blender_version_min"] == TARGET.blender_min
+    assert manifest.get("blender_version_max") == TARGET.blender_max
+    assert set(manifest["permissions"]) == {"camera"}
+
+
+CAMERA_SCRIPT = textwrap.dedent("""
+    import os, sys
+    sys.path.insert(0, os.environ["HS_SITE"])
+    import bpy
+    print("BLENDER", bpy.app.version_string)
+    prefs = bpy.context.preferences
+    assert bpy.ops.preferences.extension_repo_add(
+        name="zip", type='LOCAL', use_custom_directory=True,
+        custom_directory=os.environ["HS_REPO"]) == {'FINISHED'}
+    repo = prefs.extensions.repos[-1]
+    for path in (os.environ["HS_ZIP"], os.environ["HS_CAMERA_ZIP"]):
+        result = bpy.ops.extensions.package_install_files(
+            filepath=path, repo=repo.module, enable_on_install=True)
+        assert result == {'FINISHED'}, result
+    for name in ("handsculpt", "handsculpt_camera"):
+        assert "bl_ext." + repo.module + "." + name in prefs.addons, list(prefs.addons.keys())
+    import cv2, mediapipe
+    from mediapipe.tasks.python import vision  # noqa: F401 - what the tracker imports
+    print("CV2", cv2.__file__)
+    print("MEDIAPIPE", mediapipe.__file__)
+    camera = sys.modules["bl_ext." + repo.module + ".handsculpt.camera"]
+    print("MODEL", camera.find_model())
+    print("MISSING", " ".join(camera.missing_parts()) or "-")
+    if bpy.app.version < (5, 0, 0):       # see INSTALL_SCRIPT
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+""")
+
+
+def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(tmp_path):
+    camera = camera_zip(TARGET)
+    release = TARGET.tested[-1]
+    done = install(built_zip(TARGET), blender_site(release), tmp_path, CAMERA_SCRIPT,
+                   HS_CAMERA_ZIP=str(camera))
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    lines = dict(line.split(" ", 1) for line in done.stdout.splitlines()
+                 if line.split(" ", 1)[0] in {"BLENDER", "CV2", "MEDIAPIPE", "MODEL", "MISSING"})
+    assert lines["BLENDER"].startswith(release), lines["BLENDER"]
+    for key in ("CV2", "MEDIAPIPE"):            # the wheels: Blender's extensions site
+        assert lines[key].startswith(str(tmp_path / "extensions")), lines[key]
+    # The model: in the camera extension's own folder, in the repository it was installed to.
+    assert lines["MODEL"] == str(tmp_path / "repo" / "handsculpt_camera" / "hand_landmarker.task")
+    # The tracker's own module comes with the handsculpt wheel once the tracker is merged.
+    assert set(lines["MISSING"].split()) <= {"-", "handsculpt.camera"}, lines["MISSING"]
