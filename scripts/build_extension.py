@@ -168,7 +168,7 @@ def fetch_camera_wheels(target: Target, into: Path) -> list[Path]:
     common = ["-m", "pip", "download", "-q", "--disable-pip-version-check",
               "--only-binary=:all:", "--python-version", target.python,
               *[f"--platform={p}" for p in CAMERA_PLATFORMS], "-d", into]
-    say(f"fetching the camera's wheels for CPython {target.python} (numpy {numpy} as bpy's)")
+    say(f"fetching the camera's wheels for CPython {target.python}, beside numpy {numpy}")
     run(python, *common, "-r", CAMERA_REQUIREMENTS, f"numpy=={numpy}", quiet=True)
     run(python, *common, "--no-deps", MEDIAPIPE, quiet=True)
     for wheel in into.glob("numpy-*.whl"):

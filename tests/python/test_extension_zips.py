@@ -7,7 +7,7 @@ nothing of this environment, so that the add-on must import the wheels it bundle
 must enable the add-on, bind a mesh and deform it, and print no traceback or error.
 
 The camera zip (dist/handsculpt_camera-..., built where scripts/setup made the hand model) is
-checked the same way, and installed beside the main zip into the newest release of this Python:
+checked the same way, and installed beside the main zip into the same releases:
 MediaPipe's Tasks API and OpenCV import from its wheels inside Blender, and the add-on finds the
 model it carries.
 """
@@ -254,9 +254,9 @@ CAMERA_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(tmp_path):
+@pytest.mark.parametrize("release", TARGET.tested if TARGET else [])
+def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(release, tmp_path):
     camera = camera_zip(TARGET)
-    release = TARGET.tested[-1]
     done = install(built_zip(TARGET), blender_site(release), tmp_path, CAMERA_SCRIPT,
                    HS_CAMERA_ZIP=str(camera))
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
