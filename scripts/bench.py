@@ -186,6 +186,9 @@ def main() -> None:
     import bench_import
 
     rows += bench_import.rows(fmt=fmt_time)
+    import bench_camera
+
+    rows += bench_camera.rows(fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")
