@@ -600,7 +600,7 @@ def start_recording(scene, path: str | None = None) -> str:
 
     session_ = _session
     if session_ is None or session_.hand is None:
-        raise ValueError("connect a glove, OSC or simulated source to record")
+        raise ValueError("connect a glove, OSC, camera or simulated source to record")
     if session_.recording:
         raise ValueError(f"already recording to {session_.record_path}")
     path = path or record_path(scene)
@@ -611,9 +611,10 @@ def start_recording(scene, path: str | None = None) -> str:
     options = dict(device=rig.glove.name, units=units, rate_hz=session_.hand.rate_hz,
                    hand_model=rig.model.to_dict())
     latest = rig.glove.latest()
-    if isinstance(latest, JointsSample) or session_.kind == "OSC":
+    if isinstance(latest, JointsSample) or session_.kind in ("OSC", "CAMERA"):
         if latest is None:
-            raise ValueError("no OSC hand received yet: start the sender, then record")
+            raise ValueError("no hand received yet: start the sender (or show the camera "
+                             "your hand), then record")
         writer = LogWriter(path, kind="joints", layout=latest.layout, **options)
         tracker = getattr(rig.glove, "wrist", None)
     else:

@@ -182,8 +182,9 @@ class CameraHand(LiveHand):
     # (it sends one a second).
     STATUS_STALE_S = 3.0
 
-    def __init__(self, osc, config: camera.CameraConfig):
-        super().__init__("CAMERA", Rig(osc), None)
+    def __init__(self, osc, config: camera.CameraConfig, model: HandModel | None = None):
+        # The hand model: the hand the user shows (the panel's Hand), for recordings' headers.
+        super().__init__("CAMERA", Rig(osc, model=model), None)
         self.config = config
         self.process: camera.TrackerProcess | None = None
 
@@ -266,7 +267,7 @@ def open_source(config: SourceConfig) -> LiveHand:
         if config.camera.video and not os.path.isfile(config.camera.video):
             raise ValueError(f"Camera: no video file {config.camera.video}")
         # Port 0: a free loopback port, passed to the tracker with --osc.
-        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera"), config.camera)
+        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera"), config.camera, model)
     else:
         raise ValueError(f"source: {config.kind!r} is not a live device")
     return hand.start()

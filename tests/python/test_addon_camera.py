@@ -195,6 +195,23 @@ def test_camera_source_drives_a_mesh_shows_the_status_and_disconnect_reaps(addon
                    for t in threading.enumerate())
 
 
+def test_recording_the_camera_gives_a_joints_log_of_the_hand_shown(addon, scene, tmp_path):
+    from handsculpt.logs import read_log
+
+    scene.handsculpt.handedness = 'left'
+    connect_camera(scene, video(tmp_path))
+    osc = addon.live.session().hand.rig.glove
+    assert tick_until(addon, lambda: osc.latest() is not None)
+    path = tmp_path / "camera.hslog"
+    assert bpy.ops.handsculpt.record(filepath=str(path)) == {'FINISHED'}
+    tick_until(addon, lambda: False, timeout=0.3)
+    assert bpy.ops.handsculpt.stop_recording() == {'FINISHED'}
+    log = read_log(path)
+    assert log.kind == "joints" and log.layout == "mediapipe21" and len(log) >= 5
+    assert log.header["hand_model"]["handedness"] == "left"
+    np.testing.assert_array_equal(log.joints[-1], joints21(0.0).astype(np.float32))
+
+
 def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, camera):
     path = video(tmp_path)
     connect_camera(scene, path, mirror=True)
