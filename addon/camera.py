@@ -102,7 +102,9 @@ def find_model() -> str | None:
 
 def tracker_argv(config: CameraConfig, port: int, host: str = "127.0.0.1") -> list[str]:
     """The tracker's command line, sending to host:port."""
-    prefix = TRACKER_PREFIX or [sys.executable, "-m", "handsculpt", "camera"]
+    # -P: not the working folder first on sys.path, where a folder named handsculpt (this
+    # add-on's, say) would shadow the library.
+    prefix = TRACKER_PREFIX or [sys.executable, "-P", "-m", "handsculpt", "camera"]
     source = ["--video", config.video] if config.video else ["--device", str(int(config.device))]
     return [*prefix, *source, "--osc", f"{host}:{int(port)}",
             "--mirror" if config.mirror else "--no-mirror"]

@@ -269,6 +269,9 @@ def test_stop_kills_a_tracker_that_ignores_sigterm(camera, tmp_path):
 def test_connect_refuses_clearly_where_the_camera_part_is_missing(addon, scene, camera,
                                                                   monkeypatch, tmp_path):
     monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
+    assert camera.tracker_argv(camera.CameraConfig(device=2, mirror=True), 5555) == \
+        [sys.executable, "-P", "-m", "handsculpt", "camera", "--device", "2",
+         "--osc", "127.0.0.1:5555", "--mirror"]
     monkeypatch.setattr(camera, "CAMERA_MODULES", ("cv2", "handsculpt_no_such_module"))
     monkeypatch.setenv(camera.MODEL_ENV, str(tmp_path / "missing.task"))
     camera._parts_cache["time"] = -1.0
@@ -281,3 +284,47 @@ def test_connect_refuses_clearly_where_the_camera_part_is_missing(addon, scene, 
         bpy.ops.handsculpt.connect()
     assert addon.live.session() is None and camera._running == set()
     camera._parts_cache["time"] = -1.0
+
+
+def photo_clip(path: Path, hold: int = 30) -> Path:
+    """The shared hand photos, letterboxed into 640x480 and each held `hold` frames (MJPG)."""
+    import cv2
+
+    photos = sorted(Path("/work/shared/data/hand-photos").glob("*.jpg"))
+    if not photos:
+        pytest.skip("no shared hand photos")
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
+    for photo in photos:
+        image = cv2.imread(str(photo))
+        scale = min(640 / image.shape[1], 480 / image.shape[0])
+        w, h = int(image.shape[1] * scale), int(image.shape[0] * scale)
+        frame = np.zeros((480, 640, 3), np.uint8)
+        frame[(480 - h) // 2:(480 - h) // 2 + h, (640 - w) // 2:(640 - w) // 2 + w] = \
+            cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+        for _ in range(hold):
+            writer.write(frame)
+    writer.release()
+    return path
+
+
+def test_the_real_tracker_drives_the_camera_source(addon, scene, camera, monkeypatch, tmp_path):
+    """`handsculpt camera --video` on the photo clip, started by Connect: hands arrive over OSC,
+    the status shows its figures, and Disconnect (or the clip's end) leaves no process."""
+    monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
+    camera._parts_cache["time"] = -1.0
+    missing = camera.missing_parts()
+    if missing:
+        pytest.skip(f"the camera part is not installed: {', '.join(missing)}")
+    settings = scene.handsculpt
+    connect_camera(scene, photo_clip(tmp_path / "photos.avi"))
+    hand = addon.live.session().hand
+    pid, osc = hand.process.pid, hand.rig.glove
+    # Loading MediaPipe and its model takes a few seconds.
+    assert tick_until(addon, lambda: osc.latest() is not None, timeout=60.0), \
+        settings.status_message
+    grid = osc.latest_grid()
+    assert np.isfinite(grid).all()
+    assert tick_until(addon, lambda: " fps · " in settings.status_message, timeout=10.0), \
+        settings.status_message
+    assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+    assert gone(pid)
