@@ -39,8 +39,7 @@ OUTPUT_LINES = 20
 TRACKER_PREFIX: list[str] | None = None
 # The modules the real tracker imports (find_spec only: importing them costs seconds).
 CAMERA_MODULES = ("mediapipe", "cv2", "handsculpt.camera")
-MODEL_ENV = "HANDSCULPT_HAND_MODEL"
-MODEL_NAME = "hand_landmarker.task"
+MODEL_ENV = "HANDSCULPT_HAND_MODEL"           # as handsculpt.camera.MODEL_ENV
 # The optional extension that carries the camera's wheels and the model (addon/camera_extension).
 CAMERA_EXTENSION = "handsculpt_camera"
 # Seconds the answer of missing_parts is reused (the panel asks on every redraw).
@@ -75,23 +74,27 @@ def missing_parts() -> list[str]:
         if not found:
             missing.append(name)
     if find_model() is None:
-        missing.append(f"the hand model ({os.environ.get(MODEL_ENV) or MODEL_NAME})")
+        missing.append(f"the hand model ({os.environ.get(MODEL_ENV) or 'hand_landmarker.task'})")
     _parts_cache.update(time=now, missing=missing)
     return list(missing)
 
 
 def find_model() -> str | None:
-    """The hand model file: $HANDSCULPT_HAND_MODEL if set, else the package's
-    data/hand_landmarker.task (a source checkout after scripts/setup), else the one of the
-    enabled HandSculpt Camera extension (its MODEL); None where there is none."""
-    import handsculpt
-
-    named = os.environ.get(MODEL_ENV)
-    if named:
-        return named if os.path.isfile(named) else None
-    package = Path(handsculpt.__file__).resolve().parent / "data" / MODEL_NAME
-    if package.is_file():
-        return str(package)
+    """The hand model file: the library's (handsculpt.camera.find_model: $HANDSCULPT_HAND_MODEL
+    if set, else the package's data/hand_landmarker.task, which scripts/setup builds), else,
+    with no $HANDSCULPT_HAND_MODEL, the one of the enabled HandSculpt Camera extension (its
+    MODEL); None where there is none."""
+    try:
+        from handsculpt.camera import find_model as library_model
+    except ImportError:
+        library_model = None
+    if library_model is not None:
+        try:
+            return str(library_model())
+        except FileNotFoundError:
+            pass
+    if os.environ.get(MODEL_ENV):
+        return None                         # the one named is missing: no other stands in
     for name, module in list(sys.modules.items()):
         if name.startswith("bl_ext.") and name.endswith("." + CAMERA_EXTENSION):
             model = getattr(module, "MODEL", None)

@@ -77,11 +77,10 @@ CAMERA_SOURCES = ROOT / "addon" / "camera_extension"
 CAMERA_REQUIREMENTS = ROOT / "requirements-camera.txt"
 MEDIAPIPE = "mediapipe==1.2.3"
 MODEL_DIR = ROOT / "python" / "handsculpt" / "data"
-MODEL_FILES = ("hand_landmarker.task",)
-# The model's notice: any file beside it whose name has NOTICE in it.
-NOTICE_GLOB = "*NOTICE*"
-# Where the handsculpt wheel would pick the model up as package data (pyproject's sdist.include).
-MODEL_IN_WHEEL = ("handsculpt/data/hand_landmarker*", "handsculpt/data/*NOTICE*")
+# The model and its notice (scripts/build_hand_model.py writes both).
+MODEL_FILES = ("hand_landmarker.task", "hand_landmarker.task.NOTICE")
+# Where the handsculpt wheel would pick them up as package data (pyproject's sdist.include).
+MODEL_IN_WHEEL = ("handsculpt/data/hand_landmarker.task*",)
 # The wheel platforms pip may choose for the camera's Linux wheels (oldest tags included).
 CAMERA_PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64")
 
@@ -279,10 +278,7 @@ def build_zip(stage_dir: Path, zip_path: Path) -> None:
 def model_files() -> list[Path] | None:
     """The model and its notice from python/handsculpt/data, or None when either is missing."""
     files = [MODEL_DIR / name for name in MODEL_FILES]
-    notices = sorted(MODEL_DIR.glob(NOTICE_GLOB))
-    if not all(f.is_file() for f in files) or not notices:
-        return None
-    return files + notices
+    return files if all(f.is_file() for f in files) else None
 
 
 def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span: str) -> None:

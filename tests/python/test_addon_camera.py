@@ -1,10 +1,13 @@
 """The add-on's Camera source in real bpy: a tracker process, started and stopped by the add-on.
 
-Until the real tracker (`handsculpt camera`) is merged, the process is a stand-in written here:
-a real child process, started by the add-on's own command line and environment (the add-on's
-TRACKER_PREFIX points at it), that speaks the tracker's OSC over real UDP: `/handsculpt/joints`
-(mediapipe21, mm) and `/handsculpt/camera/status`. Its "video" is a .npy file of hand poses,
-and files beside it tell it what to do next, so the test knows which hand the add-on got.
+Two trackers. The real one, `handsculpt camera --video` on clips made here (the shared hand
+photos; a blank clip), where the camera part is installed: hands and status arrive over OSC, "no
+hand" is shown, Disconnect and a file load leave no process. And a stand-in written here, for
+what the real one cannot be made to do on cue: a real child process, started by the add-on's own
+command line and environment (TRACKER_PREFIX points at it), that speaks the tracker's OSC over
+real UDP (`/handsculpt/joints` mediapipe21 in mm, `/handsculpt/camera/status`) and whose "video"
+is a .npy file of known hand poses, with files beside it saying what to do next: so a bound mesh
+can be checked against the core's answer, and a tracker can die, end, or ignore SIGTERM.
 Processes are checked by pid: os.kill(pid, 0) fails and /proc/<pid> is gone once reaped.
 """
 
@@ -307,14 +310,20 @@ def photo_clip(path: Path, hold: int = 30) -> Path:
     return path
 
 
-def test_the_real_tracker_drives_the_camera_source(addon, scene, camera, monkeypatch, tmp_path):
-    """`handsculpt camera --video` on the photo clip, started by Connect: hands arrive over OSC,
-    the status shows its figures, and Disconnect (or the clip's end) leaves no process."""
+@pytest.fixture
+def real_tracker(camera, monkeypatch):
+    """The add-on's camera module with its own tracker, `handsculpt camera`."""
     monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
     camera._parts_cache["time"] = -1.0
     missing = camera.missing_parts()
     if missing:
         pytest.skip(f"the camera part is not installed: {', '.join(missing)}")
+    return camera
+
+
+def test_the_real_tracker_drives_the_camera_source(addon, scene, real_tracker, tmp_path):
+    """`handsculpt camera --video` on the photo clip, started by Connect: hands arrive over OSC,
+    the status shows its figures, and Disconnect leaves no process."""
     settings = scene.handsculpt
     connect_camera(scene, photo_clip(tmp_path / "photos.avi"))
     hand = addon.live.session().hand
@@ -328,3 +337,24 @@ def test_the_real_tracker_drives_the_camera_source(addon, scene, camera, monkeyp
         settings.status_message
     assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
     assert gone(pid)
+
+
+def test_the_real_tracker_says_no_hand_and_a_file_load_stops_it(addon, scene, real_tracker,
+                                                                tmp_path):
+    import cv2
+
+    clip = tmp_path / "blank.avi"
+    writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (320, 240))
+    frame = np.full((240, 320, 3), 128, np.uint8)
+    for _ in range(900):                      # long enough for a few status messages
+        writer.write(frame)
+    writer.release()
+    settings = scene.handsculpt
+    connect_camera(scene, clip)
+    pid = addon.live.session().hand.process.pid
+    assert tick_until(addon, lambda: settings.status_message.endswith(" · no hand"),
+                      timeout=60.0), settings.status_message
+    assert settings.status_message.startswith("Waiting for the first sample · camera ")
+    assert addon.live.session().hand.rig.glove.latest() is None     # no joints were sent
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert gone(pid) and real_tracker._running == set()
