@@ -51,11 +51,13 @@ _parts_cache: dict = {"time": -1.0, "missing": []}
 
 @dataclasses.dataclass
 class CameraConfig:
-    """What the tracker is told: a camera index or a video file, and the mirror choice."""
+    """What the tracker is told: a camera index or a video file, the mirror choice and the hand
+    to follow (so the hand the tracker sends is the one whose palm side the add-on uses)."""
 
     device: int = 0
     video: str = ""                     # a file path: play it instead of a camera
     mirror: bool = False                # the frames are mirror images (a flipping camera)
+    hand: str = ""                      # "left"/"right": the hand to follow (the panel's Hand)
 
 
 def missing_parts() -> list[str]:
@@ -109,8 +111,9 @@ def tracker_argv(config: CameraConfig, port: int, host: str = "127.0.0.1") -> li
     # add-on's, say) would shadow the library.
     prefix = TRACKER_PREFIX or [sys.executable, "-P", "-m", "handsculpt", "camera"]
     source = ["--video", config.video] if config.video else ["--device", str(int(config.device))]
+    hand = ["--hand", config.hand] if config.hand in ("left", "right") else []
     return [*prefix, *source, "--osc", f"{host}:{int(port)}",
-            "--mirror" if config.mirror else "--no-mirror"]
+            "--mirror" if config.mirror else "--no-mirror", *hand, "--exit-with-stdin"]
 
 
 def child_environment() -> dict[str, str]:
@@ -145,8 +148,10 @@ class TrackerProcess:
 
     def start(self) -> "TrackerProcess":
         """Starts the process; OSError (no such program) is raised to the caller."""
+        # stdin a pipe that only this process holds: the tracker (--exit-with-stdin) stops
+        # when it closes, so even a Blender killed with SIGKILL leaves no tracker behind.
         self._process = subprocess.Popen(
-            self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            self.argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, env=child_environment(), text=True, errors="replace")
         _running.add(self)
         self._reader = threading.Thread(target=self._read_output, daemon=True,
@@ -193,8 +198,12 @@ class TrackerProcess:
                 process.wait()
         if self._reader is not None:
             self._reader.join(timeout=1.0)
-        if process.stdout is not None:
-            process.stdout.close()
+        for pipe in (process.stdout, process.stdin):
+            if pipe is not None:
+                try:
+                    pipe.close()
+                except OSError:             # the tracker gone with unread input: nothing to do
+                    pass
         return process.returncode
 
 

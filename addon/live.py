@@ -142,6 +142,7 @@ def source_config(settings) -> sources.SourceConfig:
         osc_port=settings.osc_port,
         camera=sources.camera.CameraConfig(
             device=settings.camera_device, mirror=settings.camera_mirror,
+            hand=settings.handedness,
             video=bpy.path.abspath(settings.camera_video)
             if settings.camera_input == "VIDEO" else ""))
 

@@ -27,6 +27,7 @@ from test_addon import (_TMP, ADDON_DIR, ATOL, Addon, Oracle, add_sphere, bind_s
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from recordings import PHOTOS  # noqa: E402
 
 from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
 from handsculpt.joint_layouts import joints_to_grid  # noqa: E402
@@ -47,6 +48,8 @@ STANDIN = textwrap.dedent("""
     parser.add_argument("--osc")
     parser.add_argument("--mirror", action="store_true")
     parser.add_argument("--no-mirror", action="store_true")
+    parser.add_argument("--hand")
+    parser.add_argument("--exit-with-stdin", action="store_true")
     args = parser.parse_args()
     video = args.video
     with open(video + ".argv", "w") as fh:
@@ -162,7 +165,8 @@ def test_camera_source_drives_a_mesh_shows_the_status_and_disconnect_reaps(addon
     assert hand.process.argv[0] == sys.executable
     assert tick_until(addon, lambda: Path(str(path) + ".argv").exists())
     assert Path(str(path) + ".argv").read_text().split() == \
-        ["--video", str(path), "--osc", f"127.0.0.1:{osc.port}", "--no-mirror"]
+        ["--video", str(path), "--osc", f"127.0.0.1:{osc.port}", "--no-mirror",
+         "--hand", scene.handsculpt.handedness, "--exit-with-stdin"]
     assert osc.port != 0 and osc.host == "127.0.0.1"
     assert tick_until(addon, lambda: osc.latest() is not None)
 
@@ -274,7 +278,10 @@ def test_connect_refuses_clearly_where_the_camera_part_is_missing(addon, scene, 
     monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
     assert camera.tracker_argv(camera.CameraConfig(device=2, mirror=True), 5555) == \
         [sys.executable, "-P", "-m", "handsculpt", "camera", "--device", "2",
-         "--osc", "127.0.0.1:5555", "--mirror"]
+         "--osc", "127.0.0.1:5555", "--mirror", "--exit-with-stdin"]
+    assert camera.tracker_argv(camera.CameraConfig(video="v.avi", hand="left"), 7)[5:] == \
+        ["--video", "v.avi", "--osc", "127.0.0.1:7", "--no-mirror", "--hand", "left",
+         "--exit-with-stdin"]
     monkeypatch.setattr(camera, "CAMERA_MODULES", ("cv2", "handsculpt_no_such_module"))
     monkeypatch.setenv(camera.MODEL_ENV, str(tmp_path / "missing.task"))
     camera._parts_cache["time"] = -1.0
@@ -293,9 +300,8 @@ def photo_clip(path: Path, hold: int = 30) -> Path:
     """The shared hand photos, letterboxed into 640x480 and each held `hold` frames (MJPG)."""
     import cv2
 
-    photos = sorted(Path("/work/shared/data/hand-photos").glob("*.jpg"))
-    if not photos:
-        pytest.skip("no shared hand photos")
+    photos = sorted(PHOTOS.glob("*.jpg"))
+    assert len(photos) == 8, PHOTOS
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
     for photo in photos:
         image = cv2.imread(str(photo))
@@ -316,8 +322,7 @@ def real_tracker(camera, monkeypatch):
     monkeypatch.setattr(camera, "TRACKER_PREFIX", None)
     camera._parts_cache["time"] = -1.0
     missing = camera.missing_parts()
-    if missing:
-        pytest.skip(f"the camera part is not installed: {', '.join(missing)}")
+    assert not missing, f"the camera part is not installed (scripts/setup installs it): {missing}"
     return camera
 
 

@@ -239,3 +239,59 @@ def test_following_the_right_hand(clips):
     decided = chirality(joints_to_grid(recorded.joints, "mediapipe21"))
     assert set(decided[decided != ""]) <= {"right"}
     assert int(SUMMARY.search(out).group(6)) == len(recorded)
+
+
+# A parent that starts the tracker with a pipe on its stdin (its output to a file, so that only
+# the stdin pipe ties it to the parent), says its pid once it runs, then waits to be killed.
+PARENT = """
+import os, subprocess, sys, time
+out = open(sys.argv[1], "w")
+child = subprocess.Popen(sys.argv[2:], stdin=subprocess.PIPE, stdout=out, stderr=out)
+while os.path.getsize(sys.argv[1]) == 0:
+    time.sleep(0.02)
+print(child.pid, flush=True)
+time.sleep(600)
+"""
+
+
+def _gone(pid: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().split()[2] == "Z":     # a zombie has exited (init reaps it)
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_parent_killed_with_sigkill_leaves_no_tracker_with_exit_with_stdin(clips):
+    """The add-on starts the tracker with --exit-with-stdin and a pipe on its stdin; when the
+    parent dies, even by SIGKILL where no handler runs, the kernel closes the pipe and the
+    tracker stops. Without the flag the same tracker outlives its parent (the control)."""
+    long_clip = camera_video.blank_clip(clips["root"] / "long-blank.avi", frames=3000)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [PYTHONPATH, os.environ.get(
+        "PYTHONPATH")])))
+    base = [sys.executable, "-m", "handsculpt", "camera", "--video", str(long_clip), "--osc",
+            "127.0.0.1:9"]
+    pids = {}
+    for flag in (True, False):
+        output = clips["root"] / f"tracker-{flag}.txt"
+        parent = subprocess.Popen([sys.executable, "-c", PARENT, str(output), *base,
+                                   *(["--exit-with-stdin"] if flag else [])],
+                                  stdout=subprocess.PIPE, text=True, env=env)
+        with parent.stdout:
+            pids[flag] = int(parent.stdout.readline())
+        parent.kill()
+        parent.wait()
+    try:
+        assert _gone(pids[True], timeout=10.0), "the tracker outlived its killed parent"
+        assert not _gone(pids[False], timeout=1.0)
+    finally:
+        for pid in pids.values():
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

@@ -75,6 +75,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="One Euro filter speed coefficient, per mm/s (default 0.01)")
     parser.add_argument("--model", default=None, help="the hand_landmarker.task to use")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    parser.add_argument("--exit-with-stdin", action="store_true",
+                        help="stop when standard input closes: a parent that starts the tracker "
+                             "with a pipe there (the Blender add-on) cannot leave it running, "
+                             "even when the parent is killed")
 
 
 def _open_log(path, hand: str, source: str, video: bool, mirrored: bool, fov: float,
@@ -121,6 +125,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     if args.record and os.path.exists(args.record):
         print(f"handsculpt camera: {args.record}: the log exists already", file=sys.stderr)
         return 2
+    if args.exit_with_stdin:
+        _watch_stdin(stop)
     handlers = {}
     for number in (signal.SIGTERM, signal.SIGINT):
         try:
@@ -184,6 +190,20 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
           f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}",
           flush=True)
     return 0
+
+
+def _watch_stdin(stop: threading.Event) -> None:
+    """Sets `stop` when standard input reaches its end: the parent holding the pipe's other end
+    has closed it or died (the kernel closes a killed process's files, SIGKILL included)."""
+    def watch() -> None:
+        try:
+            while sys.stdin.buffer.read(4096):
+                pass
+        except (OSError, ValueError):
+            pass
+        stop.set()
+
+    threading.Thread(target=watch, daemon=True, name="handsculpt-camera-stdin").start()
 
 
 def _restore(handlers: dict) -> None:
