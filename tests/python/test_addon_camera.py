@@ -22,7 +22,7 @@ from pathlib import Path
 
 # First: it keeps Blender's extensions out of the user's configuration before bpy loads.
 from test_addon import (_TMP, ADDON_DIR, ATOL, Addon, Oracle, add_sphere, bind_selected,
-                        evaluated_positions, moved, rest_positions)
+                        evaluated_positions, moved, palm_frame_mm, rest_positions)
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
@@ -340,6 +340,18 @@ def test_the_real_tracker_drives_the_camera_source(addon, scene, real_tracker, t
     assert np.isfinite(grid).all()
     assert tick_until(addon, lambda: " fps · " in settings.status_message, timeout=10.0), \
         settings.status_message
+    # A sphere 50 mm in front of the palm the tracker sees, bound to that hand, is deformed as
+    # the hand changes from photo to photo (the anchor: hand mm -> metres at the origin).
+    center, normal = palm_frame_mm(grid, HandModel(handedness=settings.handedness).palm_sign)
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.03,
+                                         location=tuple((center + 50.0 * normal) / 1000.0))
+    obj = bpy.context.active_object
+    bpy.context.view_layer.update()
+    rest = rest_positions(obj)
+    bind_selected()
+    assert tick_until(addon, lambda: moved(evaluated_positions(obj), rest) > 0.001,
+                      timeout=60.0), settings.status_message
+    assert np.isfinite(evaluated_positions(obj)).all()
     assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
     assert gone(pid)
 
