@@ -15,6 +15,7 @@ import importlib.util
 import io
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -161,12 +162,16 @@ def test_drivers_refuse_a_windows_name_here(driver):
 
 
 def _load_addon_sources(monkeypatch):
-    """addon/sources.py holds no bpy: load it as a plain module."""
-    name = "_hs_addon_sources"
-    spec = importlib.util.spec_from_file_location(name, ROOT / "addon" / "sources.py")
-    module = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, name, module)      # dataclasses look the module up
-    spec.loader.exec_module(module)
+    """addon/sources.py (and addon/camera.py, which it imports) hold no bpy: load them from a
+    package standing in for the add-on's, without the add-on's __init__ (which needs bpy)."""
+    package = types.ModuleType("_hs_addon")
+    package.__path__ = [str(ROOT / "addon")]
+    monkeypatch.setitem(sys.modules, "_hs_addon", package)
+    for name in ("_hs_addon.sources", "_hs_addon.camera"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    module = importlib.import_module("_hs_addon.sources")
+    monkeypatch.setitem(sys.modules, "_hs_addon.sources", module)
+    monkeypatch.setitem(sys.modules, "_hs_addon.camera", module.camera)
     return module
 
 
