@@ -52,6 +52,8 @@ STANDIN = textwrap.dedent("""
     parser.add_argument("--exit-with-stdin", action="store_true")
     args = parser.parse_args()
     video = args.video
+    if video.endswith("stubborn.npy"):       # before .argv says it runs: the test then signals
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     with open(video + ".argv", "w") as fh:
         fh.write(" ".join(sys.argv[1:]))
     if video.endswith("die.npy"):
@@ -61,8 +63,6 @@ STANDIN = textwrap.dedent("""
     if video.endswith("end.npy"):
         print("handsculpt camera: 12 frames, a hand found in 12", flush=True)
         sys.exit(0)
-    if video.endswith("stubborn.npy"):
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     poses = np.load(video)
     host, port = args.osc.rsplit(":", 1)
     sender = OscSender(host, int(port))
