@@ -163,6 +163,9 @@ def load_replay(path: str, required: bool = True):
         if cached is not None and cached[0] == mtime:
             return cached[1]
         replay = Replay(full)
+        if replay.log.kind == "tracker":
+            raise ValueError(f"{os.path.basename(full)} is a tracker log: it holds wrist poses "
+                             "and no hand to replay (import a glove, angles or joints log)")
     except (OSError, ValueError):
         if required:
             raise

@@ -952,6 +952,48 @@ def test_an_imported_left_hand_recording_replays_with_its_own_palm(addon, scene,
     assert moved(wrong.positions(grid_at(90)), oracle.positions(grid_at(90))) > 0.002
 
 
+def test_an_angles_log_replays_through_the_hand_model(addon, scene, tmp_path):
+    from handsculpt.logs import LogWriter, Replay
+
+    path = tmp_path / "study.hslog"
+    flat, fist = gesture_angles("flat"), gesture_angles("grasp")
+    with LogWriter(path, kind="angles", rate_hz=100.0, hand_model=HandModel().to_dict()) as w:
+        for i in range(201):
+            w.write_angles(i / 100.0, flat + (i / 200.0) * (fist - flat))
+    scene.render.fps, scene.render.fps_base = 24, 1.0
+    scene.frame_start = 1
+    scene.frame_set(1)
+    assert bpy.ops.handsculpt.load_log(filepath=str(path)) == {'FINISHED'}
+    obj = add_sphere()
+    rest = rest_positions(obj)
+    bind_selected()
+    replay = Replay(path)
+
+    def grid_at(frame):
+        return replay.grids_at([(frame - 1) / 24.0])[0]
+
+    np.testing.assert_allclose(grid_at(25), HandModel().grid(flat + 0.5 * (fist - flat)),
+                               atol=1e-9)
+    oracle = Oracle(obj, scene.handsculpt.anchor, grid_at(1), rest)
+    scene.frame_set(37)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid_at(37)),
+                               atol=ATOL)
+    assert moved(oracle.positions(grid_at(37)), rest) > 0.002
+
+
+def test_a_tracker_log_is_refused_by_name(addon, scene, tmp_path):
+    from handsculpt.logs import LogWriter
+
+    path = tmp_path / "wrist.hslog"
+    with LogWriter(path, kind="tracker", rate_hz=120.0) as w:
+        for i in range(10):
+            w.write_pose(i / 120.0, (0.0, 0.0, 10.0 + i), (1.0, 0.0, 0.0, 0.0))
+    with pytest.raises(RuntimeError, match="tracker log"):
+        bpy.ops.handsculpt.load_log(filepath=str(path))
+    scene.frame_set(3)                        # the timeline still plays
+    assert scene.frame_current == 3
+
+
 def render_frames(scene, folder: Path, frames: tuple[int, int]) -> list[np.ndarray]:
     """Renders an animation (Workbench, 32 x 32) over two frames; their pixels."""
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
