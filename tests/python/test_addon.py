@@ -564,9 +564,6 @@ def test_undo_and_redo_of_release_and_engage(addon, scene):
     assert moved(evaluated_positions(obj), shaped) > 1e-4
 
 
-@pytest.mark.xfail(bpy.app.version >= (5, 1, 0), strict=True,
-                   reason="open bug on bpy 5.1+: after undoing Unbind the restored binding does "
-                          "not follow a new blend (its offsets keep the last shape)")
 def test_undo_and_redo_of_unbind_and_bake(addon, scene):
     obj = add_sphere()
     name = obj.name
@@ -578,6 +575,8 @@ def test_undo_and_redo_of_unbind_and_bake(addon, scene):
     undo_step(bpy.ops.handsculpt.bake_shape_key, "Bake")
     np.testing.assert_allclose(key_positions(bpy.data.objects[name], "HandSculpt"), shaped,
                                atol=ATOL)
+    # Stored, not applied (Blender 5.1 and later add keys at value 1, which deformed twice).
+    assert bpy.data.objects[name].data.shape_keys.key_blocks["HandSculpt"].value == 0.0
     bpy.ops.ed.undo()
     obj = bpy.data.objects[name]
     assert obj.data.shape_keys is None

@@ -712,6 +712,9 @@ def bake_shape_key(obj, name: str = "HandSculpt"):
     key = mesh.shape_keys.key_blocks.get(name)
     if key is None:
         key = obj.shape_key_add(name=name, from_mix=False)
+        # A stored shape, not applied: with the modifier still on, a key at full value would
+        # deform the mesh twice. Blender 4.2 to 5.0 add keys at value 0, 5.1 and later at 1.
+        key.value = 0.0
     key.data.foreach_set("co", positions.reshape(-1))
     tag_mesh(mesh)
     return key
