@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from handsculpt import importing, loginfo
+from handsculpt.hand import SENSOR_NAMES
 from handsculpt.logs import Replay, read_log, write_log
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,14 +45,9 @@ def _study(tmp: Path) -> tuple[Path, Path]:
     with csv.open("w") as f:
         f.write("t," + ",".join(names) + "\n")
         np.savetxt(f, np.column_stack([t, -values]), delimiter=",", fmt="%.9g")
-    sensor_names = ["thumb_rotation", "thumb_mcp", "thumb_ip", "thumb_abduction", "index_mcp",
-                    "index_pip", "index_dip", "middle_mcp", "middle_pip", "middle_dip",
-                    "middle_index_abduction", "ring_mcp", "ring_pip", "ring_dip",
-                    "ring_middle_abduction", "little_mcp", "little_pip", "little_dip",
-                    "little_ring_abduction", "palm_arch", "wrist_pitch", "wrist_yaw"]
     angle_map = tmp / "study-map.json"
     angle_map.write_text(json.dumps({"time": "t", "units": "rad", "sensors": {
-        name: "-" + column for name, column in zip(sensor_names, names)}}))
+        name: "-" + column for name, column in zip(SENSOR_NAMES, names)}}))
     return csv, angle_map
 
 

@@ -71,7 +71,7 @@ def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def deform(joints: np.ndarray, hand: str):
-    """(rest, deformed, uv, faces, grid_bind, grid_photo): the sphere bound to the flat hand on
+    """(rest, deformed, binding, faces, grid_photo): the sphere bound to the flat hand on
     the photo's wrist and base joints, deformed by the photo's hand (mm, camera frame)."""
     import handsculpt as hs
     from handsculpt import sample
@@ -93,7 +93,7 @@ def deform(joints: np.ndarray, hand: str):
     binding = hs.bind(rest, surface, projection)
     surface.refit(hs.extend_grid(grid_photo, BORDER_MM))
     deformed = hs.deform(binding, rest, surface, projection)
-    return rest, deformed, binding, faces, grid_bind, grid_photo
+    return rest, deformed, binding, faces, grid_photo
 
 
 def annotate(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -113,7 +113,7 @@ def annotate(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     return out
 
 
-def render(rest, deformed, binding, faces, grid_photo, hand, size, out_png: Path) -> None:
+def render(deformed, binding, faces, grid_photo, hand, size, out_png: Path) -> None:
     """Workbench render (mm -> m) of the photo's hand surface and the deformed sphere, coloured
     by where each vertex maps on the hand ((u, v) as red and green; white: unmapped), seen from
     beside the palm so the hand and the sphere both show."""
@@ -199,7 +199,7 @@ def main(argv=None) -> None:
     import cv2
 
     joints, hand, image, pixels = track(args.photo)
-    rest, deformed, binding, faces, _, grid_photo = deform(joints, hand)
+    rest, deformed, binding, faces, grid_photo = deform(joints, hand)
     height = 420
     part, part_pixels = crop(image, pixels)
     zoom = height / part.shape[0]
@@ -207,7 +207,7 @@ def main(argv=None) -> None:
     left = annotate(part, part_pixels * zoom)
     with tempfile.TemporaryDirectory() as tmp:
         right_png = Path(tmp) / "right.png"
-        render(rest, deformed, binding, faces, grid_photo, hand, (height, height), right_png)
+        render(deformed, binding, faces, grid_photo, hand, (height, height), right_png)
         right = cv2.imread(str(right_png))
     sheet = np.concatenate([left, np.full((height, 8, 3), 255, np.uint8), right], axis=1)
     args.out.parent.mkdir(parents=True, exist_ok=True)

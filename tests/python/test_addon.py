@@ -10,6 +10,7 @@ positions, in the object's local space), never from the add-on or its library.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import sys
@@ -69,23 +70,34 @@ class Addon:
         addon_utils.disable(self.name, default_set=True)
 
 
-@pytest.fixture(scope="module")
-def addon():
-    """Enabled for this module's tests only: other modules' bpy tests see Blender without it."""
-    repo_dir = _TMP / "dev"
+@contextlib.contextmanager
+def dev_addon(folder: str, repo_name: str):
+    """The add-on from the source tree, enabled from a local extension repository `folder` (under
+    this session's scratch folder: one per test module) for the duration; disabled, its live
+    state stopped and the repository removed afterwards."""
+    repo_dir = _TMP / folder
     repo_dir.mkdir()
     (repo_dir / "handsculpt").symlink_to(ADDON_DIR, target_is_directory=True)
     repos = bpy.context.preferences.extensions.repos
     assert bpy.ops.preferences.extension_repo_add(
-        name="HandSculpt dev", type='LOCAL', use_custom_directory=True,
+        name=repo_name, type='LOCAL', use_custom_directory=True,
         custom_directory=str(repo_dir)) == {'FINISHED'}
     index = len(repos) - 1
     added = Addon(f"bl_ext.{repos[index].module}.handsculpt")
     added.enable()
-    yield added
-    added.live.stop_all()
-    added.disable()
-    bpy.ops.preferences.extension_repo_remove(index=index, remove_files=False)
+    try:
+        yield added
+    finally:
+        added.live.stop_all()
+        added.disable()
+        bpy.ops.preferences.extension_repo_remove(index=index, remove_files=False)
+
+
+@pytest.fixture(scope="module")
+def addon():
+    """Enabled for this module's tests only: other modules' bpy tests see Blender without it."""
+    with dev_addon("dev", "HandSculpt dev") as added:
+        yield added
 
 
 @pytest.fixture
@@ -170,11 +182,12 @@ class Oracle:
         return hs.deform(self.binding, self.rest, self.surface, projection)
 
 
-def add_sphere():
-    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.035,
-                                         location=(0.005, 0.085, 0.05))
+def add_sphere(location=(0.005, 0.085, 0.05), radius: float = 0.035, scale: float = 1.2):
+    """A UV sphere (metres) in front of the default hand's palm, or at `location`."""
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=radius,
+                                         location=tuple(float(x) for x in location))
     obj = bpy.context.active_object
-    obj.scale = (1.2, 1.2, 1.2)
+    obj.scale = (scale, scale, scale)
     bpy.context.view_layer.update()           # matrix_world for the oracles
     return obj
 
@@ -933,10 +946,7 @@ def test_an_imported_left_hand_recording_replays_with_its_own_palm(addon, scene,
         return replay.grids_at([replay.start + (frame - 1) / 24.0])[0]
 
     center, normal = palm_frame_mm(grid_at(1), +1.0)
-    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.035,
-                                         location=tuple((center + 55.0 * normal) / 1000.0))
-    obj = bpy.context.active_object
-    bpy.context.view_layer.update()
+    obj = add_sphere((center + 55.0 * normal) / 1000.0, scale=1.0)
     rest = rest_positions(obj)
     bind_selected()
     settings = scene.handsculpt

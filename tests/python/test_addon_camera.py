@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 # First: it keeps Blender's extensions out of the user's configuration before bpy loads.
-from test_addon import (_TMP, ADDON_DIR, ATOL, Addon, Oracle, add_sphere, bind_selected,
+from test_addon import (ATOL, Oracle, add_sphere, bind_selected, dev_addon,
                         evaluated_positions, moved, palm_frame_mm, rest_positions)
 
 import bpy  # noqa: E402
@@ -96,20 +96,8 @@ def gone(pid: int) -> bool:
 
 @pytest.fixture(scope="module")
 def addon():
-    repo_dir = _TMP / "dev-camera"
-    repo_dir.mkdir()
-    (repo_dir / "handsculpt").symlink_to(ADDON_DIR, target_is_directory=True)
-    repos = bpy.context.preferences.extensions.repos
-    assert bpy.ops.preferences.extension_repo_add(
-        name="HandSculpt camera", type='LOCAL', use_custom_directory=True,
-        custom_directory=str(repo_dir)) == {'FINISHED'}
-    index = len(repos) - 1
-    added = Addon(f"bl_ext.{repos[index].module}.handsculpt")
-    added.enable()
-    yield added
-    added.live.stop_all()
-    added.disable()
-    bpy.ops.preferences.extension_repo_remove(index=index, remove_files=False)
+    with dev_addon("dev-camera", "HandSculpt camera") as added:
+        yield added
 
 
 @pytest.fixture
@@ -343,10 +331,7 @@ def test_the_real_tracker_drives_the_camera_source(addon, scene, real_tracker, t
     # A sphere 50 mm in front of the palm the tracker sees, bound to that hand, is deformed as
     # the hand changes from photo to photo (the anchor: hand mm -> metres at the origin).
     center, normal = palm_frame_mm(grid, HandModel(handedness=settings.handedness).palm_sign)
-    bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.03,
-                                         location=tuple((center + 50.0 * normal) / 1000.0))
-    obj = bpy.context.active_object
-    bpy.context.view_layer.update()
+    obj = add_sphere((center + 50.0 * normal) / 1000.0, radius=0.03, scale=1.0)
     rest = rest_positions(obj)
     bind_selected()
     assert tick_until(addon, lambda: moved(evaluated_positions(obj), rest) > 0.001,

@@ -81,17 +81,31 @@ def blender_site(release: str) -> Path:
     return site
 
 
-INSTALL_SCRIPT = textwrap.dedent("""
+# What every install script starts with: the release's bpy, a local extension repository
+# (HS_REPO) as `repo`; and ends with: bpy as a module before 5.0 fails at interpreter exit once
+# any Python-defined operator has run (4.2: a crash in bpy_class_free, 4.5: a hang; reproduced
+# with a ten-line operator and no HandSculpt; Blender itself quits through WM_exit and is not
+# affected), so the script ends itself there.
+SCRIPT_HEAD = textwrap.dedent("""
     import os, sys
     sys.path.insert(0, os.environ["HS_SITE"])
     import bpy
-    import numpy as np
     print("BLENDER", bpy.app.version_string)
     prefs = bpy.context.preferences
     assert bpy.ops.preferences.extension_repo_add(
         name="zip", type='LOCAL', use_custom_directory=True,
         custom_directory=os.environ["HS_REPO"]) == {'FINISHED'}
     repo = prefs.extensions.repos[-1]
+""")
+SCRIPT_TAIL = textwrap.dedent("""
+    if bpy.app.version < (5, 0, 0):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+""")
+
+INSTALL_SCRIPT = SCRIPT_HEAD + textwrap.dedent("""
+    import numpy as np
     result = bpy.ops.extensions.package_install_files(
         filepath=os.environ["HS_ZIP"], repo=repo.module, enable_on_install=True)
     assert result == {'FINISHED'}, result
@@ -127,14 +141,7 @@ INSTALL_SCRIPT = textwrap.dedent("""
           bool(np.isfinite(moved).all()))
     bpy.ops.preferences.addon_disable(module=name)
     print("DISABLED", name not in prefs.addons)
-    # bpy as a module before 5.0 fails at interpreter exit once any Python-defined operator has
-    # run (4.2: a crash in bpy_class_free, 4.5: a hang; reproduced with a ten-line operator and
-    # no HandSculpt; Blender itself quits through WM_exit and is not affected): end here.
-    if bpy.app.version < (5, 0, 0):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
-""")
+""") + SCRIPT_TAIL
 
 
 def install(zip_path: Path, site: Path, tmp_path: Path,
@@ -224,16 +231,7 @@ def test_camera_zip_holds_the_camera_wheels_and_the_model_and_claims_the_same_ra
     assert set(manifest["permissions"]) == {"camera"}
 
 
-CAMERA_SCRIPT = textwrap.dedent("""
-    import os, sys
-    sys.path.insert(0, os.environ["HS_SITE"])
-    import bpy
-    print("BLENDER", bpy.app.version_string)
-    prefs = bpy.context.preferences
-    assert bpy.ops.preferences.extension_repo_add(
-        name="zip", type='LOCAL', use_custom_directory=True,
-        custom_directory=os.environ["HS_REPO"]) == {'FINISHED'}
-    repo = prefs.extensions.repos[-1]
+CAMERA_SCRIPT = SCRIPT_HEAD + textwrap.dedent("""
     for path in (os.environ["HS_ZIP"], os.environ["HS_CAMERA_ZIP"]):
         result = bpy.ops.extensions.package_install_files(
             filepath=path, repo=repo.module, enable_on_install=True)
@@ -247,11 +245,7 @@ CAMERA_SCRIPT = textwrap.dedent("""
     camera = sys.modules["bl_ext." + repo.module + ".handsculpt.camera"]
     print("MODEL", camera.find_model())
     print("MISSING", " ".join(camera.missing_parts()) or "-")
-    if bpy.app.version < (5, 0, 0):       # see INSTALL_SCRIPT
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
-""")
+""") + SCRIPT_TAIL
 
 
 @pytest.mark.parametrize("release", TARGET.tested if TARGET else [])
@@ -267,5 +261,5 @@ def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(release
         assert lines[key].startswith(str(tmp_path / "extensions")), lines[key]
     # The model: in the camera extension's own folder, in the repository it was installed to.
     assert lines["MODEL"] == str(tmp_path / "repo" / "handsculpt_camera" / "hand_landmarker.task")
-    # The tracker's own module comes with the handsculpt wheel once the tracker is merged.
-    assert set(lines["MISSING"].split()) <= {"-", "handsculpt.camera"}, lines["MISSING"]
+    # Nothing missing: the tracker's own module comes with the handsculpt wheel.
+    assert lines["MISSING"] == "-", lines["MISSING"]

@@ -46,9 +46,10 @@ def imported(request, tmp_path_factory):
 def test_replay_keeps_every_bone_within_its_recorded_lengths(imported):
     log = imported["log"]
     replay = Replay(log)
-    times = replay.start + np.arange(int(replay.duration * REPLAY_HZ) + 1) / REPLAY_HZ
+    played = list(replay.frames(REPLAY_HZ))               # interpolated in vectorised chunks
+    times = np.array([f.time for f in played])
+    chunk = np.array([f.joints for f in played])
     frames = np.array([replay.at(t).joints for t in times[:: max(1, len(times) // 400)]])
-    chunk = replay._interpolate(times)["joints"]          # the vectorised path batch uses
     parents = chain_parents(log.layout)
     recorded = _bone_lengths(log.joints, parents)
     i0 = np.clip(np.searchsorted(log.times, times, side="right") - 1, 0, len(log) - 1)
