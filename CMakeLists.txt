@@ -30,6 +30,7 @@ add_library(handsculpt_core STATIC
   cpp/src/exact_hit.cpp
   cpp/src/binding.cpp
   cpp/src/deform.cpp
+  cpp/src/blend.cpp
   cpp/src/parallel.cpp
   cpp/src/earlier.cpp
   cpp/src/kernels/dispatch.cpp
@@ -89,6 +90,7 @@ if(HANDSCULPT_PYTHON)
     cpp/bindings/bind_surface.cpp
     cpp/bindings/bind_binding.cpp
     cpp/bindings/bind_earlier.cpp
+    cpp/bindings/bind_blend.cpp
     WITH_SOABI)
   target_link_libraries(_core PRIVATE handsculpt::core pybind11::headers)
   install(TARGETS _core DESTINATION handsculpt)
@@ -103,7 +105,8 @@ if(HANDSCULPT_TESTS)
     tests/cpp/surface_test.cpp
     tests/cpp/deform_test.cpp
     tests/cpp/earlier_test.cpp
-    tests/cpp/exact_hit_test.cpp)
+    tests/cpp/exact_hit_test.cpp
+    tests/cpp/blend_test.cpp)
   target_link_libraries(handsculpt_tests PRIVATE handsculpt::core GTest::gtest_main)
   include(GoogleTest)
   gtest_discover_tests(handsculpt_tests)

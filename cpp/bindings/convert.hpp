@@ -67,6 +67,10 @@ py::array_t<T, py::array::c_style> AsArray(py::handle obj, const char* name,
   return a;
 }
 
+// A writable, C-contiguous float32 (n, 3) array given as `out`, never copied; raises naming
+// `out` otherwise.
+float* OutBuffer(py::handle out, std::size_t n);
+
 // Raises unless every value is finite.
 void CheckFinite(const double* data, std::size_t n, const char* name);
 
@@ -103,6 +107,7 @@ py::array_t<double> ToArray(const Parameters& p);
 // Module sections, one per topic.
 void BindSurface(py::module_& m);
 void BindBinding(py::module_& m);
+void BindBlend(py::module_& m);
 void BindEarlierMethod(py::module_& m);
 
 }  // namespace handsculpt::bindings

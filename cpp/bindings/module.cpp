@@ -42,6 +42,21 @@ std::string ShapeText(const py::array& a) {
   return s.str();
 }
 
+// A writable, C-contiguous float32 (n, 3) array given as `out`, never copied.
+float* OutBuffer(py::handle out, std::size_t n) {
+  const std::string expected =
+      "out: expected a writable C-contiguous float32 array of shape (" + std::to_string(n) + ", 3)";
+  if (!py::isinstance<py::array>(out)) throw std::invalid_argument(expected);
+  py::array a = py::reinterpret_borrow<py::array>(out);
+  const bool ok = a.dtype().is(py::dtype::of<float>()) && a.ndim() == 2 &&
+                  a.shape(0) == py::ssize_t(n) && a.shape(1) == 3 &&
+                  (a.flags() & py::array::c_style) && a.writeable();
+  if (!ok)
+    throw std::invalid_argument(expected + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
+                                " shape " + ShapeText(a));
+  return static_cast<float*>(a.mutable_data());
+}
+
 void CheckFinite(const double* data, std::size_t n, const char* name) {
   for (std::size_t k = 0; k < n; ++k) {
     if (!std::isfinite(data[k])) {
@@ -116,6 +131,7 @@ PYBIND11_MODULE(_core, m) {
 
   BindSurface(m);
   BindBinding(m);
+  BindBlend(m);
   BindEarlierMethod(m);
 
   // Benchmark helpers (scripts/bench): timings taken inside C++, free of Python call overhead.

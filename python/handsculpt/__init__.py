@@ -16,7 +16,9 @@ from ._core import (
     ProjectionWarning,
     bind,
     bind_earlier,
+    blend_weights,
     chord_parameters,
+    combine_offsets,
     deform,
     deform_earlier,
     extend_grid,
@@ -25,6 +27,7 @@ from ._core import (
     set_num_threads,
     uniform_parameters,
 )
+from . import two_hands  # after _core: it builds on bind and deform
 
 __version__ = "0.1.0"
 
@@ -39,7 +42,9 @@ __all__ = [
     "ProjectionWarning",
     "bind",
     "bind_earlier",
+    "blend_weights",
     "chord_parameters",
+    "combine_offsets",
     "deform",
     "deform_earlier",
     "extend_grid",
@@ -50,5 +55,6 @@ __all__ = [
     "hand",
     "logs",
     "sample",
+    "two_hands",
     "uniform_parameters",
 ]

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "handsculpt/binding.hpp"
+#include "handsculpt/blend.hpp"
 #include "handsculpt/bspline.hpp"
 #include "handsculpt/earlier.hpp"
 #include "handsculpt/exact_hit.hpp"
