@@ -14,21 +14,6 @@ py::array_t<T> CopyOf(const std::vector<T>& v, std::initializer_list<py::ssize_t
   return a;
 }
 
-// A writable, C-contiguous float32 (n, 3) array given as `out`, never copied.
-float* OutPositions(py::handle out, std::size_t n) {
-  const std::string expected =
-      "out: expected a writable C-contiguous float32 array of shape (" + std::to_string(n) + ", 3)";
-  if (!py::isinstance<py::array>(out)) throw std::invalid_argument(expected);
-  py::array a = py::reinterpret_borrow<py::array>(out);
-  const bool ok = a.dtype().is(py::dtype::of<float>()) && a.ndim() == 2 &&
-                  a.shape(0) == py::ssize_t(n) && a.shape(1) == 3 &&
-                  (a.flags() & py::array::c_style) && a.writeable();
-  if (!ok)
-    throw std::invalid_argument(expected + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
-                                " shape " + ShapeText(a));
-  return static_cast<float*>(a.mutable_data());
-}
-
 Grid7 AsGrid7(py::handle grid7) {
   return AsPoints<kGridSize * kGridSize>(grid7, "grid7", kGridSize);
 }
@@ -187,7 +172,7 @@ void BindEarlierMethod(py::module_& m) {
         const Grid7 g = AsGrid7(grid7);
         const std::size_t n = std::size_t(v.shape(0));
         if (out.is_none()) out = py::array_t<float>({py::ssize_t(n), py::ssize_t(3)});
-        float* dst = OutPositions(out, n);
+        float* dst = OutBuffer(out, n);
         {
           py::gil_scoped_release release;
           DeformEarlier(binding, v.data(), n, g, alpha, dst);
