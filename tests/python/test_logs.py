@@ -275,7 +275,7 @@ def test_comments_and_blank_lines_are_ignored(tmp_path, rng):
 @pytest.mark.parametrize("first, reason", [
     ("hello world", "not a HandSculpt log"),
     (MAGIC + " {not json", "invalid JSON"),
-    (MAGIC + ' {"version":3,"kind":"glove","sensors":22}', "version 3 not supported"),
+    (MAGIC + ' {"version":4,"kind":"glove","sensors":22}', "version 4 not supported"),
     (MAGIC + ' {"version":1,"kind":"angles","sensors":22}', "kind: .* \\(version 1\\)"),
     (MAGIC + ' {"version":1,"kind":"mocap","sensors":22}', "kind"),
     (MAGIC + ' {"version":1,"kind":"glove"}', "sensors: expected a positive integer"),

@@ -1,8 +1,8 @@
 """Glove logs: record live sources to a file, read them back, replay them, and import CSV files
 written by other glove software (raw sensor bytes, or joint angles through an angle map).
 
-The log format, "HSLOG" versions 1 and 2
-========================================
+The log format, "HSLOG" versions 1, 2 and 3
+===========================================
 A log is UTF-8 text, one record per line, lines ended by LF. A path ending in ``.gz`` is written
 gzip-compressed; the reader recognises gzip by its magic bytes, whatever the name. The writer
 writes bytes, so a log is the same file on every system; the reader also takes CRLF line ends and
@@ -16,12 +16,18 @@ line::
                      "created":"2025-01-01T12:00:00Z","calibration":{...},"hand_model":{...}}
 
   format     "HSLOG"
-  version    1 or 2; a reader refuses versions it does not know. Version 2 adds the kinds
+  version    1, 2 or 3; a reader refuses versions it does not know. Version 2 adds the kinds
              "angles" and "tracker"; glove and joints lines are the same in both, so the writer
              marks glove and joints logs 1 (a HandSculpt from before version 2 reads them) and
              angles and tracker logs 2. A version 1 header with a version 2 kind is refused.
+             Version 3 is the two-hand log (below), and only it: a log of one hand is still
+             written as version 1 or 2, so an older HandSculpt reads it.
   kind       "glove" (raw sensor bytes), "joints" (hand joints from a network tracker), and in
              version 2 "angles" (calibrated joint angles, degrees) or "tracker" (wrist poses)
+  hand       "left" or "right": the hand the log is of. Optional: a log without it (every log
+             before hand ids) is the hand its hand_model's "handedness" says, else "right"; where
+             both are there they must agree (`format.log_hand` is the one rule). The importers
+             always write it, LogWriter when given hand=.
   sensors    glove logs: sensor bytes per sample (18 or 22 for a CyberGlove); angles logs: 22
   sensors_given
              angles logs: the names (hand.SENSOR_NAMES) of the sensors the source measured; the
@@ -56,6 +62,33 @@ Python's shortest round-trip repr, so they read back bit for bit:
   either has all seven or none. Lines that start with ``#`` after the header are comments and blank
   lines are ignored.
 
+Two-hand logs (version 3)
+-------------------------
+One file holds both hands, for one kind (all four kinds may be), with these header changes:
+
+  hands      ["left", "right"] (one or both hand ids, each once, in that order) in place of
+             "hand"
+  hand_headers
+             optional: {"left": {...}, "right": {...}}, the header fields of each hand that the
+             other does not share (its hand_model, calibration, device, rate_hz, station,
+             sensors_given, an importer's source, take, range_warnings, ...). It may not set the
+             shared fields: format, version, kind, sensors, joints, layout, units, clock, created
+             (`format.SHARED_KEYS`): every line of the file is read with them.
+
+The header of one hand is the shared fields, then its hand_headers entry, then "hand": that hand
+(`header.hand_header`): what a one-hand log of it would have, so each hand reads as a one-hand
+log. Every sample line starts with its hand, then the line of the kind as above:
+
+    left 12.5 0a80ff...
+    right 12.503 0b81fe... 1.5 -2.0 3.25 1.0 0.0 0.0 0.0
+
+Each hand's times never decrease; the lines of the two hands interleave in time order as they
+were recorded (write_hands merges two logs so, the left hand's line first at equal times; a live
+recording writes in arrival order, so across hands a line may be slightly earlier than the one
+before it, which the reader takes). A tag that is not one of the header's hands is a malformed
+line, like a time that steps back within a hand. A reader names every error by file, line and
+field as for one hand. read_log needs hand= for a two-hand log (read_hands reads both).
+
 Robustness: the writer only ever writes whole lines and flushes at least every `FLUSH_INTERVAL`
 seconds (gzip: with Z_SYNC_FLUSH, so what was flushed can be decompressed without the rest), and
 fsyncs on close. A process killed mid-recording therefore leaves a readable log that lacks at most
@@ -81,10 +114,11 @@ that restarts splits the file, see `takes`), headers with source, hand_model, ha
 wrist, take/takes, sensors_given and range_warnings (joint_ranges: reported, never clipped).
 
 Modules, one per job, each importing only those above it in this list: `format` (constants,
-limits, warnings, LogFormatError, GloveLog), `bones` (joints between two samples with their bone
-lengths kept, for replay), `writer` (LogWriter, write_log), `recorder` (Recorder), `reader`
-(read_log), `replay` (Replay, ReplayFrame), `takes` (split_takes: a clock that restarts), `csv_table`
-(CsvColumns, read_columns, load_csv_columns: CSV tables), `csv_import` (import_csv,
+limits, warnings, LogFormatError, GloveLog, the hand ids), `bones` (joints between two samples with
+their bone lengths kept, for replay), `writer` (LogWriter, write_log), `recorder` (Recorder),
+`header` (the header line), `reader` (read_log), `replay` (Replay, ReplayFrame), `hands`
+(read_hands, write_hands, HandsReplay: two hands), `takes` (split_takes: a clock that restarts),
+`csv_table` (CsvColumns, read_columns, load_csv_columns: CSV tables), `csv_import` (import_csv,
 import_csv_logs), `angle_map`
 (AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles); the joint
 recordings' importers: `lzstring` (the LZString base64 decoder), `handedness_check`
@@ -104,6 +138,7 @@ from .csv_table import CsvColumns, load_csv_columns
 from .format import FORMAT as FORMAT
 from .format import KINDS as KINDS
 from .format import (
+    HANDS,
     MAGIC,
     MAX_ANGLE,
     MAX_HEADER_BYTES,
@@ -121,6 +156,7 @@ from .format import (
 )
 from .format import POSE_FIELDS as POSE_FIELDS
 from .format import POSE_VALUES as POSE_VALUES
+from .hands import HandsReplay, read_hands, write_hands
 from .reader import read_log
 from .recorder import Recorder
 from .replay import Replay, ReplayFrame
@@ -134,6 +170,8 @@ __all__ = [
     "CsvRangeWarning",
     "FLUSH_INTERVAL",
     "GloveLog",
+    "HANDS",
+    "HandsReplay",
     "LogFormatError",
     "LogTruncatedWarning",
     "LogWarning",
@@ -155,9 +193,11 @@ __all__ = [
     "import_csv_logs",
     "load_angle_map",
     "load_csv_columns",
+    "read_hands",
     "read_log",
     "split_takes",
     "take_bounds",
     "take_name",
+    "write_hands",
     "write_log",
 ]

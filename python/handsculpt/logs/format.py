@@ -5,6 +5,7 @@ the format itself."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -13,14 +14,25 @@ MAGIC = "#handsculpt-log"
 FORMAT = "HSLOG"
 # The newest version this package reads and writes. Version 2 adds the kinds "angles" and
 # "tracker"; glove and joints lines are the same in both, so the writer marks glove and joints logs
-# version 1 (WRITE_VERSION), and a HandSculpt from before version 2 still reads them.
-VERSION = 2
-VERSIONS = (1, 2)
+# version 1 (WRITE_VERSION), and a HandSculpt from before version 2 still reads them. Version 3
+# is the two-hand log (TWO_HAND_VERSION), and only it: a log of one hand is still written as
+# version 1 or 2.
+VERSION = 3
+VERSIONS = (1, 2, 3)
+TWO_HAND_VERSION = 3
 KINDS = ("glove", "joints", "angles", "tracker")
-# The kinds each version knows, and the version the writer puts on each kind: the oldest that
-# knows it.
-VERSION_KINDS = {1: ("glove", "joints"), 2: KINDS}
+# The kinds each version knows, and the version the writer puts on each kind of one-hand log:
+# the oldest that knows it.
+VERSION_KINDS = {1: ("glove", "joints"), 2: KINDS, 3: KINDS}
 WRITE_VERSION = {"glove": 1, "joints": 1, "angles": 2, "tracker": 2}
+# The hand ids, in the order they are listed wherever both are (handsculpt.two_hands.HANDS).
+HANDS = ("left", "right")
+# The hand of one-hand data that names none (what every log before hand ids was).
+DEFAULT_HAND = "right"
+# Header fields of a two-hand log that both hands share; everything else may differ per hand
+# (in "hand_headers").
+SHARED_KEYS = ("format", "version", "kind", "sensors", "joints", "layout", "units", "clock",
+               "created", "hands", "hand_headers", "hand")
 # Joint angles per sample of an "angles" log: always the hand model's 22 (hand.SENSOR_NAMES).
 ANGLES = 22
 # Values in the optional pose group: x y z qw qx qy qz.
@@ -74,6 +86,83 @@ class LogFormatError(ValueError):
 
 
 # --------------------------------------------------------------------------------------------------
+# Hand ids
+
+
+def declared_hand(header: Any) -> str | None:
+    """The hand a one-hand log's header names, or None where it names none: its "hand", else its
+    hand_model's "handedness". ValueError naming the field where one is not "left" or "right", or
+    the two disagree. The one place that reads a log's hand (the reader, replay, info and the
+    importers' file names all ask it)."""
+    if not isinstance(header, dict):
+        return None
+    hand = header.get("hand")
+    model = header.get("hand_model")
+    handedness = model.get("handedness") if isinstance(model, dict) else None
+    for field, value in (("hand", hand), ("hand_model.handedness", handedness)):
+        if value is not None and value not in HANDS:
+            raise ValueError(f"{field}: expected 'left' or 'right', got {value!r:.60}")
+    if hand is not None and handedness is not None and hand != handedness:
+        raise ValueError(f"hand: {hand!r} but hand_model.handedness is {handedness!r}")
+    return hand if hand is not None else handedness
+
+
+def log_hand(header: Any) -> str:
+    """The hand of a one-hand log: the one its header names (declared_hand), else "right"."""
+    return declared_hand(header) or DEFAULT_HAND
+
+
+def check_hands(hands: Any) -> tuple[str, ...]:
+    """`hands` as a tuple of hand ids: one or both of HANDS, each once, put in HANDS order;
+    ValueError naming what is wrong."""
+    if isinstance(hands, str) or not hasattr(hands, "__iter__"):
+        raise ValueError(f"hands: expected a list of 'left' and/or 'right', got {hands!r:.60}")
+    given = list(hands)
+    unknown = [h for h in given if h not in HANDS]
+    if unknown or not given or len(set(given)) != len(given):
+        problem = (f"unknown hand {unknown[0]!r:.40}" if unknown else
+                   "no hand" if not given else "a hand listed twice")
+        raise ValueError(f"hands: {problem}; expected 'left' and/or 'right', each once")
+    return tuple(h for h in HANDS if h in given)
+
+
+def writer_hands(hand: str | None, hands: Any, hand_model: dict | None,
+                 hand_headers: Mapping[str, Mapping[str, Any]] | None
+                 ) -> tuple[str | None, tuple[str, ...]]:
+    """(the one hand a LogWriter names in its header, or None; the hands its log holds) from its
+    options, each checked (ValueError naming the option): hand or hands, not both; hand_headers
+    only for two hands, keyed by them, not setting a shared field (SHARED_KEYS); no hand model
+    whose handedness is another hand. A one-hand log that names no hand holds the hand its
+    hand_model says, else right."""
+    if hand is not None and hands is not None:
+        raise ValueError("give hand= (a one-hand log) or hands= (a two-hand log), not both")
+    if hands is not None:
+        hands = check_hands(hands)
+        hand = hands[0] if len(hands) == 1 else None
+    elif hand is not None:
+        hand = check_hands([hand])[0]
+    two = hands is not None and len(hands) == 2
+    if hand_headers and not two:
+        raise ValueError("hand_headers: only a two-hand log (hands=('left', 'right')) has them")
+    for h, fields in (hand_headers or {}).items():
+        if h not in hands or not isinstance(fields, Mapping):
+            raise ValueError(f"hand_headers: expected {{hand: {{field: value}}}} for the hands "
+                             f"{hands}, got the key {h!r:.40}")
+        shared = [key for key in SHARED_KEYS if key in fields]
+        if shared:
+            raise ValueError(f"hand_headers.{h}: {shared[0]} is a field both hands share")
+    for h in hands if two else (hand,):
+        model = (hand_headers or {}).get(h, {}).get("hand_model", hand_model)
+        declared = declared_hand({"hand_model": model or {}})
+        if h is not None and declared not in (None, h):
+            where = f"hand_headers.{h}" if two else "hand"
+            raise ValueError(f"{where}: the {h} hand's hand_model.handedness is {declared!r}")
+    if not two:
+        hands = (hand or declared_hand({"hand_model": hand_model or {}}) or DEFAULT_HAND,)
+    return hand, hands
+
+
+# --------------------------------------------------------------------------------------------------
 # The log in memory
 
 
@@ -123,6 +212,12 @@ class GloveLog:
     @property
     def units(self) -> str:
         return self.header.get("units", "cm")
+
+    @property
+    def hand(self) -> str:
+        """"left" or "right": the header's "hand", else its hand model's handedness, else
+        "right" (`log_hand`)."""
+        return log_hand(self.header)
 
 
 def _set_pose_table(log: GloveLog, has_pose: np.ndarray, values: np.ndarray) -> None:

@@ -4,7 +4,6 @@ splitter and the header and sample parsers into a GloveLog, within the format's 
 from __future__ import annotations
 
 import array
-import json
 import math
 import os
 import warnings
@@ -17,22 +16,19 @@ from ..rotations import MAX_COORDINATE
 from .format import (
     _MIN_QUAT_NORM,
     ANGLES,
-    MAGIC,
     MAX_ANGLE,
     MAX_HEADER_BYTES,
-    MAX_JOINTS,
     MAX_LINE_BYTES,
-    MAX_SENSORS,
     MAX_TIME,
     POSE_FIELDS,
     POSE_VALUES,
-    VERSION_KINDS,
-    VERSIONS,
+    TWO_HAND_VERSION,
     GloveLog,
     LogFormatError,
     LogTruncatedWarning,
     _set_pose_table,
 )
+from .header import hand_header, parse_header
 
 _GZIP_MAGIC = b"\x1f\x8b"
 # Bytes read from a log file at a time (and fed to the gzip decompressor).
@@ -157,80 +153,6 @@ class _Lines:
         self.tail = held
 
 
-def _parse_header(line: bytes | None, path: Any) -> dict:
-    if line is None:
-        raise LogFormatError(path, 1, f"header: longer than {MAX_HEADER_BYTES} bytes (the "
-                             "limit for a header line)")
-    # utf-8-sig: a BOM, as some Windows editors write, is not part of the magic.
-    text = line.decode("utf-8-sig", errors="replace").rstrip("\r")
-    if not text.startswith(MAGIC + " "):
-        raise LogFormatError(path, 1, f"not a HandSculpt log: expected the header "
-                             f"{MAGIC!r} followed by JSON, got {text[:40]!r}")
-    try:
-        header = json.loads(text[len(MAGIC) + 1:])
-    except ValueError as exc:  # JSONDecodeError, and integers past Python's digit limit
-        raise LogFormatError(path, 1, f"header: invalid JSON: {exc}") from None
-    except RecursionError:
-        raise LogFormatError(path, 1, "header: invalid JSON: nested too deeply") from None
-    if not isinstance(header, dict):
-        raise LogFormatError(path, 1, "header: expected a JSON object")
-    version = header.get("version")
-    if isinstance(version, bool) or version not in VERSIONS:
-        raise LogFormatError(path, 1, f"header: version {_short_repr(version)} not supported "
-                             f"(this reader knows versions {', '.join(map(str, VERSIONS))})")
-    kind = header.get("kind")
-    kinds = VERSION_KINDS[version]
-    if kind not in kinds:
-        raise LogFormatError(path, 1, f"header: kind: expected one of {kinds} (version "
-                             f"{version}), got {_short_repr(kind)}")
-    for key, types, expected in (("units", (str, type(None)), "a string or null"),
-                                 ("layout", (str, type(None)), "a string or null"),
-                                 ("calibration", dict, "a JSON object"),
-                                 ("hand_model", dict, "a JSON object")):
-        if key in header and not isinstance(header[key], types):
-            raise LogFormatError(path, 1, f"header: {key}: expected {expected}, "
-                                 f"got {_short_repr(header[key])}")
-    if kind == "angles":
-        _check_angles_header(header, path)
-    elif kind == "tracker":
-        station = header.get("station")
-        if station is not None and (isinstance(station, bool) or not isinstance(station, int)):
-            raise LogFormatError(path, 1, f"header: station: expected an integer or null, "
-                                 f"got {_short_repr(station)}")
-    else:
-        field = "sensors" if kind == "glove" else "joints"
-        count = header.get(field)
-        most = MAX_SENSORS if kind == "glove" else MAX_JOINTS
-        if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= most:
-            raise LogFormatError(path, 1, f"header: {field}: expected a positive integer up to "
-                                 f"{most}, got {_short_repr(count)}")
-    return header
-
-
-def _check_angles_header(header: dict, path: Any) -> None:
-    """An angles log holds the hand model's 22 angles; "sensors_given", when there, lists names
-    of hand.SENSOR_NAMES."""
-    from ..hand import SENSOR_NAMES
-
-    count = header.get("sensors")
-    if count != ANGLES or isinstance(count, bool):
-        raise LogFormatError(path, 1, f"header: sensors: expected {ANGLES} for an angles log, "
-                             f"got {_short_repr(count)}")
-    given = header.get("sensors_given", list(SENSOR_NAMES))
-    if not (isinstance(given, list)
-            and all(isinstance(name, str) and name in SENSOR_NAMES for name in given)):
-        raise LogFormatError(path, 1, f"header: sensors_given: expected a list of names of "
-                             f"hand.SENSOR_NAMES, got {_short_repr(given)}")
-
-
-def _short_repr(value: Any) -> str:
-    """repr(value) cut to a readable length (a header value may be megabytes long)."""
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10 ** 40:
-        return f"a {len(str(abs(value)))}-digit number"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
 class _BadLine(Exception):
     pass
 
@@ -254,8 +176,13 @@ def _parse_pose(tokens: list[str]) -> list[float]:
     return pose
 
 
-def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
-    """Reads an HSLOG file of version 1 or 2 (plain or gzip) into a GloveLog.
+def read_log(path: str | os.PathLike, on_error: str = "raise", *,
+             hand: str | None = None) -> GloveLog:
+    """Reads an HSLOG file of version 1, 2 or 3 (plain or gzip) into a GloveLog.
+
+    hand: of a one-hand log, None or its own hand (another is a LogFormatError); of a two-hand
+    log (version 3), the hand to read, which it must hold: hand=None is a LogFormatError saying
+    to pass hand= or use `read_hands`, which reads both.
 
     A cut-off last line (no LF) or a missing gzip trailer gives a LogTruncatedWarning and the data
     before it. A malformed line raises LogFormatError (a ValueError naming the file, the line
@@ -270,6 +197,22 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
     MAX_JOINTS joints, times within ±MAX_TIME s, angles within ±MAX_ANGLE degrees, positions,
     joints and quaternion components within ±MAX_COORDINATE.
     """
+    logs = read_file(path, on_error, want=hand, stacklevel=3)
+    if None in logs:
+        log = logs[None]
+        if hand is not None and hand != log.hand:
+            raise LogFormatError(path, None, f"hand: asked for the {hand} hand; the log is of "
+                                 f"the {log.hand} hand")
+        return log
+    return logs[hand]
+
+
+def read_file(path: str | os.PathLike, on_error: str, *, want: str | None | bool = False,
+              stacklevel: int = 2) -> dict[str | None, GloveLog]:
+    """The logs of a file: {None: log} for a one-hand log, {hand: log} for each hand of a
+    two-hand log (HANDS order). want: False reads any; None refuses a two-hand log (read_log
+    without hand=); a hand refuses a two-hand log without it. stacklevel: the truncation
+    warning's, counted from here (2: the caller)."""
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error: expected 'raise' or 'skip', got {on_error!r}")
     with open(path, "rb") as handle:
@@ -284,9 +227,10 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
             else:
                 problem = f"nothing to read ({source.short})" if source.short else "empty file"
             raise LogFormatError(path, 1, problem)
-        header = _parse_header(first[1], path)
+        header = parse_header(first[1], path)
+        _check_wanted(header, path, want)
         try:
-            log, last_line = _read_samples(numbered, header, path, on_error)
+            logs, last_line = _read_samples(numbered, header, path, on_error)
         except LogFormatError as bad_line:
             if source.gzip and bad_line.line is not None:
                 # Damaged gzip data can inflate to malformed lines before zlib notices (a
@@ -304,34 +248,89 @@ def read_log(path: str | os.PathLike, on_error: str = "raise") -> GloveLog:
     if lines.tail:
         truncation.append(f"line {last_line + 1} is cut off ({lines.tail} bytes dropped)")
     if truncation:
-        log.truncated = True
+        for log in logs.values():
+            log.truncated = True
         warnings.warn(f"{path}: the log is truncated: {'; '.join(truncation)}",
-                      LogTruncatedWarning, stacklevel=2)
-    return log
+                      LogTruncatedWarning, stacklevel=stacklevel)
+    return logs
+
+
+def _check_wanted(header: dict, path: Any, want: str | None | bool) -> None:
+    """A two-hand log read for one hand holds it, and read_log names the hand to read."""
+    if header["version"] != TWO_HAND_VERSION or want is False:
+        return
+    hands = header["hands"]
+    if want is None:
+        raise LogFormatError(path, None, f"a two-hand log (hands {', '.join(hands)}): pass "
+                             "hand='left' or hand='right' to read_log, or read both with "
+                             "read_hands")
+    if want not in hands:
+        raise LogFormatError(path, None, f"hand: asked for the {want!r:.40} hand; the log holds "
+                             f"{' and '.join(hands)}")
+
+
+class _Columns:
+    """The samples of one hand as they are read, in compact arrays."""
+
+    def __init__(self):
+        self.times = array.array("d")
+        self.raws = bytearray()
+        self.values = array.array("d")       # joint coordinates, or the angles of an angles log
+        self.pose_values = array.array("d")
+        self.has_pose = bytearray()
+        self.last_time = -math.inf
+
+    def add(self, t: float, raw: bytes | None, values: list | None, pose: list | None) -> None:
+        self.last_time = t
+        self.times.append(t)
+        self.has_pose.append(pose is not None)
+        if pose is not None:
+            self.pose_values.extend(pose)
+        if raw is not None:
+            self.raws += raw
+        elif values is not None:
+            self.values.extend(values)
+
+    def log(self, header: dict, path: Any, skipped: list, width: int) -> GloveLog:
+        n = len(self.times)
+        kind = header["kind"]
+        log = GloveLog(header=header, times=_float_array(self.times), path=str(path),
+                       skipped=len(skipped), skipped_lines=list(skipped))
+        if kind == "glove":
+            log.raw = (np.frombuffer(self.raws, dtype=np.uint8) if n else
+                       np.zeros(0, np.uint8)).reshape(n, width)
+        elif kind == "joints":
+            log.joints = _float_array(self.values).reshape(n, header["joints"], 3)
+        elif kind == "angles":
+            log.angles = _float_array(self.values).reshape(n, ANGLES)
+        _set_pose_table(log, np.frombuffer(self.has_pose, dtype=bool) if n else
+                        np.zeros(0, bool), _float_array(self.pose_values))
+        return log
 
 
 def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, path: Any,
-                  on_error: str) -> tuple[GloveLog, int]:
-    """Parses the sample lines after the header into compact arrays; returns the log and the
-    number of the last complete line."""
+                  on_error: str) -> tuple[dict[str | None, GloveLog], int]:
+    """Parses the sample lines after the header into compact arrays, per hand for a two-hand
+    log; returns {None: log} (one hand) or {hand: log} (two-hand log) and the number of the
+    last complete line. Skipped lines are the file's: each hand's log lists them all."""
     kind = header["kind"]
     glove = kind == "glove"
     width = {"glove": header.get("sensors"), "joints": 3 * header.get("joints", 0),
              "angles": ANGLES, "tracker": 0}[kind]
     data_tokens = 1 if glove else width
     # Field counts a line may have: the data alone, or the data and a pose (a tracker line is
-    # only its pose).
+    # only its pose); a two-hand log's lines start with the hand.
+    tagged = header["version"] == TWO_HAND_VERSION
     counts = (1 + POSE_VALUES,) if kind == "tracker" else (1 + data_tokens,
                                                            1 + data_tokens + POSE_VALUES)
     what = {"glove": "time, sensor hex", "joints": f"time, {width} joint coordinates",
             "angles": f"time, {ANGLES} angles", "tracker": "time, x y z qw qx qy qz"}[kind]
-    times = array.array("d")
-    raws = bytearray()
-    joints = array.array("d")               # joint coordinates, or the angles of an angles log
-    pose_values = array.array("d")
-    has_pose = bytearray()
+    if tagged:
+        counts = tuple(count + 1 for count in counts)
+        what = "hand, " + what
+    hands = tuple(header["hands"]) if tagged else (None,)
+    columns = {hand: _Columns() for hand in hands}
     skipped: list[tuple[int, str]] = []
-    last_time = -math.inf
     number = 1
     for number, line in numbered:
         try:
@@ -346,9 +345,17 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
                     raise _BadLine(f"expected {counts[0]} fields ({what}), got {len(tokens)}")
                 raise _BadLine(f"expected {counts[0]} fields ({what}) or {counts[1]} (with a "
                                f"pose), got {len(tokens)}")
+            hand = tokens.pop(0) if tagged else None
+            if hand not in columns:
+                raise _BadLine(f"hand: expected {' or '.join(map(repr, hands))} (the header's "
+                               f"hands), got {hand[:40]!r}")
+            into = columns[hand]
             t = _number(tokens[0], "time", MAX_TIME)
+            last_time = into.last_time
             if t < last_time:
-                raise _BadLine(f"time: {tokens[0]} is before the previous sample's {last_time!r}")
+                raise _BadLine(f"time: {tokens[0]} is before the previous "
+                               f"{hand + ' ' if tagged else ''}sample's {last_time!r}")
+            raw = coords = None
             if glove:
                 digits = tokens[1]
                 if len(digits) != 2 * width:
@@ -370,33 +377,16 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
         except _BadLine as exc:
             reason = str(exc)
         else:
-            last_time = t
-            times.append(t)
-            has_pose.append(pose is not None)
-            if pose is not None:
-                pose_values.extend(pose)
-            if glove:
-                raws += raw
-            else:
-                joints.extend(coords)
+            into.add(t, raw, coords, pose)
             continue
         if on_error == "raise":
             raise LogFormatError(path, number, reason)
         skipped.append((number, reason))
 
-    n = len(times)
-    log = GloveLog(header=header, times=_float_array(times), path=str(path),
-                   skipped=len(skipped), skipped_lines=skipped)
-    if glove:
-        log.raw = (np.frombuffer(raws, dtype=np.uint8) if n else np.zeros(0, np.uint8)).reshape(
-            n, width)
-    elif kind == "joints":
-        log.joints = _float_array(joints).reshape(n, header["joints"], 3)
-    elif kind == "angles":
-        log.angles = _float_array(joints).reshape(n, ANGLES)
-    _set_pose_table(log, np.frombuffer(has_pose, dtype=bool) if n else np.zeros(0, bool),
-                    _float_array(pose_values))
-    return log, number
+    if not tagged:
+        return {None: columns[None].log(header, path, skipped, width)}, number
+    return {hand: columns[hand].log(hand_header(header, hand), path, skipped, width)
+            for hand in hands}, number
 
 
 def _sensor_name(index: int) -> str:

@@ -231,13 +231,19 @@ class Replay:
 
     def hand(self, model=None, calibration=None):
         """The hand model and calibration for this log: the given ones, else the header's, else
-        the defaults (an average right hand, the default calibration for its sensor count)."""
+        the defaults (an average hand of the log's hand, `GloveLog.hand`: a header's hand model
+        without a handedness is of that hand; the default calibration for its sensor count)."""
         from ..hand import Calibration, HandModel
 
         header = self.log.header
         if model is None:
-            model = self._from_header("hand_model", HandModel.from_dict) \
-                if header.get("hand_model") else HandModel()
+            try:
+                side = self.log.hand
+            except ValueError as exc:
+                raise LogFormatError(self.log.path or "log", None, f"header: {exc}") from None
+            model = self._from_header(
+                "hand_model", lambda fields: HandModel.from_dict({"handedness": side, **fields})) \
+                if header.get("hand_model") else HandModel(handedness=side)
         if calibration is None and self.log.kind == "glove":
             calibration = self._from_header("calibration", Calibration.from_dict) \
                 if header.get("calibration") else Calibration.default(self.log.sensors)

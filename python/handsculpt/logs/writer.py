@@ -28,8 +28,11 @@ from .format import (
     MAX_JOINTS,
     MAX_SENSORS,
     MAX_TIME,
+    DEFAULT_HAND,
+    TWO_HAND_VERSION,
     WRITE_VERSION,
     GloveLog,
+    writer_hands,
 )
 
 # The writer flushes to the operating system at least this often (seconds), so a killed process
@@ -40,7 +43,7 @@ FLUSH_BYTES = 1 << 20
 # Header keys the writer fills itself; `extra` may not override them.
 _RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "layout", "units",
                   "rate_hz", "clock", "created", "calibration", "hand_model", "sensors_given",
-                  "station")
+                  "station", "hand", "hands", "hand_headers")
 # The method that appends a sample to a log of each kind (named in the error for the wrong one).
 _WRITE_METHOD = {"glove": "write", "joints": "write_joints", "angles": "write_angles",
                  "tracker": "write_pose"}
@@ -102,7 +105,18 @@ class LogWriter:
     "tracker" takes `write_pose(time, position, orientation)` (`station`: the tracker's station
     number, or None). `write_sample(sample, tracker=None)` takes a glove, joints or tracker sample.
     The header's version is the oldest that knows the kind (format.WRITE_VERSION): 1 for glove and
-    joints logs, 2 for angles and tracker logs. Lines are kept in memory and written whole at each flush, which happens once the oldest
+    joints logs, 2 for angles and tracker logs.
+
+    Hands: `hand` ("left" or "right") names the hand of a one-hand log in its header (None: the
+    header names none, as before hand ids, and the log reads as the hand its hand_model says,
+    else right). `hands=("left", "right")` makes a two-hand log (version 3, whatever the kind):
+    each write method then takes `hand=` (write_sample: the sample's `.hand`, else right), each
+    hand's times must not decrease, and `hand_headers` {hand: {field: value}} holds the header
+    fields of one hand that the other does not share (its hand_model, calibration, station, ...;
+    not the shared kind, sensors, joints, layout, units or clock). `hands` naming one hand is
+    `hand=` that hand.
+
+    Lines are kept in memory and written whole at each flush, which happens once the oldest
     unwritten line is `flush_interval` seconds old (checked by each write and by a background
     thread that wakes four times per interval, so pauses in writing do not hold data back): data
     reaches the operating system within 1.25 x flush_interval (0.625 s by default). close() fsyncs.
@@ -115,13 +129,20 @@ class LogWriter:
                  hand_model: dict | None = None, clock: str = "monotonic",
                  extra: Mapping[str, Any] | None = None, overwrite: bool = False,
                  flush_interval: float = FLUSH_INTERVAL, compresslevel: int = 6,
-                 sensors_given: Sequence[str] | None = None, station: int | None = None):
+                 sensors_given: Sequence[str] | None = None, station: int | None = None,
+                 hand: str | None = None, hands: Sequence[str] | None = None,
+                 hand_headers: Mapping[str, Mapping[str, Any]] | None = None):
         if kind not in KINDS:
             raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
+        hand, hands = writer_hands(hand, hands, hand_model, hand_headers)
         if not flush_interval > 0:
             raise ValueError(f"flush_interval: expected seconds > 0, got {flush_interval}")
-        header: dict[str, Any] = {"format": FORMAT, "version": WRITE_VERSION[kind], "kind": kind,
-                                  "device": device}
+        header: dict[str, Any] = {"format": FORMAT, "version": WRITE_VERSION[kind], "kind": kind}
+        if len(hands) == 2:
+            header.update(version=TWO_HAND_VERSION, hands=list(hands))
+        elif hand is not None:
+            header["hand"] = hand
+        header["device"] = device
         if kind == "glove":
             if not 1 <= int(sensors) <= MAX_SENSORS:
                 raise ValueError(f"sensors: expected 1..{MAX_SENSORS}, got {sensors}")
@@ -146,18 +167,22 @@ class LogWriter:
             if key in _RESERVED_KEYS:
                 raise ValueError(f"extra: key {key!r} is a header field the writer sets")
             header[key] = value
+        if hand_headers:
+            header["hand_headers"] = {h: dict(hand_headers[h]) for h in hands if h in hand_headers}
         for key, value in header.items():
             try:
                 json.dumps(value, allow_nan=False)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"header field {key!r} is not plain JSON: {exc}") from None
         self.header = header
+        self.hands = hands
+        self.hand = hand if len(hands) == 1 else None
         self.kind = kind
         self.units = units
         self.path = Path(path)
         self.flush_interval = float(flush_interval)
         self.samples_written = 0
-        self._last_time = -math.inf
+        self._last_time = dict.fromkeys(hands, -math.inf)
         self._pending: list[str] = []
         self._pending_bytes = 0
         self._pending_since = math.inf    # host time of the oldest line not yet flushed
@@ -191,15 +216,32 @@ class LogWriter:
 
     # --- writing --------------------------------------------------------------------------------
 
-    def _check_time(self, t: float) -> float:
+    def _tag(self, hand: str | None) -> tuple[str, str]:
+        """(the hand a sample is of, the prefix of its line: the hand and a space in a two-hand
+        log, else nothing); ValueError for a hand the log does not hold."""
+        if len(self.hands) == 1:
+            if hand is not None and hand != self.hands[0]:
+                raise ValueError(f"hand: this log is of the {self.hands[0]} hand, got {hand!r}")
+            return self.hands[0], ""
+        if hand not in self.hands:
+            raise ValueError(f"hand: this two-hand log holds {' and '.join(self.hands)}; give "
+                             f"hand='left' or hand='right', got {hand!r}")
+        return hand, hand + " "
+
+    def _check_time(self, t: float, hand: str | None = None) -> tuple[float, str, str]:
+        """(t as a float, the sample's hand, its line prefix): t finite, within ±MAX_TIME and
+        not before the hand's previous sample."""
+        hand, prefix = self._tag(hand)
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"time: expected finite seconds, got {t}")
         if abs(t) > MAX_TIME:
             raise ValueError(f"time: {t!r} s is beyond ±{MAX_TIME:g} s, the limit the reader takes")
-        if t < self._last_time:
-            raise ValueError(f"time: {t!r} is before the previous sample's {self._last_time!r}")
-        return t
+        last = self._last_time[hand]
+        if t < last:
+            whose = f"{hand} " if prefix else ""
+            raise ValueError(f"time: {t!r} is before the previous {whose}sample's {last!r}")
+        return t, hand, prefix
 
     def _expect_kind(self, kind: str) -> None:
         if self.kind != kind:
@@ -207,7 +249,8 @@ class LogWriter:
             raise ValueError(f"{_WRITE_METHOD[kind]}: this is {article} {self.kind} log; use "
                              f"{_WRITE_METHOD[self.kind]}")
 
-    def write(self, time: float, raw: Any, position: Any = None, orientation: Any = None) -> None:
+    def write(self, time: float, raw: Any, position: Any = None, orientation: Any = None, *,
+              hand: str | None = None) -> None:
         """Appends one glove sample: raw (sensors,) values 0..255, optional tracker pose."""
         self._expect_kind("glove")
         values = np.asarray(raw)
@@ -220,9 +263,9 @@ class LogWriter:
             values = values.astype(np.uint8)
         pose = _check_pose(position, orientation)
         with self._lock:
-            t = self._check_time(time)
-            line = f"{t!r} {values.tobytes().hex()}"
-            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+            t, hand, prefix = self._check_time(time, hand)
+            line = f"{prefix}{t!r} {values.tobytes().hex()}"
+            self._append(t, hand, line if pose is None else f"{line} {_fmt(pose)}")
 
     @staticmethod
     def _finite(values: Any, name: str, shape: tuple, finite: str, limit: float,
@@ -240,48 +283,54 @@ class LogWriter:
         return array
 
     def _write_numbers(self, time: float, numbers: list, position: Any,
-                       orientation: Any) -> None:
+                       orientation: Any, hand: str | None) -> None:
         pose = _check_pose(position, orientation)
         with self._lock:
-            t = self._check_time(time)
-            line = f"{t!r} {_fmt(numbers)}"
-            self._append(t, line if pose is None else f"{line} {_fmt(pose)}")
+            t, hand, prefix = self._check_time(time, hand)
+            line = f"{prefix}{t!r} {_fmt(numbers)}"
+            self._append(t, hand, line if pose is None else f"{line} {_fmt(pose)}")
 
     def write_joints(self, time: float, joints: Any, position: Any = None,
-                     orientation: Any = None) -> None:
+                     orientation: Any = None, *, hand: str | None = None) -> None:
         """Appends one joints sample: joints (k, 3), optional wrist pose."""
         self._expect_kind("joints")
         pts = self._finite(joints, "joints", (self.joints, 3), "finite values", MAX_COORDINATE,
                            "")
-        self._write_numbers(time, pts.ravel().tolist(), position, orientation)
+        self._write_numbers(time, pts.ravel().tolist(), position, orientation, hand)
 
     def write_angles(self, time: float, angles: Any, position: Any = None,
-                     orientation: Any = None) -> None:
+                     orientation: Any = None, *, hand: str | None = None) -> None:
         """Appends one angles sample: the 22 joint angles in degrees (hand.SENSOR_NAMES order),
         optional wrist pose."""
         self._expect_kind("angles")
         values = self._finite(angles, "angles", (ANGLES,), "finite degrees", MAX_ANGLE,
                               " degrees")
-        self._write_numbers(time, values.tolist(), position, orientation)
+        self._write_numbers(time, values.tolist(), position, orientation, hand)
 
-    def write_pose(self, time: float, position: Any, orientation: Any) -> None:
+    def write_pose(self, time: float, position: Any, orientation: Any, *,
+                   hand: str | None = None) -> None:
         """Appends one tracker sample: position (3,) in `units` and orientation (w, x, y, z)."""
         self._expect_kind("tracker")
         if position is None or orientation is None:
             raise ValueError("write_pose: a tracker sample needs both position and orientation")
         pose = _check_pose(position, orientation)
         with self._lock:
-            t = self._check_time(time)
-            self._append(t, f"{t!r} {_fmt(pose)}")
+            t, hand, prefix = self._check_time(time, hand)
+            self._append(t, hand, f"{prefix}{t!r} {_fmt(pose)}")
 
     def write_sample(self, sample: GloveSample | JointsSample | TrackerSample,
-                     tracker: TrackerSample | None = None) -> None:
+                     tracker: TrackerSample | None = None, *, hand: str | None = None) -> None:
         """Appends a live source's sample, with the pose of `tracker` (converted to `units`). A
-        TrackerSample alone goes to a tracker log, its position converted to `units`."""
+        TrackerSample alone goes to a tracker log, its position converted to `units`. The hand:
+        `hand`, else the sample's `.hand`; in a two-hand log a sample that names none is the
+        right hand's (one-hand data without an id is right)."""
+        hand = hand or getattr(sample, "hand", None)
+        if hand is None and len(self.hands) == 2:
+            hand = DEFAULT_HAND
         if isinstance(sample, TrackerSample):
             factor = _unit_factor(sample.units, self.units)
             self.write_pose(sample.time, np.asarray(sample.position, np.float64) * factor,
-                            sample.orientation)
+                            sample.orientation, hand=hand)
             return
         position = orientation = None
         if tracker is not None:
@@ -289,14 +338,14 @@ class LogWriter:
                 tracker.units, self.units)
             orientation = tracker.orientation
         if isinstance(sample, GloveSample):
-            self.write(sample.time, sample.raw, position, orientation)
+            self.write(sample.time, sample.raw, position, orientation, hand=hand)
         elif isinstance(sample, JointsSample):
-            self.write_joints(sample.time, sample.joints, position, orientation)
+            self.write_joints(sample.time, sample.joints, position, orientation, hand=hand)
         else:
             raise TypeError(f"write_sample: expected GloveSample, JointsSample or TrackerSample, "
                             f"got {type(sample).__name__}")
 
-    def _append(self, t: float, line: str) -> None:
+    def _append(self, t: float, hand: str, line: str) -> None:
         if self.closed:
             raise ValueError(f"{self.path}: the log is closed")
         now = time.monotonic()
@@ -304,7 +353,7 @@ class LogWriter:
             self._pending_since = now
         self._pending.append(line + "\n")
         self._pending_bytes += len(line) + 1
-        self._last_time = t
+        self._last_time[hand] = t
         self.samples_written += 1
         if self._pending_bytes >= FLUSH_BYTES or now - self._pending_since >= self.flush_interval:
             self._flush_locked()
@@ -392,7 +441,7 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
     options: dict[str, Any] = dict(
         kind=kind, device=own["device"], units=own["units"] or "cm", rate_hz=own["rate_hz"],
         clock=own["clock"] or "monotonic", calibration=own["calibration"],
-        hand_model=own["hand_model"], extra=header, overwrite=overwrite)
+        hand_model=own["hand_model"], extra=header, overwrite=overwrite, hand=own["hand"])
     if kind == "glove":
         options["sensors"] = log.raw.shape[1]
     elif kind == "joints":
