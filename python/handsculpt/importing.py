@@ -8,6 +8,15 @@ chooses the importer, names the files and writes them. Names: the input's stem, 
 ``.left``/``.right`` (or ``.station2``) when one file holds several hands (stations), then
 ``.takeK`` when its clock restarts (`logs.takes.take_name`), then ``.hslog.gz``.
 
+With ``--both`` the hands become one two-hand log (HSLOG version 3) per take instead of a log per
+hand: the left and the right log of each take, from one file that holds both hands (Leap,
+MediaPipe, WebXR frames of both hands) or from several files of one hand each (the shared WebXR
+poses, poses-left.json and poses-right.json), are paired (`pair_hands`). A two-hand log is named
+after its input's stem, or the part the inputs' stems begin with (``poses-left`` and
+``poses-right``: ``poses``), then ``.takeK``; a take that only one hand has stays a one-hand log
+named as without ``--both`` but always with its hand; tracker logs are never paired. Two logs of
+one hand in one take are refused, naming both files.
+
 Nothing is written for a file that fails to import, and nothing is overwritten unless
 ``--overwrite`` is given; two inputs that would write the same name are refused before anything
 is written.
@@ -25,8 +34,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FORMATS", "ImportedLog", "add_arguments", "import_file", "output_names",
-           "run_from_args"]
+__all__ = ["FORMATS", "ImportedHands", "ImportedLog", "add_arguments", "import_file",
+           "output_names", "pair_hands", "run_from_args"]
 
 # FORMAT -> (module, function, help). Imported on use, so one importer's dependencies never
 # slow or break the others.
@@ -55,6 +64,16 @@ class ImportedLog:
     name: str
 
 
+@dataclasses.dataclass
+class ImportedHands:
+    """One two-hand log an import with --both produced, the name it is written under, and the
+    files its hands came from."""
+
+    logs: dict        # {hand: GloveLog}, left first
+    name: str
+    sources: tuple = ()
+
+
 def importer(fmt: str) -> Callable[..., list]:
     """The import function of a format."""
     try:
@@ -78,9 +97,11 @@ def _stem(path: str | os.PathLike) -> str:
 def _part(log: Any) -> str:
     """What tells one hand (or tracker station) of a file from another: 'left', 'right',
     'station2', or '' when the log says neither."""
+    from .logs.format import declared_hand
+
     if "station" in log.header and log.kind == "tracker":
         return f"station{log.header['station']}"
-    return (log.header.get("hand_model") or {}).get("handedness", "")
+    return declared_hand(log.header) or ""
 
 
 def output_names(path: str | os.PathLike, logs: Sequence[Any]) -> list[str]:
@@ -98,6 +119,54 @@ def output_names(path: str | os.PathLike, logs: Sequence[Any]) -> list[str]:
     if len(set(names)) != len(names):
         raise ValueError(f"{path}: its logs would share file names {names}")
     return names
+
+
+def _common_stem(paths: Sequence[str]) -> str:
+    """The stem of one input; of several, the part their stems begin with (``poses-left``,
+    ``poses-right``: ``poses``), without a trailing '-', '_' or '.'; where they share none, the
+    stems joined by '+'."""
+    stems = list(dict.fromkeys(_stem(path) for path in paths))
+    common = os.path.commonprefix(stems).rstrip("-_. ")
+    return common or "+".join(stems)
+
+
+def pair_hands(imported: Sequence[tuple[str, Sequence[ImportedLog]]]
+               ) -> list[ImportedLog | ImportedHands]:
+    """--both: the logs of one or several inputs [(path, its logs)] as two-hand logs, one per
+    take where both hands have it (see the module docstring); the rest as they were, a one-hand
+    log's name with its hand. ValueError naming both files where one take has two logs of one
+    hand."""
+    from .logs.takes import take_name
+
+    takes: dict[int, dict[str, tuple[str, Any]]] = {}
+    most: dict[int, int] = {}
+    out: list[ImportedLog | ImportedHands] = []
+    for path, items in imported:
+        for item in items:
+            log = item.log
+            if log.kind == "tracker":
+                out.append(item)
+                continue
+            take = int(log.header.get("take", 1))
+            hands = takes.setdefault(take, {})
+            if log.hand in hands:
+                first = hands[log.hand][0]
+                where = f"{path} holds two" if first == path else f"{first} and {path} both hold a"
+                raise ValueError(f"--both: {where} {log.hand} hand{'s' if first == path else ''} "
+                                 f"for take {take}")
+            hands[log.hand] = (path, log)
+            most[take] = max(most.get(take, 1), int(log.header.get("takes", 1)))
+    count = max(most.values(), default=1)
+    for take, hands in sorted(takes.items()):
+        paths = [path for path, _ in hands.values()]
+        if len(hands) == 2:
+            name = take_name(_common_stem(paths), take, count)
+            out.append(ImportedHands({hand: hands[hand][1] for hand in ("left", "right")},
+                                     name, tuple(dict.fromkeys(paths))))
+        else:
+            (hand, (path, log)), = hands.items()
+            out.append(ImportedLog(log, take_name(f"{_stem(path)}.{hand}", take, count)))
+    return out
 
 
 def import_file(fmt: str, path: str | os.PathLike, **options) -> list[ImportedLog]:
@@ -163,10 +232,14 @@ def _rate(text: str) -> float:
 
 
 def _describe(log: Any) -> str:
+    from .logs.format import declared_hand
+
+    if isinstance(log, dict):
+        return "two hands: " + "; ".join(f"{hand}: {_describe(one)}" for hand, one in log.items())
     n = len(log)
     span = float(log.times[-1] - log.times[0]) if n else 0.0
     bits = [f"{n} samples", f"{span:.3f} s", log.kind]
-    hand = (log.header.get("hand_model") or {}).get("handedness")
+    hand = declared_hand(log.header)
     if hand and log.kind != "tracker":
         bits.append(f"{hand} hand ({log.header.get('handedness_source', 'default')})")
     if log.header.get("takes", 1) > 1:
@@ -189,6 +262,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-split", action="store_true",
                         help="refuse a clock that restarts instead of splitting it into takes")
     parser.add_argument("--overwrite", action="store_true", help="replace existing logs")
+    parser.add_argument("--both", action="store_true",
+                        help="write one two-hand log per take (HSLOG version 3) from the left and "
+                             "right hands of the files, instead of one log per hand")
     group = parser.add_argument_group("format options")
     group.add_argument("--units", choices=("mm", "cm", "m", "in"),
                        help="webxr/openxr: the joints' units, mm or m (default mm); "
@@ -217,7 +293,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_from_args(args: argparse.Namespace) -> int:
     """Imports every file; returns 0 when all imported, 1 when any failed (the others are
     still written)."""
-    from .logs import LogFormatError, write_log
+    from .logs import LogFormatError, write_hands, write_log
 
     out = Path(args.out)
     try:
@@ -239,14 +315,22 @@ def run_from_args(args: argparse.Namespace) -> int:
                 continue
         for w in caught:
             print(f"warning: {w.message}", file=sys.stderr)
-        for item in imported:
-            target = out / item.name
-            if target in planned:
-                print(f"handsculpt import: {path} and {planned[target]} would both write "
-                      f"{target}", file=sys.stderr)
-                return 1
-            planned[target] = str(path)
         results.append((str(path), imported))
+    outputs = [(path, item) for path, items in results for item in items]
+    if args.both:
+        try:
+            outputs = [(" and ".join(getattr(item, "sources", ())) or "", item)
+                       for item in pair_hands(results)]
+        except ValueError as exc:
+            print(f"handsculpt import: {exc}", file=sys.stderr)
+            return 1
+    for path, item in outputs:
+        target = out / item.name
+        if target in planned:
+            print(f"handsculpt import: {path or 'an input'} and {planned[target]} would both "
+                  f"write {target}", file=sys.stderr)
+            return 1
+        planned[target] = str(path)
     if results:
         out.mkdir(parents=True, exist_ok=True)
     if not args.overwrite:
@@ -255,9 +339,12 @@ def run_from_args(args: argparse.Namespace) -> int:
             print(f"handsculpt import: would overwrite {', '.join(existing)} "
                   "(give --overwrite)", file=sys.stderr)
             return 1
-    for path, imported in results:
-        for item in imported:
-            target = out / item.name
+    for _, item in outputs:
+        target = out / item.name
+        if isinstance(item, ImportedHands):
+            write_hands(item.logs, target, overwrite=True)
+            print(f"wrote {target}: {_describe(item.logs)}")
+        else:
             write_log(item.log, target, overwrite=True)
             print(f"wrote {target}: {_describe(item.log)}")
     return 1 if failed else 0

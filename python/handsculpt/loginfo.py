@@ -11,6 +11,9 @@ through the flexion angles their joints make) and the hand's size as the grid se
 the length from the knuckle (grid column 1; the thumb's CMC) to the tip (column 4) along the
 chain, the median over the samples, against the range of adult hands (ADULT_RANGE).
 
+A two-hand log (HSLOG version 3) is described per hand, each as a one-hand log of that hand
+(samples, duration, rate, takes, ranges, hand size), under the file's name and its hands.
+
 `describe(log)` is the testable core: a plain dict (JSON as it is); `format_description` turns it
 into the text the command prints.
 """
@@ -29,7 +32,8 @@ import numpy as np
 from .hand import BONES_MM, FINGERS, FINGERTIP_TISSUE_MM, SENSOR_NAMES, SENSORS_18, UNIT_MM
 from .joint_layouts import joints_to_grid
 from .joint_ranges import RANGE_MARGIN_DEG, check_ranges
-from .logs import GloveLog, LogFormatError, Replay, read_log
+from .logs import GloveLog, LogFormatError, Replay, read_hands
+from .logs.format import TWO_HAND_VERSION, declared_hand
 from .logs.takes import take_bounds
 
 __all__ = ["ADULT_RANGE", "ADULT_SCALE", "add_arguments", "describe", "format_description",
@@ -100,8 +104,7 @@ def _rates(times: np.ndarray, bounds: list[tuple[int, int]]) -> tuple[float, flo
 
 
 def _handedness(header: dict) -> dict:
-    model = header.get("hand_model")
-    hand = model.get("handedness") if isinstance(model, dict) else None
+    hand = declared_hand(header)
     source = header.get("handedness_source")
     if hand is None:
         return {"hand": "right", "source": "default"}
@@ -197,9 +200,15 @@ def _measure(log: GloveLog, given: list[str] | None):
 def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
     """What `handsculpt info` reports of one log (a GloveLog, or a path read whole), as a plain
     dict; see the module docstring. ValueError (LogFormatError for the header) naming the file
-    where its units, layout, hand model or calibration cannot be used."""
+    where its units, layout, hand model or calibration cannot be used. A two-hand log read from
+    its path is {"file", "hands", "per_hand": {hand: what a one-hand log of it reports},
+    "skipped_lines", "truncated"} (`describe_hands`)."""
     if not isinstance(log, GloveLog):
-        log = read_log(log)
+        logs = read_hands(log)
+        first = next(iter(logs.values()))
+        if first.header.get("version") == TWO_HAND_VERSION:
+            return describe_hands(logs)
+        log = first
     header, n = log.header, len(log)
     fields, notes = _checked_header(header)
     given = _sensors_given(log, fields["sensors_given"])
@@ -230,6 +239,16 @@ def describe(log: GloveLog | str | os.PathLike) -> dict[str, Any]:
     return out
 
 
+def describe_hands(logs: dict[str, GloveLog]) -> dict[str, Any]:
+    """What `handsculpt info` reports of a two-hand log's hands {hand: GloveLog}: each hand as
+    describe() reports a one-hand log, under the file's name, its hands and its damage (the
+    file's, which every hand's log carries)."""
+    first = next(iter(logs.values()))
+    return {"file": first.path, "hands": list(logs),
+            "per_hand": {hand: describe(log) for hand, log in logs.items()},
+            "skipped_lines": first.skipped, "truncated": first.truncated}
+
+
 def _hand_size(lengths: np.ndarray) -> dict[str, Any]:
     """Median knuckle-to-tip length per finger (mm) of lengths (n, 5), each against its adult
     range, and the median ratio to the hand model's average adult (a HandModel.size that
@@ -253,7 +272,18 @@ def _number(value: float | None, unit: str, digits: int = 4) -> str:
 
 
 def format_description(info: dict[str, Any]) -> str:
-    """The text `handsculpt info` prints for describe()'s dict."""
+    """The text `handsculpt info` prints for describe()'s dict: for a two-hand log, the file and
+    its hands, then each hand's description indented under it."""
+    if "per_hand" in info:
+        name = info["file"] or "(log in memory)"
+        lines = [f"{name}: a two-hand log ({', '.join(info['hands'])})"]
+        for hand, one in info["per_hand"].items():
+            lines.append(f"  {hand} hand")
+            lines += ["  " + line for line in format_description(one).split("\n")[1:]
+                      if not line.startswith("  damage")]      # the file's, said once below
+        if info["skipped_lines"] or info["truncated"]:
+            lines.append(_damage(info))
+        return "\n".join(lines)
     kind = info["kind"] + (f" ({info['layout']})" if info["layout"] else "")
     lines = [info["file"] or "(log in memory)",
              f"  kind       {kind}, units {info['units']}, device {info['device'] or 'unknown'}"]
@@ -301,9 +331,13 @@ def format_description(info: dict[str, Any]) -> str:
     for note in info["notes"]:
         lines.append(f"  note       {note}")
     if info["skipped_lines"] or info["truncated"]:
-        lines.append(f"  damage     {info['skipped_lines']} malformed line(s) skipped"
-                     + ("; the file is cut off" if info["truncated"] else ""))
+        lines.append(_damage(info))
     return "\n".join(lines)
+
+
+def _damage(info: dict[str, Any]) -> str:
+    return (f"  damage     {info['skipped_lines']} malformed line(s) skipped"
+            + ("; the file is cut off" if info["truncated"] else ""))
 
 
 def _plain(value: Any) -> Any:

@@ -64,7 +64,8 @@ def import_angles(path: str | os.PathLike, map: AngleMap | str | os.PathLike | N
                              f"beyond ±{MAX_ANGLE:g}, the limit for an angle (units wrong?)")
     given = angle_map.given
     header = {"format": FORMAT, "version": WRITE_VERSION["angles"], "kind": "angles",
-              "device": angle_map.device or "csv", "sensors": ANGLES, "sensors_given": given,
+              "hand": side, "device": angle_map.device or "csv", "sensors": ANGLES,
+              "sensors_given": given,
               "units": angle_map.position_units, "rate_hz": median_rate(table.times),
               "clock": "recording", "calibration": {}, "hand_model": {"handedness": side},
               "source": {"format": "angles", "file": Path(path).name},

@@ -167,6 +167,7 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
         if table.sensors != sensors:
             raise ValueError(f"calibration: has {table.sensors} sensors, the map {sensors}")
         angles[:, [SENSOR_NAMES.index(name) for name in given]] = table.angles(log.raw)
-    log.header.update(clock="recording", source={"format": "csv", "file": Path(path).name},
+    log.header.update(hand=side, clock="recording",
+                      source={"format": "csv", "file": Path(path).name},
                       handedness_source=side_source, wrist=ANGLES_WRIST, sensors_given=given)
     return finish_takes(log, path, lines, split, angles, given)

@@ -315,7 +315,8 @@ def _station_log(path, raw, data, starts, lengths, complete, mine, times_all, st
                                                                 return_counts=True))}
     hand = options["hand"]
     header = {
-        "format": FORMAT, "version": TRACKER_VERSION, "kind": "tracker", "device": DEVICE,
+        "format": FORMAT, "version": TRACKER_VERSION, "kind": "tracker", "hand": hand or "right",
+        "device": DEVICE,
         "station": station, "units": options["units"], "rate_hz": options["rate_hz"],
         "clock": "assumed", "calibration": {}, "hand_model": {"handedness": hand or "right"},
         "handedness_source": "declared" if hand else "default", "wrist": WRIST,

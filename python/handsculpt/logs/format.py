@@ -20,6 +20,8 @@ FORMAT = "HSLOG"
 VERSION = 3
 VERSIONS = (1, 2, 3)
 TWO_HAND_VERSION = 3
+# The newest version of a one-hand log.
+ONE_HAND_VERSION = 2
 KINDS = ("glove", "joints", "angles", "tracker")
 # The kinds each version knows, and the version the writer puts on each kind of one-hand log:
 # the oldest that knows it.

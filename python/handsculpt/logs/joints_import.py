@@ -17,14 +17,12 @@ import numpy as np
 
 from ..joint_layouts import check_layout, joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .format import FORMAT, MAX_TIME, VERSION, GloveLog, LogFormatError
+from .format import FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError
 from .handedness_check import check_handedness, geometry_handedness
 from .takes import split_takes
 
 __all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
            "order_logs"]
-
-HANDS = ("left", "right")
 
 
 def check_hand(hand: str | None) -> str | None:
@@ -131,7 +129,8 @@ def hand_logs(path, *, fmt: str, device: str, layout: str, times, joints, frames
         check_handedness(path, grids, handedness, frames, source=source,
                          device_palm_normal=device_palm_normal, numbered=numbered,
                          stacklevel=4)
-    header = {"format": FORMAT, "version": VERSION, "kind": "joints", "device": device,
+    header = {"format": FORMAT, "version": ONE_HAND_VERSION, "kind": "joints", "hand": handedness,
+              "device": device,
               "joints": joints.shape[1], "layout": layout, "units": "mm",
               "rate_hz": _median_rate(times), "clock": "recording", "calibration": {},
               "hand_model": {"handedness": handedness},
