@@ -55,9 +55,22 @@ def _tracker_log() -> bytes:
     return _v2_log("tracker", '"station":2', "0.0 1 2 3 1 0 0 0\n0.02 1.5 2 3 0.7071 0.7071 0 0\n")
 
 
+def _two_hand_log() -> bytes:
+    """A version 3 log of both hands: per-hand fields, the hands' lines interleaved."""
+    header = ('#handsculpt-log {"format":"HSLOG","version":3,"kind":"glove","hands":["left",'
+              '"right"],"device":"seed","sensors":3,"units":"cm","rate_hz":100.0,"clock":'
+              '"monotonic","created":"2025-01-01T00:00:00Z","calibration":{},"hand_model":{},'
+              '"hand_headers":{"left":{"hand_model":{"handedness":"left"}},"right":{"station":'
+              '2}}}\n')
+    return (header + "left 0.0 0a80ff\nright 0.0 0b81fe 1.5 -2.0 3.25 1.0 0.0 0.0 0.0\n"
+            "# a comment\nright 0.01 0c82fd\nleft 0.005 0d83fc 0 0 0 0.7071 0.7071 0.0 0.0\n"
+            ).encode()
+
+
 def _log_seeds() -> dict[str, bytes]:
     glove = _glove_log()
     return {
+        "seed-two-hands-v3.hslog": _two_hand_log(),
         "seed-glove.hslog": glove,
         "seed-joints.hslog": _joints_log(),
         "seed-crlf-bom.hslog": b"\xef\xbb\xbf" + glove.replace(b"\n", b"\r\n"),
@@ -83,6 +96,7 @@ def _log_gz_seeds() -> dict[str, bytes]:
         "seed-two-members.hslog.gz": _gzip(glove[:120]) + _gzip(glove[120:]),
         "seed-no-trailer.hslog.gz": whole[:-8],
         "seed-joints-text.hslog": joints,  # compressed by the target
+        "seed-two-hands-v3.hslog.gz": _gzip(_two_hand_log()),
     }
 
 

@@ -53,20 +53,30 @@ _BYTEWISE_MAX = 128
 
 
 def _read_log_both_modes(path: Path) -> None:
+    """read_hands in both modes (any log, one hand or two): each hand's log keeps the GloveLog
+    contract and is of the hand it is filed under, in HANDS order; read_log gives the same."""
     for mode in ("raise", "skip"):
         try:
-            log = logs.read_log(path, on_error=mode)
+            hands = logs.read_hands(path, on_error=mode)
         except logs.LogFormatError:
             continue
-        check_log(log, f"read_log(on_error={mode!r})")
-        if mode == "skip":
-            continue
-        check(log.skipped == 0, "read_log(on_error='raise') skipped lines")
+        check(bool(hands) and list(hands) == [h for h in logs.HANDS if h in hands],
+              f"read_hands: hands {list(hands)} not one or both of {logs.HANDS} in that order")
+        for hand, log in hands.items():
+            what = f"read_hands(on_error={mode!r})[{hand!r}]"
+            check(log.hand == hand, f"{what}: a log of the {log.hand} hand")
+            check_log(log, what)
+            if mode == "raise":
+                check(log.skipped == 0, f"{what}: skipped lines with on_error='raise'")
+        if len(hands) == 1 and log.header.get("version") != 3:
+            again = logs.read_log(path, on_error=mode)
+            check(again.times.tobytes() == log.times.tobytes(),
+                  "read_log and read_hands read different times")
 
 
 @warnings_policy
 def fuzz_log(data: bytes) -> None:
-    """read_log on the bytes as a plain log file."""
+    """read_hands (and read_log) on the bytes as a plain log file."""
     path = scratch("input.hslog")
     path.write_bytes(data)
     _read_log_both_modes(path)
@@ -74,7 +84,7 @@ def fuzz_log(data: bytes) -> None:
 
 @warnings_policy
 def fuzz_log_gz(data: bytes) -> None:
-    """read_log on a gzip log: the bytes as they are when they start with gzip's magic (damaged
+    """read_hands on a gzip log: the bytes as they are when they start with gzip's magic (damaged
     streams, several members), else the bytes compressed (the log text through the gzip path)."""
     if not data.startswith(b"\x1f\x8b"):
         data = gzip.compress(data, mtime=0)

@@ -75,7 +75,7 @@ def test_seeds_reach_past_the_first_check():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", logs.LogWarning)
         for path in (CORPUS / "log").glob("seed-*"):
-            assert len(logs.read_log(path)) >= 1, path
+            assert all(len(log) >= 1 for log in logs.read_hands(path).values()), path
         for path in (CORPUS / "csv").glob("seed-*"):
             accepted = 0
             for spec, delimiter in targets.CSV_SPECS:
