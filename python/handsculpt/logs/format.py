@@ -10,6 +10,9 @@ from typing import Any
 
 import numpy as np
 
+# The hand ids, in the order they are listed wherever both are.
+from ..two_hands import HANDS
+
 MAGIC = "#handsculpt-log"
 FORMAT = "HSLOG"
 # The newest version this package reads and writes. Version 2 adds the kinds "angles" and
@@ -27,8 +30,6 @@ KINDS = ("glove", "joints", "angles", "tracker")
 # the oldest that knows it.
 VERSION_KINDS = {1: ("glove", "joints"), 2: KINDS, 3: KINDS}
 WRITE_VERSION = {"glove": 1, "joints": 1, "angles": 2, "tracker": 2}
-# The hand ids, in the order they are listed wherever both are (handsculpt.two_hands.HANDS).
-HANDS = ("left", "right")
 # The hand of one-hand data that names none (what every log before hand ids was).
 DEFAULT_HAND = "right"
 # Header fields of a two-hand log that both hands share; everything else may differ per hand
