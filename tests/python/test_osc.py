@@ -217,6 +217,8 @@ MALFORMED = {
     "infinity": message("/handsculpt/joints/mediapipe21", *([1.0] * 62), float("inf"),
                         types="d" * 63),
     "unknown address": message("/other/thing", 1.0),
+    "unknown hand": message("/handsculpt/Right/joints", "mediapipe21", *([1.0] * 63)),
+    "unknown hand wrist": message("/handsculpt/both/wrist", 1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0),
     "short wrist": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 1.0, 0.0, 0.0),
     "zero quaternion": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0),
     "bundle of bad": bad_bundle(),
@@ -246,6 +248,7 @@ def test_malformed_packets_are_counted_and_the_source_keeps_going(hand):
 @pytest.mark.parametrize("name, reason", [
     ("too few values", "needs 63 values"), ("unknown layout", "unknown layout 'leap22'"),
     ("unknown address", "unknown address '/other/thing'"), ("nan", "finite"),
+    ("unknown hand", "unknown hand 'Right'"), ("unknown hand wrist", "unknown hand 'both'"),
     ("garbage", "unparsable datagram"), ("zero quaternion", "zero length"),
     ("short status", "needs 4 values"), ("status detection past 1", "detection 1.5"),
     ("status negative latency", "must not be negative"), ("status hand 0.5", "hand 0.5"),

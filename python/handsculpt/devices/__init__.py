@@ -9,7 +9,7 @@ from .cyberglove import CyberGlove, CyberGloveError, list_ports
 from .fastrak import Fastrak
 from .flock import FlockOfBirds
 from .osc import OscHand, OscSender, joints_to_grid
-from .rig import HandFrame, Rig
+from .rig import HandFrame, HandPair, Rig
 from .simulated import SimulatedGlove
 
 __all__ = [
@@ -19,6 +19,7 @@ __all__ = [
     "FlockOfBirds",
     "GloveSample",
     "HandFrame",
+    "HandPair",
     "JointsSample",
     "LiveSource",
     "OscHand",

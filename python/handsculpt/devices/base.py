@@ -3,6 +3,10 @@ the latest sample without blocking, statistics, and reconnection with back-off.
 
 A driver subclasses `LiveSource` and implements `_open`, `_read` and `_close`; the base runs them
 on its own thread, so no caller ever blocks on a device. Nothing here touches Blender.
+
+Samples may name their hand (`hand`: "left" or "right"): a source that gives both hands (OSC, the
+camera) says whose each sample is, a glove says which hand it is made for. None, the default,
+means the source did not say, as every sample did before there were two hands.
 """
 
 from __future__ import annotations
@@ -17,11 +21,25 @@ import numpy as np
 
 __all__ = [
     "GloveSample",
+    "HANDS",
     "JointsSample",
     "LiveSource",
     "SourceStats",
     "TrackerSample",
+    "check_hand",
 ]
+
+# The two hand ids, in the order they are listed wherever both are (handsculpt.two_hands.HANDS,
+# repeated here because the devices sit below the core and import nothing above them).
+HANDS = ("left", "right")
+
+
+def check_hand(hand, what: str = "hand", *, optional: bool = False):
+    """`hand` if it is one of HANDS (or None where `optional`); ValueError naming `what` else."""
+    if (hand is None and optional) or hand in HANDS:
+        return hand
+    expected = " or ".join(repr(h) for h in HANDS) + (" or None" if optional else "")
+    raise ValueError(f"{what}: expected {expected}, got {hand!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +50,7 @@ class GloveSample:
     raw: np.ndarray                 # (sensors,) uint8
     status: int | None = None       # the glove's status byte, when it sends one
     ticks: int | None = None        # the glove's own timestamp (8.68048 µs ticks), when enabled
+    hand: str | None = None         # "left"/"right" where the glove says which hand it fits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +62,7 @@ class TrackerSample:
     position: np.ndarray            # (3,) float64, in `units`
     orientation: np.ndarray         # (4,) float64 unit quaternion (w, x, y, z)
     units: str = "cm"               # "cm" or "in"
+    hand: str | None = None         # "left"/"right" where the source knows whose wrist it is
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +72,7 @@ class JointsSample:
     time: float
     joints: np.ndarray              # (k, 3) float64
     layout: str                     # "mediapipe21", "openxr26", or "grid5x5"
+    hand: str | None = None         # "left"/"right" where the source says whose joints they are
 
 
 @dataclasses.dataclass

@@ -304,6 +304,13 @@ class CyberGlove(LiveSource):
         return self._info.get("right_handed")
 
     @property
+    def hand(self) -> str | None:
+        """"right" or "left" as the unit answered ?R (each GloveSample carries it); None before
+        the first connect."""
+        right = self._info.get("right_handed")
+        return None if right is None else ("right" if right else "left")
+
+    @property
     def glove_connected(self) -> bool | None:
         """Whether the glove itself is plugged into its interface unit; None before connecting."""
         return self._glove_connected
@@ -561,7 +568,7 @@ class CyberGlove(LiveSource):
                 continue
             self._set_glove(True, "glove plugged in again")
             samples.append(GloveSample(now, np.frombuffer(raw, dtype=np.uint8).copy(),
-                                       status, ticks))
+                                       status, ticks, hand=self.hand))
         if corrupt:
             self._corrupt(corrupt)
         return samples

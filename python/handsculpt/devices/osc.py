@@ -18,23 +18,35 @@ Address patterns (all arguments are OSC floats `f`; doubles `d` and integers `i`
     The wrist pose: a position and a rotation quaternion (w, x, y, z; normalised on arrival). It
     does not make a `JointsSample`; it is kept on the side channel `OscHand.wrist`
     (`latest()`, `drain()`, as `TrackerSample`s with station 0).
+``/handsculpt/<hand>/joints ...``, ``/handsculpt/<hand>/joints/<layout> ...``, ``/handsculpt/<hand>/wrist ...``
+    The same messages for a named hand, ``<hand>`` being ``left`` or ``right`` (lower case), so
+    one sender can send both hands, each in its own messages (``/handsculpt/left/joints
+    "mediapipe21" ...``, ``/handsculpt/right/wrist ...``). A message without a hand in its
+    address (every message of a sender older than two hands) is the hand the `OscHand` was made
+    for (`hand`, default ``"right"``). Any other word in the hand's place
+    (``/handsculpt/Left/joints``, ``/handsculpt/both/wrist``) is a bad message, "unknown hand".
+    Every `JointsSample` and wrist `TrackerSample` carries its hand (`.hand`); `latest(hand)`,
+    `latest_grid(hand)` and `wrist.latest(hand)` give one hand's newest, `hands_seen` the hands
+    heard from so far.
 ``/handsculpt/camera/status fps detection latency_ms hand``
     What a camera tracker process (`handsculpt camera`) reports about itself about once a second:
     frames per second, the fraction of frames with a hand (0..1), the per-frame latency in
-    milliseconds, and whether the last frame had a hand (1.0) or not (0.0). It does not make a
+    milliseconds, and whether the last frame had a hand (1.0) or not (0.0). One per tracker,
+    whichever hands it follows (the last frame had any hand it follows). It does not make a
     `JointsSample` either; the newest one is kept on `OscHand.camera_status` (a `CameraStatus`,
     None before the first).
 
 Messages may arrive alone or inside OSC bundles (a sender can bundle joints and wrist so they arrive
-together); bundle time tags are ignored, every message is applied on arrival. A datagram that does
-not parse, an unknown address, an unknown layout, a wrong number of values, a non-numeric or a
-non-finite value, a value beyond ±`MAX_COORDINATE` (1e12, after `scale`: past it a hand grid could
-overflow float32), or a zero quaternion is counted in `stats.corrupt_frames` (one per bad message,
-or one per datagram that does not parse at all) with the reason in `stats.last_error`; it never
-stops the reader. So is a message with a type tag python-osc does not decode (it would skip the
-tag without its bytes and misread the arguments after it). A bundle parses only when every
-element's size is a non-negative multiple of 4 that fits in the bundle and it nests at most
-`_MAX_BUNDLE_DEPTH` deep; an element that is neither a message nor a bundle is one bad message.
+together, or both hands); bundle time tags are ignored, every message is applied on arrival. A
+datagram that does not parse, an unknown address, an unknown hand, an unknown layout, a wrong number
+of values, a non-numeric or a non-finite value, a value beyond ±`MAX_COORDINATE` (1e12, after
+`scale`: past it a hand grid could overflow float32), or a zero quaternion is counted in
+`stats.corrupt_frames` (one per bad message, or one per datagram that does not parse at all) with
+the reason in `stats.last_error`; it never stops the reader. So is a message with a type tag
+python-osc does not decode (it would skip the tag without its bytes and misread the arguments after
+it). A bundle parses only when every element's size is a non-negative multiple of 4 that fits in
+the bundle and it nests at most `osc_wire.MAX_BUNDLE_DEPTH` (8) deep; an element that is neither a
+message nor a bundle is one bad message. (The datagram and address level is `devices.osc_wire`.)
 
 Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
 are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand
@@ -51,14 +63,17 @@ import math
 import socket
 import threading
 import time
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
 from ..joint_layouts import GRID_SHAPE, LAYOUT_JOINTS, check_layout, joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .base import JointsSample, LiveSource, TrackerSample
+from .base import HANDS, JointsSample, LiveSource, TrackerSample, check_hand
+from .osc_wire import ADDRESS_CAMERA_STATUS, ADDRESS_JOINTS, ADDRESS_WRIST, Unparsable
+from .osc_wire import Malformed as _Malformed  # the name the mutation catalog's texts use
+from .osc_wire import joints_address, read_address, split_datagram, unknown_tag, wrist_address
 
 __all__ = [
     "ADDRESS_CAMERA_STATUS",
@@ -76,9 +91,6 @@ __all__ = [
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 9400
-ADDRESS_JOINTS = "/handsculpt/joints"
-ADDRESS_WRIST = "/handsculpt/wrist"
-ADDRESS_CAMERA_STATUS = "/handsculpt/camera/status"
 
 # Largest UDP payload; a datagram is read whole or not at all.
 _MAX_DATAGRAM = 65536
@@ -90,74 +102,6 @@ _BURST = 64
 _WRIST_BUFFER = 256
 # Quaternions shorter than this cannot be normalised.
 _MIN_QUAT_NORM = 1e-9
-# OSC bundles: the "#bundle" string and the time tag, then elements, each an int32 size and that
-# many bytes. Senders nest a level or two; the cap keeps a hostile datagram's nesting (a 64 KB
-# datagram could nest 3000 deep) from costing a deep recursion.
-_BUNDLE_PREFIX = b"#bundle\x00"
-_BUNDLE_HEADER = 16
-_MAX_BUNDLE_DEPTH = 8
-# The OSC type tags python-osc decodes. It skips any other tag without reading its bytes, so the
-# arguments after one would be read from the wrong place: a message with one is refused.
-_KNOWN_TAGS = frozenset(b"ihfdsbrmtTFN[]")
-
-
-class _Malformed(Exception):
-    """One message that cannot be used; its text goes to stats.last_error."""
-
-
-class _Unparsable(Exception):
-    """A datagram whose structure is broken: nothing in it can be used."""
-
-
-def _split_datagram(dgram: bytes, depth: int = 0) -> list[bytes | _Malformed]:
-    """The messages of a datagram (one message, or the elements of bundles, depth first) as their
-    bytes, with a _Malformed in place of an element that is neither a message nor a bundle.
-
-    Raises _Unparsable for a broken bundle: an element size that is negative, not a multiple of 4
-    or past the end (python-osc would loop forever on some negative sizes, or drop the rest
-    without a word), or nesting deeper than _MAX_BUNDLE_DEPTH.
-    """
-    if dgram.startswith(b"/"):
-        return [dgram]
-    if not dgram.startswith(_BUNDLE_PREFIX):
-        raise _Unparsable("neither an OSC message nor a bundle")
-    if depth >= _MAX_BUNDLE_DEPTH:
-        raise _Unparsable(f"bundles nested more than {_MAX_BUNDLE_DEPTH} deep")
-    if len(dgram) < _BUNDLE_HEADER:
-        raise _Unparsable(f"bundle of {len(dgram)} bytes has no time tag")
-    parts: list[bytes | _Malformed] = []
-    index = _BUNDLE_HEADER
-    while index < len(dgram):
-        if index + 4 > len(dgram):
-            raise _Unparsable(f"bundle element at byte {index}: its size is cut off")
-        size = int.from_bytes(dgram[index:index + 4], "big", signed=True)
-        start = index + 4
-        if size < 0 or size % 4 or start + size > len(dgram):
-            raise _Unparsable(f"bundle element at byte {index}: size {size} is not a multiple "
-                              f"of 4 from 0 to the {len(dgram) - start} bytes left")
-        element = dgram[start:start + size]
-        if element.startswith(_BUNDLE_PREFIX):
-            parts.extend(_split_datagram(element, depth + 1))
-        elif element.startswith(b"/"):
-            parts.append(element)
-        else:
-            parts.append(_Malformed(f"bundle element at byte {index} ({size} bytes) is neither "
-                                    "a message nor a bundle"))
-        index = start + size
-    return parts
-
-
-def _unknown_tag(message: bytes) -> str | None:
-    """The first type tag of an OSC message that python-osc would skip, or None."""
-    end = message.find(b"\0")
-    start = (end // 4 + 1) * 4          # the address is NUL-terminated and padded to 4 bytes
-    if end < 0 or start >= len(message) or message[start:start + 1] != b",":
-        return None                     # no type tags (or not parsable: python-osc says so)
-    stop = message.find(b"\0", start)
-    for tag in message[start + 1:stop if stop >= 0 else len(message)]:
-        if tag not in _KNOWN_TAGS:
-            return chr(tag)
-    return None
 
 
 def _numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int = 0) -> list[float]:
@@ -219,22 +163,27 @@ def _camera_status(args: Sequence[Any], now: float) -> CameraStatus:
 class WristChannel:
     """The wrist poses an `OscHand` received: a bounded buffer with `latest()` and `drain()`.
 
-    It has the caller side of a LiveSource, so a `Recorder` can take it as its tracker.
+    It has the caller side of a LiveSource, so a `Recorder` can take it as its tracker. Each pose
+    carries its hand; `latest(hand)` is one hand's newest (a `Rig` with `hand=` asks for it).
     """
 
     def __init__(self, buffer_size: int = _WRIST_BUFFER):
         self._lock = threading.Lock()
         self._buffer: collections.deque = collections.deque(maxlen=buffer_size)
         self._latest: TrackerSample | None = None
+        self._latest_by_hand: dict[str, TrackerSample] = {}
 
     def _push(self, sample: TrackerSample) -> None:
         with self._lock:
             self._buffer.append(sample)
             self._latest = sample
+            self._latest_by_hand[sample.hand] = sample
 
-    def latest(self) -> TrackerSample | None:
+    def latest(self, hand: str | None = None) -> TrackerSample | None:
+        """The newest wrist pose of `hand` ("left"/"right"), or of either when None."""
+        check_hand(hand, optional=True)
         with self._lock:
-            return self._latest
+            return self._latest if hand is None else self._latest_by_hand.get(hand)
 
     def drain(self) -> list[TrackerSample]:
         with self._lock:
@@ -249,14 +198,18 @@ class OscHand(LiveSource):
     host, port: where to listen; port 0 picks a free port (read it from `port` once
     `wait_listening()` returned True). scale: multiplies every coordinate on arrival.
     units: the units of the wrist positions (after scaling), copied into their TrackerSamples.
+    hand: the hand of messages whose address names none ("left" or "right").
     """
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, scale: float = 1.0,
-                 units: str = "cm", buffer_size: int = 256, reconnect: bool = True,
-                 name: str | None = None):
+                 units: str = "cm", hand: str = "right", buffer_size: int = 256,
+                 reconnect: bool = True, name: str | None = None):
         super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
         if not math.isfinite(scale) or scale == 0.0:
             raise ValueError(f"scale: expected a finite non-zero number, got {scale}")
+        self.hand = check_hand(hand)
+        self._hand_lock = threading.Lock()
+        self._latest_by_hand: dict[str, JointsSample] = {}
         self.host = host
         self._requested_port = int(port)
         self._bound_port: int | None = None
@@ -277,10 +230,24 @@ class OscHand(LiveSource):
         """Blocks until the socket is bound (True) or `timeout` seconds pass (False)."""
         return self._listening.wait(timeout)
 
-    def latest_grid(self) -> np.ndarray | None:
-        """The newest sample mapped onto the (5, 5, 3) grid, or None before the first."""
-        sample = self.latest()
+    def latest(self, hand: str | None = None) -> JointsSample | None:
+        """The newest sample of `hand` ("left"/"right"), or of either when None; never blocks."""
+        if check_hand(hand, optional=True) is None:
+            return super().latest()
+        with self._hand_lock:
+            return self._latest_by_hand.get(hand)
+
+    def latest_grid(self, hand: str | None = None) -> np.ndarray | None:
+        """The newest sample of `hand` (None: of either) mapped onto the (5, 5, 3) grid, or None
+        before the first."""
+        sample = self.latest(hand)
         return None if sample is None else joints_to_grid(sample.joints, sample.layout)
+
+    @property
+    def hands_seen(self) -> tuple[str, ...]:
+        """The hands joints arrived for so far, in HANDS order."""
+        with self._hand_lock:
+            return tuple(hand for hand in HANDS if hand in self._latest_by_hand)
 
     # --- LiveSource -----------------------------------------------------------------------------
 
@@ -324,14 +291,18 @@ class OscHand(LiveSource):
         samples: list[JointsSample] = []
         for dgram in datagrams:
             samples.extend(self._parse_datagram(dgram, now))
+        if samples:
+            with self._hand_lock:
+                for sample in samples:
+                    self._latest_by_hand[sample.hand] = sample
         return samples
 
     # --- parsing --------------------------------------------------------------------------------
 
     def _parse_datagram(self, dgram: bytes, now: float) -> list[JointsSample]:
         try:
-            parts = _split_datagram(dgram)
-        except _Unparsable as exc:
+            parts = split_datagram(dgram)
+        except Unparsable as exc:
             self._reject(f"unparsable datagram of {len(dgram)} bytes: {exc}")
             return []
         samples = []
@@ -339,7 +310,7 @@ class OscHand(LiveSource):
             try:
                 if isinstance(part, _Malformed):
                     raise part
-                tag = _unknown_tag(part)
+                tag = unknown_tag(part)
                 if tag is not None:
                     raise _Malformed(f"message of {len(part)} bytes: unsupported OSC type tag "
                                      f"{tag!r}")
@@ -367,21 +338,20 @@ class OscHand(LiveSource):
     def _parse_message(self, message: osc_message.OscMessage, now: float) -> JointsSample | None:
         address = message.address
         args = message.params
-        if address == ADDRESS_WRIST:
-            self._parse_wrist(args, now)
+        named = read_address(address)
+        hand = named.hand or self.hand
+        if named.kind == "wrist":
+            self._parse_wrist(args, now, address, hand)
             return None
-        if address == ADDRESS_CAMERA_STATUS:
+        if named.kind == "camera status":
             self.camera_status = _camera_status(args, now)
             return None
-        if address == ADDRESS_JOINTS:
+        layout = named.layout
+        if layout is None:
             if not args or not isinstance(args[0], str):
                 raise _Malformed(f"{address}: first argument must be the layout name "
                                  f"{sorted(LAYOUT_JOINTS)}")
             layout, args = args[0], args[1:]
-        elif address.startswith(ADDRESS_JOINTS + "/"):
-            layout = address[len(ADDRESS_JOINTS) + 1:]
-        else:
-            raise _Malformed(f"unknown address {address!r}")
         if layout not in LAYOUT_JOINTS:
             raise _Malformed(f"{address}: unknown layout {layout!r}, expected one of "
                              f"{sorted(LAYOUT_JOINTS)}")
@@ -390,28 +360,33 @@ class OscHand(LiveSource):
             raise _Malformed(f"{address}: layout {layout} needs {3 * count} values "
                              f"({count} joints x 3), got {len(args)}")
         joints = np.array(_numbers(args, address, self.scale), dtype=np.float64).reshape(count, 3)
-        return JointsSample(time=now, joints=joints, layout=layout)
+        return JointsSample(time=now, joints=joints, layout=layout, hand=hand)
 
-    def _parse_wrist(self, args: Sequence[Any], now: float) -> None:
+    def _parse_wrist(self, args: Sequence[Any], now: float, address: str, hand: str) -> None:
         if len(args) != 7:
-            raise _Malformed(f"{ADDRESS_WRIST}: needs 7 values (x y z qw qx qy qz), "
+            raise _Malformed(f"{address}: needs 7 values (x y z qw qx qy qz), "
                              f"got {len(args)}")
-        position = np.array(_numbers(args[:3], ADDRESS_WRIST, self.scale), dtype=np.float64)
-        quat = np.array(_numbers(args[3:], ADDRESS_WRIST, first=3), dtype=np.float64)
+        position = np.array(_numbers(args[:3], address, self.scale), dtype=np.float64)
+        quat = np.array(_numbers(args[3:], address, first=3), dtype=np.float64)
         norm = math.hypot(*quat)
         if norm < _MIN_QUAT_NORM:
-            raise _Malformed(f"{ADDRESS_WRIST}: quaternion has zero length")
+            raise _Malformed(f"{address}: quaternion has zero length")
         self.wrist._push(TrackerSample(time=now, station=0, position=position,
-                                       orientation=quat / norm, units=self.units))
+                                       orientation=quat / norm, units=self.units, hand=hand))
 
 
 class OscSender:
     """Sends hand joints and wrist poses as OSC over UDP (python-osc's UDP client).
 
     double: send 64-bit doubles (`d`) instead of the usual 32-bit floats (`f`).
+    hand: the hand ("left"/"right") named in the address of every joints and wrist message that
+        does not name its own (`hand=` of the send methods); None: no hand in the address, as
+        senders older than two hands (the receiver takes its own `hand`).
     """
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, double: bool = False):
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, double: bool = False,
+                 hand: str | None = None):
+        self.hand = check_hand(hand, optional=True)
         self._client = udp_client.UDPClient(host, port)
         self._type = "d" if double else "f"
 
@@ -424,6 +399,9 @@ class OscSender:
     def close(self) -> None:
         self._client.close()
 
+    def _hand(self, hand: str | None) -> str | None:
+        return self.hand if hand is None else check_hand(hand)
+
     def _message(self, address: str, values: Iterable[float],
                  prefix: Sequence[str] = ()) -> osc_message.OscMessage:
         builder = osc_message_builder.OscMessageBuilder(address=address)
@@ -433,8 +411,8 @@ class OscSender:
             builder.add_arg(float(value), self._type)
         return builder.build()
 
-    def _joints_message(self, joints: Any, layout: str,
-                        per_layout_address: bool) -> osc_message.OscMessage:
+    def _joints_message(self, joints: Any, layout: str, per_layout_address: bool,
+                        hand: str | None) -> osc_message.OscMessage:
         count = check_layout(layout)
         pts = np.asarray(joints, dtype=np.float64)
         if layout == "grid5x5" and pts.shape == GRID_SHAPE:
@@ -445,38 +423,66 @@ class OscSender:
         if not np.all(np.isfinite(pts)):
             raise ValueError("joints: expected finite values")
         if per_layout_address:
-            return self._message(f"{ADDRESS_JOINTS}/{layout}", pts.ravel())
-        return self._message(ADDRESS_JOINTS, pts.ravel(), prefix=(layout,))
+            return self._message(joints_address(hand, layout), pts.ravel())
+        return self._message(joints_address(hand), pts.ravel(), prefix=(layout,))
 
-    def _wrist_message(self, position: Any, orientation: Any) -> osc_message.OscMessage:
+    def _wrist_message(self, position: Any, orientation: Any,
+                       hand: str | None) -> osc_message.OscMessage:
         pos = np.asarray(position, dtype=np.float64)
         quat = np.asarray(orientation, dtype=np.float64)
         if pos.shape != (3,) or quat.shape != (4,):
             raise ValueError(f"wrist: expected position (3,) and quaternion (4,) (w, x, y, z), "
                              f"got {pos.shape} and {quat.shape}")
-        return self._message(ADDRESS_WRIST, np.concatenate([pos, quat]))
+        return self._message(wrist_address(hand), np.concatenate([pos, quat]))
 
-    def send_joints(self, joints: Any, layout: str, *, wrist: tuple[Any, Any] | None = None,
-                    per_layout_address: bool = False) -> None:
-        """Sends one pose: `joints` (k, 3) in `layout`; with `wrist=(position, quaternion)` both go
-        in one bundle. per_layout_address: use /handsculpt/joints/<layout> instead of the layout
-        argument."""
-        message = self._joints_message(joints, layout, per_layout_address)
-        if wrist is None:
-            self._client.send(message)
+    def _send(self, messages: list[osc_message.OscMessage]) -> None:
+        """One message alone, several in one bundle (they arrive together or not at all)."""
+        if len(messages) == 1:
+            self._client.send(messages[0])
             return
         bundle = osc_bundle_builder.OscBundleBuilder(osc_bundle_builder.IMMEDIATELY)
-        bundle.add_content(message)
-        bundle.add_content(self._wrist_message(*wrist))
+        for message in messages:
+            bundle.add_content(message)
         self._client.send(bundle.build())
 
-    def send_grid(self, grid: Any, *, wrist: tuple[Any, Any] | None = None) -> None:
-        """Sends a (5, 5, 3) hand grid as layout grid5x5."""
-        self.send_joints(grid, "grid5x5", wrist=wrist)
+    def _pose_messages(self, joints: Any, layout: str, wrist: tuple[Any, Any] | None,
+                       per_layout_address: bool, hand: str | None) -> list:
+        hand = self._hand(hand)
+        messages = [self._joints_message(joints, layout, per_layout_address, hand)]
+        if wrist is not None:
+            messages.append(self._wrist_message(*wrist, hand))
+        return messages
 
-    def send_wrist(self, position: Any, orientation: Any) -> None:
+    def send_joints(self, joints: Any, layout: str, *, wrist: tuple[Any, Any] | None = None,
+                    per_layout_address: bool = False, hand: str | None = None) -> None:
+        """Sends one pose: `joints` (k, 3) in `layout`; with `wrist=(position, quaternion)` both go
+        in one bundle. per_layout_address: use /handsculpt/joints/<layout> instead of the layout
+        argument. hand: the hand to name (None: the sender's `hand`)."""
+        self._send(self._pose_messages(joints, layout, wrist, per_layout_address, hand))
+
+    def send_hands(self, joints: Mapping[str, Any], layout: str, *,
+                   wrists: Mapping[str, tuple[Any, Any]] | None = None,
+                   per_layout_address: bool = False) -> None:
+        """Sends the poses of several hands ({hand: joints}, each named in its addresses) in one
+        bundle, with each hand's wrist from `wrists` where given: one frame of a tracker that
+        sees both hands arrives whole."""
+        messages = []
+        for hand, pts in joints.items():
+            wrist = None if wrists is None else wrists.get(hand)
+            messages += self._pose_messages(pts, layout, wrist, per_layout_address,
+                                            check_hand(hand, "joints key"))
+        if not messages:
+            raise ValueError("joints: expected at least one hand")
+        self._send(messages)
+
+    def send_grid(self, grid: Any, *, wrist: tuple[Any, Any] | None = None,
+                  hand: str | None = None) -> None:
+        """Sends a (5, 5, 3) hand grid as layout grid5x5."""
+        self.send_joints(grid, "grid5x5", wrist=wrist, hand=hand)
+
+    def send_wrist(self, position: Any, orientation: Any, *, hand: str | None = None) -> None:
         """Sends a wrist pose: position (3,) and quaternion (w, x, y, z)."""
-        self._client.send(self._wrist_message(position, orientation))
+        self._client.send(self._wrist_message(position, orientation, self._hand(hand)))
 
     def send_camera_status(self, fps: float, detection: float, latency_ms: float,
                            hand: bool) -> None:
@@ -485,6 +491,7 @@ class OscSender:
                                         (fps, detection, latency_ms, 1.0 if hand else 0.0)))
 
     def send_sample(self, sample: JointsSample, tracker: TrackerSample | None = None) -> None:
-        """Bridges another source: sends a JointsSample (and a wrist TrackerSample with it)."""
+        """Bridges another source: sends a JointsSample (and a wrist TrackerSample with it),
+        naming the sample's hand where it has one."""
         wrist = None if tracker is None else (tracker.position, tracker.orientation)
-        self.send_joints(sample.joints, sample.layout, wrist=wrist)
+        self.send_joints(sample.joints, sample.layout, wrist=wrist, hand=sample.hand)
