@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from handsculpt import rotations as rot
+from handsculpt import two_hands
 from handsculpt.devices import HandPair, Rig
 from handsculpt.devices.base import HANDS, GloveSample, JointsSample, TrackerSample, check_hand
 from handsculpt.devices.cyberglove import CyberGlove
@@ -65,7 +66,7 @@ def hand_grids(rng) -> dict[str, np.ndarray]:
 
 
 def test_hand_ids_and_their_check():
-    assert HANDS == ("left", "right")
+    assert HANDS == two_hands.HANDS == ("left", "right")
     assert check_hand("left") == "left" and check_hand(None, optional=True) is None
     for bad in ("Left", "both", "", None, 1):
         with pytest.raises(ValueError, match=r"side: expected 'left' or 'right', got"):
