@@ -1,8 +1,9 @@
 """The camera source end to end, on videos made from the shared hand photos: the tracker process
-(`handsculpt camera`) in a real subprocess sending to a real OscHand and recording a log that
-reads back; a video without a hand; the hand lost and found again without a jump; SIGTERM; and
-the claim the placement rests on (MediaPipe's world landmarks are turned like the camera),
-checked on the photos. Needs the camera part (OpenCV, MediaPipe) and the model
+(`handsculpt camera`) in a real subprocess sending to a real OscHand and recording logs that
+read back; a video without a hand; the hand lost and found again without a jump; SIGTERM; the
+claim the placement rests on (MediaPipe's world landmarks are turned like the camera), checked on
+the photos; and two hands in one frame (a photo beside its mirror image), a hand alone, and two
+detections of one hand. Needs the camera part (OpenCV, MediaPipe) and the model
 (handsculpt/data/hand_landmarker.task or $HANDSCULPT_HAND_MODEL)."""
 
 from __future__ import annotations
@@ -23,9 +24,12 @@ import pytest
 from pythonosc.osc_message import OscMessage
 
 import handsculpt as hs
+from handsculpt.camera.hands import Call, resolve
 from handsculpt.camera.landmarker import Landmarker
 from handsculpt.camera.placement import place_hand, project, reference_length_mm
-from handsculpt.camera.source import CameraSource
+from handsculpt.camera.recording import hand_log_path, log_paths, taken_paths
+from handsculpt.camera.source import CameraSource, followed_hands
+from handsculpt.devices.base import HANDS
 from handsculpt.devices.osc import OscHand
 from handsculpt.handedness import chirality
 from handsculpt.joint_layouts import joints_to_grid
@@ -63,22 +67,35 @@ def clips(tmp_path_factory):
             "gap": camera_video.write_video(root / "gap.avi", [image, blank, image], hold=10)}
 
 
+def hand_logs(log: Path) -> dict[str, Path]:
+    """The per-hand logs of a two-hand recording to `log`."""
+    return {hand: hand_log_path(log, hand) for hand in HANDS}
+
+
+def drain_until(source: OscHand, count: int, timeout: float = 2.0) -> list:
+    deadline = time.monotonic() + timeout
+    received = []
+    while time.monotonic() < deadline:
+        received += source.drain()
+        if len(received) >= count:
+            break
+        time.sleep(0.02)
+    return received
+
+
 @pytest.fixture(scope="module")
 def photo_run(clips):
-    """The photo clip through the tracker process into a real OscHand and a log."""
+    """The photo clip through the tracker process (both hands, the default) into a real OscHand
+    and a log per hand."""
     log = clips["root"] / "hand.hslog.gz"
     with OscHand(port=0) as hand:
         assert hand.wait_listening(2.0)
         out = finish(tracker("--video", clips["photos"], "--record", log,
                              "--osc", f"127.0.0.1:{hand.port}"))
-        deadline = time.monotonic() + 2.0
-        received = []
-        while time.monotonic() < deadline:
-            received += hand.drain()
-            if len(received) >= len(read_log(log)):
-                break
-            time.sleep(0.02)
-    return {"out": out, "log": log, "received": received}
+        logs = {h: read_log(path) for h, path in hand_logs(log).items()}
+        received = drain_until(hand, sum(len(v) for v in logs.values()))
+    assert not log.exists()
+    return {"out": out, "log": log, "logs": logs, "received": received}
 
 
 def test_photo_clip_through_the_tracker_process(photo_run):
@@ -87,33 +104,45 @@ def test_photo_clip_through_the_tracker_process(photo_run):
     assert int(frames) == 8 * 5
     assert int(found) / int(frames) > 0.8
     assert 0.0 < float(landmarks) <= float(latency) < 500.0
-    log = read_log(photo_run["log"])
-    assert (log.kind, log.layout, log.units) == ("joints", "mediapipe21", "mm")
-    assert log.header["device"] == "camera (MediaPipe)"
-    assert len(log) == int(samples) > 0
-    # Times are the video's frame times (30 fps, from 0).
-    np.testing.assert_allclose(log.times * 30.0, np.round(log.times * 30.0), atol=1e-3)
-    # The hand in front of the camera (z < 0), at a distance a hand in a photo can be.
-    assert np.all(log.joints[..., 2] < -200.0) and np.all(log.joints[..., 2] > -5000.0)
-    # The header's hand is the hand the geometry shows, wherever the geometry decides.
-    decided = chirality(joints_to_grid(log.joints, "mediapipe21"))
-    hand = log.header["hand_model"]["handedness"]
-    assert hand in ("left", "right") and set(decided[decided != ""]) <= {hand}
-    # The real OscHand got every sample, as sent (OSC floats are float32).
+    logs = photo_run["logs"]
+    assert sum(len(log) for log in logs.values()) == int(samples)
+    for hand, log in logs.items():
+        assert (log.kind, log.layout, log.units) == ("joints", "mediapipe21", "mm")
+        assert log.header["device"] == "camera (MediaPipe)"
+        assert log.header["hand_model"]["handedness"] == hand
+        assert f"{hand} {len(log)}" in photo_run["out"]
+        assert len(log) > 0
+        # Times are the video's frame times (30 fps, from 0).
+        np.testing.assert_allclose(log.times * 30.0, np.round(log.times * 30.0), atol=1e-3)
+        # The hand in front of the camera (z < 0), at a distance a hand in a photo can be.
+        assert np.all(log.joints[..., 2] < -200.0) and np.all(log.joints[..., 2] > -5000.0)
+        # The header's hand is the hand the geometry shows, wherever the geometry decides.
+        decided = chirality(joints_to_grid(log.joints, "mediapipe21"))
+        assert set(decided[decided != ""]) <= {hand}
+    # The three left-hand photos are frames 0-14, the five right-hand ones 15-39. The left log
+    # also has frames of the fifth photo (20-24), the one MediaPipe turns into its mirror image,
+    # label and landmarks together (camera.hands): only following one hand keeps them out.
+    assert np.all(logs["right"].times > 14.5 / 30.0)
+    stray = logs["left"].times[logs["left"].times > 14.5 / 30.0]
+    assert np.all((stray > 19.5 / 30.0) & (stray < 24.5 / 30.0))
+    assert np.sum(logs["left"].times < 14.5 / 30.0) >= 12
+    # The real OscHand got every sample of each hand, as sent (OSC floats are float32).
     received = photo_run["received"]
-    assert len(received) == len(log)
-    np.testing.assert_allclose(np.array([s.joints for s in received]), log.joints, atol=1e-3,
-                               rtol=1e-5)
+    for hand, log in logs.items():
+        mine = [s for s in received if s.hand == hand]
+        assert len(mine) == len(log)
+        np.testing.assert_allclose(np.array([s.joints for s in mine]), log.joints, atol=1e-3,
+                                   rtol=1e-5)
     assert all(s.layout == "mediapipe21" for s in received)
     assert "status fps" in photo_run["out"]
 
 
-def test_recorded_hand_has_an_adult_hands_fingers(photo_run):
-    info = describe(photo_run["log"])
-    size = info["hand_size"]
-    assert size["all_in_adult_range"], size["fingers"]
-    assert info["handedness"] == {"hand": read_log(photo_run["log"]).header[
-        "hand_model"]["handedness"], "source": "data"}
+def test_recorded_hands_have_an_adult_hands_fingers(photo_run):
+    for hand, path in hand_logs(photo_run["log"]).items():
+        info = describe(path)
+        size = info["hand_size"]
+        assert size["all_in_adult_range"], (hand, size["fingers"])
+        assert info["handedness"] == {"hand": hand, "source": "data"}
 
 
 def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
@@ -137,7 +166,11 @@ def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
     fps, detection, latency, hand = messages[-1].params
     assert (detection, hand) == (0.0, 0.0) and fps > 0.0 and latency > 0.0
     assert "ms, no hand" in out and SUMMARY.search(out).group(2) == "0"
-    assert len(read_log(log)) == 0
+    # Following both hands, each gets its log, empty; its file says whose it is.
+    for hand, path in hand_logs(log).items():
+        empty = read_log(path)
+        assert len(empty) == 0 and empty.header["hand_model"]["handedness"] == hand
+        assert empty.header["handedness_source"] == "declared"
 
 
 def test_a_lost_hand_holds_then_returns_without_a_jump(clips):
@@ -176,8 +209,8 @@ def test_sigterm_ends_cleanly_with_the_log_closed(clips):
     out = finish(process)
     frames = int(SUMMARY.search(out).group(1))
     assert 0 < frames < 8 * 60
-    recorded = read_log(log)
-    assert not recorded.truncated and len(recorded) > 0
+    recorded = [read_log(path) for path in hand_logs(log).values()]
+    assert not any(r.truncated for r in recorded) and sum(len(r) for r in recorded) > 0
 
 
 def test_max_frames(clips):
@@ -295,3 +328,166 @@ def test_a_parent_killed_with_sigkill_leaves_no_tracker_with_exit_with_stdin(cli
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+# --- two hands -----------------------------------------------------------------------------------
+
+# The shared photo used for two hands in one frame: a right hand whose curled fingers decide its
+# chirality (rock), found beside its own mirror image (which is then a left hand).
+TWO_HAND_PHOTO = 6
+PAIR_SIZE = (1024, 512)
+
+
+@pytest.fixture(scope="module")
+def two_hand_clips(clips):
+    """pair: the photo (left half of the frame) beside its mirror image (right half), then the
+    photo alone (its mirror blacked out), then the pair again, 8 frames each; same: the photo
+    twice, unmirrored (two detections of one right hand)."""
+    photo = camera_video.letterbox(cv2.imread(str(camera_video.photos()[TWO_HAND_PHOTO])))
+    pair = np.concatenate([photo, photo[:, ::-1]], axis=1)
+    alone = np.concatenate([photo, np.zeros_like(photo)], axis=1)
+    same = np.concatenate([photo, photo], axis=1)
+    root = clips["root"]
+    return {"pair": camera_video.write_video(root / "pair.avi", [pair, alone, pair], hold=8,
+                                             size=PAIR_SIZE),
+            "same": camera_video.write_video(root / "same.avi", [same], hold=8, size=PAIR_SIZE)}
+
+
+def test_two_hands_in_one_frame_are_sent_and_recorded_each_with_its_id(two_hand_clips, clips):
+    log = clips["root"] / "both.hslog.gz"
+    with OscHand(port=0) as receiver:
+        assert receiver.wait_listening(2.0)
+        out = finish(tracker("--video", two_hand_clips["pair"], "--record", log,
+                             "--osc", f"127.0.0.1:{receiver.port}"))
+        logs = {hand: read_log(path) for hand, path in hand_logs(log).items()}
+        received = drain_until(receiver, sum(len(v) for v in logs.values()))
+        assert receiver.hands_seen == HANDS and receiver.stats.corrupt_frames == 0
+    left, right = logs["left"], logs["right"]
+    assert re.search(rf"(\d+) samples \(left {len(left)}, right {len(right)}\)", out)
+    assert "hand (left and right)" in out             # a status line with both hands
+    # The right hand is in every frame, the left only while the mirror image is there.
+    assert len(right) >= 20
+    alone = (left.times > 7.5 / 30) & (left.times < 15.5 / 30)
+    assert len(left) >= 12 and not alone.any()
+    assert np.any((right.times > 7.5 / 30) & (right.times < 15.5 / 30))
+    for hand, recorded in logs.items():
+        assert recorded.header["hand_model"]["handedness"] == hand
+        decided = chirality(joints_to_grid(recorded.joints, "mediapipe21"))
+        assert set(decided) == {hand}, hand        # the shape decides, every frame
+        mine = [s for s in received if s.hand == hand]
+        assert len(mine) == len(recorded)
+        np.testing.assert_allclose(np.array([s.joints for s in mine]), recorded.joints,
+                                   atol=1e-3, rtol=1e-5)
+    # The frame is its own mirror image about the camera's axis (x -> -x in the camera frame),
+    # so the left hand is the right one mirrored, to MediaPipe's scatter (a few % of depth).
+    common, li, ri = np.intersect1d(left.times, right.times, return_indices=True)
+    assert len(common) >= 12
+    mirrored = left.joints[li] * np.array([-1.0, 1.0, 1.0])
+    depth = -right.joints[ri][..., 2].mean()
+    assert np.linalg.norm(mirrored - right.joints[ri], axis=-1).mean() < 0.08 * depth
+    # The right hand is the photo as taken, in the image's left half: x < 0.
+    assert np.all(right.joints[..., 0].mean(axis=-1) < 0) and np.all(
+        left.joints[..., 0].mean(axis=-1) > 0)
+
+
+def test_two_detections_of_one_hand_keep_one_and_say_so(two_hand_clips, clips):
+    out = finish(tracker("--video", two_hand_clips["same"], "--osc", "127.0.0.1:9"))
+    frames, found = SUMMARY.search(out).group(1, 2)
+    assert re.search(r"8 samples \(left 0, right 8\)", out)
+    assert "8 duplicate hands dropped (another detection in the frame was that hand)" in out
+    assert re.search(r"status .*, hand \(right\), \d+ duplicate hands? dropped", out)
+    # The camera source keeps the same one: one right-hand sample per frame.
+    with CameraSource(video=two_hand_clips["same"]) as source:
+        deadline = time.monotonic() + 60.0
+        samples = []
+        while not source.ended and time.monotonic() < deadline:
+            samples += source.drain()
+            time.sleep(0.01)
+        samples += source.drain()
+        stats = source.camera_stats
+    assert [s.hand for s in samples] == ["right"] * 8 and stats.duplicates == 8
+    assert stats.hand_samples == {"right": 8}
+
+
+def test_following_one_hand_of_two_records_that_hand_alone(two_hand_clips, clips):
+    log = clips["root"] / "left-only.hslog"
+    with OscHand(port=0, hand="right") as receiver:
+        assert receiver.wait_listening(2.0)
+        out = finish(tracker("--video", two_hand_clips["pair"], "--record", log,
+                             "--hands", "left", "--osc", f"127.0.0.1:{receiver.port}"))
+        recorded = read_log(log)
+        received = drain_until(receiver, len(recorded))
+    assert recorded.header["hand_model"]["handedness"] == "left"
+    assert recorded.header["handedness_source"] == "declared"
+    assert len(recorded) >= 12 and f"{len(recorded)} samples of the left hand" in out
+    assert f"{int(SUMMARY.search(out).group(1)) - len(recorded)} frames with the other hand" \
+        in out
+    assert not any(p.exists() for p in hand_logs(log).values())
+    # Sent with its id: the receiver, whose own hand is right, files them as left.
+    assert len(received) == len(recorded) and {s.hand for s in received} == {"left"}
+
+
+def test_the_two_hand_camera_source_delivers_each_hand_with_its_id(two_hand_clips):
+    with CameraSource(video=two_hand_clips["pair"]) as source:
+        deadline = time.monotonic() + 60.0
+        samples = []
+        while not source.ended and time.monotonic() < deadline:
+            samples += source.drain()
+            time.sleep(0.01)
+        samples += source.drain()
+        stats = source.camera_stats
+    hands = [s.hand for s in samples]
+    assert set(hands) == set(HANDS) and stats.samples == len(samples)
+    assert stats.hand_samples == {h: hands.count(h) for h in HANDS}
+    # Both hands of a frame come one after the other, left first, at one time.
+    for first, second in zip(samples, samples[1:]):
+        if first.time == second.time:
+            assert (first.hand, second.hand) == ("left", "right")
+    assert source.handedness in HANDS and source.hands == HANDS
+
+
+def call(hand, agreed=True, shape=True, index=0):
+    return Call(hand, agreed, shape, index)
+
+
+@pytest.mark.parametrize("calls, kept, dropped", [
+    # One per hand: both kept, HANDS order.
+    ([call("right", index=0), call("left", index=1)], {"left": 1, "right": 0}, []),
+    # The shape that decided beats a label on a flat hand, whatever MediaPipe's order.
+    ([call("left", shape=False, index=0), call("left", index=1)], {"left": 1}, [0]),
+    # Both decided by shape: the one whose label agreed.
+    ([call("right", agreed=False, index=0), call("right", index=1)], {"right": 1}, [0]),
+    # Equal evidence: MediaPipe's order (best first).
+    ([call("right", index=1), call("right", index=0), call("left", shape=False, index=2)],
+     {"left": 2, "right": 0}, [1]),
+    ([], {}, []),
+])
+def test_resolve_keeps_one_detection_per_hand(calls, kept, dropped):
+    got, lost = resolve(calls)
+    assert list(got) == list(kept) and {h: c.index for h, c in got.items()} == kept
+    assert [c.index for c in lost] == dropped
+
+
+def test_followed_hands_and_log_names(tmp_path):
+    assert followed_hands() == HANDS == followed_hands(hands="both")
+    assert followed_hands("left") == ("left",) == followed_hands(hands="left")
+    assert followed_hands(hands=("right", "left")) == HANDS
+    assert followed_hands("right", hands="both") == ("right",)
+    for hand, hands, match in (("Left", None, "hand: expected"), (None, "two", "hands: expected"),
+                               (None, (), "at least one"),
+                               ("left", "right", "not among hands")):
+        with pytest.raises(ValueError, match=match):
+            followed_hands(hand, hands)
+    assert hand_log_path(tmp_path / "take.hslog.gz", "left") == tmp_path / "take.left.hslog.gz"
+    assert hand_log_path(tmp_path / "take.hslog", "right") == tmp_path / "take.right.hslog"
+    assert hand_log_path(tmp_path / "take", "right") == tmp_path / "take.right"
+    assert log_paths(tmp_path / "a.hslog", ("left",)) == {"left": tmp_path / "a.hslog"}
+    (tmp_path / "a.right.hslog").write_text("")
+    assert taken_paths(tmp_path / "a.hslog", HANDS) == [tmp_path / "a.right.hslog"]
+    assert taken_paths(tmp_path / "a.hslog", ("left",)) == []
+
+
+def test_hand_and_hands_together_are_refused(tmp_path):
+    process = tracker("--video", tmp_path / "none.avi", "--hand", "left", "--hands", "both")
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and "not allowed with argument" in err

@@ -3,23 +3,26 @@ and/or a recorded joints log. A process of its own, so that Blender never waits 
 
     handsculpt camera                                   # camera 0 -> OSC 127.0.0.1:9400
     handsculpt camera --device 1 --record take.hslog.gz --no-smoothing
-    handsculpt camera --video clip.avi --record hand.hslog.gz --osc 127.0.0.1:9401
+    handsculpt camera --video clip.avi --record hand.hslog.gz --osc 127.0.0.1:9401 --hand left
 
-Each hand goes out as `/handsculpt/joints "mediapipe21" x0 y0 z0 ...` (mm, the camera frame of
-`handsculpt.camera.placement`); every second a status message
-`/handsculpt/camera/status fps detection latency_ms hand` (floats: frames per second, the share
-of frames where a hand was found, the median latency from frame read to placed joints, and 1.0 when the last
-frame gave a sample of the hand followed, 0.0 for "no hand") is sent and printed. The log (kind joints, layout
-mediapipe21, mm) is opened at the first hand, so its header's hand_model handedness is the hand
-followed. Ends at the end of a video, after --max-frames, or on SIGTERM/SIGINT (exit 0, the log
-closed); prints a summary: frames, detection rate, median latency (and the part of it until
-MediaPipe's landmarks).
+Both hands are followed unless `--hands left|right` (or `--hand X`, the same: only X) says one.
+Each hand seen goes out with its id, `/handsculpt/<hand>/joints "mediapipe21" x0 y0 z0 ...` (mm,
+the camera frame of `handsculpt.camera.placement`), both hands of a frame in one bundle; every
+second a status message `/handsculpt/camera/status fps detection latency_ms hand` (floats: frames
+per second, the share of frames where a hand was found, the median latency from frame read to
+placed joints, and 1.0 when the last frame gave a sample of a hand followed, 0.0 for "no hand") is
+sent and printed, the printed line naming the hands of the last frame and, once there are any,
+the detections dropped because another in their frame was the same hand. The recording
+(`--record`, kind joints, layout mediapipe21, mm; `camera.recording`): following one hand, that
+log; following both, a log per hand beside it (take.left.hslog.gz, take.right.hslog.gz). Ends at
+the end of a video, after --max-frames, or on SIGTERM/SIGINT (exit 0, the logs closed); prints a
+summary: frames, detection rate, median latency (and the part of it until MediaPipe's landmarks),
+samples (per hand when following both).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import threading
@@ -61,8 +64,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the frames are mirror images (a camera set to flip its picture)")
     parser.add_argument("--no-mirror", dest="mirrored", action="store_false",
                         help="the frames are as the camera sees (default)")
-    parser.add_argument("--hand", choices=("left", "right"), default=None,
-                        help="follow this hand (default: the first one seen)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--hands", choices=("left", "right", "both"), default=None,
+                       help="the hands to follow (default both)")
+    which.add_argument("--hand", choices=("left", "right"), default=None,
+                       help="follow only this hand (as --hands)")
     parser.add_argument("--max-frames", type=int, default=None, metavar="N")
     parser.add_argument("--fov", type=float, default=None, metavar="DEG",
                         help="the camera's horizontal field of view (default 60)")
@@ -79,21 +85,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stop when standard input closes: a parent that starts the tracker "
                              "with a pipe there (the Blender add-on) cannot leave it running, "
                              "even when the parent is killed")
-
-
-def _open_log(path, hand: str, source: str, video: bool, mirrored: bool, fov: float,
-              rate_hz):
-    from ..logs import LogWriter
-    from .placement import CAMERA_FRAME
-    return LogWriter(path, kind="joints", layout="mediapipe21", units="mm",
-                     device="camera (MediaPipe)", rate_hz=rate_hz,
-                     clock="video" if video else "monotonic",
-                     hand_model={"handedness": hand},
-                     extra={"handedness_source": source, "mirrored": mirrored, "fov_deg": fov,
-                            "frame": CAMERA_FRAME,
-                            "wrist": "MediaPipe's wrist landmark 0, placed by the pinhole "
-                                     "camera; column 0 2/3 of the way from it to each "
-                                     "finger's base landmark"})
 
 
 class _Sender(OscSender):
@@ -113,8 +104,9 @@ class _Sender(OscSender):
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     from .placement import DEFAULT_FOV_DEG
+    from .recording import HandLogs, taken_paths
     from .smoothing import OneEuroFilter
-    from .source import LAYOUT, Tracker
+    from .source import LAYOUT, Tracker, followed_hands
 
     stop = stop or threading.Event()       # set by SIGTERM/SIGINT, or by the caller
     fov = DEFAULT_FOV_DEG if args.fov is None else args.fov
@@ -122,8 +114,9 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
     smoothing = OneEuroFilter(args.min_cutoff, args.beta) if args.smoothing else None
     device = 0 if args.device is None and args.video is None else args.device
-    if args.record and os.path.exists(args.record):
-        print(f"handsculpt camera: {args.record}: the log exists already", file=sys.stderr)
+    hands = followed_hands(args.hand, getattr(args, "hands", None))
+    for path in taken_paths(args.record, hands) if args.record else ():
+        print(f"handsculpt camera: {path}: the log exists already", file=sys.stderr)
         return 2
     if args.exit_with_stdin:
         _watch_stdin(stop)
@@ -135,15 +128,16 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             pass
     try:
         tracker = Tracker(device=device, video=args.video, model=args.model, fov_deg=fov,
-                          hand=args.hand, hand_size=args.hand_size, mirrored=args.mirrored,
+                          hands=hands, hand_size=args.hand_size, mirrored=args.mirrored,
                           smoothing=smoothing)
     except (ImportError, OSError, ValueError) as exc:
         _restore(handlers)
         print(f"handsculpt camera: {exc}", file=sys.stderr)
         return 2
-    source = "declared" if args.hand else "data"
+    logs = None if not args.record else HandLogs(
+        args.record, hands, source="declared" if len(hands) == 1 else "data",
+        video=tracker.frames.is_file, mirrored=args.mirrored, fov=fov, rate_hz=tracker.frames.fps)
     sender = _Sender(*osc) if osc else None
-    writer = None
     next_status = time.monotonic() + _STATUS_EVERY_S
     say(f"handsculpt camera: {tracker.frames.name} -> "
         f"{'OSC %s:%d' % osc if osc else ''}{' and ' if osc and args.record else ''}"
@@ -154,27 +148,20 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             result = tracker.step()
             if result is None:
                 break
-            if result.joints is not None:
+            if result.hands:
                 if sender is not None:
-                    sender.send_joints(result.joints, LAYOUT)
-                if args.record and writer is None:
-                    writer = _open_log(args.record, result.hand, source,
-                                       tracker.frames.is_file, args.mirrored, fov,
-                                       tracker.frames.fps)
-                if writer is not None:
-                    writer.write_joints(result.time, result.joints)
+                    sender.send_hands(result.hands, LAYOUT)
+                if logs is not None:
+                    for hand, joints in result.hands.items():
+                        logs.write(hand, result.time, joints)
             if time.monotonic() >= next_status:
                 next_status += _STATUS_EVERY_S
                 _status(tracker, sender, say)
         _status(tracker, sender, say)
     finally:
         _restore(handlers)
-        if args.record and writer is None:      # no hand at all: an empty log says so
-            writer = _open_log(args.record, args.hand or "right",
-                               source if args.hand else "default", tracker.frames.is_file,
-                               args.mirrored, fov, tracker.frames.fps)
-        if writer is not None:
-            writer.close()
+        if logs is not None:
+            logs.close()                        # a hand never seen: an empty log says so
         if sender is not None:
             sender.close()
         totals = tracker.stats
@@ -184,12 +171,25 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         tracker.close()
     print(f"handsculpt camera: {totals.frames} frames, a hand found in {totals.detected} "
           f"({100.0 * totals.detection_rate:.1f} %), median latency {latency:.1f} ms "
-          f"(landmarks {inference:.1f} ms), "
-          f"{totals.samples} samples{f' of the {tracker.hand} hand' if tracker.hand else ''}"
+          f"(landmarks {inference:.1f} ms), {totals.samples} samples{_of_hands(tracker, totals)}"
           f"{f', {totals.other_hand} frames with the other hand' if totals.other_hand else ''}"
-          f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}",
-          flush=True)
+          f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}"
+          f"{_dropped(totals)}", flush=True)
     return 0
+
+
+def _of_hands(tracker, totals) -> str:
+    """Whose the samples are: " of the left hand" (one followed), " (left 12, right 30)"."""
+    if len(tracker.hands) == 1:
+        return f" of the {tracker.hands[0]} hand"
+    return f" ({', '.join(f'{h} {totals.hand_samples.get(h, 0)}' for h in tracker.hands)})"
+
+
+def _dropped(totals) -> str:
+    if not totals.duplicates:
+        return ""
+    return (f", {totals.duplicates} duplicate hand{'s' if totals.duplicates > 1 else ''} "
+            "dropped (another detection in the frame was that hand)")
 
 
 def _watch_stdin(stop: threading.Event) -> None:
@@ -216,8 +216,9 @@ def _status(tracker, sender, say) -> None:
     values = [stats.fps, stats.detection, stats.latency_ms, 1.0 if stats.hand else 0.0]
     if sender is not None:
         sender.send_status(values)
+    seen = f"hand ({' and '.join(stats.seen)})" if stats.hand else "no hand"
     say(f"status fps {values[0]:.1f} detection {values[1]:.2f} latency {values[2]:.1f} ms, "
-        f"{'hand' if stats.hand else 'no hand'}")
+        f"{seen}{_dropped(stats)}")
 
 
 def run_from_args(args: argparse.Namespace) -> int:

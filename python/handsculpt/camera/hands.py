@@ -16,16 +16,28 @@ disagrees with the label, the geometry wins (it is what sets the palm side of th
 and the frame is counted; a flat hand keeps the label. No check catches MediaPipe turning a hand
 into its mirror image, label and landmarks together: it did so on one shared photo (3 of 5
 frames in VIDEO mode); following one hand (`--hand`) keeps such frames out.
+
+Two hands: MediaPipe looks for two, and each detection is named as above. When two detections
+of one frame come out as the same hand (`resolve`), the one whose shape decided that hand is
+kept, the other dropped (counted: the tracker's status says so): a shape that decides is the
+stronger evidence (it is what the deformation's palm side rests on), a label on a flat hand the
+weaker. Between two equal in that, the one whose label agreed wins, then MediaPipe's order (best
+first). The dropped one is not renamed the other hand: nothing but its label and a shape that
+contradicts that says it is, and a hand in the wrong channel deforms the wrong way.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
+
 import numpy as np
 
+from ..devices.base import HANDS
 from ..handedness import chirality
 from ..joint_layouts import joints_to_grid
 
-__all__ = ["OTHER", "hand_from_label", "unmirror"]
+__all__ = ["OTHER", "Call", "hand_from_label", "judge", "resolve", "unmirror"]
 
 OTHER = {"left": "right", "right": "left"}
 
@@ -35,16 +47,48 @@ def unmirror(points: np.ndarray, mirrored: bool) -> np.ndarray:
     return points * np.array([-1.0, 1.0, 1.0]) if mirrored else points
 
 
-def hand_from_label(label: str, points: np.ndarray, mirrored: bool) -> tuple[str, bool]:
-    """(hand "left"/"right", agreed) of one detection: MediaPipe's `label` under the convention,
-    and `points` (21, 3), already unmirrored; agreed is False where the geometry decided the
-    other hand (the hand returned is then the geometry's)."""
+@dataclasses.dataclass(frozen=True)
+class Call:
+    """How one detection was named: `hand` "left"/"right"; `agreed`: the label and the shape
+    agree (or the shape did not decide); `shape`: the shape decided (it says `hand`); `index`:
+    the detection's place in MediaPipe's list (best first)."""
+
+    hand: str
+    agreed: bool
+    shape: bool
+    index: int = 0
+
+
+def judge(label: str, points: np.ndarray, mirrored: bool, index: int = 0) -> Call:
+    """The Call of one detection: MediaPipe's `label` under the convention, and `points`
+    (21, 3), already unmirrored; where the shape decides the other hand, the shape's."""
     named = str(label).strip().lower()
     if named not in OTHER:
         raise ValueError(f"handedness label: expected 'Left' or 'Right', got {label!r}")
     if mirrored:
         named = OTHER[named]
     geometry = str(chirality(joints_to_grid(points, "mediapipe21")))
-    if geometry and geometry != named:
-        return geometry, False
-    return named, True
+    if geometry:
+        return Call(geometry, geometry == named, True, index)
+    return Call(named, True, False, index)
+
+
+def hand_from_label(label: str, points: np.ndarray, mirrored: bool) -> tuple[str, bool]:
+    """(hand "left"/"right", agreed) of one detection (`judge` without the rest): agreed is
+    False where the geometry decided the other hand (the hand returned is then the geometry's)."""
+    call = judge(label, points, mirrored)
+    return call.hand, call.agreed
+
+
+def resolve(calls: Sequence[Call]) -> tuple[dict[str, Call], list[Call]]:
+    """({hand: the Call kept}, [the Calls dropped]): one detection per hand, the others that
+    claimed a hand already claimed dropped (the module docstring says which one stays)."""
+    kept: dict[str, Call] = {}
+    dropped: list[Call] = []
+    for call in sorted(calls, key=lambda c: (not c.shape, not c.agreed, c.index)):
+        if call.hand in kept:
+            dropped.append(call)
+        else:
+            kept[call.hand] = call
+    return ({hand: kept[hand] for hand in HANDS if hand in kept},
+            sorted(dropped, key=lambda c: c.index))

@@ -2,13 +2,15 @@
 
 `Tracker` does one frame at a time, synchronously (the tracker process `handsculpt camera` runs
 it in its main loop); `CameraSource` runs a Tracker on a LiveSource thread and delivers
-`JointsSample`s like every other source. A frame without a hand (or with only the other hand, once
-the hand is chosen) gives no sample and sets `hand` to False in the stats: whoever shows the hand
-keeps its last shape.
+`JointsSample`s like every other source, each with its hand (`JointsSample.hand`). A frame without
+a hand followed gives no sample and sets `hand` to False in the stats: whoever shows the hand keeps
+its last shape. A hand not in a frame while the other is gives no sample of that hand alone.
 
-Which hand: `hand="left"/"right"` follows that hand (MediaPipe looks for two); None follows the
-first hand seen (the first detection decides, `Tracker.hand`). Its handedness follows the
-convention in `camera.hands`.
+Which hands: MediaPipe looks for two; `hands` (default both, "left" and "right") are followed,
+`hand="left"/"right"` follows that one only (a detection of the other is counted as `other_hand`).
+Each detection's handedness follows the convention in `camera.hands` (the shape wins over the
+label); two detections that come out as the same hand keep one, the other dropped and counted
+(`CameraStats.duplicates`, `camera.hands.resolve`). Each hand has its own smoothing filter.
 
 Sample times: the video's frame times for a file, the host clock (time.monotonic()) for a camera.
 Latency per frame: from the frame read (host clock) to the placed and smoothed joints.
@@ -17,21 +19,22 @@ Latency per frame: from the frame read (host clock) to the placed and smoothed j
 from __future__ import annotations
 
 import collections
+import copy
 import dataclasses
 import os
 import time
-from typing import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ..devices.base import JointsSample, LiveSource
+from ..devices.base import HANDS, JointsSample, LiveSource, check_hand
 from .frames import Frame, FrameReader
-from .hands import hand_from_label, unmirror
+from .hands import judge, resolve, unmirror
 from .landmarker import Landmarker
 from .placement import DEFAULT_FOV_DEG, place_hand, reference_length_mm
 from .smoothing import OneEuroFilter
 
-__all__ = ["CameraSource", "CameraStats", "FrameResult", "Tracker"]
+__all__ = ["CameraSource", "CameraStats", "FrameResult", "Tracker", "followed_hands"]
 
 LAYOUT = "mediapipe21"
 # A hand lost for longer than this (s) starts the filter afresh where it reappears.
@@ -42,16 +45,40 @@ KEEP_LATENCIES = 108_000
 WINDOW_S = 1.0
 
 
+def followed_hands(hand: str | None = None, hands: str | Sequence[str] | None = None
+                   ) -> tuple[str, ...]:
+    """The hands a tracker follows, HANDS order: `hand` alone where given, else `hands`
+    ("left", "right", "both" or a sequence of hands; default both). ValueError naming the
+    argument for anything else, or for a `hand` and `hands` that disagree."""
+    check_hand(hand, optional=True)
+    if hands is None or hands == "both":
+        wanted = HANDS
+    elif isinstance(hands, str):
+        wanted = (check_hand(hands, "hands"),)
+    else:
+        wanted = tuple(check_hand(h, "hands") for h in hands)
+        if not wanted:
+            raise ValueError("hands: expected at least one hand")
+    if hand is not None:
+        if hands is not None and hand not in wanted:
+            raise ValueError(f"hand: {hand!r} is not among hands {hands!r}")
+        wanted = (hand,)
+    return tuple(h for h in HANDS if h in wanted)
+
+
 @dataclasses.dataclass(frozen=True)
 class FrameResult:
     index: int
     time: float
-    joints: np.ndarray | None       # (21, 3) mm in placement.CAMERA_FRAME, None: no hand
-    hand: str | None                # "left"/"right" of the sample, None: no sample
-    detected: bool                  # MediaPipe found a hand (perhaps the other one)
+    joints: np.ndarray | None       # (21, 3) mm in placement.CAMERA_FRAME of the first hand in
+                                    # `hands` (HANDS order), None: no hand
+    hand: str | None                # "left"/"right" of that sample, None: no sample
+    detected: bool                  # MediaPipe found a hand (perhaps one not followed)
     latency_s: float                # frame read -> joints placed and smoothed
     landmarks_s: float              # frame read -> MediaPipe's landmarks (the part of latency_s
                                     # that is inference)
+    # Every hand followed that the frame gave, {hand: (21, 3) mm}, HANDS order.
+    hands: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -60,14 +87,19 @@ class CameraStats:
 
     frames: int = 0
     detected: int = 0               # frames where MediaPipe found a hand
-    samples: int = 0                # frames that gave a sample (the followed hand, placed)
-    other_hand: int = 0             # frames with only the hand not followed
+    samples: int = 0                # samples given (a hand followed, placed; two per frame at
+                                    # most)
+    other_hand: int = 0             # frames with only a hand not followed
     not_placed: int = 0             # hands no pinhole placement in front of the camera fits
-    label_disagreements: int = 0    # frames where the geometry overruled MediaPipe's label
+    label_disagreements: int = 0    # samples where the geometry overruled MediaPipe's label
+    duplicates: int = 0             # detections dropped: another in the frame was that hand
     fps: float = 0.0
     detection: float = 0.0          # frames with a hand found / frames, over the window
     latency_ms: float = 0.0         # median over the window
     hand: bool = False              # whether the last frame gave a sample
+    seen: tuple[str, ...] = ()      # the hands the last frame gave, HANDS order
+    # Samples per hand, {hand: count} (hands with none left out).
+    hand_samples: dict[str, int] = dataclasses.field(default_factory=dict)
 
     @property
     def detection_rate(self) -> float:
@@ -80,23 +112,27 @@ class Tracker:
 
     fov_deg: the camera's horizontal field of view; hand_size: HandModel.size of the person's
     hand (1: the average adult), which sets the depth; mirrored: see `camera.hands`;
-    smoothing: a OneEuroFilter, or None for none. Close with close().
+    hand / hands: which hands to follow (`followed_hands`; default both);
+    smoothing: a OneEuroFilter (each hand filters with a copy), or None for none. Close with
+    close().
     """
 
     def __init__(self, *, device: int | None = None, video: str | os.PathLike | None = None,
                  model: str | os.PathLike | None = None, fov_deg: float = DEFAULT_FOV_DEG,
-                 hand: str | None = None, hand_size: float = 1.0, mirrored: bool = False,
+                 hand: str | None = None, hands: str | Sequence[str] | None = None,
+                 hand_size: float = 1.0, mirrored: bool = False,
                  smoothing: OneEuroFilter | None = None):
-        if hand not in (None, "left", "right"):
-            raise ValueError(f"hand: expected 'left', 'right' or None, got {hand!r}")
+        self.hands = followed_hands(hand, hands)
         self.fov_deg = float(fov_deg)
         self.mirrored = bool(mirrored)
-        self.hand = hand
+        self._first_seen: str | None = None
         self.skeleton_mm = reference_length_mm(hand_size)
         self.smoothing = smoothing
+        self._filters = {h: copy.deepcopy(smoothing) for h in self.hands} if smoothing else {}
         self.frames = FrameReader(device=device, video=video)
         try:
-            self.landmarker = Landmarker(model, hands=1 if hand is None else 2)
+            # Two even for one hand: the one followed is found beside the other.
+            self.landmarker = Landmarker(model, hands=2)
         except BaseException:
             self.frames.close()
             raise
@@ -105,65 +141,83 @@ class Tracker:
         self.landmark_latencies: collections.deque = collections.deque(maxlen=KEEP_LATENCIES)
         self._totals = CameraStats()
         self._window: collections.deque = collections.deque()   # (host time, detected, latency)
-        self._last_sample_time: float | None = None
+        self._last_sample_time: dict[str, float] = {}
+
+    @property
+    def hand(self) -> str | None:
+        """The hand followed where one is; following both, the first hand seen (None before)."""
+        return self.hands[0] if len(self.hands) == 1 else self._first_seen
 
     # --- one frame --------------------------------------------------------------------------
 
-    def _joints(self, frame: Frame) -> tuple[np.ndarray | None, str | None, bool]:
+    def _joints(self, frame: Frame) -> tuple[dict[str, np.ndarray], bool]:
+        """({hand: (21, 3) mm} of the hands followed in the frame, MediaPipe found a hand)."""
         detections = self.landmarker.detect(frame.rgb, frame.time)
         self.landmark_latencies.append(time.monotonic() - frame.captured)
         size = frame.rgb.shape[1], frame.rgb.shape[0]
         stats = self._totals
         other = False
-        for detection in detections:
+        calls, points = [], {}
+        for index, detection in enumerate(detections):
             placed = place_hand(detection.world, detection.image, size, self.fov_deg,
                                 self.skeleton_mm)
             if placed is None:
                 stats.not_placed += 1
                 continue
-            points = unmirror(placed, self.mirrored)
-            which, agreed = hand_from_label(detection.label, points, self.mirrored)
-            if self.hand is None:
-                self.hand = which
-            if which != self.hand:
+            points[index] = unmirror(placed, self.mirrored)
+            call = judge(detection.label, points[index], self.mirrored, index)
+            if call.hand not in self.hands:
                 other = True
                 continue
-            stats.label_disagreements += not agreed
-            return points, which, True
-        stats.other_hand += other
-        return None, None, bool(detections)
+            calls.append(call)
+        kept, dropped = resolve(calls)
+        stats.duplicates += len(dropped)
+        stats.label_disagreements += sum(not call.agreed for call in kept.values())
+        if not kept:
+            stats.other_hand += other
+        elif self._first_seen is None:
+            self._first_seen = next(iter(kept))
+        return {hand: points[call.index] for hand, call in kept.items()}, bool(detections)
+
+    def _smooth(self, hand: str, t: float, joints: np.ndarray) -> np.ndarray:
+        """The hand's joints through its own filter, started afresh after RESET_AFTER_S away."""
+        last, self._last_sample_time[hand] = self._last_sample_time.get(hand), t
+        smoothing = self._filters.get(hand)
+        if smoothing is None:
+            return joints
+        if last is not None and t - last > RESET_AFTER_S:
+            smoothing.reset()
+        return smoothing.filter(t, joints)
 
     def step(self) -> FrameResult | None:
         """Reads and tracks one frame; None at the end of the video."""
         frame = self.frames.read()
         if frame is None:
             return None
-        joints, which, detected = self._joints(frame)
-        if joints is not None and self.smoothing is not None:
-            if (self._last_sample_time is not None
-                    and frame.time - self._last_sample_time > RESET_AFTER_S):
-                self.smoothing.reset()
-            joints = self.smoothing.filter(frame.time, joints)
-        if joints is not None:
-            self._last_sample_time = frame.time
+        found, detected = self._joints(frame)
+        hands = {hand: self._smooth(hand, frame.time, joints) for hand, joints in found.items()}
         now = time.monotonic()
         latency = now - frame.captured
         self.latencies.append(latency)
         stats = self._totals
         stats.frames += 1
         stats.detected += detected
-        stats.samples += joints is not None
-        stats.hand = joints is not None
+        stats.samples += len(hands)
+        for hand in hands:
+            stats.hand_samples[hand] = stats.hand_samples.get(hand, 0) + 1
+        stats.hand = bool(hands)
+        stats.seen = tuple(hands)
         self._window.append((now, detected, latency))
-        return FrameResult(frame.index, frame.time, joints, which, detected, latency,
-                           self.landmark_latencies[-1])
+        first = next(iter(hands), None)
+        return FrameResult(frame.index, frame.time, hands.get(first), first, detected, latency,
+                           self.landmark_latencies[-1], hands)
 
     @property
     def stats(self) -> CameraStats:
         now = time.monotonic()
         while self._window and self._window[0][0] < now - WINDOW_S:
             self._window.popleft()
-        out = dataclasses.replace(self._totals)
+        out = dataclasses.replace(self._totals, hand_samples=dict(self._totals.hand_samples))
         if self._window:
             out.fps = len(self._window) / WINDOW_S
             out.detection = sum(w[1] for w in self._window) / len(self._window)
@@ -183,9 +237,10 @@ class Tracker:
 
 class CameraSource(LiveSource):
     """A camera (device index) or a video file as a LiveSource of JointsSamples (mediapipe21,
-    mm, placement.CAMERA_FRAME); options as `Tracker`'s. `camera_stats` has the camera's
-    figures (fps, detection, latency, hand), `stats.last_error` says "no hand" while there is
-    none. A video ends the source (no reconnect)."""
+    mm, placement.CAMERA_FRAME, each with its hand; both hands of a frame one after the other,
+    HANDS order); options as `Tracker`'s. `camera_stats` has the camera's figures (fps,
+    detection, latency, hand), `stats.last_error` says "no hand" while there is none. A video
+    ends the source (no reconnect)."""
 
     def __init__(self, *, device: int | None = None, video: str | os.PathLike | None = None,
                  buffer_size: int = 256, name: str | None = None, **options):
@@ -194,7 +249,10 @@ class CameraSource(LiveSource):
         self._options = options
         self._tracker: Tracker | None = None
         self._last_stats = CameraStats()
-        self._hand: str | None = options.get("hand")
+        self._hand: str | None = None
+        self.hands = followed_hands(options.get("hand"), options.get("hands"))
+        if len(self.hands) == 1:
+            self._hand = self.hands[0]
         self.ended = False
 
     @property
@@ -206,7 +264,7 @@ class CameraSource(LiveSource):
 
     @property
     def handedness(self) -> str | None:
-        """The hand followed: the one asked for, or the first one seen (None before)."""
+        """The hand followed where one is; following both, the first one seen (None before)."""
         tracker = self._tracker
         if tracker is not None:
             self._hand = tracker.hand
@@ -221,12 +279,13 @@ class CameraSource(LiveSource):
             self.ended = True
             self._stop.set()
             return []
-        if result.joints is None:
+        if not result.hands:
             self._error("no hand")
             return []
         if self._stats.last_error == "no hand":
             self._error(None)
-        return [JointsSample(result.time, result.joints, LAYOUT)]
+        return [JointsSample(result.time, joints, LAYOUT, hand=hand)
+                for hand, joints in result.hands.items()]
 
     def _close(self) -> None:
         tracker, self._tracker = self._tracker, None
