@@ -23,6 +23,7 @@ from handsculpt.devices.emulate.fastrak import FastrakEmulator
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.osc import OscHand, OscSender
 from handsculpt.devices.osc_wire import Address, Malformed, read_address
+from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
 from handsculpt.joint_layouts import joints_to_grid
 
@@ -255,6 +256,25 @@ def test_a_pair_of_rigs_sharing_one_osc_source(stack, rng):
         assert frames[hand].hand == hand
     pair.stop()
     assert not source.running
+
+
+# --- simulated gloves, one per hand --------------------------------------------------------------
+
+
+def test_simulated_gloves_say_their_hand_and_a_pair_poses_each_with_its_model(stack):
+    gloves = {hand: SimulatedGlove(gesture, rate_hz=200.0, hand=hand)
+              for hand, gesture in (("left", "cup"), ("right", "pinch"))}
+    pair = stack.enter_context(HandPair({hand: Rig(glove) for hand, glove in gloves.items()}))
+    assert wait_until(lambda: len(pair.latest()) == 2)
+    for hand, frame in pair.latest().items():
+        assert frame.glove.hand == hand == frame.hand
+        expected = HandModel(handedness=hand).grid(gloves[hand].calibration.angles(
+            frame.glove.raw))
+        np.testing.assert_allclose(frame.grid, expected)
+    assert pair.problems() == []
+    assert SimulatedGlove().latest() is None and SimulatedGlove().hand is None
+    with pytest.raises(ValueError, match="hand"):
+        SimulatedGlove(hand="both")
 
 
 # --- two CyberGloves and one FASTRAK with two stations, through real ptys --------------------------

@@ -16,7 +16,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..hand import SENSORS_18, Calibration, gesture_angles
-from .base import GloveSample, LiveSource
+from .base import GloveSample, LiveSource, check_hand
 
 __all__ = ["SimulatedGlove", "blend_sequence"]
 
@@ -50,12 +50,18 @@ def blend_sequence(sequence: Sequence[tuple[str, float]], t, loop: bool = False)
 
 
 class SimulatedGlove(LiveSource):
-    """A glove that plays gestures: same samples as a CyberGlove (raw bytes, status, ticks)."""
+    """A glove that plays gestures: same samples as a CyberGlove (raw bytes, status, ticks).
+
+    hand: "left"/"right", the hand the glove says it fits (each GloveSample's `hand`, as a
+    CyberGlove's ?R answer); None, the default, says nothing.
+    """
 
     def __init__(self, gesture: str = "flat", *, sequence: Sequence[tuple[str, float]] | None = None,
                  loop: bool = True, sensors: int = 22, rate_hz: float = 100.0,
-                 calibration: Calibration | None = None, buffer_size: int = 256):
+                 calibration: Calibration | None = None, buffer_size: int = 256,
+                 hand: str | None = None):
         super().__init__(buffer_size=buffer_size, name="simulated-glove")
+        self.hand = check_hand(hand, optional=True)
         if sensors not in (18, 22):
             raise ValueError(f"sensors: expected 18 or 22, got {sensors}")
         if not (np.isfinite(rate_hz) and 0 < rate_hz <= 1000):
@@ -116,4 +122,4 @@ class SimulatedGlove(LiveSource):
         self._next += 1
         ticks = int(round(t / 8.68048e-6)) & 0xFFFFFFFF
         return [GloveSample(time=time.monotonic(), raw=self.raw_at(t), status=_STATUS_PLUGGED,
-                            ticks=ticks)]
+                            ticks=ticks, hand=self.hand)]
