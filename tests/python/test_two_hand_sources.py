@@ -21,6 +21,7 @@ from handsculpt.devices.cyberglove import CyberGlove
 from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
 from handsculpt.devices.emulate.fastrak import FastrakEmulator
 from handsculpt.devices.fastrak import Fastrak
+from handsculpt.devices.flock import FlockOfBirds
 from handsculpt.devices.osc import OscHand, OscSender
 from handsculpt.devices.osc_wire import Address, Malformed, read_address
 from handsculpt.devices.simulated import SimulatedGlove
@@ -258,6 +259,23 @@ def test_a_pair_of_rigs_sharing_one_osc_source(stack, rng):
     assert not source.running
 
 
+def test_a_rig_with_a_hand_takes_only_that_hand_from_a_two_hand_source(stack, rng):
+    source = OscHand(port=0)
+    rig = stack.enter_context(Rig(source, hand="left"))
+    assert source.wait_listening(ARRIVAL) and rig.model.handedness == "left"
+    grids = hand_grids(rng)
+    with OscSender(port=source.port, double=True) as sender:
+        sender.send_grid(grids["right"], hand="right")
+        assert wait_until(lambda: source.stats.samples == 1)
+        assert rig.latest() is None                 # the right hand is not this rig's
+        sender.send_grid(grids["left"], hand="left")
+        sender.send_grid(grids["right"] + 1.0, hand="right")
+        assert wait_until(lambda: source.stats.samples == 3)
+    np.testing.assert_array_equal(rig.latest().grid, grids["left"])
+    # A rig without a hand takes the newest of either, as before.
+    np.testing.assert_array_equal(Rig(source).latest().grid, grids["right"] + 1.0)
+
+
 # --- simulated gloves, one per hand --------------------------------------------------------------
 
 
@@ -373,6 +391,11 @@ def test_pairs_and_rigs_refuse_what_cannot_work(studio):
         HandPair({"left": Rig(left, model=HandModel())})
     with pytest.raises(ValueError, match="model: a left hand model for the right hand"):
         Rig(left, model=HandModel(handedness="left"), hand="right")
+    # A one-station tracker (a bird of a Flock) reports its own station only.
+    bird = FlockOfBirds(studio["tracker"].path, station=2)
+    with pytest.raises(ValueError, match="station: 1, but the tracker reports station 2 only"):
+        Rig(left, bird, station=1)
+    assert Rig(left, bird, station=2).station == 2
     # One hand alone, as today: the right hand model unless told.
     assert Rig(left).model.handedness == "right" and Rig(left).hand is None
     assert HandPair({"left": Rig(left)}).rigs["left"].model.handedness == "left"

@@ -11,6 +11,10 @@ Which hands: MediaPipe looks for two; `hands` (default both, "left" and "right")
 Each detection's handedness follows the convention in `camera.hands` (the shape wins over the
 label); two detections that come out as the same hand keep one, the other dropped and counted
 (`CameraStats.duplicates`, `camera.hands.resolve`). Each hand has its own smoothing filter.
+MediaPipe looks for two hands even when one is followed (so the one followed is found beside
+the other); the price: VIDEO mode runs its palm detector on every frame in which fewer hands are
+tracked than it looks for, which about doubled the landmarker's time on a one-hand clip here
+(36 -> 69 ms a frame on a loaded 2-core machine; with two hands in view 129 ms).
 
 Sample times: the video's frame times for a file, the host clock (time.monotonic()) for a camera.
 Latency per frame: from the frame read (host clock) to the placed and smoothed joints.
