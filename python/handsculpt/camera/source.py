@@ -13,8 +13,9 @@ label); two detections that come out as the same hand keep one, the other droppe
 (`CameraStats.duplicates`, `camera.hands.resolve`). Each hand has its own smoothing filter.
 MediaPipe looks for two hands even when one is followed (so the one followed is found beside
 the other); the price: VIDEO mode runs its palm detector on every frame in which fewer hands are
-tracked than it looks for, which about doubled the landmarker's time on a one-hand clip here
-(36 -> 69 ms a frame on a loaded 2-core machine; with two hands in view 129 ms).
+tracked than it looks for: on a one-hand 1024x512 clip the landmarker took 64 ms a frame instead
+of 22 looking for one (the best of three medians on a loaded 2-core machine), as much as with
+two hands in view (60 ms).
 
 Sample times: the video's frame times for a file, the host clock (time.monotonic()) for a camera.
 Latency per frame: from the frame read (host clock) to the placed and smoothed joints.
