@@ -107,18 +107,30 @@ def test_right_fingers_close_a_little_as_it_pushes(pair):
 
 def test_loop_is_continuous_with_its_velocity(pair):
     T = pair.duration
+    t = np.array([0.0, 0.3, 1.0, 2.2])
     for hand in HANDS:
-        wrapped = pair.grids_at(np.array([0.0, 0.3, 1.0, 2.2]) + 3 * T)[hand]
-        np.testing.assert_allclose(wrapped, pair.grids_at(np.array([0.0, 0.3, 1.0, 2.2]))[hand],
-                                   rtol=0, atol=1e-9)
+        # A loop later: the same pose and wrist (to rounding: t + 3T - 3T is not always t, and
+        # such a difference can tip a byte's rounding, so the bytes agree within one).
+        glove = pair.gloves[hand]
+        np.testing.assert_allclose(glove.angles_at(t + 3 * T), glove.angles_at(t), atol=1e-9)
+        for later, now in zip(pair.poses_at(hand, t + 3 * T), pair.poses_at(hand, t)):
+            np.testing.assert_allclose(later, now, atol=1e-9)
+        raw = pair.raw_at(hand, t + 3 * T).astype(int) - pair.raw_at(hand, t)
+        assert np.abs(raw).max() <= 1
         np.testing.assert_array_equal(pair.grids_at(T)[hand], pair.grids_at(0.0)[hand])
-    # C1 at the loop: the one-sided finite-difference speeds at T (just before) and at 0 (just
-    # after) shrink with the step, as a zero velocity's do; the push's own speed is ~67 mm/s.
+    # C1 at the loop: the one-sided finite-difference speeds of the wrist and of the joint
+    # angles at T (just before) and at 0 (just after) shrink with the step, as a zero
+    # velocity's do, while the push's own wrist speed is some 67 mm/s.
+    glove = pair.gloves["right"]
     for h in (1e-2, 1e-3):
-        before = (pair.grids_at(T)["right"] - pair.grids_at(T - h)["right"]) / h
-        after = (pair.grids_at(h)["right"] - pair.grids_at(0.0)["right"]) / h
-        assert np.abs(before).max() < 200.0 * h and np.abs(after).max() < 200.0 * h
-    mid = (pair.grids_at(0.75 + 1e-3)["right"] - pair.grids_at(0.75)["right"]) / 1e-3
+        for value in (lambda t: pair.poses_at("right", t)[0], glove.angles_at):
+            before = (value(T) - value(T - h)) / h
+            after = (value(h) - value(0.0)) / h
+            assert np.abs(before).max() < 200.0 * h and np.abs(after).max() < 200.0 * h
+        # Near the rest the glove's bytes hold still (no rounding edge at the rest pose).
+        for t in (h, T - h):
+            np.testing.assert_array_equal(pair.raw_at("right", t), pair.raw_at("right", 0.0))
+    mid = (pair.poses_at("right", 0.75 + 1e-3)[0] - pair.poses_at("right", 0.75)[0]) / 1e-3
     assert np.abs(mid).max() > 40.0
 
 

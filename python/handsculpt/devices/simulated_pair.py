@@ -4,8 +4,8 @@ A left and a right simulated CyberGlove (`SimulatedGlove`), each with its own ha
 (handedness "left" / "right") and calibration, are placed in one world frame (millimetres) by
 fixed wrist poses, as two gloves with two tracker stations would be:
 
-    z (up): the fingers point up;  x: from the left palm to the right one;  y: away from the
-    viewer (the thumbs point towards the viewer, -y).
+    x: from the left palm to the right one;  y: forward, along the fingers (away from the
+    sculptor, who looks from -y);  z: up, where the thumbs point.
 
 The palms face each other across the x axis, GAP_MM apart at rest, the object's place (the
 origin) halfway between them. The left hand holds still in a gentle cup. The right hand pushes
@@ -46,22 +46,28 @@ HANDS = ("left", "right")
 GAP_MM = 150.0
 # How far the right palm travels towards the left at the squeeze (mm).
 PUSH_MM = 40.0
-# How far the palm centres sit below the object's centre (mm, along -z, towards the wrists): a
-# cupped hand holds a ball at its knuckles, above the palm's centre.
-PALM_BELOW_MM = 20.0
+# How far the palm centres (HandModel.joints' palm_center, 30 mm from the wrist) sit behind the
+# object's centre (mm, along -y, towards the wrists): the object is level with the proximal
+# phalanges, the middle of the hand grid (which starts two thirds of the way to the knuckles),
+# so that the palms map it with their inner surface rather than their border ring.
+PALM_BEHIND_MM = 70.0
 # The hands' cups, as fractions of the way from the flat hand to the "cup" gesture: the left
 # holds a gentle cup; the right's fingers close a little as it pushes. Both stay well above the
-# finger curl handedness.chirality needs to tell a hand (MIN_CURL 0.3 is about a 0.36 cup).
-LEFT_CUP = 0.6
-RIGHT_CUP_REST, RIGHT_CUP_PUSH = 0.6, 0.85
+# finger curl handedness.chirality needs to tell a hand (MIN_CURL 0.3 is about a 0.36 cup). The
+# fractions keep every rest byte of the default calibration 0.1 or more from a rounding edge
+# (0.5 and 0.55 put some exactly on one), so that the bytes hold still near the loop's rest.
+LEFT_CUP = 0.52
+RIGHT_CUP_REST, RIGHT_CUP_PUSH = 0.52, 0.78
 # The right hand's push: (level, seconds) steps, level 0 at rest and 1 at the squeeze, each step
 # a smoothstep from the previous level to its own; the first holds level 0.
 PUSH_STEPS = ((0.0, 0.3), (1.0, 0.9), (1.0, 0.4), (0.0, 0.9))
 
 # Hand frame -> world (columns: the hand's x, y, z in world axes). The hand frame: y along the
-# fingers, z out of the palm for both hands (the left model mirrors x), x towards the thumb.
-_RIGHT_AXES = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]]).T
-_LEFT_AXES = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]).T
+# fingers, z out of the palm for both hands; x towards the thumb of a right hand (the left
+# model mirrors x, so its thumb is at -x). Fingers forward (+y), palms facing across x, thumbs
+# up (+z): proper rotations for both.
+_RIGHT_AXES = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]).T
+_LEFT_AXES = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]).T
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -154,11 +160,11 @@ class SimulatedPair:
             glove = PairGlove(rest, push, hand_steps, calibration=calibrations.get(hand))
             model = HandModel(handedness=hand, size=size)
             q = matrix_to_quaternion(axes[hand])
-            # Put the rest pose's palm centre at (side * gap / 2, 0, -PALM_BELOW_MM): where the
+            # Put the rest pose's palm centre at (side * gap / 2, -PALM_BEHIND_MM, 0): where the
             # sensor must be is that point less the palm centre placed at position 0.
             centre = model.joints(glove.calibration.angles(glove.raw_at(0.0)))["palm_center"]
             at_zero = model.place(centre[None], np.zeros(3), q)[0]
-            target = np.array([side[hand] * 0.5 * self.gap_mm, 0.0, -PALM_BELOW_MM])
+            target = np.array([side[hand] * 0.5 * self.gap_mm, -PALM_BEHIND_MM, 0.0])
             travel = np.array([-side[hand] * self.push_mm, 0.0, 0.0]) if hand == "right" \
                 else np.zeros(3)
             self._hands[hand] = _Hand(glove, model, q, target - at_zero, travel)
