@@ -47,10 +47,12 @@ from .demo_plates import (APPLE, FACE, REPO_ADDON, STATE_NAMES, Plate, build_pla
                           unregister_settings)
 from .demo_scene import (FPS, FULL, HAND_STEPS, QUICK, Config, apple_arrays, contact_sheet,
                          framing, hand_points, mesh_from_arrays, setup_render, suzanne_mesh)
+from .demo_two_hands import HANDS_PLATE, build_two_hand_plate
+from .demo_two_hands import plate_notes as two_hand_notes
 
 # The names tests and scripts use from here: the plates, the configs, the add-on settings.
-__all__ = ["APPLE", "FACE", "FPS", "FULL", "HAND_STEPS", "QUICK", "REPO_ADDON", "STATE_NAMES",
-           "Config", "Plate", "main", "register_settings", "report", "run",
+__all__ = ["APPLE", "FACE", "FPS", "FULL", "HANDS_PLATE", "HAND_STEPS", "QUICK", "REPO_ADDON",
+           "STATE_NAMES", "Config", "Plate", "main", "register_settings", "report", "run",
            "unregister_settings"]
 
 
@@ -84,10 +86,19 @@ def run(out: Path, config: Config, render: bool = True, docs: Path | None = None
         _, preview2, grids2, states2 = build_plate(scene2, FACE, config, face, place_face_hand,
                                                    properties, timings)
 
+        # Plate 3: the ball between both hands, palms facing across x, fingers up.
+        scene3 = bpy.data.scenes.new(HANDS_PLATE.title)
+        scene3.unit_settings.scale_length = scene1.unit_settings.scale_length
+        anchors3, previews3, grids3, states3, ball = build_two_hand_plate(
+            scene3, config, properties, timings)
+
         c1, r1 = framing(apple, hand_points(preview1.parent, grids1))
         setup_render(scene1, config, c1, r1, (0.95, -1.0, 0.75))
         c2, r2 = framing(face, hand_points(preview2.parent, grids2))
         setup_render(scene2, config, c2, r2, (-1.2, -0.8, 0.75))
+        c3, r3 = framing(ball, [p for hand in grids3
+                                for p in hand_points(anchors3[hand], grids3[hand])])
+        setup_render(scene3, config, c3, r3, (0.06, -1.0, 0.6))
 
         pictures, render_s = [], {}
         if render:
@@ -97,6 +108,10 @@ def run(out: Path, config: Config, render: bool = True, docs: Path | None = None
                                                states, out)
                 pictures.append(paths)
                 render_s[plate.key] = round(seconds, 3)
+            paths, seconds = render_states(scene3, HANDS_PLATE.key, two_hand_notes(HANDS_PLATE),
+                                           list(previews3.values()), states3, out)
+            pictures.append(paths)
+            render_s[HANDS_PLATE.key] = round(seconds, 3)
             sheet = out / "contact-sheet.png"
             size = contact_sheet(pictures, sheet)
             if docs is not None:
@@ -133,12 +148,22 @@ def report(summary: dict, out: Path) -> None:
     print(f"HandSculpt demo (Blender {summary['blender']}, {summary['threads']} threads)")
     for key, p in summary["plates"].items():
         side = "in front (reduced)" if p["center_distance_mm"] > 0 else "behind (enlarged)"
-        print(f"  {key:5s}: {p['vertices']:,} vertices ({p['mapped']:,} mapped), P_c {side}, "
+        hands = p.get("mapped_per_hand")
+        mapped = f"{p['mapped']:,} mapped" if hands is None else \
+            ", ".join(f"{n:,} by the {h}" for h, n in hands.items()) + f", {p['mapped_both']:,} by both"
+        print(f"  {key:5s}: {p['vertices']:,} vertices ({mapped}), P_c {side}, "
               f"{p['frames']} frames, {p['baked_frames']} baked")
-        print(f"         bind {p['bind_ms']:.1f} ms | deform_object {p['deform_ms_mean']:.2f} ms "
+        if hands is not None:
+            print(f"         rule {p['rule']} | width between the palms {p['width_rest_mm']} mm "
+                  f"at rest, {p['width_squeeze_mm']} mm at the squeeze (frame "
+                  f"{p['squeeze_frame']})")
+        largest = f"{p['max_displacement_mm']} mm" if hands is None else \
+            f"{p['squeeze_displacement_mm']} mm at the squeeze, {p['max_displacement_mm']} at the end"
+        deform = "deform_object" if p.get("api", "blender") == "blender" else "TwoHandBinding.deform"
+        print(f"         bind {p['bind_ms']:.1f} ms | {deform} {p['deform_ms_mean']:.2f} ms "
               f"mean, {p['deform_ms_max']:.2f} ms max per frame | preview "
               f"{p['preview_ms_mean']:.2f} ms | bake {p['bake_ms']:.0f} ms | largest "
-              f"displacement {p['max_displacement_mm']} mm")
+              f"displacement {largest}")
     if summary["render_s"]:
         w, h = summary["resolution"]
         print(f"  render (Cycles CPU, {w}x{h}, {summary['samples']} samples): "

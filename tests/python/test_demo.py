@@ -18,7 +18,8 @@ import handsculpt.blender as hsb
 from handsculpt import demo
 
 PYTHONPATH = str(Path(handsculpt.__file__).resolve().parent.parent)
-PICTURES = [f"{plate}-{state}.png" for plate in ("apple", "face") for state in "abc"]
+PLATES = ("apple", "face", "hands")
+PICTURES = [f"{plate}-{state}.png" for plate in PLATES for state in "abc"]
 
 
 @pytest.fixture(scope="module")
@@ -64,14 +65,21 @@ def test_files_and_summary(demo_out):
     for name in ["demo.blend", "contact-sheet.png", "summary.json", *PICTURES]:
         assert (demo_out / name).is_file(), name
     summary = json.loads((demo_out / "summary.json").read_text())
-    assert set(summary["plates"]) == {"apple", "face"}
-    apple, face = summary["plates"]["apple"], summary["plates"]["face"]
+    assert list(summary["plates"]) == list(PLATES)
+    apple, face, hands = (summary["plates"][key] for key in PLATES)
     assert apple["center_distance_mm"] > 0 > face["center_distance_mm"]
-    for plate in (apple, face):
+    assert hands["center_distance_mm"] > 0
+    for plate in (apple, face, hands):
         assert plate["mapped"] > 0.9 * plate["vertices"]
         assert plate["bind_ms"] > 0 and plate["deform_ms_mean"] > 0
-        assert plate["max_displacement_mm"] > 1.0
-    assert summary["render_s"]["apple"] > 0 and summary["render_s"]["face"] > 0
+    assert apple["max_displacement_mm"] > 1.0 and face["max_displacement_mm"] > 1.0
+    # The two-hand plate ends where it starts (the sequence loops back to rest), moved between.
+    assert hands["max_displacement_mm"] == 0.0 and hands["squeeze_displacement_mm"] > 10.0
+    assert set(hands["mapped_per_hand"]) == {"left", "right"}
+    assert hands["mapped_both"] <= min(hands["mapped_per_hand"].values())
+    assert hands["rule"] == "distance"
+    for key in PLATES:
+        assert summary["render_s"][key] > 0
 
 
 def test_pictures_are_not_blank(demo_out):
@@ -79,12 +87,12 @@ def test_pictures_are_not_blank(demo_out):
     for name, tile in zip(PICTURES, tiles):
         assert tile[..., :3].std() > 0.02, name
     # The start and the end of each sequence differ (the object was deformed).
-    for plate in range(2):
+    for plate in range(len(PLATES)):
         start, end = tiles[3 * plate], tiles[3 * plate + 2]
         assert np.abs(start[..., :3] - end[..., :3]).mean() > 0.002
     sheet = pixels(demo_out / "contact-sheet.png")
     h, w = tiles[0].shape[:2]
-    assert sheet.shape[0] > 2 * h and sheet.shape[1] > 3 * w
+    assert sheet.shape[0] > 3 * h and sheet.shape[1] > 3 * w
     assert sheet[..., :3].std() > 0.02
 
 
@@ -115,7 +123,8 @@ def test_pictures_show_the_world_where_nothing_is_and_the_sheet_holds_them(demo_
     # The contact sheet: plates as rows, a, b, c as columns, 6 px of white between; every tile
     # is the picture itself (both 8-bit PNGs), rows top first.
     sheet = pixels(demo_out / "contact-sheet.png")[::-1]
-    assert sheet.shape[:2] == (SHEET_GAP + 2 * (h + SHEET_GAP), SHEET_GAP + 3 * (w + SHEET_GAP))
+    assert sheet.shape[:2] == (SHEET_GAP + len(PLATES) * (h + SHEET_GAP),
+                               SHEET_GAP + 3 * (w + SHEET_GAP))
     summary = json.loads((demo_out / "summary.json").read_text())
     assert summary["contact_sheet"]["size"] == [sheet.shape[1], sheet.shape[0]]
     white = np.ones(sheet.shape[:2], bool)
@@ -228,3 +237,79 @@ def test_blend_reopens_bound_and_animated(reopened):
             assert settings.border_mm == pytest.approx(info["settings"]["border_mm"])
             assert settings.center_distance_mm == pytest.approx(
                 info["settings"]["center_distance_mm"])
+
+
+def _shape_key_positions(obj) -> list[np.ndarray]:
+    keys = obj.data.shape_keys.key_blocks
+    out = []
+    for key in keys:
+        co = np.empty(len(obj.data.vertices) * 3, np.float32)
+        key.data.foreach_get("co", co)
+        out.append(co.reshape(-1, 3).astype(np.float64))
+    return out
+
+
+def test_two_hand_plate_squeezes_between_the_palms_and_returns(demo_out, reopened):
+    """Plate 3 from the saved .blend: the ball narrows between the palms at the push (the side
+    at the right palm moves in, the side at the left palm stays) and is back at rest at the
+    sequence's rest frame (its last). The palms' line comes from the sequence's own grids (the
+    palm quad's mean), not from the demo's code."""
+    from handsculpt.devices.simulated_pair import SimulatedPair
+
+    summary = json.loads((demo_out / "summary.json").read_text())
+    reported = summary["plates"]["hands"]
+    config, plate = demo.QUICK, demo.HANDS_PLATE
+    scene = reopened.scenes[plate.title]
+    ball = reopened.objects[reported["object"]]
+    assert ball.name in scene.objects
+    assert reported["vertices"] == len(ball.data.vertices)
+    assert reported["frames"] == config.frames == scene.frame_end
+    keys = _shape_key_positions(ball)
+    assert reported["baked_frames"] == len(keys) == config.frames
+    pair = SimulatedPair.default()
+    times = np.linspace(0.0, pair.duration, config.frames)
+    assert reported["state_frames"] == [int(np.argmin(np.abs(times - t))) + 1
+                                        for t in plate.states]
+    # Both hands' previews are in the scene, each animated by its own keys.
+    previews = [o for o in scene.objects if o.get(hsb.ROLE_KEY) == "preview"]
+    assert len(previews) == 2
+    for preview in previews:
+        hand = _shape_key_positions(preview)
+        assert len(hand) == config.frames and np.abs(hand[0] - hand[-1]).max() < 1e-6
+    # The palms' line, in world mm (the anchors map hand mm to metres at the origin).
+    grids = pair.grids_at(times)
+    centre = {h: grids[h][0, 1:, :2].reshape(-1, 3).mean(0) for h in ("left", "right")}
+    axis = (centre["right"] - centre["left"]) / np.linalg.norm(centre["right"] - centre["left"])
+    world = np.array(ball.matrix_world)
+    rest = (keys[0] @ world[:3, :3].T + world[:3, 3]) * 1e3
+    along = (rest - rest.mean(0)) @ axis
+    near = np.linalg.norm(rest - rest.mean(0) - along[:, None] * axis, axis=1) <= 20.0
+
+    def extent(points_mm):
+        a = (points_mm - rest.mean(0)) @ axis
+        return a[near].min(), a[near].max()
+
+    level = pair.level_at(times)
+    squeeze = int(np.argmax(level))
+    assert reported["squeeze_frame"] == squeeze + 1
+    squeezed = (keys[squeeze] @ world[:3, :3].T + world[:3, 3]) * 1e3
+    (lo0, hi0), (lo1, hi1) = extent(rest), extent(squeezed)
+    assert reported["width_rest_mm"] == pytest.approx(hi0 - lo0, abs=0.5)
+    assert reported["width_squeeze_mm"] == pytest.approx(hi1 - lo1, abs=0.5)
+    # Narrower: the right side follows the right palm's push (40 mm) most of the way in, the
+    # left side (at the holding palm) hardly moves; the ball is squeezed, not carried.
+    assert hi1 - lo1 < (hi0 - lo0) - 25.0
+    assert hi0 - hi1 > 25.0 and abs(lo1 - lo0) < 3.0
+    # Back at rest at the loop's rest frame, the last.
+    assert level[-1] == 0.0
+    np.testing.assert_allclose(keys[-1], keys[0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(_positions(scene, ball, scene.frame_end), keys[0], rtol=0,
+                               atol=1e-6)
+    # The mapping view shows each hand's influence: the side at the left palm bluer than the
+    # side at the right palm, which is more orange.
+    colour = np.empty(4 * len(rest), np.float32)
+    ball.data.attributes[hsb.ATTR_MAPPING].data.foreach_get("color", colour)
+    colour = colour.reshape(-1, 4)
+    left_side, right_side = along < -0.8 * along.max(), along > 0.8 * along.max()
+    assert colour[left_side, 2].mean() > colour[left_side, 0].mean()
+    assert colour[right_side, 0].mean() > colour[right_side, 2].mean()
