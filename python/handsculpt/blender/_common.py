@@ -10,6 +10,7 @@ import bpy
 import numpy as np
 
 from .. import chord_parameters, extend_grid, uniform_parameters, HandSurface
+from ..two_hands import HANDS
 
 # Point attributes of a bound mesh (all on the POINT domain).
 ATTR_UV = "hs_uv"              # FLOAT2: (u, v) on the hand surface
@@ -28,6 +29,9 @@ PROP_KEY = "handsculpt"        # ID property on the mesh: the binding's small ar
 
 # Custom property naming what a HandSculpt helper object is ("anchor", "center", "preview").
 ROLE_KEY = "handsculpt_role"
+# Custom property naming the hand ("left", "right") a centre or preview belongs to; absent on
+# those of files saved before hands had names: they are the right hand's.
+HAND_KEY = "handsculpt_hand"
 # Version of the data layout in mesh[PROP_KEY].
 BINDING_FORMAT = 1
 
@@ -98,6 +102,13 @@ class BindSettings:
 
 # ---------------------------------------------------------------------------------------------
 # Hand grids and surfaces
+
+
+def check_hand(hand, name: str = "hand") -> str:
+    """hand if it is one of HANDS, else a ValueError naming `name`."""
+    if hand not in HANDS:
+        raise ValueError(f"{name}: expected one of {', '.join(HANDS)}, got {hand!r}")
+    return hand
 
 
 def check_grid5(grid5_mm, name: str = "grid5_mm") -> np.ndarray:

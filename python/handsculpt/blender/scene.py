@@ -1,8 +1,10 @@
-"""The hand in the scene: the anchor (tracker space), the projection centre, the preview mesh.
+"""The hands in the scene: the anchor (tracker space), each hand's projection centre and preview.
 
-The anchor is an Empty whose world matrix maps the hand's millimetres (tracker space) to scene
-units; the centre and the preview are its children with an identity parent inverse, so their
-local coordinates are hand millimetres.
+The anchor is an Empty whose world matrix maps the hands' millimetres (tracker space) to scene
+units; one anchor serves both hands (one tracker frame). Each hand's centre and preview are the
+anchor's children with an identity parent inverse, so their local coordinates are hand
+millimetres, and say whose they are by their role (ROLE_KEY) and hand (HAND_KEY); a centre or
+preview without a hand (files saved before hands had names) is the right hand's.
 """
 
 from __future__ import annotations
@@ -11,8 +13,8 @@ import bpy
 import numpy as np
 
 from .. import HandSurface, extend_grid
-from ._common import (ROLE_KEY, BindSettings, check_grid5, link_like, parameters,
-                      surface_mm)
+from ._common import (HAND_KEY, ROLE_KEY, BindSettings, check_grid5, check_hand, link_like,
+                      parameters, surface_mm)
 
 ANCHOR_NAME = "HandSculpt Anchor"
 CENTER_NAME = "HandSculpt Centre"
@@ -26,22 +28,34 @@ LAYOUT_KEY = "handsculpt_layout"
 PARALLEL_MARKER_MM = 1000.0
 
 
-# (anchor name, role) -> the name of the child last found with it. Object.children walks every
-# object in the file, and the live loop asks for the centre every frame: the name is checked
-# first (still there, still the anchor's child, still that role), the walk is the fallback.
-_ROLE_CHILD: dict[tuple[str, str], str] = {}
+# The hand whose helper objects keep today's names; the other hand's names say which it is.
+NAMED_HAND = "right"
+# (anchor name, role, hand) -> the name of the child last found with it. Object.children walks
+# every object in the file, and the live loop asks for the centre every frame: the name is
+# checked first (still there, still the anchor's child, still that role and hand), the walk is
+# the fallback.
+_ROLE_CHILD: dict[tuple[str, str, str], str] = {}
 
 
-def _child_with_role(anchor, role: str):
-    key = (anchor.name, role)
+def helper_name(base: str, hand: str) -> str:
+    """The name of a new helper object of `hand`: today's name for the right hand."""
+    return base if hand == NAMED_HAND else f"{base} ({hand})"
+
+
+def _is(child, role: str, hand: str) -> bool:
+    return child.get(ROLE_KEY) == role and child.get(HAND_KEY, NAMED_HAND) == hand
+
+
+def _child_with_role(anchor, role: str, hand: str):
+    key = (anchor.name, role, check_hand(hand))
     name = _ROLE_CHILD.get(key)
     if name is not None:
         child = bpy.data.objects.get(name)
-        if child is not None and child.parent == anchor and child.get(ROLE_KEY) == role:
+        if child is not None and child.parent == anchor and _is(child, role, hand):
             return child
         del _ROLE_CHILD[key]
     for child in anchor.children:
-        if child.get(ROLE_KEY) == role:
+        if _is(child, role, hand):
             _ROLE_CHILD[key] = child.name
             return child
     return None
@@ -73,21 +87,23 @@ def ensure_anchor(scene=None, name: str = ANCHOR_NAME, scale: float | None = Non
     return obj
 
 
-def find_center(anchor):
-    """The anchor's projection-centre Empty, or None."""
-    return _child_with_role(anchor, "center")
+def find_center(anchor, hand: str = "right"):
+    """The projection-centre Empty of `hand` under the anchor, or None."""
+    return _child_with_role(anchor, "center", hand)
 
 
-def ensure_center(anchor):
-    """The projection-centre Empty under the anchor (its location, in anchor space, is P_c in
-    mm), created at the anchor's origin if missing (place_center puts it on the palm normal)."""
-    center = find_center(anchor)
+def ensure_center(anchor, hand: str = "right"):
+    """`hand`'s projection-centre Empty under the anchor (its location, in anchor space, is P_c
+    in mm), created at the anchor's origin if missing (place_center puts it on the palm
+    normal)."""
+    center = find_center(anchor, hand)
     if center is not None:
         return center
-    center = bpy.data.objects.new(CENTER_NAME, None)
+    center = bpy.data.objects.new(helper_name(CENTER_NAME, hand), None)
     center.empty_display_type = "SPHERE"
     center.empty_display_size = 8.0           # mm
     center[ROLE_KEY] = "center"
+    center[HAND_KEY] = hand
     center[PLACED_KEY] = False
     link_like(center, anchor)
     center.parent = anchor
@@ -111,14 +127,15 @@ def center_location(grid5_mm, settings: BindSettings, palm_sign: float = 1.0) ->
     return center + settings.center_distance_mm * normal
 
 
-def place_center(anchor, grid5_mm, settings: BindSettings | None = None, palm_sign: float = 1.0):
-    """Puts the centre Empty on the palm normal at d_c (settings.center_distance_mm: + in front
+def place_center(anchor, grid5_mm, settings: BindSettings | None = None, palm_sign: float = 1.0,
+                 *, hand: str = "right"):
+    """Puts `hand`'s centre Empty on the palm normal at d_c (settings.center_distance_mm: + in front
     of the palm, - behind the hand), palm_sign turning S_u x S_v towards the palm
     (HandModel.palm_sign). In the parallel mode P_c is at infinity: the Empty goes
     PARALLEL_MARKER_MM in front of the palm as a marker of the ray direction, and moving it does
     nothing. Returns the Empty."""
     settings = settings or BindSettings()
-    center = ensure_center(anchor)
+    center = ensure_center(anchor, hand)
     center.location = tuple(center_location(grid5_mm, settings, palm_sign))
     center[PLACED_KEY] = True
     return center
@@ -175,13 +192,14 @@ def preview_points(grid5_mm, settings: BindSettings, steps: int = 24,
     return np.ascontiguousarray(points, dtype=np.float32)
 
 
-def find_preview(anchor):
-    return _child_with_role(anchor, "preview")
+def find_preview(anchor, hand: str = "right"):
+    """The preview mesh object of `hand` under the anchor, or None."""
+    return _child_with_role(anchor, "preview", hand)
 
 
 def update_preview(anchor, grid5_mm, settings: BindSettings | None = None, steps: int = 24,
-                   triangles: bool = False):
-    """The preview mesh object under the anchor, showing the hand surface of grid5_mm (and with
+                   triangles: bool = False, *, hand: str = "right"):
+    """`hand`'s preview mesh object under the anchor, showing the hand surface of grid5_mm (and with
     `triangles`, the 6x6x2 triangulated hand model through the 7x7 grid), created if missing.
     Positions are written in place with foreach_set; the topology is rebuilt only when steps or
     triangles change. Not rendered."""
@@ -190,11 +208,12 @@ def update_preview(anchor, grid5_mm, settings: BindSettings | None = None, steps
     if steps < 2:
         raise ValueError(f"steps: expected at least 2, got {steps}")
     points = preview_points(grid5_mm, settings, steps, triangles)
-    obj = find_preview(anchor)
+    obj = find_preview(anchor, hand)
     if obj is None or obj.type != "MESH":
-        mesh = bpy.data.meshes.new(PREVIEW_NAME)
-        obj = bpy.data.objects.new(PREVIEW_NAME, mesh)
+        name = helper_name(PREVIEW_NAME, hand)
+        obj = bpy.data.objects.new(name, bpy.data.meshes.new(name))
         obj[ROLE_KEY] = "preview"
+        obj[HAND_KEY] = hand
         obj.hide_render = True
         obj.show_wire = True
         link_like(obj, anchor)
