@@ -441,3 +441,205 @@ def test_the_earlier_method_stays_one_hand(scene):
     with pytest.raises(ValueError, match="its right hand is bound by the earlier method"):
         hsb.bind_object(other, anchor, BIND["left"], SETTINGS, hand="left")
     assert hsb.bound_hands(obj) == ("left",) and hsb.bound_hands(other) == ("right",)
+
+
+# ---------------------------------------------------------------------------------------------
+# Persistence, undo, bake
+
+
+def test_save_and_reload_keep_both_bindings_and_the_result(scene, tmp_path):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    bind_hands(obj, anchor, rule="border")
+    hsb.set_strength(obj, 0.7)
+    before = {hand: hsb.load_binding(obj, hand).to_arrays() for hand in HANDS}
+    offsets = hsb.deform_object(obj, anchor, SQUEEZED).copy()
+    evaluated = evaluated_positions(obj)
+    info = hsb.binding_info(obj)
+    path = tmp_path / "two hands.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    hsb.clear_cache()
+    assert "Held" not in bpy.data.objects
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    obj, anchor = bpy.data.objects["Held"], bpy.data.objects[info["anchor"]]
+    assert hsb.bound_hands(obj) == HANDS and hsb.binding_info(obj) == info
+    assert info["rule"] == "border"
+    for hand in HANDS:
+        after = hsb.load_binding(obj, hand).to_arrays()
+        assert after.keys() == before[hand].keys()
+        for key in after:
+            assert np.array_equal(after[key], before[hand][key]), (hand, key)
+        assert hsb.find_center(anchor, hand)[hsb.HAND_KEY] == hand
+    np.testing.assert_array_equal(evaluated_positions(obj), evaluated)   # offsets were saved
+    hsb.clear_cache()
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, SQUEEZED), offsets)
+    np.testing.assert_array_equal(evaluated_positions(obj), evaluated)
+
+
+def test_undo_and_redo_of_binding_the_second_hand(scene):
+    """bpy in background mode pushes no undo steps by itself: the test pushes the UI's."""
+    anchor = scene.anchor
+    name = anchor.name
+    obj = add_sphere(anchor)
+    bind_hands(obj, anchor, hands=("right",))
+    bpy.ops.ed.undo_push(message="Bind right")
+    bind_hands(obj, anchor, hands=("left",))
+    bpy.ops.ed.undo_push(message="Bind left")
+    both = hsb.deform_object(obj, anchor, SQUEEZED).copy()
+    bpy.ops.ed.undo()
+    obj, anchor = bpy.data.objects["Held"], bpy.data.objects[name]  # new datablocks
+    assert hsb.bound_hands(obj) == ("right",)
+    assert "hs_uv_left" not in obj.data.attributes and "hs_uv" in obj.data.attributes
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, SQUEEZED["right"]),
+                                  hsb.deform_object(obj, anchor, {"right": SQUEEZED["right"]}))
+    bpy.ops.ed.redo()
+    obj, anchor = bpy.data.objects["Held"], bpy.data.objects[name]  # new datablocks
+    assert hsb.bound_hands(obj) == HANDS
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, SQUEEZED), both)
+
+
+def test_bake_with_two_hands_holds_the_evaluated_positions(scene):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    bind_hands(obj, anchor)
+    hsb.deform_object(obj, anchor, SQUEEZED)
+    evaluated = evaluated_positions(obj)
+    key = hsb.bake_shape_key(obj)
+    assert [k.name for k in obj.data.shape_keys.key_blocks] == ["Basis", "HandSculpt"]
+    assert key.value == 0.0
+    out = np.empty(len(key.data) * 3, dtype=np.float32)
+    key.data.foreach_get("co", out)
+    np.testing.assert_allclose(out.reshape(-1, 3), evaluated, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(evaluated_positions(obj), evaluated, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Two one-hand logs on disk
+
+
+def write_hand_log(path, hand: str, shift_mm) -> None:
+    """An angles log of `hand` (its hand model in the header): the cupped hand at its bind
+    pose at t = 0, moved by shift_mm at t = 1, its wrist pose in mm."""
+    with LogWriter(path, kind="angles", units="mm", rate_hz=1.0,
+                   hand_model=MODELS[hand].to_dict()) as writer:
+        for t, shift in ((0.0, (0.0, 0.0, 0.0)), (1.0, shift_mm)):
+            position, orientation = wrist_pose(hand, shift)
+            writer.write_angles(t, gesture_angles(GESTURE), position, orientation)
+
+
+def test_two_hands_from_logs_on_disk(scene, tmp_path):
+    """A left and a right log, both palms pushing towards each other between t = 0 and 1: bound
+    at t = 0 the sphere's rest pose is exact, at t = 1 it is squeezed, exactly as the same
+    grids given directly squeeze it."""
+    anchor = scene.anchor
+    replays = {}
+    for hand in HANDS:
+        path = tmp_path / f"{hand}.hslog"
+        write_hand_log(path, hand, SQUEEZE_MM * palm_normal(hand))
+        replays[hand] = Replay(path)
+        assert replays[hand].hand()[0].handedness == hand
+    grids = {hand: replay.grids_at(np.array([0.0, 1.0])) for hand, replay in replays.items()}
+    for hand in HANDS:
+        np.testing.assert_allclose(grids[hand][0], BIND[hand], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(grids[hand][1], SQUEEZED[hand], rtol=0, atol=1e-9)
+
+    obj = add_sphere(anchor)
+    direct = twin(obj, "Direct")
+    for hand in HANDS:
+        hsb.bind_object(obj, anchor, grids[hand][0], SETTINGS, MODELS[hand].palm_sign, hand=hand)
+    bind_hands(direct, anchor)
+    rest = rest_positions(obj)
+    at_rest = hsb.deform_object(obj, anchor, {hand: grids[hand][0] for hand in HANDS})
+    assert np.abs(at_rest).max() <= tolerance(obj)
+    squeezed = hsb.deform_object(obj, anchor, {hand: grids[hand][1] for hand in HANDS})
+    rest_mm = hand_mm(obj, anchor, rest)
+    assert width_between_palms(hand_mm(obj, anchor, rest + squeezed), rest_mm) < \
+        2 * RADIUS_MM - 0.6 * 2 * SQUEEZE_MM
+    np.testing.assert_allclose(squeezed, hsb.deform_object(direct, anchor, SQUEEZED),
+                               rtol=0, atol=tolerance(obj))
+
+
+# ---------------------------------------------------------------------------------------------
+# Clutch, unbind per hand, mapping view
+
+
+def test_engaging_one_hand_keeps_the_shown_shape_and_rebinds_both(scene):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    bind_hands(obj, anchor)
+    hsb.deform_object(obj, anchor, SQUEEZED)
+    shown = evaluated_positions(obj)
+    ids = {hand: hsb.binding_info(obj, hand)["binding_id"] for hand in HANDS}
+    # Engage the left hand where it is now: nothing jumps, the mesh data stays as it was.
+    rest = rest_positions(obj)
+    hsb.bind_object(obj, anchor, SQUEEZED["left"], SETTINGS, MODELS["left"].palm_sign,
+                    hand="left", from_shown_shape=True)
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    assert hsb.ATTR_BASE in obj.data.attributes
+    np.testing.assert_allclose(evaluated_positions(obj), shown, rtol=0, atol=1e-6)
+    assert all(hsb.binding_info(obj, hand)["binding_id"] != ids[hand] for hand in HANDS)
+    # Both hands now start from where they are: holding still shows the same shape.
+    assert np.abs(hsb.deform_object(obj, anchor, SQUEEZED)).max() <= tolerance(obj)
+    np.testing.assert_allclose(evaluated_positions(obj), shown, rtol=0, atol=1e-6)
+    # A plain bind starts from the mesh's own shape again, both hands where they are.
+    hsb.bind_object(obj, anchor, SQUEEZED["left"], SETTINGS, MODELS["left"].palm_sign,
+                    hand="left")
+    assert hsb.ATTR_BASE not in obj.data.attributes
+    assert np.abs(hsb.deform_object(obj, anchor, SQUEEZED)).max() <= tolerance(obj)
+
+
+@pytest.mark.parametrize("first", HANDS)
+def test_unbinding_one_hand_keeps_the_other(scene, first):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    (kept,) = [hand for hand in HANDS if hand != first]
+    alone = twin(obj, "Alone")
+    bind_hands(obj, anchor, hands=(first, kept))
+    bind_hands(alone, anchor, hands=(kept,))
+    binding = hsb.load_binding(obj, kept).to_arrays()
+    hsb.deform_object(obj, anchor, SQUEEZED)
+    hsb.unbind_object(obj, first)
+    assert hsb.bound_hands(obj) == (kept,)
+    assert hsb.binding_info(obj)["hand"] == kept and "second" not in hsb.binding_info(obj)
+    assert not [a.name for a in obj.data.attributes if a.name.endswith(("_left", "_right"))]
+    after = hsb.load_binding(obj).to_arrays()
+    for key in after:
+        assert np.array_equal(after[key], binding[key]), key
+    # The kept hand alone, at the grid it was last given, at once and from then on.
+    expected = hsb.deform_object(alone, anchor, SQUEEZED[kept]).copy()
+    stored = np.empty(len(expected) * 3, dtype=np.float32)
+    obj.data.attributes[hsb.ATTR_OFFSET].data.foreach_get("vector", stored)
+    np.testing.assert_array_equal(stored.reshape(-1, 3), expected)
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, SQUEEZED), expected)
+    hsb.unbind_object(obj, first)                       # not bound: nothing to do
+    assert hsb.bound_hands(obj) == (kept,)
+    # The last hand goes with everything, as a one-hand unbind does.
+    hsb.unbind_object(obj, kept)
+    assert not hsb.is_bound(obj) and hsb.bound_hands(obj) == ()
+    assert not [a.name for a in obj.data.attributes if a.name.startswith("hs_")]
+    assert len(obj.modifiers) == 0
+
+
+def test_mapping_view_shows_the_hand_with_the_larger_weight(scene):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    bound = bind_hands(obj, anchor)
+    attr = hsb.write_mapping_view(obj, True)
+    srgb = np.empty(len(obj.data.vertices) * 4, dtype=np.float32)
+    attr.data.foreach_get("color_srgb", srgb)
+    srgb = srgb.reshape(-1, 4)
+    gamma = weights(obj)
+    picked = np.where(gamma["right"] > gamma["left"], 1, 0)
+    assert (picked == 0).any() and (picked == 1).any()
+    expected = np.empty((len(picked), 4), dtype=np.float32)
+    for k, hand in enumerate(HANDS):
+        b = bound[hand]
+        expected[picked == k] = hsb.mapping_colors(b.uv, b.weight, b.mapped)[picked == k]
+    # Stored linear, read back as sRGB by Blender in float32 (as the one-hand test).
+    np.testing.assert_allclose(srgb, expected, rtol=0, atol=3e-4)
+    # Binding again keeps the view up to date.
+    hsb.bind_object(obj, anchor, SQUEEZED["left"], SETTINGS, MODELS["left"].palm_sign,
+                    hand="left")
+    assert obj.data.attributes.get(hsb.ATTR_MAPPING) is not None
