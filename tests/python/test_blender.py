@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -1122,3 +1123,78 @@ def test_binding_from_the_shown_shape_keeps_the_mesh_data(scene):
     hsb.bind_object(obj, scene.anchor, FLAT, settings, palm_sign=MODEL.palm_sign)
     assert obj.data.attributes.get(hsb.ATTR_BASE) is None
     np.testing.assert_allclose(evaluated_positions(obj), rest, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Hands: one-hand bindings name their hand; files from before hands had names are the right's
+
+OLD_FILE = Path(__file__).parent.parent / "data" / "blender" / "one_hand_a822253"
+
+
+def test_a_file_saved_before_hands_had_names_deforms_as_it_did(scene):
+    bpy.ops.wm.open_mainfile(filepath=str(OLD_FILE.with_suffix(".blend")))
+    hsb.clear_cache()
+    expected = np.load(OLD_FILE.with_suffix(".npz"))
+    obj, anchor = bpy.data.objects["Old"], bpy.data.objects["HandSculpt Anchor"]
+    assert "hand" not in obj.data[hsb.PROP_KEY] and hsb.bound_hands(obj) == ("right",)
+    assert hsb.HAND_KEY not in hsb.find_center(anchor, "right")
+    assert hsb.find_center(anchor, "left") is None
+    assert hsb.find_preview(anchor, "right") is not None
+    # Its saved offsets, and the same offsets computed again, as an array and as a mapping.
+    stored = np.empty(expected["offsets"].size, dtype=np.float32)
+    obj.data.attributes[hsb.ATTR_OFFSET].data.foreach_get("vector", stored)
+    np.testing.assert_array_equal(stored.reshape(-1, 3), expected["offsets"])
+    np.testing.assert_array_equal(hsb.deform_object(obj, anchor, expected["grid"]),
+                                  expected["offsets"])
+    hsb.clear_cache()
+    np.testing.assert_array_equal(hsb.deform_object(obj, None, {"right": expected["grid"]}),
+                                  expected["offsets"])
+    assert hsb.get_strength(obj) == pytest.approx(0.8)
+    # Binding the left hand too keeps the old binding in its slot.
+    before = hsb.load_binding(obj).to_arrays()
+    hsb.bind_object(obj, anchor, HandModel(handedness="left").grid(gesture_angles("flat")),
+                    hand="left", palm_sign=1.0)
+    assert hsb.bound_hands(obj) == ("left", "right")
+    after = hsb.load_binding(obj, "right").to_arrays()
+    for key in before:
+        assert np.array_equal(after[key], before[key]), key
+
+
+def test_a_left_hand_alone_has_the_one_hand_layout(scene):
+    left = HandModel(handedness="left")
+    flat = left.grid(gesture_angles("flat"))
+    obj = add_sphere(scene.anchor)
+    settings = hsb.BindSettings()
+    binding = hsb.bind_object(obj, scene.anchor, flat, settings, palm_sign=left.palm_sign,
+                              hand="left")
+    assert hsb.bound_hands(obj) == ("left",) and hsb.binding_info(obj)["hand"] == "left"
+    assert {"hs_uv", "hs_distance", "hs_weight", "hs_mapped"} <= set(obj.data.attributes.keys())
+    assert hsb.find_center(scene.anchor, "right") is None
+    center = hsb.find_center(scene.anchor, "left")
+    assert center.name == "HandSculpt Centre (left)" and center[hsb.HAND_KEY] == "left"
+    assert_same_binding(binding, hsb.load_binding(obj))
+    assert_same_binding(binding, hsb.load_binding(obj, "left"))
+    with pytest.raises(hsb.NotBoundError, match="not bound to the right hand"):
+        hsb.load_binding(obj, "right")
+    grasp = left.grid(gesture_angles("grasp"))
+    offsets = hsb.deform_object(obj, scene.anchor, grasp).copy()
+    np.testing.assert_array_equal(hsb.deform_object(obj, scene.anchor, {"left": grasp}),
+                                  offsets)
+    # The right hand's grid is not this object's: the left holds its last grid.
+    np.testing.assert_array_equal(hsb.deform_object(obj, scene.anchor, {"right": FLAT}), offsets)
+    preview = hsb.update_preview(scene.anchor, flat, settings, hand="left")
+    assert preview.name == "HandSculpt Preview (left)" and hsb.find_preview(scene.anchor) is None
+    with pytest.raises(ValueError, match="hand: expected one of left, right"):
+        hsb.bind_object(obj, scene.anchor, flat, hand="both")
+
+
+def test_unbind_without_a_hand_removes_every_hand(scene):
+    obj, _, _ = bound(scene, "sphere")
+    left = HandModel(handedness="left")
+    hsb.bind_object(obj, scene.anchor, left.grid(gesture_angles("flat")),
+                    palm_sign=left.palm_sign, hand="left")
+    assert hsb.bound_hands(obj) == ("left", "right")
+    hsb.unbind_object(obj)
+    assert hsb.bound_hands(obj) == () and not hsb.is_bound(obj)
+    assert not [a.name for a in obj.data.attributes if a.name.startswith("hs_")]
+    assert hsb.find_modifier(obj) is None

@@ -237,8 +237,8 @@ def test_binding_the_same_hand_again_replaces_only_its_own(scene):
                     hand="right")
     assert hsb.bound_hands(obj) == ("left", "right")
     after = hsb.binding_info(obj, "left")
-    assert after.pop("binding_id") != before.pop("binding_id")   # bound again, where it was
-    for key in before:
+    assert after.keys() == before.keys()
+    for key in before:                                  # the very same binding, id and all
         assert np.array_equal(np.asarray(after[key]), np.asarray(before[key])), key
 
 

@@ -274,11 +274,12 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     from_shown_shape (the clutch's Engage) binds from the shape the modifier shows now instead
     of the mesh's own: that shape is kept as the unscaled displacement hs_base, which the
     modifier adds, so the mesh data itself stays untouched. A plain bind starts from the mesh's
-    own positions again (and drops hs_base). Either way the shape the bindings start from is
-    new, so the other hand, if bound, is bound again too, from the same shape, at the grid it
-    was last deformed to (its bind grid if it was not since the file loaded), with its own
-    settings, centre, palm_sign and anchor: every hand then deforms from where it is, and the
-    object shows the shape it starts from.
+    own positions again (and drops hs_base). The other hand's binding, if there is one, is kept
+    as it is while the shape the bindings start from stays the same; where that shape changed
+    (a clutch that froze a deformation, a plain bind that dropped one), the other hand is bound
+    again too, from the new shape, at the grid it was last deformed to (its bind grid if it was
+    not since the file loaded), with its own settings, centre, palm_sign and anchor, so that
+    both hands deform from where they are and nothing jumps.
 
     rule, one of handsculpt.two_hands.RULES, is how two hands' offsets blend (stored with the
     bindings; None keeps the stored one, "distance" when none is). Returns `hand`'s binding."""
@@ -292,15 +293,20 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     bound = storage.slots(obj)
     refuse_earlier(obj, hand, settings, bound)
     grid5 = check_grid5(grid5_mm)
-    again = {h: _rebind_args(obj, anchor, found) for h, found in bound.items() if h != hand}
+    others = [h for h in bound if h != hand]
+    kept = {h: _entry(obj).hands[h] for h in others}   # BindingMismatch when it is stale
+    again = {h: _rebind_args(obj, anchor, bound[h]) for h in others}
+    before = cache.bound_rest(mesh)[0] if others else None
     if from_shown_shape and bound:
         _freeze_shown_shape(obj, mesh)
     elif not from_shown_shape:
         remove_attribute(mesh, ATTR_BASE)
     rest, frozen = cache.bound_rest(mesh)
+    if before is not None and np.array_equal(before, rest):
+        again = {}                                     # the other hand's binding still fits
 
     first = find_modifier(obj) is None
-    entries, result = {}, None
+    entries, result = dict(kept), None
     for h in hand_order({hand, *again}):
         args = (anchor, grid5, settings, palm_sign) if h == hand else again[h]
         if args[2].method == "earlier":
@@ -320,7 +326,7 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     sync_frozen(obj, frozen)
 
     cache.forget(obj.name)
-    entry = _new_entry(obj, entries, len(rest))
+    entry = _new_entry(obj, {h: entries[h] for h in hand_order(entries)}, len(rest))
     entry.rest[:] = rest
     cache.remember_rest(entry, obj, frozen)
     entry.synced_frozen = frozen
