@@ -337,7 +337,10 @@ def test_the_two_hands_blend_as_the_core_does(scene):
     offsets = hsb.deform_object(obj, anchor, SQUEEZED)
     scale = np.abs(expected).max()
     assert scale > 100 * tolerance(obj)                 # the squeeze really moves the sphere
-    np.testing.assert_allclose(offsets, expected, rtol=0, atol=1e-4 * scale)
+    # The library's matrices come from the transform channels in float64, the test's from the
+    # evaluated float32 matrix_world: near a hand's edge the bind inherits that rounding
+    # (measured 8e-7 of the largest offset on bpy 4.2.23, 1.5e-4 on 5.3.1).
+    np.testing.assert_allclose(offsets, expected, rtol=0, atol=3e-4 * scale)
 
 
 def test_moving_only_the_left_hand_moves_only_what_it_maps(scene):
