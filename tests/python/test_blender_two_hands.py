@@ -20,7 +20,7 @@ import handsculpt.blender as hsb  # noqa: E402
 from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
 from handsculpt.logs import LogWriter, Replay  # noqa: E402
 from handsculpt.quality import border_jump  # noqa: E402
-from handsculpt.two_hands import HANDS, TwoHandBinding  # noqa: E402
+from handsculpt.two_hands import HANDS, RULES, TwoHandBinding  # noqa: E402
 
 MODELS = {"left": HandModel(handedness="left"), "right": HandModel()}
 # The wrist sensors' orientations (w, x, y, z): the left hand turned half a turn about y, so
@@ -170,8 +170,9 @@ def tolerance(obj) -> float:
 
 
 def weights(obj) -> dict[str, np.ndarray]:
-    """The blend weights of obj's stored bindings, from the core."""
-    pair = TwoHandBinding({h: hsb.load_binding(obj, h) for h in hsb.bound_hands(obj)})
+    """The blend weights of obj's stored bindings and rule, from the core."""
+    pair = TwoHandBinding({h: hsb.load_binding(obj, h) for h in hsb.bound_hands(obj)},
+                          hsb.binding_info(obj).get("rule", "distance"))
     return pair.weights
 
 
@@ -310,12 +311,14 @@ def test_a_vertex_only_one_hand_maps_follows_it_exactly(scene):
         assert np.abs(single[only]).max() > 100 * tolerance(obj)   # they really moved
 
 
-def test_the_two_hands_blend_as_the_core_does(scene):
-    """Against TwoHandBinding run here on bindings made by the core in the object's local space
-    from the anchor's and the object's evaluated matrices."""
+@pytest.mark.parametrize("rule", RULES)
+def test_the_two_hands_blend_as_the_core_does(scene, rule):
+    """Against TwoHandBinding with the rule run here on bindings made by the core in the
+    object's local space from the anchor's and the object's evaluated matrices."""
     anchor = scene.anchor
     obj = add_sphere(anchor)
-    bind_hands(obj, anchor)
+    bind_hands(obj, anchor, rule=rule)
+    assert hsb.binding_info(obj)["rule"] == rule
     bpy.context.view_layer.update()
     to_local = np.linalg.inv(np.array(obj.matrix_world)) @ np.array(anchor.matrix_world)
     rest = rest_positions(obj)
@@ -333,7 +336,7 @@ def test_the_two_hands_blend_as_the_core_does(scene):
         bindings[hand] = hs.bind(rest, bind_surface, projections[hand])
         surfaces[hand] = local_surface(SQUEEZED[hand],
                                        (bind_surface.params_u, bind_surface.params_v))
-    expected = TwoHandBinding(bindings).deform(rest, surfaces, projections, offsets=True)
+    expected = TwoHandBinding(bindings, rule).deform(rest, surfaces, projections, offsets=True)
     offsets = hsb.deform_object(obj, anchor, SQUEEZED)
     scale = np.abs(expected).max()
     assert scale > 100 * tolerance(obj)                 # the squeeze really moves the sphere
@@ -420,6 +423,9 @@ def test_grids_and_centres_per_hand_are_checked_by_name(scene):
         hsb.deform_object(obj, anchor, {"middle": BIND["left"]})
     with pytest.raises(ValueError, match=r"grid5_mm\['left'\]: expected a \(5, 5, 3\)"):
         hsb.deform_object(obj, anchor, {"left": np.zeros((4, 5, 3)), "right": BIND["right"]})
+    with pytest.raises(ValueError, match="rule: expected one of distance, border, sum"):
+        hsb.bind_object(obj, anchor, BIND["left"], SETTINGS, hand="left", rule="max")
+    assert "rule" not in hsb.binding_info(obj)            # the default, "distance"
     with pytest.raises(ValueError, match="center_world: expected 3 finite numbers"):
         hsb.deform_object(obj, anchor, BIND, center_world={"left": (0.0, np.nan, 0.0)})
     # A centre per hand: moving the left one changes only what the left hand moves.
