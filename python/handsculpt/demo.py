@@ -1,4 +1,5 @@
-"""The main job on the built-in default: the paper's two sequences, played by the simulated glove.
+"""The main job on the built-in default: the paper's two sequences, played by the simulated glove,
+and both hands shaping one object, played by the simulated pair of gloves.
 
     python -m handsculpt.demo --out out [--quick]
 
@@ -6,14 +7,22 @@ Plate 1: the glove closes from a flat hand through a cup into a grasp around an 
 procedural UV-sphere apple with its dimples and a stem), with the projection centre P_c in front
 of the hand and the apple (d_c > 0): the reduced region. Plate 2: the glove cups and pinches in
 front of a face (Suzanne, Catmull-Clark subdivided), palm towards it, with P_c behind the hand
-(d_c < 0): the enlarged region. Each plate is a scene of its own with its own hand anchor, so
-that each scene's HandSculpt settings (scene.handsculpt: anchor, d_c, border, ramp, mapping
-view, gesture) are those of its plate, as the extension's panel shows them.
+(d_c < 0): the enlarged region. Plate 3: a clay ball held between two palms, the left hand
+holding still, the right pushing in and back (devices.simulated_pair.SimulatedPair.default()),
+bound to both hands with the "distance" rule, so that the push squeezes the ball
+(demo_two_hands.py). Each plate is a scene of its own with its own hand anchor (plate 3: one
+anchor, a centre and a preview per hand), so that each scene's HandSculpt settings (scene.handsculpt: anchor, d_c, border, ramp,
+mapping view, gesture) are those of its plate, as the extension's panel shows them.
 
-Everything goes through the code paths the add-on uses (handsculpt.blender): the glove's raw
+The modules: demo_scene.py (sizes, meshes, materials, camera, pictures), demo_plates.py (the
+one-hand plates and the bake and render steps every plate shares), demo_two_hands.py (plate 3),
+this file (the run, its report and the command line).
+
+Plates 1 and 2 go through the code paths the add-on uses (handsculpt.blender): the glove's raw
 sensor bytes -> Calibration -> HandModel grid (as the add-on's simulated source),
 ensure_anchor, place_center, update_preview, bind_object (which adds the HandSculpt modifier),
-write_mapping_view, and deform_object every frame.
+write_mapping_view, and deform_object every frame; plate 3 through the same functions with a
+hand named (hand="left" / "right") and a grid per hand (see demo_two_hands.py).
 
 The animation in out/demo.blend: the deformation of every frame the glove plays is baked into
 shape keys of the object and of the hand preview, with keyframed values (each key rises
@@ -28,10 +37,13 @@ until the artist engages the hand (go to frame 1, the rest shape, before binding
 live, or mute the keys). Log replay would drive only one anchor per scene and needs the
 extension to show anything at all.
 
-Outputs under --out: demo.blend; apple-a/b/c.png and face-a/b/c.png (Cycles on the CPU: the
+Outputs under --out: demo.blend; apple-a/b/c.png, face-a/b/c.png (Cycles on the CPU: the
 start, halfway and the end; meshes coloured by the mapping view attribute hs_mapping, the
-border white, as in the plates; the hand surface coloured by its own (u, v)); contact-sheet.png
-(the six pictures, plates as rows); summary.json with the timings, which are also printed.
+border white, as in the plates; the hand surface coloured by its own (u, v)) and hands-a/b/c.png
+(rest, pushing, the squeeze; the ball coloured by each hand's influence); contact-sheet.png (the
+nine pictures, plates as rows); summary.json with the timings and, for plate 3, the mapped
+vertices per hand and the ball's width between the palms at rest and at the squeeze, which are
+also printed.
 """
 
 from __future__ import annotations
@@ -89,7 +101,7 @@ def run(out: Path, config: Config, render: bool = True, docs: Path | None = None
         # Plate 3: the ball between both hands, palms facing across x, fingers up.
         scene3 = bpy.data.scenes.new(HANDS_PLATE.title)
         scene3.unit_settings.scale_length = scene1.unit_settings.scale_length
-        anchors3, previews3, grids3, states3, ball = build_two_hand_plate(
+        anchor3, previews3, grids3, states3, ball = build_two_hand_plate(
             scene3, config, properties, timings)
 
         c1, r1 = framing(apple, hand_points(preview1.parent, grids1))
@@ -97,7 +109,7 @@ def run(out: Path, config: Config, render: bool = True, docs: Path | None = None
         c2, r2 = framing(face, hand_points(preview2.parent, grids2))
         setup_render(scene2, config, c2, r2, (-1.2, -0.8, 0.75))
         c3, r3 = framing(ball, [p for hand in grids3
-                                for p in hand_points(anchors3[hand], grids3[hand])])
+                                for p in hand_points(anchor3, grids3[hand])])
         setup_render(scene3, config, c3, r3, (0.06, -1.0, 0.6))
 
         pictures, render_s = [], {}
@@ -159,8 +171,7 @@ def report(summary: dict, out: Path) -> None:
                   f"{p['squeeze_frame']})")
         largest = f"{p['max_displacement_mm']} mm" if hands is None else \
             f"{p['squeeze_displacement_mm']} mm at the squeeze, {p['max_displacement_mm']} at the end"
-        deform = "deform_object" if p.get("api", "blender") == "blender" else "TwoHandBinding.deform"
-        print(f"         bind {p['bind_ms']:.1f} ms | {deform} {p['deform_ms_mean']:.2f} ms "
+        print(f"         bind {p['bind_ms']:.1f} ms | deform_object {p['deform_ms_mean']:.2f} ms "
               f"mean, {p['deform_ms_max']:.2f} ms max per frame | preview "
               f"{p['preview_ms_mean']:.2f} ms | bake {p['bake_ms']:.0f} ms | largest "
               f"displacement {largest}")

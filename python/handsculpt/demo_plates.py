@@ -56,9 +56,21 @@ def register_settings():
         spec.loader.exec_module(module)
     properties = sys.modules[name + ".properties"]
     if not hasattr(bpy.types.Scene, "handsculpt"):
-        bpy.utils.register_class(properties.HandSculptSettings)
+        for cls in _property_groups(properties):
+            bpy.utils.register_class(cls)
         bpy.types.Scene.handsculpt = PointerProperty(type=properties.HandSculptSettings)
     return properties
+
+
+def _property_groups(properties) -> list:
+    """The add-on's PropertyGroup classes in its registration order (the scene settings last:
+    they may point at the others, e.g. one hand's settings), without its preferences."""
+    import bpy
+
+    groups = [c for c in getattr(properties, "classes", (properties.HandSculptSettings,))
+              if issubclass(c, bpy.types.PropertyGroup)]
+    return groups if properties.HandSculptSettings in groups else \
+        groups + [properties.HandSculptSettings]
 
 
 def unregister_settings(properties) -> None:
@@ -66,7 +78,8 @@ def unregister_settings(properties) -> None:
 
     if properties is not None and hasattr(bpy.types.Scene, "handsculpt"):
         del bpy.types.Scene.handsculpt
-        bpy.utils.unregister_class(properties.HandSculptSettings)
+        for cls in reversed(_property_groups(properties)):
+            bpy.utils.unregister_class(cls)
 
 
 def _enum_value(items, identifier: str) -> int:

@@ -11,16 +11,18 @@ The ball is bound to both hands with rule "distance" (handsculpt.two_hands.TwoHa
 vertex takes the displacement of the palm it lies nearer, so the push squeezes the ball (the
 side at the right palm follows it, the side at the left palm stays) instead of carrying it.
 
-The Blender library's two-hand API is not used yet: this plate runs the core directly, in the
-ball's local space, as the library does for one hand (each hand's 7x7 grid placed by its anchor,
-hs.bind with the centre Empty's position, HandSurface.refit_hand every frame), then
-TwoHandBinding.deform -> positions -> keyed shape keys like the other plates. Each hand has an
-anchor of its own (the same transform), so that each has its centre Empty and preview through
-hsb.place_center and hsb.update_preview.
+It goes through the Blender library's two-hand API, as the add-on does: one anchor, a centre
+Empty and a preview per hand (hsb.place_center / update_preview with hand=), the ball bound to
+each hand (hsb.bind_object(..., hand=, rule="distance"), which keeps the other hand's binding),
+and hsb.deform_object(ball, anchor, {hand: grid}) every frame; the frames are baked into keyed
+shape keys like the other plates, and the HandSculpt modifier stays on the ball with both
+bindings and zero offsets.
 
-The mapping view (hs_mapping) shows each hand's influence: the left's blue, the right's orange,
-mixed by the blend weights gamma, fading towards white with each hand's border weight; grey where
-neither hand maps.
+The ball's colours (hs_mapping, the attribute the plates' material shows) are each hand's
+influence rather than the library's mapping view: the left's blue, the right's orange, mixed by
+the blend weights gamma (hs.blend_weights of the two bindings), fading towards white with each
+hand's border weight; grey where neither hand maps. They show the rule at work: the side at each
+palm takes that palm's colour. (The add-on's Mapping View toggle writes the library's view.)
 
 summary.json's entry for the plate: mapped per hand, the width of the ball between the palms
 (along the direction from one palm centre to the other, through the ball's centre, of the
@@ -86,18 +88,18 @@ def width_between(points_mm: np.ndarray, axis: np.ndarray, centre: np.ndarray,
     return float(along[near].max() - along[near].min()), near
 
 
-def influence_colours(two, bindings) -> np.ndarray:
-    """(n, 4) float32 linear colours of the mapping view (module docstring)."""
+def influence_colours(gamma: dict, bindings: dict) -> np.ndarray:
+    """(n, 4) float32 linear colours of the mapping view (module docstring): gamma {hand: (n,)
+    blend weights}, bindings {hand: Binding} (their border weights and mapped flags)."""
     from .demo_scene import srgb_to_linear
 
-    n = len(two)
+    n = len(next(iter(gamma.values())))
     rgb = np.zeros((n, 3), np.float64)
-    for hand in two.hands:
-        gamma = np.asarray(two.weights[hand], np.float64)[:, None]
-        weight = np.asarray(bindings[hand].weight, np.float64)[:, None]
-        rgb += gamma * (weight * np.asarray(HAND_COLOURS[hand]) + (1.0 - weight))
     mapped = np.zeros(n, bool)
-    for hand in two.hands:
+    for hand in gamma:
+        g = np.asarray(gamma[hand], np.float64)[:, None]
+        weight = np.asarray(bindings[hand].weight, np.float64)[:, None]
+        rgb += g * (weight * np.asarray(HAND_COLOURS[hand]) + (1.0 - weight))
         mapped |= np.asarray(bindings[hand].mapped, bool)
     rgb[~mapped] = 128.0 / 255.0
     rgba = np.ones((n, 4), np.float32)
@@ -123,91 +125,91 @@ def plate_notes(plate: TwoHandPlate) -> list[str]:
 
 def build_two_hand_plate(scene, config: Config, properties, timings: dict,
                          plate: TwoHandPlate = HANDS_PLATE):
-    """The ball between the two hands: anchors, centres, previews, both bindings; plays the
-    pair's sequence through TwoHandBinding.deform; bakes it. Returns (anchors {hand: anchor},
+    """The ball between the two hands: one anchor with a centre and a preview per hand, the
+    ball bound to both (hsb.bind_object(..., hand=h, rule=plate.rule)); plays the pair's
+    sequence through hsb.deform_object(ball, anchor, {hand: grid}); bakes it. Returns (anchor,
     previews {hand: preview}, grids {hand: (frames, 5, 5, 3)}, the pictures' frames, ball)."""
     import bpy
 
     import handsculpt as hs
     import handsculpt.blender as hsb
-    from handsculpt.blender._common import local_from_anchor, transform_points, world_matrix
-    from handsculpt.two_hands import TwoHandBinding
 
     times, grids, pair = pair_grids(config.frames)
     settings = plate_settings(plate)
     verts, faces = ball_arrays(config.ball_segments, BALL_RADIUS_M)
     ball = bpy.data.objects.new("Ball", mesh_from_arrays("Ball", verts, faces))
     scene.collection.objects.link(ball)
-
-    anchors, previews, centres_local = {}, {}, {}
-    to_local = np.linalg.inv(world_matrix(ball))
+    anchor = hsb.ensure_anchor(scene, name=f"HandSculpt Anchor ({plate.key})")
+    signs = {hand: pair.models[hand].palm_sign for hand in HANDS}
+    previews = {}
     for hand in HANDS:
-        palm_sign = pair.models[hand].palm_sign
-        anchor = hsb.ensure_anchor(scene, name=f"HandSculpt Anchor ({plate.key} {hand})")
-        centre = hsb.place_center(anchor, grids[hand][0], settings, palm_sign=palm_sign)
+        centre = hsb.place_center(anchor, grids[hand][0], settings, palm_sign=signs[hand],
+                                  hand=hand)
         centre.name = f"HandSculpt Centre ({plate.key} {hand})"
-        preview = hsb.update_preview(anchor, grids[hand][0], settings, steps=HAND_STEPS)
+        preview = hsb.update_preview(anchor, grids[hand][0], settings, steps=HAND_STEPS,
+                                     hand=hand)
         preview.name = f"HandSculpt Preview ({plate.key} {hand})"
         colour_preview(preview, grids[hand][0], settings)
-        anchors[hand], previews[hand] = anchor, preview
-        centres_local[hand] = transform_points(to_local, world_matrix(centre)[:3, 3])
+        previews[hand] = preview
 
-    rest = vertex_positions(ball)
-    placements = {hand: local_from_anchor(ball, anchors[hand]) for hand in HANDS}
     start = time.perf_counter()
-    surfaces, projections, bindings = {}, {}, {}
-    for hand in HANDS:
-        grid7 = transform_points(placements[hand],
-                                 hs.extend_grid(grids[hand][0], settings.border_mm))
-        surfaces[hand] = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
-        projections[hand] = hs.CentralProjection(centres_local[hand])
-        bindings[hand] = hs.bind(rest, surfaces[hand], projections[hand],
-                                 refine=settings.refine, ramp=settings.ramp)
-    two = TwoHandBinding(bindings, rule=plate.rule)
+    bindings = {hand: hsb.bind_object(ball, anchor, grids[hand][0], settings,
+                                      palm_sign=signs[hand], hand=hand, rule=plate.rule)
+                for hand in HANDS}
     bind_s = time.perf_counter() - start
-    _write_colours(ball, influence_colours(two, bindings))
+    gamma = hs.blend_weights(bindings["left"], bindings["right"], plate.rule)
+    _write_colours(ball, influence_colours(dict(zip(HANDS, gamma)), bindings))
     show_with_materials(ball, previews.values())
 
+    rest = vertex_positions(ball)
     bake_every, state_frames = bake_schedule(config, times, plate.states)
     baked_ball, baked_hands = [], {previews[h]: [] for h in HANDS}
     deform_s, preview_s = [], []
-    positions = np.empty_like(rest)
     for frame in range(config.frames):
         start = time.perf_counter()
-        for hand in HANDS:
-            surfaces[hand].refit_hand(grids[hand][frame], settings.border_mm, placements[hand])
-        two.deform(rest, surfaces, projections, out=positions)
+        offsets = hsb.deform_object(ball, anchor, {h: grids[h][frame] for h in HANDS})
         deform_s.append(time.perf_counter() - start)
         start = time.perf_counter()
         for hand in HANDS:
-            hsb.update_preview(anchors[hand], grids[hand][frame], settings, steps=HAND_STEPS)
+            hsb.update_preview(anchor, grids[hand][frame], settings, steps=HAND_STEPS, hand=hand)
         preview_s.append(time.perf_counter() - start)
-        if not np.isfinite(positions).all():
-            raise RuntimeError(f"{plate.key} frame {frame}: non-finite positions")
+        if not np.isfinite(offsets).all():
+            raise RuntimeError(f"{plate.key} frame {frame}: non-finite offsets")
         if frame in bake_every:
-            baked_ball.append((frame, positions.copy()))
+            baked_ball.append((frame, rest + offsets))
             for hand in HANDS:
                 baked_hands[previews[hand]].append((frame, vertex_positions(previews[hand])))
+    # Back to the bind pose (zero offsets, the previews at rest), then the keyed shape keys.
+    hsb.reset_offsets(ball)
     for hand in HANDS:
-        hsb.update_preview(anchors[hand], grids[hand][0], settings, steps=HAND_STEPS)
+        hsb.update_preview(anchor, grids[hand][0], settings, steps=HAND_STEPS, hand=hand)
     bake_s = finish_plate(scene, config, plate.key, [(ball, baked_ball)], baked_hands)
-    mapped = np.zeros(len(rest), bool)
-    for hand in HANDS:
-        mapped |= np.asarray(bindings[hand].mapped, bool)
-    write_settings(properties, scene, "cup", anchors["right"], settings, int(mapped.sum()))
+    mapped = {h: np.asarray(bindings[h].mapped, bool) for h in HANDS}
+    either = int((mapped["left"] | mapped["right"]).sum())
+    write_settings(properties, scene, "cup", anchor, settings, either)
+    _enable_second_hand(scene, settings)
 
-    entry = plate_timings(ball, config, rest, baked_ball, int(mapped.sum()), plate.border_mm,
+    entry = plate_timings(ball, config, rest, baked_ball, either, plate.border_mm,
                           plate.center_distance_mm, bind_s, deform_s, preview_s, bake_s,
                           state_frames)
-    entry.update(squeeze_figures(ball, anchors["left"], grids, settings, pair, rest, baked_ball,
-                                 times))
+    entry.update(squeeze_figures(ball, anchor, grids, settings, pair, rest, baked_ball, times))
     entry["rule"] = plate.rule
-    entry["api"] = "core"
     entry["mapped_per_hand"] = {h: int(bindings[h].mapped_count) for h in HANDS}
-    entry["mapped_both"] = int(np.logical_and(*(np.asarray(bindings[h].mapped, bool)
-                                                for h in HANDS)).sum())
+    entry["mapped_both"] = int((mapped["left"] & mapped["right"]).sum())
     timings[plate.key] = entry
-    return anchors, previews, grids, state_frames, ball
+    return anchor, previews, grids, state_frames, ball
+
+
+def _enable_second_hand(scene, settings) -> None:
+    """Where the add-on's settings have per-hand settings (scene.handsculpt.left), the left
+    hand on beside the scene's (right) hand, with the plate's d_c and mode: the panel shows both
+    hands. Stored values, so that no update callback runs while the file is built."""
+    s = getattr(scene, "handsculpt", None)
+    other = getattr(s, "left", None)
+    if other is None or not hasattr(other, "enabled"):
+        return
+    other["enabled"] = True
+    other["center_distance_mm"] = settings.center_distance_mm
 
 
 def squeeze_figures(ball, anchor, grids, settings, pair, rest, baked, times) -> dict:

@@ -270,12 +270,24 @@ def test_two_hand_plate_squeezes_between_the_palms_and_returns(demo_out, reopene
     times = np.linspace(0.0, pair.duration, config.frames)
     assert reported["state_frames"] == [int(np.argmin(np.abs(times - t))) + 1
                                         for t in plate.states]
-    # Both hands' previews are in the scene, each animated by its own keys.
-    previews = [o for o in scene.objects if o.get(hsb.ROLE_KEY) == "preview"]
-    assert len(previews) == 2
-    for preview in previews:
-        hand = _shape_key_positions(preview)
-        assert len(hand) == config.frames and np.abs(hand[0] - hand[-1]).max() < 1e-6
+    # Bound to both hands through the Blender library: one anchor, a centre and a preview per
+    # hand, each preview animated by its own keys; the mapped counts are the stored ones.
+    assert hsb.bound_hands(ball) == ("left", "right")
+    assert hsb.find_modifier(ball) is not None
+    anchors = {hsb.binding_info(ball, hand)["anchor"] for hand in ("left", "right")}
+    assert len(anchors) == 1
+    anchor = reopened.objects[anchors.pop()]
+    previews = [hsb.find_preview(anchor, hand) for hand in ("left", "right")]
+    assert None not in previews and previews[0] != previews[1]
+    assert hsb.find_center(anchor, "left") != hsb.find_center(anchor, "right")
+    for hand, preview in zip(("left", "right"), previews):
+        stored = hsb.load_binding(ball, hand)
+        assert reported["mapped_per_hand"][hand] == int(stored.mapped_count)
+        poses = _shape_key_positions(preview)
+        assert len(poses) == config.frames and np.abs(poses[0] - poses[-1]).max() < 1e-6
+    both = np.asarray(hsb.load_binding(ball, "left").mapped, bool) & np.asarray(
+        hsb.load_binding(ball, "right").mapped, bool)
+    assert reported["mapped_both"] == int(both.sum())
     # The palms' line, in world mm (the anchors map hand mm to metres at the origin).
     grids = pair.grids_at(times)
     centre = {h: grids[h][0, 1:, :2].reshape(-1, 3).mean(0) for h in ("left", "right")}

@@ -20,9 +20,9 @@ from handsculpt.devices.simulated_pair import (
     SimulatedPair,
     smooth_levels,
 )
-from handsculpt.hand import Calibration, HandModel
+from handsculpt.hand import Calibration
 from handsculpt.handedness import chirality, palm_normal
-from handsculpt.logs import Replay, read_log
+from handsculpt.logs import HandsReplay, Replay, read_hands
 
 # Sampled finely enough to see every step of the push (2.5 s at 200 Hz).
 TIMES = np.linspace(0.0, 2.5, 501)
@@ -171,23 +171,29 @@ def test_grids_come_through_the_raw_bytes(pair):
 
 
 def test_write_log_reads_back_as_the_same_hands(pair, tmp_path):
-    paths = pair.write_log(tmp_path / "pair.hslog", fps=24)
-    assert [p.name for p in paths] == ["pair-left.hslog", "pair-right.hslog"]
+    path = pair.write_log(tmp_path / "pair.hslog", fps=24)
+    assert path == tmp_path / "pair.hslog"
+    header = json.loads(path.read_text().splitlines()[0].split(" ", 1)[1])
+    assert header["hands"] == ["left", "right"] and header["units"] == "mm"
     times = np.arange(61) / 24.0                     # 2.5 s at 24 fps, the end included
     expected = pair.grids_at(times)
-    for hand, path in zip(HANDS, paths):
-        header = json.loads(path.read_text().splitlines()[0].split(" ", 1)[1])
-        assert header["hand"] == hand and header["units"] == "mm"
-        assert HandModel.from_dict(header["hand_model"]).handedness == hand
-        log = read_log(path)
+    logs = read_hands(path)
+    assert list(logs) == ["left", "right"]
+    for hand, log in logs.items():
         np.testing.assert_array_equal(log.times, times)
-        replay = Replay(log)
-        np.testing.assert_allclose(replay.grids_at(times), expected[hand], atol=1e-9)
+        model, calibration = Replay(log).hand()
+        assert model.handedness == hand
+        np.testing.assert_array_equal(calibration.gain, pair.calibrations[hand].gain)
+    # Played back through the logs' two-hand replay: the sequence's own grids.
+    replay = HandsReplay(path)
+    assert replay.hands == ("left", "right")
+    assert replay.start == 0.0 and replay.end == pytest.approx(pair.duration)
+    for hand, grids in replay.grids_at(times).items():
+        np.testing.assert_allclose(grids, expected[hand], atol=1e-9)
     with pytest.raises(FileExistsError):
-        pair.write_log(tmp_path / "pair.hslog", fps=24)
+        pair.write_log(path, fps=24)
     gz = pair.write_log(tmp_path / "take.hslog.gz", fps=10)
-    assert [p.name for p in gz] == ["take-left.hslog.gz", "take-right.hslog.gz"]
-    assert len(read_log(gz[1])) == 26
+    assert {h: len(log) for h, log in read_hands(gz).items()} == {"left": 26, "right": 26}
 
 
 @pytest.mark.parametrize("kwargs, field", [

@@ -216,35 +216,30 @@ class SimulatedPair:
                                               position, orientation)
         return out
 
-    def write_log(self, path: str | os.PathLike, fps: float, *,
-                  overwrite: bool = False) -> list[Path]:
+    def write_log(self, path: str | os.PathLike, fps: float, *, overwrite: bool = False) -> Path:
         """Writes one loop of the sequence (t = 0 .. duration, fps samples a second, the end
-        included) as glove logs with wrist poses in mm: one log per hand, PATH-left.EXT and
-        PATH-right.EXT (header "hand": its hand, its hand model and calibration). Returns the
-        paths, HANDS order."""
+        included) as one two-hand glove log (HSLOG version 3, handsculpt.logs): raw bytes and
+        wrist poses in mm, the left and the right sample of each time on consecutive lines, each
+        hand's hand model and calibration in its own header fields. Returns the path."""
         from ..logs import LogWriter
 
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps: expected a positive rate, got {fps}")
-        path = Path(path)
-        count = round(self.duration * fps)
-        times = np.arange(count + 1) / float(fps)
-        suffix = "".join(path.suffixes)
-        stem = path.name[:len(path.name) - len(suffix)] if suffix else path.name
-        paths = []
+        times = np.arange(round(self.duration * fps) + 1) / float(fps)
+        samples = {}
         for hand, h in self._hands.items():
-            target = path.with_name(f"{stem}-{hand}{suffix}")
-            raw = h.glove.raw_at(times)
-            position, orientation = self.poses_at(hand, times)
-            with LogWriter(target, kind="glove", sensors=22, device="simulated CyberGlove",
-                           units="mm", rate_hz=float(fps), clock="sequence",
-                           calibration=h.glove.calibration.to_dict(),
-                           hand_model=h.model.to_dict(), extra={"hand": hand},
-                           overwrite=overwrite) as writer:
-                for k, t in enumerate(times):
-                    writer.write(float(t), raw[k], position[k], orientation[k])
-            paths.append(target)
-        return paths
+            samples[hand] = (h.glove.raw_at(times), *self.poses_at(hand, times))
+        headers = {hand: {"hand_model": h.model.to_dict(),
+                          "calibration": h.glove.calibration.to_dict()}
+                   for hand, h in self._hands.items()}
+        with LogWriter(path, kind="glove", sensors=22, device="simulated CyberGlove pair",
+                       units="mm", rate_hz=float(fps), clock="sequence", hands=HANDS,
+                       hand_headers=headers, overwrite=overwrite) as writer:
+            for k, t in enumerate(times):
+                for hand in HANDS:
+                    raw, position, orientation = samples[hand]
+                    writer.write(float(t), raw[k], position[k], orientation[k], hand=hand)
+        return Path(path)
 
     def _hand(self, hand: str) -> _Hand:
         try:
