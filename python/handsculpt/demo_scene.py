@@ -198,11 +198,19 @@ def colour_preview(preview, grid5, settings) -> None:
               & (uv[:, 1] >= pv[1] - 1e-9) & (uv[:, 1] <= pv[5] + 1e-9))
     rgba = hsb.mapping_colors(uv, inside.astype(np.float32), np.ones(len(uv), bool))
     rgba[:, :3] = srgb_to_linear(rgba[:, :3])
-    mesh = preview.data
+    write_colours(preview, rgba)
+    preview.data.polygons.foreach_set("use_smooth", np.ones(len(preview.data.polygons), bool))
+
+
+def write_colours(obj, rgba: np.ndarray) -> None:
+    """(n, 4) linear colours into obj's hs_mapping point attribute (created if missing), the
+    attribute the mapping material shows."""
+    import handsculpt.blender as hsb
+
+    mesh = obj.data
     attr = mesh.attributes.get(hsb.ATTR_MAPPING) or mesh.attributes.new(
         hsb.ATTR_MAPPING, "FLOAT_COLOR", "POINT")
-    attr.data.foreach_set("color", rgba.astype(np.float32).reshape(-1))
-    mesh.polygons.foreach_set("use_smooth", np.ones(len(mesh.polygons), bool))
+    attr.data.foreach_set("color", np.ascontiguousarray(rgba, np.float32).reshape(-1))
 
 
 def look_at(obj, target, direction, distance) -> None:

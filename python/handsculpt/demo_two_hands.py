@@ -39,9 +39,9 @@ import numpy as np
 
 from .demo_plates import (STATE_NAMES, bake_schedule, finish_plate, plate_settings, plate_timings,
                           show_with_materials, vertex_positions, write_settings)
-from .demo_scene import HAND_STEPS, Config, ball_arrays, colour_preview, mesh_from_arrays
-
-HANDS = ("left", "right")
+from .demo_scene import (HAND_STEPS, Config, ball_arrays, colour_preview, mesh_from_arrays,
+                         srgb_to_linear, write_colours)
+from .two_hands import HANDS
 
 
 @dataclasses.dataclass
@@ -91,8 +91,6 @@ def width_between(points_mm: np.ndarray, axis: np.ndarray, centre: np.ndarray,
 def influence_colours(gamma: dict, bindings: dict) -> np.ndarray:
     """(n, 4) float32 linear colours of the mapping view (module docstring): gamma {hand: (n,)
     blend weights}, bindings {hand: Binding} (their border weights and mapped flags)."""
-    from .demo_scene import srgb_to_linear
-
     n = len(next(iter(gamma.values())))
     rgb = np.zeros((n, 3), np.float64)
     mapped = np.zeros(n, bool)
@@ -105,15 +103,6 @@ def influence_colours(gamma: dict, bindings: dict) -> np.ndarray:
     rgba = np.ones((n, 4), np.float32)
     rgba[:, :3] = srgb_to_linear(rgb)
     return rgba
-
-
-def _write_colours(obj, rgba: np.ndarray) -> None:
-    import handsculpt.blender as hsb
-
-    mesh = obj.data
-    attr = mesh.attributes.get(hsb.ATTR_MAPPING) or mesh.attributes.new(
-        hsb.ATTR_MAPPING, "FLOAT_COLOR", "POINT")
-    attr.data.foreach_set("color", np.ascontiguousarray(rgba, np.float32).reshape(-1))
 
 
 def plate_notes(plate: TwoHandPlate) -> list[str]:
@@ -158,7 +147,7 @@ def build_two_hand_plate(scene, config: Config, properties, timings: dict,
                 for hand in HANDS}
     bind_s = time.perf_counter() - start
     gamma = hs.blend_weights(bindings["left"], bindings["right"], plate.rule)
-    _write_colours(ball, influence_colours(dict(zip(HANDS, gamma)), bindings))
+    write_colours(ball, influence_colours(dict(zip(HANDS, gamma)), bindings))
     show_with_materials(ball, previews.values())
 
     rest = vertex_positions(ball)
