@@ -57,15 +57,19 @@ from pathlib import Path
 from .demo_plates import (APPLE, FACE, REPO_ADDON, STATE_NAMES, Plate, build_plate, place_apple,
                           place_face_hand, plate_notes, register_settings, render_states,
                           unregister_settings)
-from .demo_scene import (FPS, FULL, HAND_STEPS, QUICK, Config, apple_arrays, contact_sheet,
-                         framing, hand_points, mesh_from_arrays, setup_render, suzanne_mesh)
+from .demo_scene import (FPS, FULL, HAND_STEPS, QUICK, Config, apple_arrays, colour_preview,
+                         contact_sheet, framing, hand_points, look_at, mapping_material,
+                         mesh_from_arrays, read_png, setup_render, suzanne_mesh, write_png)
 from .demo_two_hands import HANDS_PLATE, build_two_hand_plate
 from .demo_two_hands import plate_notes as two_hand_notes
 
-# The names tests and scripts use from here: the plates, the configs, the add-on settings.
+# The names tests and scripts use from here: the plates, the configs, the add-on settings, and
+# the scene helpers that lived here before the split (scripts/camera_picture.py uses look_at).
 __all__ = ["APPLE", "FACE", "FPS", "FULL", "HANDS_PLATE", "HAND_STEPS", "QUICK", "REPO_ADDON",
-           "STATE_NAMES", "Config", "Plate", "main", "register_settings", "report", "run",
-           "unregister_settings"]
+           "STATE_NAMES", "Config", "Plate", "apple_arrays", "colour_preview", "contact_sheet",
+           "look_at", "main", "mapping_material", "mesh_from_arrays", "read_png",
+           "register_settings", "report", "run", "setup_render", "suzanne_mesh",
+           "unregister_settings", "write_png"]
 
 
 # ---------------------------------------------------------------------------------------------
