@@ -215,3 +215,14 @@ def test_bad_hand_and_rate(pair, tmp_path):
     for fps in (0.0, float("inf")):
         with pytest.raises(ValueError, match="fps"):
             pair.write_log(tmp_path / "x.hslog", fps=fps)
+
+
+def test_gloves_run_as_live_sources_of_their_hand():
+    # A fresh pair: its gloves start their clocks when they start.
+    pair = SimulatedPair.default()
+    for hand, glove in pair.gloves.items():
+        with glove:
+            sample = glove.wait_for_sample(timeout=5.0)
+        assert sample is not None and sample.hand == hand
+        # The first record is the sequence's t = 0: the rest bytes.
+        np.testing.assert_array_equal(sample.raw, pair.raw_at(hand, 0.0))

@@ -36,11 +36,11 @@ import numpy as np
 
 from ..hand import Calibration, HandModel, gesture_angles
 from ..rotations import matrix_to_quaternion
+from .base import HANDS
 from .simulated import SimulatedGlove
 
 __all__ = ["GAP_MM", "HANDS", "PUSH_MM", "PairGlove", "SimulatedPair", "smooth_levels"]
 
-HANDS = ("left", "right")
 # The palms' centres at rest, across the x axis (mm): room for a ball of ~100 mm between them
 # with some 25 mm to spare on each side.
 GAP_MM = 150.0
@@ -96,11 +96,14 @@ def smooth_levels(steps: Sequence[tuple[float, float]], t, loop: bool = True) ->
 class PairGlove(SimulatedGlove):
     """A simulated glove whose joint angles move between two poses by a level curve:
     angles(t) = rest + level(t) (push - rest), level from `smooth_levels(steps, t)`. Same samples
-    as any SimulatedGlove (raw bytes through its calibration), so it also works as a live source."""
+    as any SimulatedGlove (raw bytes through its calibration, each sample's `hand` the glove's),
+    so it also works as a live source."""
 
     def __init__(self, rest_angles, push_angles, steps: Sequence[tuple[float, float]], *,
-                 calibration: Calibration | None = None, rate_hz: float = 100.0):
-        super().__init__("flat", loop=True, sensors=22, rate_hz=rate_hz, calibration=calibration)
+                 calibration: Calibration | None = None, rate_hz: float = 100.0,
+                 hand: str | None = None):
+        super().__init__("flat", loop=True, sensors=22, rate_hz=rate_hz, calibration=calibration,
+                         hand=hand)
         self.rest_angles = np.asarray(rest_angles, np.float64)
         self.push_angles = np.asarray(push_angles, np.float64)
         if self.rest_angles.shape != (22,) or self.push_angles.shape != (22,):
@@ -157,7 +160,7 @@ class SimulatedPair:
         self._hands: dict[str, _Hand] = {}
         for hand in HANDS:
             rest, push, hand_steps = poses[hand]
-            glove = PairGlove(rest, push, hand_steps, calibration=calibrations.get(hand))
+            glove = PairGlove(rest, push, hand_steps, calibration=calibrations.get(hand), hand=hand)
             model = HandModel(handedness=hand, size=size)
             q = matrix_to_quaternion(axes[hand])
             # Put the rest pose's palm centre at (side * gap / 2, -PALM_BEHIND_MM, 0): where the
