@@ -30,7 +30,7 @@ class Config:
 
 
 FULL = Config(apple_segments=192, suzanne_levels=3, frames=61, key_step=3, resolution=(480, 360),
-              samples=16, ball_segments=160)
+              samples=16, ball_segments=256)
 QUICK = Config(apple_segments=40, suzanne_levels=1, frames=7, key_step=1, resolution=(160, 120),
                samples=4, ball_segments=32)
 

@@ -107,9 +107,9 @@ def influence_colours(gamma: dict, bindings: dict) -> np.ndarray:
 
 def plate_notes(plate: TwoHandPlate) -> list[str]:
     """The stamps of pictures a, b, c."""
-    what = ("rest", "right pushes", "squeeze")
-    return [f"{plate.label}{STATE_NAMES[k]}: two hands, {what[k]} | left holds, rule "
-            f"{plate.rule}" for k in range(len(STATE_NAMES))]
+    what = ("rest", "pushing", "squeezed")
+    return [f"{plate.label}{STATE_NAMES[k]}: ball, {what[k]} | two hands, {plate.rule} rule"
+            for k in range(len(STATE_NAMES))]
 
 
 def build_two_hand_plate(scene, config: Config, properties, timings: dict,
