@@ -411,6 +411,17 @@ def test_hands_replay_refuses_two_logs_of_one_hand_naming_both(tmp_path, two_glo
         HandsReplay(paths["left"]).hand_model("right")
 
 
+def test_a_hand_a_two_hand_log_never_saw_is_left_out_of_its_replay(tmp_path):
+    path = tmp_path / "right-only.hslog"
+    with LogWriter(path, kind="angles", hands=HANDS) as w:
+        w.write_angles(0.5, gesture_angles("fist"), hand="right")
+    assert len(read_hands(path)["left"]) == 0
+    replay = HandsReplay(path)
+    assert replay.hands == ("right",) and replay.start == replay.end == 0.5
+    with pytest.raises(ValueError, match="no samples to replay"):
+        HandsReplay({"left": read_hands(path)["left"]})
+
+
 def test_hands_replay_takes_untagged_old_logs_as_the_hands_they_are_given_as(tmp_path, rng):
     """Two old logs (no "hand", no handedness) read as right hands; a mapping says which is
     which, and the left one then replays through a left hand model."""

@@ -18,8 +18,8 @@ import numpy as np
 
 from .format import HANDS, SHARED_KEYS, GloveLog, LogFormatError, check_hands, declared_hand
 from .reader import read_file
-from .replay import _FRAME_CHUNK, Replay, ReplayFrame
-from .writer import _RESERVED_KEYS, _WRITE_METHOD, LogWriter, write_log
+from .replay import FRAME_CHUNK, Replay, ReplayFrame
+from .writer import RESERVED_KEYS, WRITE_METHOD, LogWriter, write_log
 
 __all__ = ["HandsReplay", "read_hands", "write_hands"]
 
@@ -95,7 +95,7 @@ def write_hands(logs: Mapping[str, GloveLog], path: str | os.PathLike, *,
         options.update(joints=data["left"].shape[1], layout=left.header.get("layout"))
     order = _interleave([given[hand].times for hand in HANDS])
     with LogWriter(path, hands=HANDS, hand_headers=hand_headers, **options) as writer:
-        append = getattr(writer, _WRITE_METHOD[kind])
+        append = getattr(writer, WRITE_METHOD[kind])
         for which, i in order:
             hand = HANDS[which]
             log = given[hand]
@@ -116,7 +116,7 @@ def _split_headers(left: dict, right: dict, kind: str) -> tuple[dict[str, Any], 
     extra: dict[str, Any] = {}
     own: dict[str, dict] = {"left": {}, "right": {}}
     for key in dict.fromkeys([*left, *right]):
-        if key in SHARED_KEYS or key in ignored or (key in _RESERVED_KEYS
+        if key in SHARED_KEYS or key in ignored or (key in RESERVED_KEYS
                                                      and key not in _WRITER_FIELDS):
             continue
         if key in left and key in right and left[key] == right[key]:
@@ -265,8 +265,8 @@ class HandsReplay:
         span of both hands), computed in vectorised chunks: the two-hand iterator for batch."""
         first, count = next(iter(self.replays.values()))._span(
             rate_hz, self.start if start is None else start, self.end if end is None else end)
-        for chunk in range(0, count, _FRAME_CHUNK):
-            ts = first + np.arange(chunk, min(chunk + _FRAME_CHUNK, count)) / rate_hz
+        for chunk in range(0, count, FRAME_CHUNK):
+            ts = first + np.arange(chunk, min(chunk + FRAME_CHUNK, count)) / rate_hz
             grids = self.grids_at(ts, models=models)
             for j, t in enumerate(ts):
                 yield float(t), {hand: grid[j] for hand, grid in grids.items()}

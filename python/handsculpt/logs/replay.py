@@ -23,7 +23,7 @@ from .format import GloveLog, LogFormatError
 from .reader import read_log
 
 # Frames interpolated together by Replay.frames.
-_FRAME_CHUNK = 1024
+FRAME_CHUNK = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,8 +200,8 @@ class Replay:
         and the pose.
         """
         first, count = self._span(rate_hz, start, end)
-        for chunk in range(0, count, _FRAME_CHUNK):
-            steps = np.arange(chunk, min(chunk + _FRAME_CHUNK, count), dtype=np.float64)
+        for chunk in range(0, count, FRAME_CHUNK):
+            steps = np.arange(chunk, min(chunk + FRAME_CHUNK, count), dtype=np.float64)
             arrays = self._interpolate(first + steps / rate_hz)
             for j in range(len(steps)):
                 yield self._frame(arrays, j)
@@ -294,8 +294,8 @@ class Replay:
         computed in vectorised chunks: the iterator of hand grids for batch use."""
         first, count = self._span(rate_hz, start, end)
         model, calibration = self.hand(model, calibration)
-        for chunk in range(0, count, _FRAME_CHUNK):
-            ts = first + np.arange(chunk, min(chunk + _FRAME_CHUNK, count)) / rate_hz
+        for chunk in range(0, count, FRAME_CHUNK):
+            ts = first + np.arange(chunk, min(chunk + FRAME_CHUNK, count)) / rate_hz
             for t, grid in zip(ts, self.grids_at(ts, model=model, calibration=calibration)):
                 yield float(t), grid
 

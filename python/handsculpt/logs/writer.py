@@ -41,12 +41,12 @@ FLUSH_INTERVAL = 0.5
 # ... and sooner when this many bytes wait, to bound memory.
 FLUSH_BYTES = 1 << 20
 # Header keys the writer fills itself; `extra` may not override them.
-_RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "layout", "units",
-                  "rate_hz", "clock", "created", "calibration", "hand_model", "sensors_given",
-                  "station", "hand", "hands", "hand_headers")
+RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "layout", "units",
+                 "rate_hz", "clock", "created", "calibration", "hand_model", "sensors_given",
+                 "station", "hand", "hands", "hand_headers")
 # The method that appends a sample to a log of each kind (named in the error for the wrong one).
-_WRITE_METHOD = {"glove": "write", "joints": "write_joints", "angles": "write_angles",
-                 "tracker": "write_pose"}
+WRITE_METHOD = {"glove": "write", "joints": "write_joints", "angles": "write_angles",
+                "tracker": "write_pose"}
 # Centimetres per unit, for converting tracker positions into the log's units.
 _CM_PER_UNIT = {"cm": 1.0, "mm": 0.1, "m": 100.0, "in": 2.54}
 
@@ -164,7 +164,7 @@ class LogWriter:
                       clock=clock, created=_utc_now(), calibration=dict(calibration or {}),
                       hand_model=dict(hand_model or {}))
         for key, value in (extra or {}).items():
-            if key in _RESERVED_KEYS:
+            if key in RESERVED_KEYS:
                 raise ValueError(f"extra: key {key!r} is a header field the writer sets")
             header[key] = value
         if hand_headers:
@@ -246,8 +246,8 @@ class LogWriter:
     def _expect_kind(self, kind: str) -> None:
         if self.kind != kind:
             article = "an" if self.kind[0] in "aeiou" else "a"
-            raise ValueError(f"{_WRITE_METHOD[kind]}: this is {article} {self.kind} log; use "
-                             f"{_WRITE_METHOD[self.kind]}")
+            raise ValueError(f"{WRITE_METHOD[kind]}: this is {article} {self.kind} log; use "
+                             f"{WRITE_METHOD[self.kind]}")
 
     def write(self, time: float, raw: Any, position: Any = None, orientation: Any = None, *,
               hand: str | None = None) -> None:
@@ -436,7 +436,7 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
     """Writes a GloveLog of any kind (for example one an importer returned) as an HSLOG file; the
     header keys the writer does not set itself (source, take, range_warnings, ...) go along."""
     header = dict(log.header)
-    own = {key: header.pop(key, None) for key in _RESERVED_KEYS}
+    own = {key: header.pop(key, None) for key in RESERVED_KEYS}
     kind = own["kind"] or "glove"
     options: dict[str, Any] = dict(
         kind=kind, device=own["device"], units=own["units"] or "cm", rate_hz=own["rate_hz"],
@@ -456,7 +456,7 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
                 writer.write_pose(log.times[i], log.position[i], log.orientation[i])
             return
         data = {"glove": log.raw, "joints": log.joints, "angles": log.angles}.get(kind)
-        append = getattr(writer, _WRITE_METHOD[kind])
+        append = getattr(writer, WRITE_METHOD[kind])
         for i in range(len(log)):
             pose = (log.position[i], log.orientation[i]) if log.has_pose[i] else (None, None)
             append(log.times[i], data[i], *pose)
