@@ -240,6 +240,11 @@ def test_every_kind_has_two_hands(tmp_path, rng, kind):
             np.testing.assert_array_equal(data, [v for _, v, _ in written[hand]])
     if kind == "tracker":
         assert logs["left"].header["station"] == 1 and logs["right"].header["station"] == 2
+    again = tmp_path / f"again-{kind}.hslog"
+    write_hands(logs, again)
+    for hand, log in read_hands(again).items():
+        same_log(log, logs[hand])
+        assert log.header.get("station") == logs[hand].header.get("station")
 
 
 def test_write_hands_of_one_hand_writes_a_one_hand_log(tmp_path, two_gloves):
