@@ -23,8 +23,8 @@ from .writer import RESERVED_KEYS, WRITE_METHOD, LogWriter, write_log
 
 __all__ = ["HandsReplay", "read_hands", "write_hands"]
 
-# The header fields both hands of a two-hand log must have alike, and what each is called in an
-# error: they decide how every line is read.
+# The header fields both hands of a two-hand log must have alike (with the sensor or joint
+# count): they decide how every line is read and what its times count.
 _ALIKE = ("kind", "units", "clock", "layout")
 # LogWriter options that are header fields of the same name, taken from the logs' headers when
 # both hands have the same value (else each hand has its own, in hand_headers).
