@@ -239,7 +239,7 @@ class SimulatedPair:
             with LogWriter(target, kind="glove", sensors=22, device="simulated CyberGlove",
                            units="mm", rate_hz=float(fps), clock="sequence",
                            calibration=h.glove.calibration.to_dict(),
-                           hand_model=h.model.to_dict(), extra={"hand": hand},
+                           hand_model=h.model.to_dict(), hand=hand,
                            overwrite=overwrite) as writer:
                 for k, t in enumerate(times):
                     writer.write(float(t), raw[k], position[k], orientation[k])
