@@ -240,6 +240,11 @@ def test_every_kind_has_two_hands(tmp_path, rng, kind):
             np.testing.assert_array_equal(data, [v for _, v, _ in written[hand]])
     if kind == "tracker":
         assert logs["left"].header["station"] == 1 and logs["right"].header["station"] == 2
+    again = tmp_path / f"again-{kind}.hslog"
+    write_hands(logs, again)
+    for hand, log in read_hands(again).items():
+        same_log(log, logs[hand])
+        assert log.header.get("station") == logs[hand].header.get("station")
 
 
 def test_write_hands_of_one_hand_writes_a_one_hand_log(tmp_path, two_gloves):
@@ -409,6 +414,17 @@ def test_hands_replay_refuses_two_logs_of_one_hand_naming_both(tmp_path, two_glo
         HandsReplay({"right": paths["left"]})
     with pytest.raises(ValueError, match="hand: expected one of"):
         HandsReplay(paths["left"]).hand_model("right")
+
+
+def test_a_hand_a_two_hand_log_never_saw_is_left_out_of_its_replay(tmp_path):
+    path = tmp_path / "right-only.hslog"
+    with LogWriter(path, kind="angles", hands=HANDS) as w:
+        w.write_angles(0.5, gesture_angles("fist"), hand="right")
+    assert len(read_hands(path)["left"]) == 0
+    replay = HandsReplay(path)
+    assert replay.hands == ("right",) and replay.start == replay.end == 0.5
+    with pytest.raises(ValueError, match="no samples to replay"):
+        HandsReplay({"left": read_hands(path)["left"]})
 
 
 def test_hands_replay_takes_untagged_old_logs_as_the_hands_they_are_given_as(tmp_path, rng):
