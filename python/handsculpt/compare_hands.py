@@ -1,0 +1,507 @@
+"""Two hands on the paper's meshes: the blend rules of `handsculpt.two_hands` compared.
+
+    python -m handsculpt.compare_hands --out out/compare-hands [--quick] [--frames N]
+
+Each mesh of `handsculpt.compare` (button, teapots, apple, face) is held between a left and a
+right hand whose palms face each other (`facing_palms`), each hand with its own projection centre
+P_c in front of its palm, past the object (so past the other palm too). Both hands are bound at
+the flat pose, then four motions are played, every frame deformed under every rule of
+`two_hands.RULES` (each hand's `hs.deform` offsets combined by `hs.combine_offsets` with the
+gammas of `hs.blend_weights`, as `TwoHandBinding.deform` does) and under a candidate rule that
+is not in the core, "distance-p1" (gamma_h proportional to w_h / d_h instead of w_h / d_h^2):
+
+- squeeze: both palms move towards each other and both hands close part of the way to a grasp;
+- carry: both hands move alike (the same translation, no finger motion);
+- push-hold: the right hand pushes towards the left (closing part of the way to a cup, as
+  compare's push) while the left holds still;
+- grasp: both hands close from flat through cup to grasp without moving.
+
+A hand's P_c is fixed in that hand's frame: it moves with the hand's translation (as a centre
+Empty parented to the hand would), so a rigid motion of a hand moves what it alone maps rigidly.
+
+Measured per mesh x motion x rule x frame against the rest mesh (`handsculpt.quality`): inverted
+and degenerate faces, self-intersecting face pairs (and those beyond the rest mesh's own), edge
+stretch, volume change, the border jump at each hand's border ring, the jump across the shared
+region (0 < gamma < 1; none under "sum", whose gammas are 0 or 1), the worse one-hand jump at its
+own border ring for the same frame (each hand alone, `hs.deform`: the reference the issue sets),
+the width between the palms (`width_between`), the palms' gap, and for the carry the mean
+displacement of the vertices both hands map fully over the hands' motion (1 = moved once).
+
+Outputs under ``--out``: ``results.csv`` (one row per mesh/motion/rule/frame), ``summary.md``
+(maxima per mesh/motion/rule, the squeeze and carry figures, and the verdict), also printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import handsculpt as hs
+from handsculpt import compare, quality
+from handsculpt.devices.simulated import blend_sequence
+from handsculpt.hand import HandModel, gesture_angles
+from handsculpt.two_hands import HANDS, RULES
+
+CENTER_MM = 400.0            # d_c of each hand: P_c this far in front of its palm, past the object
+SQUEEZE_FRACTION = 0.15      # each palm moves in by this fraction of the object's depth
+SQUEEZE_CLOSE = 0.35         # ... while closing this far from flat towards grasp
+CARRY_FRACTION = 0.25        # the carry moves both hands by this fraction of the object's size
+CARRY_DIRECTION = np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)  # across, along the fingers, and in
+GRASP = compare.MOTIONS["grasp"]
+# Not a core rule: gamma_h proportional to w_h / d_h (the distance rule's exponent 1 instead of
+# 2), computed here to show what the exponent costs; between parallel palms it interpolates the
+# two palms' motions linearly across the gap.
+CANDIDATE = "distance-p1"
+COMPARED = RULES + (CANDIDATE,)
+MOTIONS = ("squeeze", "carry", "push-hold", "grasp")
+# The width is taken over rest vertices this close to the line joining the palm centres, or 1.5
+# median edges where the mesh is coarser (so the line meets vertices on both sides).
+NEAR_MM = 10.0
+# A vertex "both hands map fully": mapped by each with border weight 1.
+FULL = 1.0
+# The verdict's tests. A rule squeezes when the width between the palms narrows by at least this
+# fraction of the palms' approach on every mesh: averaging or adding the two pushes gives about 0,
+# following the nearer palm most of it, so any threshold well inside (0, 1) separates them.
+SQUEEZES = 0.25
+# A rule carries once when the fully shared vertices move 1 +- this times the hands' motion (the
+# sum gives 2; with each P_c moving with its hand the others give 1 up to rounding).
+CARRY_ONCE = 0.05
+
+CSV_COLUMNS = ["mesh", "vertices", "faces", "motion", "rule", "frame", "mapped_left",
+               "mapped_right", "mapped_both", "inverted_faces", "degenerate_faces",
+               "self_intersections", "rest_self_intersections", "extra_self_intersections",
+               "stretch_mean", "stretch_max", "volume_change", "border_jump_left",
+               "border_jump_right", "shared_jump", "one_hand_ring_jump", "width_mm",
+               "palm_gap_mm", "carry_ratio", "max_displacement_mm"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Placement
+
+
+@dataclasses.dataclass(frozen=True)
+class Placement:
+    """A rigid placement of one hand's model frame in the world: x_world = rotation @ x + shift."""
+
+    rotation: np.ndarray    # (3, 3)
+    shift: np.ndarray       # (3,)
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        return np.asarray(points, np.float64) @ self.rotation.T + self.shift
+
+
+def _palm_frame(model: HandModel, grid5: np.ndarray, border_mm: float):
+    """(palm centre, orthonormal basis [across, fingers, palm normal] as columns) of a grid."""
+    grid7 = hs.extend_grid(grid5, border_mm)
+    surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+    normal = np.asarray(surface.palm_normal) * model.palm_sign
+    fingers = grid5[:, -1].mean(axis=0) - grid5[:, 0].mean(axis=0)    # knuckles -> tips
+    fingers = fingers - (fingers @ normal) * normal
+    fingers /= np.linalg.norm(fingers)
+    return np.asarray(surface.palm_center), np.column_stack([np.cross(fingers, normal), fingers,
+                                                             normal])
+
+
+def facing_palms(models, gap_mm: float, angles=None,
+                 border_mm: float = compare.BORDER_MM) -> dict[str, Placement]:
+    """Placements of the hands in `models` ({"left": HandModel, "right": HandModel}) that put
+    their palms face to face: at the pose `angles` (default flat) the right palm's centre lies at
+    z = -gap_mm / 2 facing +z, the left's at z = +gap_mm / 2 facing -z, both with the fingers
+    along +y, so an object centred on the origin sits between them."""
+    if not gap_mm > 0:
+        raise ValueError(f"gap_mm: expected a positive distance, got {gap_mm}")
+    missing = [h for h in HANDS if h not in models]
+    if missing:
+        raise ValueError(f"models: no hand model for {missing[0]!r}")
+    angles = gesture_angles("flat") if angles is None else angles
+    out = {}
+    for hand, side in (("left", 1.0), ("right", -1.0)):
+        model = models[hand]
+        centre, local = _palm_frame(model, model.grid(angles), border_mm)
+        # Target basis: across = fingers x normal keeps the rotation proper for either facing.
+        target = np.column_stack([[-side, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -side]])
+        rotation = target @ local.T
+        out[hand] = Placement(rotation, np.array([0.0, 0.0, side * gap_mm / 2]) - rotation @ centre)
+    return out
+
+
+def width_between(rest: np.ndarray, deformed: np.ndarray, a: np.ndarray, b: np.ndarray,
+                  near_mm: float) -> float:
+    """The span, along the line from palm centre a to palm centre b, of the rest vertices within
+    near_mm of that line, taken at their `deformed` positions (nan when none is near)."""
+    axis = np.asarray(b, np.float64) - a
+    axis /= np.linalg.norm(axis)
+    rel = np.asarray(rest, np.float64) - a
+    near = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1) < near_mm
+    if not near.any():
+        return float("nan")
+    along = np.asarray(deformed, np.float64)[near] @ axis
+    return float(along.max() - along.min())
+
+
+# ---------------------------------------------------------------------------------------------
+# Motions
+
+
+def motion_poses(motion: str, frames: int, depth_mm: float, size_mm: float):
+    """Per hand (HANDS order): (angles (frames, 22) degrees, translation (frames, 3) mm in the
+    world, applied after the hand's placement). Every motion starts at the flat bind pose."""
+    s = np.linspace(0.0, 1.0, frames)
+    ramp = s * s * (3.0 - 2.0 * s)
+    flat = gesture_angles("flat")
+    still = np.repeat(flat[None], frames, axis=0)
+    zero = np.zeros((frames, 3))
+    inwards = {"left": np.array([0.0, 0.0, -1.0]), "right": np.array([0.0, 0.0, 1.0])}
+    if motion == "squeeze":
+        closing = flat + np.outer(SQUEEZE_CLOSE * ramp, gesture_angles("grasp") - flat)
+        return {h: (closing, np.outer(SQUEEZE_FRACTION * depth_mm * ramp, inwards[h]))
+                for h in HANDS}
+    if motion == "carry":
+        move = np.outer(CARRY_FRACTION * size_mm * ramp, CARRY_DIRECTION)
+        return {h: (still, move) for h in HANDS}
+    if motion == "push-hold":
+        cupping = flat + np.outer(compare.PUSH_CUP * ramp, gesture_angles("cup") - flat)
+        push = np.outer(compare.PUSH_FRACTION * depth_mm * ramp, inwards["right"])
+        return {"left": (still, zero), "right": (cupping, push)}
+    if motion == "grasp":
+        duration = sum(d for _, d in GRASP)
+        closing = blend_sequence(GRASP, np.linspace(0.0, duration, frames))
+        return {h: (closing, zero) for h in HANDS}
+    raise ValueError(f"motion: expected one of {', '.join(MOTIONS)}, got {motion!r}")
+
+
+def linear_distance_weights(first: hs.Binding, second: hs.Binding) -> np.ndarray:
+    """(2, n) float32 gammas of the candidate rule: w_h / d_h normalised where both hands move a
+    vertex (multiplied through by d_first d_second, so d = 0 takes that hand whole; both 0: the
+    border weights), 1 for a hand that alone moves it, 0 where neither does: `hs.blend_weights`
+    with the exponent 1."""
+    arrays = [b.to_arrays() for b in (first, second)]
+    w = [np.where(a["mapped"].astype(bool), np.maximum(a["weight"], 0.0), 0.0).astype(np.float64)
+         for a in arrays]
+    d = [np.abs(a["distance"].astype(np.float64)) for a in arrays]
+    both = (w[0] > 0) & (w[1] > 0)
+    scaled = (d[0] + d[1]) > 0
+    num = [np.where(scaled, w[0] * d[1], w[0]), np.where(scaled, w[1] * d[0], w[1])]
+    total = np.where(both, num[0] + num[1], 1.0)
+    gamma = np.stack([np.where(both, num[0] / total, w[0] > 0),
+                      np.where(both, num[1] / total, w[1] > 0)])
+    return gamma.astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# A mesh between two palms
+
+
+class HandsCase:
+    """One mesh bound to both hands: the rest mesh between the palms, each hand's placement,
+    surface, P_c and binding at the flat bind pose, and the gammas (2, n) of every compared rule
+    (`hs.blend_weights` for the core's, `linear_distance_weights` for the candidate)."""
+
+    def __init__(self, mesh: compare.Mesh, models=None):
+        self.mesh = mesh
+        self.models = models or {"left": HandModel(handedness="left"), "right": HandModel()}
+        v = mesh.vertices.astype(np.float64)
+        self.depth = float(np.ptp(v[:, 2]))
+        self.size = float(np.ptp(v, axis=0).max())
+        self.gap = self.depth + 2.0 * compare.GAP_MM
+        if not CENTER_MM > self.gap:
+            raise ValueError(f"{mesh.key}: P_c ({CENTER_MM:g} mm) would not lie past the other "
+                             f"palm ({self.gap:.0f} mm away)")
+        self.placements = facing_palms(self.models, self.gap)
+        v[:, 2] -= (v[:, 2].min() + v[:, 2].max()) / 2.0
+        self.rest = v.astype(np.float32)
+        self.faces = mesh.faces
+        flat = gesture_angles("flat")
+        self.surfaces, self.bind_centers, self.palms = {}, {}, {}
+        for h in HANDS:
+            grid7 = hs.extend_grid(self.placements[h].apply(self.models[h].grid(flat)),
+                                   compare.BORDER_MM)
+            surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+            normal = np.asarray(surface.palm_normal) * self.models[h].palm_sign
+            self.palms[h] = np.asarray(surface.palm_center)
+            self.bind_centers[h] = self.palms[h] + CENTER_MM * normal
+            self.surfaces[h] = surface
+        self.bindings = {h: hs.bind(self.rest, self.surfaces[h],
+                                    hs.CentralProjection(self.bind_centers[h]), ramp=compare.RAMP)
+                         for h in HANDS}
+        arrays = {h: b.to_arrays() for h, b in self.bindings.items()}
+        self.mapped = {h: arrays[h]["mapped"].astype(bool) for h in HANDS}
+        self.weight = {h: arrays[h]["weight"].astype(np.float64) for h in HANDS}
+        self.full = np.logical_and.reduce([self.mapped[h] & (self.weight[h] >= FULL)
+                                           for h in HANDS])
+        self.gammas = {rule: hs.blend_weights(self.bindings["left"], self.bindings["right"], rule)
+                       for rule in RULES}
+        self.gammas[CANDIDATE] = linear_distance_weights(self.bindings["left"],
+                                                         self.bindings["right"])
+        edges = np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]]])
+        edge = float(np.median(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)))
+        self.near = max(NEAR_MM, 1.5 * edge)
+        self.rest_si = quality.self_intersections(self.rest, self.faces)
+
+    def frames(self, motion: str, frames: int):
+        """Per frame: {hand: HandSurface} (refitted with the bind parameters), {hand: its
+        CentralProjection}, {hand: palm centre} and {hand: its translation} (mm)."""
+        poses = motion_poses(motion, frames, self.depth, self.size)
+        for k in range(frames):
+            surfaces, projections, palms = {}, {}, {}
+            for h in HANDS:
+                angles, moved = poses[h]
+                grid5 = self.placements[h].apply(self.models[h].grid(angles[k])) + moved[k]
+                grid7 = hs.extend_grid(grid5, compare.BORDER_MM)
+                surfaces[h] = hs.HandSurface(grid7, self.surfaces[h].params_u,
+                                             self.surfaces[h].params_v)
+                projections[h] = hs.CentralProjection(self.bind_centers[h] + moved[k])
+                palms[h] = self.palms[h] + moved[k]
+            yield surfaces, projections, palms, {h: poses[h][1][k] for h in HANDS}
+
+
+def _measures(case: HandsCase, deformed: np.ndarray) -> dict:
+    rest64 = case.rest.astype(np.float64)
+    mean, worst = quality.edge_stretch(rest64, deformed, case.faces)
+    si = quality.self_intersections(deformed, case.faces)
+    closed = quality.is_closed(case.faces)
+    return {
+        "inverted_faces": quality.inverted_faces(rest64, deformed, case.faces),
+        "degenerate_faces": int(quality.degenerate_mask(rest64, deformed, case.faces).sum()),
+        "self_intersections": si, "rest_self_intersections": case.rest_si,
+        "extra_self_intersections": si - case.rest_si,
+        "stretch_mean": mean, "stretch_max": worst,
+        "volume_change": quality.volume_change(rest64, deformed, case.faces) if closed else None,
+        "border_jump_left": quality.border_jump(rest64, deformed, case.faces, case.weight["left"]),
+        "border_jump_right": quality.border_jump(rest64, deformed, case.faces,
+                                                 case.weight["right"]),
+        "max_displacement_mm": float(np.linalg.norm(deformed - rest64, axis=1).max()),
+    }
+
+
+def run_case(case: HandsCase, motion: str, frames: int) -> list[dict]:
+    """All rows of one mesh x motion: every compared rule, every frame. Each hand deforms once
+    per frame (`hs.deform`, offsets) and every rule combines those offsets
+    (`hs.combine_offsets`), as `TwoHandBinding.deform` does for the core's rules."""
+    rows = []
+    rest64 = case.rest.astype(np.float64)
+    base = {"mesh": case.mesh.key, "vertices": len(case.rest), "faces": len(case.faces),
+            "motion": motion, "mapped_left": int(case.mapped["left"].sum()),
+            "mapped_right": int(case.mapped["right"].sum()),
+            "mapped_both": int((case.mapped["left"] & case.mapped["right"]).sum())}
+    for k, (surfaces, projections, palms, moved) in enumerate(case.frames(motion, frames)):
+        offsets = [hs.deform(case.bindings[h], case.rest, surfaces[h], projections[h],
+                             offsets=True) for h in HANDS]
+        ring = max(quality.border_jump(rest64, rest64 + o, case.faces, case.weight[h])
+                   for h, o in zip(HANDS, offsets))
+        gap = float(np.linalg.norm(palms["left"] - palms["right"]))
+        shift = float(np.linalg.norm(moved["left"]))
+        for rule, gamma in case.gammas.items():
+            deformed = hs.combine_offsets(offsets, gamma, rest=case.rest).astype(np.float64)
+            shared = (gamma[0] > 0) & (gamma[0] < 1)
+            carry = None
+            if motion == "carry" and shift > 0 and case.full.any():
+                carry = float(np.linalg.norm(deformed[case.full] - rest64[case.full],
+                                             axis=1).mean() / shift)
+            rows.append({**base, "rule": rule, "frame": k, **_measures(case, deformed),
+                         "shared_jump": quality.border_jump(rest64, deformed, case.faces,
+                                                            gamma[0]) if shared.any() else None,
+                         "one_hand_ring_jump": ring,
+                         "width_mm": width_between(rest64, deformed, case.palms["right"],
+                                                   case.palms["left"], case.near),
+                         "palm_gap_mm": gap, "carry_ratio": carry})
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# Summary and verdict
+
+
+def _max(values):
+    values = [v for v in values if v is not None]
+    return max(values) if values else None
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Per mesh/motion/rule: maxima over the frames, and the last frame's width and gap against
+    the first's (the squeeze's narrowing over the palms' approach)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["mesh"], r["motion"], r["rule"]), []).append(r)
+    out = []
+    for (mesh, motion, rule), rs in groups.items():
+        first, last = rs[0], rs[-1]
+        approach = first["palm_gap_mm"] - last["palm_gap_mm"]
+        narrowed = first["width_mm"] - last["width_mm"]
+        out.append({
+            "mesh": mesh, "vertices": first["vertices"], "motion": motion, "rule": rule,
+            "frames": len(rs),
+            "max_inverted": max(r["inverted_faces"] for r in rs),
+            "max_extra_si": max(r["extra_self_intersections"] for r in rs),
+            "max_stretch": max(r["stretch_max"] for r in rs),
+            "max_volume": _max([abs(r["volume_change"]) for r in rs
+                                if r["volume_change"] is not None]),
+            "max_ring_jump": max(max(r["border_jump_left"], r["border_jump_right"]) for r in rs),
+            "max_shared_jump": _max([r["shared_jump"] for r in rs]),
+            "max_one_hand_jump": max(r["one_hand_ring_jump"] for r in rs),
+            "narrowed_mm": narrowed, "approach_mm": approach,
+            "squeeze": narrowed / approach if abs(approach) > 1e-9 else None,
+            "carry_ratio": last["carry_ratio"],
+        })
+    return out
+
+
+def _by(summary, motion, rule):
+    return [s for s in summary if s["motion"] == motion and s["rule"] == rule]
+
+
+def rule_figures(summary: list[dict]) -> dict[str, dict]:
+    """Per compared rule, over the meshes: the squeeze's and the carry's (min, max), the sums of
+    the maxima of inverted faces and extra self-intersections, and the cases whose jump across
+    the shared region exceeds the one-hand jump at a border ring (of how many)."""
+    nan = (float("nan"),) * 2
+    figures = {}
+    for rule in COMPARED:
+        squeeze = [s["squeeze"] for s in _by(summary, "squeeze", rule) if s["squeeze"] is not None]
+        carry = [s["carry_ratio"] for s in _by(summary, "carry", rule)
+                 if s["carry_ratio"] is not None]
+        rs = [s for s in summary if s["rule"] == rule]
+        seams = [s for s in rs if s["max_shared_jump"] is not None]
+        figures[rule] = {
+            "squeeze": (min(squeeze), max(squeeze)) if squeeze else nan,
+            "carry": (min(carry), max(carry)) if carry else nan,
+            "inverted": sum(s["max_inverted"] for s in rs),
+            "si": sum(s["max_extra_si"] for s in rs),
+            "seams_worse": sum(1 for s in seams if s["max_shared_jump"] > s["max_one_hand_jump"]),
+            "seam_cases": len(seams),
+        }
+    return figures
+
+
+def qualifies(f: dict) -> bool:
+    """Squeezes on every mesh and carries once on every mesh."""
+    return f["squeeze"][0] >= SQUEEZES and abs(f["carry"][0] - 1) <= CARRY_ONCE \
+        and abs(f["carry"][1] - 1) <= CARRY_ONCE
+
+
+def verdict_text(summary: list[dict]) -> str:
+    """Which core rule to default to, from the numbers: among the rules that squeeze (the width
+    between the palms narrows by SQUEEZES of the palms' approach or more) and carry once (within
+    CARRY_ONCE), the one that folds least (inverted faces plus extra self-intersections); then the
+    candidate against it."""
+    figures = rule_figures(summary)
+    folds = {r: figures[r]["inverted"] + figures[r]["si"] for r in COMPARED}
+    good = [r for r in RULES if qualifies(figures[r])]
+    lines = []
+    for rule in COMPARED:
+        f = figures[rule]
+        lines.append(
+            f"- {rule}{' (candidate, not in the core)' if rule == CANDIDATE else ''}: the squeeze "
+            f"narrows the width between the palms by {f['squeeze'][0]:.2f} to "
+            f"{f['squeeze'][1]:.2f} of the palms' approach; the carry moves the vertices both "
+            f"hands map fully {f['carry'][0]:.3f} to {f['carry'][1]:.3f} times the hands' "
+            f"motion; inverted faces (sum of the maxima over the cases) {f['inverted']}, extra "
+            f"self-intersecting pairs {f['si']}; the jump across the shared region exceeds the "
+            f"one-hand jump at a border ring in {f['seams_worse']} of {f['seam_cases']} cases.")
+    if not good:
+        head = ("**Verdict.** No core rule both squeezes and carries once on every mesh here; "
+                "see the figures.")
+    else:
+        best = min(good, key=lambda r: (folds[r], RULES.index(r)))
+        failed = [r for r in RULES if r not in good]
+        head = (f"**Verdict.** Default to \"{best}\": of the core's rules it "
+                f"{'is the only one that' if len(good) == 1 else 'folds least of those that'} "
+                f"squeezes an object between the palms (narrowing it by at least {SQUEEZES:g} of "
+                f"the palms' approach) and carries it once (within {CARRY_ONCE:.0%})"
+                + (f"; {' and '.join(failed)} fail{'s' if len(failed) == 1 else ''} that"
+                   if failed else "") + ".")
+        c = figures[CANDIDATE]
+        if qualifies(c) and folds[CANDIDATE] < folds[best]:
+            head += (f" The candidate {CANDIDATE} (w / d instead of w / d^2) squeezes too, by "
+                     f"{c['squeeze'][0]:.2f} to {c['squeeze'][1]:.2f} of the approach against "
+                     f"{figures[best]['squeeze'][0]:.2f} to {figures[best]['squeeze'][1]:.2f}, "
+                     f"and folds far less: {folds[CANDIDATE]} inverted faces and extra "
+                     f"self-intersections against {folds[best]}. The inverse square "
+                     "concentrates the squeeze in the middle of the object (between parallel "
+                     "palms its gamma's slope there is twice the linear one's), so it is worth "
+                     "changing the core's exponent.")
+    return head + "\n\n" + "\n".join(lines) + "\n"
+
+
+def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
+                  frames: int) -> None:
+    num = compare._num
+    setup = (f"Frames per motion: {frames}. Border {compare.BORDER_MM:g} mm, ramp "
+             f"{compare.RAMP}, each hand's P_c {CENTER_MM:g} mm in front of its palm (moving with "
+             f"the hand); the palms {compare.GAP_MM:g} mm from the object at bind. Squeeze: each "
+             f"palm {SQUEEZE_FRACTION:g} x the object's depth in, closing {SQUEEZE_CLOSE:g} of the "
+             f"way to grasp. Carry: both hands {CARRY_FRACTION:g} x the object's size along "
+             f"(1, 1, 1). Push-hold: the right palm {compare.PUSH_FRACTION:g} x the depth in, "
+             "the left still. Grasp: both hands flat, cup, grasp.")
+    legend = ("si+ = self-intersecting face pairs beyond the rest mesh's own; ring = the larger "
+              "border jump at either hand's border ring; shared = the jump across 0 < gamma < 1; "
+              "one hand = the worse one-hand jump at its own ring; narrowed = the width between "
+              "the palms at the first frame less the last's; squeeze = narrowed / the palms' "
+              "approach; carry = mean displacement of the fully shared vertices / the hands' "
+              "motion.")
+    lines = ["# HandSculpt: two hands, the blend rules compared", "", setup, "",
+             "| mesh | vertices | faces |", "|---|---|---|"]
+    lines += [f"| {m.key} | {len(m.vertices)} | {len(m.faces)} |" for m in meshes]
+    lines += [""] + [f"- {n}" for n in notes] + ["", "## Maxima over the frames", "", legend, "",
+              ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | ring | shared | "
+               "one hand | narrowed mm | squeeze | carry |"), "|---" * 13 + "|"]
+    for s in summary:
+        pressed = s["motion"] in ("squeeze", "push-hold")
+        lines.append(
+            f"| {s['mesh']} | {s['motion']} | {s['rule']} | {s['max_inverted']} | "
+            f"{s['max_extra_si']} | {num(s['max_stretch'])} | {num(s['max_volume'])} | "
+            f"{num(s['max_ring_jump'])} | {num(s['max_shared_jump'])} | "
+            f"{num(s['max_one_hand_jump'])} | {num(s['narrowed_mm'] if pressed else None, 1)} | "
+            f"{num(s['squeeze'] if pressed else None, 2)} | {num(s['carry_ratio'], 3)} |")
+    lines += ["", "## Verdict", "", verdict]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8", newline="\n")
+
+
+def run(out: Path, quick: bool = False, frames: int | None = None, stream=sys.stdout) -> dict:
+    """Runs the comparison into `out`; returns rows, summary, verdict and meshes."""
+    out.mkdir(parents=True, exist_ok=True)
+    frames = frames or (4 if quick else 12)
+    meshes, notes = compare.build_meshes(quick)
+    rows = []
+    for mesh in meshes:
+        case = HandsCase(mesh)
+        for motion in MOTIONS:
+            got = run_case(case, motion, frames)
+            rows += got
+            print(f"{mesh.key} ({len(mesh.vertices)} vertices) {motion}: {len(got)} rows",
+                  file=stream)
+    with open(out / "results.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: compare._csv_value(r[k]) for k in CSV_COLUMNS})
+    summary = summarise(rows)
+    verdict = verdict_text(summary)
+    write_summary(out / "summary.md", summary, meshes, notes, verdict, frames)
+    print(file=stream)
+    print((out / "summary.md").read_text(encoding="utf-8"), file=stream)
+    return {"rows": rows, "summary": summary, "verdict": verdict, "meshes": meshes}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.compare_hands",
+                                     description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("out/compare-hands"))
+    parser.add_argument("--quick", action="store_true",
+                        help="the two small meshes, 4 frames per motion (for tests)")
+    parser.add_argument("--frames", type=int, default=None, help="frames per motion")
+    args = parser.parse_args(argv)
+    if args.frames is not None and args.frames < 2:
+        parser.error(f"--frames: expected at least 2, got {args.frames}")
+    run(args.out, quick=args.quick, frames=args.frames)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
