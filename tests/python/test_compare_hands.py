@@ -1,0 +1,182 @@
+"""The two-hand comparison (handsculpt.compare_hands) in quick mode: files, rows, and the figures
+the geometry fixes (a squeeze narrows under "distance", not under "border"; a carry moves the
+fully shared vertices once under "distance", twice under "sum"), plus the placement and the
+width measure against closed forms."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pytest
+
+import handsculpt as hs
+from handsculpt import compare, compare_hands as ch
+from handsculpt.hand import HandModel, gesture_angles
+from handsculpt.two_hands import HANDS, RULES, TwoHandBinding
+
+QUICK_FRAMES = 4                                  # compare_hands.run's frames in quick mode
+QUICK_MESHES = ("button", "teapot-low")           # compare.build_meshes(quick=True)
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare-hands")
+    stream = io.StringIO()
+    result = ch.run(out, quick=True, stream=stream)
+    with open(out / "results.csv", newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        columns, rows = reader.fieldnames, list(reader)
+    return out, result, columns, rows, stream.getvalue()
+
+
+def _rows(rows, **match):
+    return [r for r in rows if all(r[k] == v for k, v in match.items())]
+
+
+def test_the_csv_has_every_mesh_motion_rule_and_frame(report):
+    out, _, columns, rows, _ = report
+    assert columns == ch.CSV_COLUMNS
+    assert {r["mesh"] for r in rows} == set(QUICK_MESHES)
+    for mesh in QUICK_MESHES:
+        for motion in ch.MOTIONS:
+            for rule in ch.COMPARED:
+                frames = sorted(int(r["frame"]) for r in _rows(rows, mesh=mesh, motion=motion,
+                                                               rule=rule))
+                assert frames == list(range(QUICK_FRAMES)), (mesh, motion, rule)
+    assert set(RULES) < set(ch.COMPARED)
+    assert len(rows) == len(QUICK_MESHES) * len(ch.MOTIONS) * len(ch.COMPARED) * QUICK_FRAMES
+    for r in rows:
+        assert int(r["extra_self_intersections"]) == (int(r["self_intersections"])
+                                                      - int(r["rest_self_intersections"]))
+        assert float(r["stretch_max"]) >= float(r["stretch_mean"]) >= 0.0
+        assert r["shared_jump"] == "" if r["rule"] == "sum" else float(r["shared_jump"]) >= 0
+        assert (r["carry_ratio"] != "") == (r["motion"] == "carry" and r["frame"] != "0")
+
+
+def test_every_rule_gives_the_rest_mesh_back_at_the_bind_pose(report):
+    _, _, _, rows, _ = report
+    for r in _rows(rows, frame="0"):
+        assert float(r["max_displacement_mm"]) < 1e-3, r
+        assert int(r["inverted_faces"]) == 0 and int(r["extra_self_intersections"]) == 0
+
+
+def test_the_squeeze_narrows_under_distance_and_not_under_border(report):
+    _, _, _, rows, _ = report
+    last = str(QUICK_FRAMES - 1)
+    for mesh in QUICK_MESHES:
+        narrowed = {}
+        for rule in ("distance", "border", "sum"):
+            first, end = (_rows(rows, mesh=mesh, motion="squeeze", rule=rule, frame=k)[0]
+                          for k in ("0", last))
+            approach = float(first["palm_gap_mm"]) - float(end["palm_gap_mm"])
+            assert approach == pytest.approx(2 * ch.SQUEEZE_FRACTION * float(first["width_mm"]),
+                                             rel=0.2)
+            narrowed[rule] = (float(first["width_mm"]) - float(end["width_mm"])) / approach
+        assert narrowed["distance"] > 0.5, (mesh, narrowed)
+        assert abs(narrowed["border"]) < 0.05, (mesh, narrowed)
+        assert abs(narrowed["sum"]) < 0.05, (mesh, narrowed)
+
+
+def test_the_carry_moves_the_fully_shared_vertices_once_under_distance_twice_under_sum(report):
+    _, _, _, rows, _ = report
+    for mesh in QUICK_MESHES:
+        ratios = {rule: [float(r["carry_ratio"]) for r in _rows(rows, mesh=mesh, motion="carry",
+                                                                rule=rule) if r["carry_ratio"]]
+                  for rule in ch.COMPARED}
+        for rule, expected in (("distance", 1.0), ("border", 1.0), ("distance-p1", 1.0),
+                               ("sum", 2.0)):
+            assert len(ratios[rule]) == QUICK_FRAMES - 1
+            np.testing.assert_allclose(ratios[rule], expected, rtol=1e-3, err_msg=(mesh, rule))
+
+
+def test_summary_and_verdict(report):
+    out, result, _, _, printed = report
+    text = (out / "summary.md").read_text(encoding="utf-8")
+    for mesh in QUICK_MESHES:
+        for motion in ch.MOTIONS:
+            for rule in ch.COMPARED:
+                assert f"| {mesh} | {motion} | {rule} |" in text
+    # Border cancels the squeeze and sum carries twice: distance is the core's only rule left.
+    assert 'Default to "distance"' in result["verdict"]
+    assert result["verdict"] in text and "## Verdict" in printed
+    figures = ch.rule_figures(result["summary"])
+    assert ch.qualifies(figures["distance"])
+    assert not ch.qualifies(figures["border"]) and not ch.qualifies(figures["sum"])
+
+
+def test_the_offsets_path_is_two_hand_binding_deform():
+    """run_case combines each hand's offsets itself: the same positions as TwoHandBinding."""
+    case = ch.HandsCase(compare.make_button(300))
+    surfaces, projections, _, _ = list(case.frames("squeeze", 3))[-1]
+    offsets = [hs.deform(case.bindings[h], case.rest, surfaces[h], projections[h], offsets=True)
+               for h in HANDS]
+    for rule in RULES:
+        pair = TwoHandBinding(case.bindings, rule)
+        np.testing.assert_array_equal(
+            hs.combine_offsets(offsets, case.gammas[rule], rest=case.rest),
+            pair.deform(case.rest, surfaces, projections))
+
+
+def test_facing_palms_put_the_palms_face_to_face():
+    models = {"left": HandModel(handedness="left"), "right": HandModel()}
+    gap = 90.0
+    placed = ch.facing_palms(models, gap)
+    flat = gesture_angles("flat")
+    for hand, z in (("left", gap / 2), ("right", -gap / 2)):
+        rotation = placed[hand].rotation
+        np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(rotation) == pytest.approx(1.0)
+        grid7 = hs.extend_grid(placed[hand].apply(models[hand].grid(flat)), compare.BORDER_MM)
+        surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+        np.testing.assert_allclose(surface.palm_center, [0.0, 0.0, z], atol=1e-9)
+        normal = np.asarray(surface.palm_normal) * models[hand].palm_sign
+        np.testing.assert_allclose(normal, [0.0, 0.0, -np.sign(z)], atol=1e-9)
+        grid = placed[hand].apply(models[hand].grid(flat))
+        assert (grid[:, -1].mean(0) - grid[:, 0].mean(0))[1] > 50.0   # fingers along +y
+    with pytest.raises(ValueError, match="gap_mm"):
+        ch.facing_palms(models, 0.0)
+    with pytest.raises(ValueError, match="no hand model for 'right'"):
+        ch.facing_palms({"left": models["left"]}, gap)
+
+
+def test_width_between_closed_form():
+    rng = np.random.default_rng(3)
+    rest = rng.uniform(-20.0, 20.0, (400, 3))
+    rest[:4] = [[0, 0, -30], [0, 0, 30], [1, 1, 0], [0, 0, 5]]
+    a, b = np.array([0.0, 0.0, -50.0]), np.array([0.0, 0.0, 50.0])
+    squashed = rest * [1.0, 1.0, 0.5]
+    assert ch.width_between(rest, rest, a, b, 0.5) == pytest.approx(60.0)
+    assert ch.width_between(rest, squashed, a, b, 0.5) == pytest.approx(30.0)
+    assert ch.width_between(rest, squashed + [5.0, -3.0, 7.0], b, a, 0.5) == pytest.approx(30.0)
+    assert np.isnan(ch.width_between(rest[4:] + [100.0, 0, 0], rest[4:], a, b, 0.5))
+
+
+def test_the_candidate_rule_weights_by_one_over_distance():
+    case = ch.HandsCase(compare.make_button(300))
+    gamma = case.gammas[ch.CANDIDATE]
+    assert gamma.shape == (2, len(case.rest)) and gamma.dtype == np.float32
+    arrays = [case.bindings[h].to_arrays() for h in HANDS]
+    w = [np.where(a["mapped"].astype(bool), a["weight"], 0.0) for a in arrays]
+    d = [a["distance"].astype(np.float64) for a in arrays]
+    both = (w[0] > 0) & (w[1] > 0)
+    assert both.any()
+    np.testing.assert_allclose(gamma.sum(axis=0)[both], 1.0, atol=1e-6)
+    # gamma_left / gamma_right = (w_left / d_left) / (w_right / d_right)
+    np.testing.assert_allclose(gamma[0, both] / gamma[1, both],
+                               (w[0] * d[1])[both] / (w[1] * d[0])[both], rtol=1e-5)
+    alone = (w[0] > 0) & ~(w[1] > 0)
+    assert (gamma[0, alone] == 1).all() and (gamma[1, alone] == 0).all()
+    # The core's distance rule: the same with the squares.
+    core = case.gammas["distance"]
+    np.testing.assert_allclose(core[0, both] / core[1, both],
+                               (w[0] * d[1] ** 2)[both] / (w[1] * d[0] ** 2)[both], rtol=1e-4)
+
+
+def test_bad_arguments_are_named(tmp_path, capsys):
+    with pytest.raises(ValueError, match="motion: expected one of squeeze"):
+        ch.motion_poses("wave", 4, 10.0, 10.0)
+    with pytest.raises(SystemExit):
+        ch.main(["--out", str(tmp_path), "--frames", "1"])
+    assert "--frames: expected at least 2, got 1" in capsys.readouterr().err
