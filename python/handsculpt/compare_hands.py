@@ -3,7 +3,7 @@
     python -m handsculpt.compare_hands --out out/compare-hands [--quick] [--frames N]
 
 Each mesh of `handsculpt.compare` (button, teapots, apple, face) is held between a left and a
-right hand whose palms face each other (`facing_palms`), each hand with its own projection centre
+right hand whose palms face each other (`handsculpt.two_palms`: facing_palms, TwoPalms), each hand with its own projection centre
 P_c in front of its palm, past the object (so past the other palm too). Both hands are bound at
 the flat pose, then four motions are played, every frame deformed under every rule of
 `two_hands.RULES` (each hand's `hs.deform` offsets combined by `hs.combine_offsets` with the
@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -43,22 +42,22 @@ import numpy as np
 
 import handsculpt as hs
 from handsculpt import compare, quality
-from handsculpt.devices.simulated import blend_sequence
-from handsculpt.hand import HandModel, gesture_angles
 from handsculpt.two_hands import HANDS, RULES
+from handsculpt.two_palms import (
+    CARRY_FRACTION,
+    CENTER_MM,
+    MOTIONS,
+    SQUEEZE_CLOSE,
+    SQUEEZE_FRACTION,
+    TwoPalms,
+    width_between,
+)
 
-CENTER_MM = 400.0            # d_c of each hand: P_c this far in front of its palm, past the object
-SQUEEZE_FRACTION = 0.15      # each palm moves in by this fraction of the object's depth
-SQUEEZE_CLOSE = 0.35         # ... while closing this far from flat towards grasp
-CARRY_FRACTION = 0.25        # the carry moves both hands by this fraction of the object's size
-CARRY_DIRECTION = np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)  # across, along the fingers, and in
-GRASP = compare.MOTIONS["grasp"]
 # Not a core rule: gamma_h proportional to w_h / d_h (the distance rule's exponent 1 instead of
 # 2), computed here to show what the exponent costs; between parallel palms it interpolates the
 # two palms' motions linearly across the gap.
 CANDIDATE = "distance-p1"
 COMPARED = RULES + (CANDIDATE,)
-MOTIONS = ("squeeze", "carry", "push-hold", "grasp")
 # The width is taken over rest vertices this close to the line joining the palm centres, or 1.5
 # median edges where the mesh is coarser (so the line meets vertices on both sides).
 NEAR_MM = 10.0
@@ -80,101 +79,6 @@ CSV_COLUMNS = ["mesh", "vertices", "faces", "motion", "rule", "frame", "mapped_l
                "palm_gap_mm", "carry_ratio", "max_displacement_mm"]
 
 
-# ---------------------------------------------------------------------------------------------
-# Placement
-
-
-@dataclasses.dataclass(frozen=True)
-class Placement:
-    """A rigid placement of one hand's model frame in the world: x_world = rotation @ x + shift."""
-
-    rotation: np.ndarray    # (3, 3)
-    shift: np.ndarray       # (3,)
-
-    def apply(self, points: np.ndarray) -> np.ndarray:
-        return np.asarray(points, np.float64) @ self.rotation.T + self.shift
-
-
-def _palm_frame(model: HandModel, grid5: np.ndarray, border_mm: float):
-    """(palm centre, orthonormal basis [across, fingers, palm normal] as columns) of a grid."""
-    grid7 = hs.extend_grid(grid5, border_mm)
-    surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
-    normal = np.asarray(surface.palm_normal) * model.palm_sign
-    fingers = grid5[:, -1].mean(axis=0) - grid5[:, 0].mean(axis=0)    # knuckles -> tips
-    fingers = fingers - (fingers @ normal) * normal
-    fingers /= np.linalg.norm(fingers)
-    return np.asarray(surface.palm_center), np.column_stack([np.cross(fingers, normal), fingers,
-                                                             normal])
-
-
-def facing_palms(models, gap_mm: float, angles=None,
-                 border_mm: float = compare.BORDER_MM) -> dict[str, Placement]:
-    """Placements of the hands in `models` ({"left": HandModel, "right": HandModel}) that put
-    their palms face to face: at the pose `angles` (default flat) the right palm's centre lies at
-    z = -gap_mm / 2 facing +z, the left's at z = +gap_mm / 2 facing -z, both with the fingers
-    along +y, so an object centred on the origin sits between them."""
-    if not gap_mm > 0:
-        raise ValueError(f"gap_mm: expected a positive distance, got {gap_mm}")
-    missing = [h for h in HANDS if h not in models]
-    if missing:
-        raise ValueError(f"models: no hand model for {missing[0]!r}")
-    angles = gesture_angles("flat") if angles is None else angles
-    out = {}
-    for hand, side in (("left", 1.0), ("right", -1.0)):
-        model = models[hand]
-        centre, local = _palm_frame(model, model.grid(angles), border_mm)
-        # Target basis: across = fingers x normal keeps the rotation proper for either facing.
-        target = np.column_stack([[-side, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -side]])
-        rotation = target @ local.T
-        out[hand] = Placement(rotation, np.array([0.0, 0.0, side * gap_mm / 2]) - rotation @ centre)
-    return out
-
-
-def width_between(rest: np.ndarray, deformed: np.ndarray, a: np.ndarray, b: np.ndarray,
-                  near_mm: float) -> float:
-    """The span, along the line from palm centre a to palm centre b, of the rest vertices within
-    near_mm of that line, taken at their `deformed` positions (nan when none is near)."""
-    axis = np.asarray(b, np.float64) - a
-    axis /= np.linalg.norm(axis)
-    rel = np.asarray(rest, np.float64) - a
-    near = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1) < near_mm
-    if not near.any():
-        return float("nan")
-    along = np.asarray(deformed, np.float64)[near] @ axis
-    return float(along.max() - along.min())
-
-
-# ---------------------------------------------------------------------------------------------
-# Motions
-
-
-def motion_poses(motion: str, frames: int, depth_mm: float, size_mm: float):
-    """Per hand (HANDS order): (angles (frames, 22) degrees, translation (frames, 3) mm in the
-    world, applied after the hand's placement). Every motion starts at the flat bind pose."""
-    s = np.linspace(0.0, 1.0, frames)
-    ramp = s * s * (3.0 - 2.0 * s)
-    flat = gesture_angles("flat")
-    still = np.repeat(flat[None], frames, axis=0)
-    zero = np.zeros((frames, 3))
-    inwards = {"left": np.array([0.0, 0.0, -1.0]), "right": np.array([0.0, 0.0, 1.0])}
-    if motion == "squeeze":
-        closing = flat + np.outer(SQUEEZE_CLOSE * ramp, gesture_angles("grasp") - flat)
-        return {h: (closing, np.outer(SQUEEZE_FRACTION * depth_mm * ramp, inwards[h]))
-                for h in HANDS}
-    if motion == "carry":
-        move = np.outer(CARRY_FRACTION * size_mm * ramp, CARRY_DIRECTION)
-        return {h: (still, move) for h in HANDS}
-    if motion == "push-hold":
-        cupping = flat + np.outer(compare.PUSH_CUP * ramp, gesture_angles("cup") - flat)
-        push = np.outer(compare.PUSH_FRACTION * depth_mm * ramp, inwards["right"])
-        return {"left": (still, zero), "right": (cupping, push)}
-    if motion == "grasp":
-        duration = sum(d for _, d in GRASP)
-        closing = blend_sequence(GRASP, np.linspace(0.0, duration, frames))
-        return {h: (closing, zero) for h in HANDS}
-    raise ValueError(f"motion: expected one of {', '.join(MOTIONS)}, got {motion!r}")
-
-
 def linear_distance_weights(first: hs.Binding, second: hs.Binding) -> np.ndarray:
     """(2, n) float32 gammas of the candidate rule: w_h / d_h normalised where both hands move a
     vertex (multiplied through by d_first d_second, so d = 0 takes that hand whole; both 0: the
@@ -193,42 +97,21 @@ def linear_distance_weights(first: hs.Binding, second: hs.Binding) -> np.ndarray
     return gamma.astype(np.float32)
 
 
-# ---------------------------------------------------------------------------------------------
-# A mesh between two palms
-
-
 class HandsCase:
-    """One mesh bound to both hands: the rest mesh between the palms, each hand's placement,
-    surface, P_c and binding at the flat bind pose, and the gammas (2, n) of every compared rule
-    (`hs.blend_weights` for the core's, `linear_distance_weights` for the candidate)."""
+    """One mesh bound to both hands of a TwoPalms whose palms lie compare.GAP_MM from it: the
+    rest mesh, the bindings, and the gammas (2, n) of every compared rule (`hs.blend_weights`
+    for the core's, `linear_distance_weights` for the candidate)."""
 
     def __init__(self, mesh: compare.Mesh, models=None):
         self.mesh = mesh
-        self.models = models or {"left": HandModel(handedness="left"), "right": HandModel()}
         v = mesh.vertices.astype(np.float64)
         self.depth = float(np.ptp(v[:, 2]))
         self.size = float(np.ptp(v, axis=0).max())
-        self.gap = self.depth + 2.0 * compare.GAP_MM
-        if not CENTER_MM > self.gap:
-            raise ValueError(f"{mesh.key}: P_c ({CENTER_MM:g} mm) would not lie past the other "
-                             f"palm ({self.gap:.0f} mm away)")
-        self.placements = facing_palms(self.models, self.gap)
+        self.scene = TwoPalms(self.depth + 2.0 * compare.GAP_MM, models)
         v[:, 2] -= (v[:, 2].min() + v[:, 2].max()) / 2.0
         self.rest = v.astype(np.float32)
         self.faces = mesh.faces
-        flat = gesture_angles("flat")
-        self.surfaces, self.bind_centers, self.palms = {}, {}, {}
-        for h in HANDS:
-            grid7 = hs.extend_grid(self.placements[h].apply(self.models[h].grid(flat)),
-                                   compare.BORDER_MM)
-            surface = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
-            normal = np.asarray(surface.palm_normal) * self.models[h].palm_sign
-            self.palms[h] = np.asarray(surface.palm_center)
-            self.bind_centers[h] = self.palms[h] + CENTER_MM * normal
-            self.surfaces[h] = surface
-        self.bindings = {h: hs.bind(self.rest, self.surfaces[h],
-                                    hs.CentralProjection(self.bind_centers[h]), ramp=compare.RAMP)
-                         for h in HANDS}
+        self.bindings = self.scene.bind(self.rest)
         arrays = {h: b.to_arrays() for h, b in self.bindings.items()}
         self.mapped = {h: arrays[h]["mapped"].astype(bool) for h in HANDS}
         self.weight = {h: arrays[h]["weight"].astype(np.float64) for h in HANDS}
@@ -244,20 +127,8 @@ class HandsCase:
         self.rest_si = quality.self_intersections(self.rest, self.faces)
 
     def frames(self, motion: str, frames: int):
-        """Per frame: {hand: HandSurface} (refitted with the bind parameters), {hand: its
-        CentralProjection}, {hand: palm centre} and {hand: its translation} (mm)."""
-        poses = motion_poses(motion, frames, self.depth, self.size)
-        for k in range(frames):
-            surfaces, projections, palms = {}, {}, {}
-            for h in HANDS:
-                angles, moved = poses[h]
-                grid5 = self.placements[h].apply(self.models[h].grid(angles[k])) + moved[k]
-                grid7 = hs.extend_grid(grid5, compare.BORDER_MM)
-                surfaces[h] = hs.HandSurface(grid7, self.surfaces[h].params_u,
-                                             self.surfaces[h].params_v)
-                projections[h] = hs.CentralProjection(self.bind_centers[h] + moved[k])
-                palms[h] = self.palms[h] + moved[k]
-            yield surfaces, projections, palms, {h: poses[h][1][k] for h in HANDS}
+        """TwoPalms.frames for this mesh's depth and size."""
+        return self.scene.frames(motion, frames, self.depth, self.size)
 
 
 def _measures(case: HandsCase, deformed: np.ndarray) -> dict:
@@ -307,8 +178,8 @@ def run_case(case: HandsCase, motion: str, frames: int) -> list[dict]:
                          "shared_jump": quality.border_jump(rest64, deformed, case.faces,
                                                             gamma[0]) if shared.any() else None,
                          "one_hand_ring_jump": ring,
-                         "width_mm": width_between(rest64, deformed, case.palms["right"],
-                                                   case.palms["left"], case.near),
+                         "width_mm": width_between(rest64, deformed, case.scene.palms["right"],
+                                                   case.scene.palms["left"], case.near),
                          "palm_gap_mm": gap, "carry_ratio": carry})
     return rows
 

@@ -1,7 +1,7 @@
 """The two-hand comparison (handsculpt.compare_hands) in quick mode: files, rows, and the figures
 the geometry fixes (a squeeze narrows under "distance", not under "border"; a carry moves the
-fully shared vertices once under "distance", twice under "sum"), plus the placement and the
-width measure against closed forms."""
+fully shared vertices once under "distance", twice under "sum"), plus its scene
+(handsculpt.two_palms: the placement, the width measure) against closed forms."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import handsculpt as hs
-from handsculpt import compare, compare_hands as ch
+from handsculpt import compare, two_palms
+from handsculpt import compare_hands as ch
 from handsculpt.hand import HandModel, gesture_angles
 from handsculpt.two_hands import HANDS, RULES, TwoHandBinding
 
@@ -36,7 +37,7 @@ def _rows(rows, **match):
 
 
 def test_the_csv_has_every_mesh_motion_rule_and_frame(report):
-    out, _, columns, rows, _ = report
+    _, _, columns, rows, _ = report
     assert columns == ch.CSV_COLUMNS
     assert {r["mesh"] for r in rows} == set(QUICK_MESHES)
     for mesh in QUICK_MESHES:
@@ -122,7 +123,7 @@ def test_the_offsets_path_is_two_hand_binding_deform():
 def test_facing_palms_put_the_palms_face_to_face():
     models = {"left": HandModel(handedness="left"), "right": HandModel()}
     gap = 90.0
-    placed = ch.facing_palms(models, gap)
+    placed = two_palms.facing_palms(models, gap)
     flat = gesture_angles("flat")
     for hand, z in (("left", gap / 2), ("right", -gap / 2)):
         rotation = placed[hand].rotation
@@ -136,9 +137,9 @@ def test_facing_palms_put_the_palms_face_to_face():
         grid = placed[hand].apply(models[hand].grid(flat))
         assert (grid[:, -1].mean(0) - grid[:, 0].mean(0))[1] > 50.0   # fingers along +y
     with pytest.raises(ValueError, match="gap_mm"):
-        ch.facing_palms(models, 0.0)
+        two_palms.facing_palms(models, 0.0)
     with pytest.raises(ValueError, match="no hand model for 'right'"):
-        ch.facing_palms({"left": models["left"]}, gap)
+        two_palms.facing_palms({"left": models["left"]}, gap)
 
 
 def test_width_between_closed_form():
@@ -147,10 +148,10 @@ def test_width_between_closed_form():
     rest[:4] = [[0, 0, -30], [0, 0, 30], [1, 1, 0], [0, 0, 5]]
     a, b = np.array([0.0, 0.0, -50.0]), np.array([0.0, 0.0, 50.0])
     squashed = rest * [1.0, 1.0, 0.5]
-    assert ch.width_between(rest, rest, a, b, 0.5) == pytest.approx(60.0)
-    assert ch.width_between(rest, squashed, a, b, 0.5) == pytest.approx(30.0)
-    assert ch.width_between(rest, squashed + [5.0, -3.0, 7.0], b, a, 0.5) == pytest.approx(30.0)
-    assert np.isnan(ch.width_between(rest[4:] + [100.0, 0, 0], rest[4:], a, b, 0.5))
+    assert two_palms.width_between(rest, rest, a, b, 0.5) == pytest.approx(60.0)
+    assert two_palms.width_between(rest, squashed, a, b, 0.5) == pytest.approx(30.0)
+    assert two_palms.width_between(rest, squashed + [5.0, -3.0, 7.0], b, a, 0.5) == pytest.approx(30.0)
+    assert np.isnan(two_palms.width_between(rest[4:] + [100.0, 0, 0], rest[4:], a, b, 0.5))
 
 
 def test_the_candidate_rule_weights_by_one_over_distance():
@@ -176,7 +177,9 @@ def test_the_candidate_rule_weights_by_one_over_distance():
 
 def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(ValueError, match="motion: expected one of squeeze"):
-        ch.motion_poses("wave", 4, 10.0, 10.0)
+        two_palms.motion_poses("wave", 4, 10.0, 10.0)
+    with pytest.raises(ValueError, match="would not lie past the other palm"):
+        two_palms.TwoPalms(two_palms.CENTER_MM + 1.0)
     with pytest.raises(SystemExit):
         ch.main(["--out", str(tmp_path), "--frames", "1"])
     assert "--frames: expected at least 2, got 1" in capsys.readouterr().err
