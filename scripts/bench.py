@@ -189,6 +189,9 @@ def main() -> None:
     import bench_camera
 
     rows += bench_camera.rows(fmt=fmt_time)
+    import bench_two_hands
+
+    rows += bench_two_hands.rows(fmt=fmt_time)
 
     print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")
