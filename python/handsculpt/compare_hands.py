@@ -23,8 +23,8 @@ Measured per mesh x motion x rule x frame against the rest mesh (`handsculpt.qua
 and degenerate faces, self-intersecting face pairs (and those beyond the rest mesh's own), edge
 stretch, volume change, the border jump at each hand's border ring, the jump across the shared
 region (0 < gamma < 1; none under "sum", whose gammas are 0 or 1), the worse one-hand jump at its
-own border ring for the same frame (each hand alone, `hs.deform`: the reference the issue sets),
-the width between the palms (`width_between`), the palms' gap, and for the carry the mean
+own border ring for the same frame (each hand alone, `hs.deform`: the reference the issue sets)
+and the more faces either hand alone inverts, the width between the palms (`width_between`), the palms' gap, and for the carry the mean
 displacement of the vertices both hands map fully over the hands' motion (1 = moved once).
 
 Outputs under ``--out``: ``results.csv`` (one row per mesh/motion/rule/frame), ``summary.md``
@@ -75,7 +75,7 @@ CSV_COLUMNS = ["mesh", "vertices", "faces", "motion", "rule", "frame", "mapped_l
                "mapped_right", "mapped_both", "inverted_faces", "degenerate_faces",
                "self_intersections", "rest_self_intersections", "extra_self_intersections",
                "stretch_mean", "stretch_max", "volume_change", "border_jump_left",
-               "border_jump_right", "shared_jump", "one_hand_ring_jump", "width_mm",
+               "border_jump_right", "shared_jump", "one_hand_ring_jump", "one_hand_inverted", "width_mm",
                "palm_gap_mm", "carry_ratio", "max_displacement_mm"]
 
 
@@ -165,6 +165,7 @@ def run_case(case: HandsCase, motion: str, frames: int) -> list[dict]:
                              offsets=True) for h in HANDS]
         ring = max(quality.border_jump(rest64, rest64 + o, case.faces, case.weight[h])
                    for h, o in zip(HANDS, offsets))
+        folded = max(quality.inverted_faces(rest64, rest64 + o, case.faces) for o in offsets)
         gap = float(np.linalg.norm(palms["left"] - palms["right"]))
         shift = float(np.linalg.norm(moved["left"]))
         for rule, gamma in case.gammas.items():
@@ -177,7 +178,7 @@ def run_case(case: HandsCase, motion: str, frames: int) -> list[dict]:
             rows.append({**base, "rule": rule, "frame": k, **_measures(case, deformed),
                          "shared_jump": quality.border_jump(rest64, deformed, case.faces,
                                                             gamma[0]) if shared.any() else None,
-                         "one_hand_ring_jump": ring,
+                         "one_hand_ring_jump": ring, "one_hand_inverted": folded,
                          "width_mm": width_between(rest64, deformed, case.scene.palms["right"],
                                                    case.scene.palms["left"], case.near),
                          "palm_gap_mm": gap, "carry_ratio": carry})
@@ -215,6 +216,7 @@ def summarise(rows: list[dict]) -> list[dict]:
             "max_ring_jump": max(max(r["border_jump_left"], r["border_jump_right"]) for r in rs),
             "max_shared_jump": _max([r["shared_jump"] for r in rs]),
             "max_one_hand_jump": max(r["one_hand_ring_jump"] for r in rs),
+            "max_one_hand_inverted": max(r["one_hand_inverted"] for r in rs),
             "narrowed_mm": narrowed, "approach_mm": approach,
             "squeeze": narrowed / approach if abs(approach) > 1e-9 else None,
             "carry_ratio": last["carry_ratio"],
@@ -296,6 +298,9 @@ def verdict_text(summary: list[dict]) -> str:
                      "concentrates the squeeze in the middle of the object (between parallel "
                      "palms its gamma's slope there is twice the linear one's), so it is worth "
                      "changing the core's exponent.")
+    alone = sum(s["max_one_hand_inverted"] for s in summary if s["rule"] == RULES[0])
+    lines.append(f"- either hand deforming alone, the same frames: inverted faces (the more of the "
+                 f"two hands, summed the same way) {alone}.")
     return head + "\n\n" + "\n".join(lines) + "\n"
 
 
@@ -311,7 +316,8 @@ def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
              "the left still. Grasp: both hands flat, cup, grasp.")
     legend = ("si+ = self-intersecting face pairs beyond the rest mesh's own; ring = the larger "
               "border jump at either hand's border ring; shared = the jump across 0 < gamma < 1; "
-              "one hand = the worse one-hand jump at its own ring; narrowed = the width between "
+              "one hand = the worse one-hand jump at its own ring (and inv.: the more inverted "
+              "faces of either hand deforming alone, for the same frames); narrowed = the width between "
               "the palms at the first frame less the last's; squeeze = narrowed / the palms' "
               "approach; carry = mean displacement of the fully shared vertices / the hands' "
               "motion.")
@@ -320,14 +326,15 @@ def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
     lines += [f"| {m.key} | {len(m.vertices)} | {len(m.faces)} |" for m in meshes]
     lines += [""] + [f"- {n}" for n in notes] + ["", "## Maxima over the frames", "", legend, "",
               ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | ring | shared | "
-               "one hand | narrowed mm | squeeze | carry |"), "|---" * 13 + "|"]
+               "one hand | one hand inv. | narrowed mm | squeeze | carry |"), "|---" * 14 + "|"]
     for s in summary:
         pressed = s["motion"] in ("squeeze", "push-hold")
         lines.append(
             f"| {s['mesh']} | {s['motion']} | {s['rule']} | {s['max_inverted']} | "
             f"{s['max_extra_si']} | {num(s['max_stretch'])} | {num(s['max_volume'])} | "
             f"{num(s['max_ring_jump'])} | {num(s['max_shared_jump'])} | "
-            f"{num(s['max_one_hand_jump'])} | {num(s['narrowed_mm'] if pressed else None, 1)} | "
+            f"{num(s['max_one_hand_jump'])} | {s['max_one_hand_inverted']} | "
+            f"{num(s['narrowed_mm'] if pressed else None, 1)} | "
             f"{num(s['squeeze'] if pressed else None, 2)} | {num(s['carry_ratio'], 3)} |")
     lines += ["", "## Verdict", "", verdict]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8", newline="\n")
