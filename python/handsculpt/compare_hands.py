@@ -304,6 +304,25 @@ def verdict_text(summary: list[dict]) -> str:
     return head + "\n\n" + "\n".join(lines) + "\n"
 
 
+def totals_rows(summary: list[dict]) -> list[str]:
+    """Markdown rows per motion and rule: the sums over the meshes, the ranges of the ratios."""
+    def span(values, digits):
+        values = [v for v in values if v is not None]
+        return f"{min(values):.{digits}f} to {max(values):.{digits}f}" if values else "n/a"
+
+    out = []
+    for motion in MOTIONS:
+        for rule in COMPARED:
+            rs = _by(summary, motion, rule)
+            pressed = motion in ("squeeze", "push-hold")
+            out.append(f"| {motion} | {rule} | {sum(s['max_inverted'] for s in rs)} | "
+                       f"{sum(s['max_extra_si'] for s in rs)} | "
+                       f"{sum(s['max_one_hand_inverted'] for s in rs)} | "
+                       f"{span([s['squeeze'] for s in rs], 2) if pressed else 'n/a'} | "
+                       f"{span([s['carry_ratio'] for s in rs], 3)} |")
+    return out
+
+
 def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
                   frames: int) -> None:
     num = compare._num
@@ -317,14 +336,20 @@ def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
     legend = ("si+ = self-intersecting face pairs beyond the rest mesh's own; ring = the larger "
               "border jump at either hand's border ring; shared = the jump across 0 < gamma < 1; "
               "one hand = the worse one-hand jump at its own ring (and inv.: the more inverted "
-              "faces of either hand deforming alone, for the same frames); narrowed = the width between "
-              "the palms at the first frame less the last's; squeeze = narrowed / the palms' "
+              "faces of either hand deforming alone, for the same frames); narrowed = the width "
+              "between the palms at the first frame less the last's; squeeze = narrowed / the palms' "
               "approach; carry = mean displacement of the fully shared vertices / the hands' "
               "motion.")
     lines = ["# HandSculpt: two hands, the blend rules compared", "", setup, "",
              "| mesh | vertices | faces |", "|---|---|---|"]
     lines += [f"| {m.key} | {len(m.vertices)} | {len(m.faces)} |" for m in meshes]
-    lines += [""] + [f"- {n}" for n in notes] + ["", "## Maxima over the frames", "", legend, "",
+    lines += [""] + [f"- {n}" for n in notes] + ["", "## Totals per motion and rule", "",
+              ("Sums over the meshes of the maxima over the frames; squeeze and carry as below, "
+               "their range over the meshes."), "",
+              "| motion | rule | inverted | si+ | one hand inv. | squeeze | carry |",
+              "|---" * 7 + "|"]
+    lines += totals_rows(summary)
+    lines += ["", "## Maxima over the frames", "", legend, "",
               ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | ring | shared | "
                "one hand | one hand inv. | narrowed mm | squeeze | carry |"), "|---" * 14 + "|"]
     for s in summary:

@@ -99,6 +99,7 @@ def test_summary_and_verdict(report):
         for motion in ch.MOTIONS:
             for rule in ch.COMPARED:
                 assert f"| {mesh} | {motion} | {rule} |" in text
+                assert f"\n| {motion} | {rule} | " in text          # the totals table
     # Border cancels the squeeze and sum carries twice: distance is the core's only rule left.
     assert 'Default to "distance"' in result["verdict"]
     assert result["verdict"] in text and "## Verdict" in printed
