@@ -87,5 +87,7 @@ if __name__ == "__main__":
     parser.add_argument("--vertices", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=15)
     args = parser.parse_args()
-    for row in rows(n=args.vertices, repeats=args.repeats):
+    from bench import fmt_time
+
+    for row in rows(fmt=fmt_time, n=args.vertices, repeats=args.repeats):
         print(" | ".join(row))
