@@ -12,7 +12,6 @@ scripts/bench.py's table; run alone it prints them.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -21,17 +20,14 @@ from handsculpt import compare, sample
 from handsculpt.two_hands import HANDS, TwoHandBinding
 from handsculpt.two_palms import TwoPalms
 
+from bench import fmt_time, median_of
+
 RADIUS_MM = 55.0
 
 
 def _median(fn, repeats: int) -> float:
     fn()                                     # warm-up: first-touch of the buffers
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return median_of(fn, repeats)
 
 
 def measure(n: int = 1_000_000, repeats: int = 15) -> dict:
@@ -87,7 +83,5 @@ if __name__ == "__main__":
     parser.add_argument("--vertices", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=15)
     args = parser.parse_args()
-    from bench import fmt_time
-
     for row in rows(fmt=fmt_time, n=args.vertices, repeats=args.repeats):
         print(" | ".join(row))

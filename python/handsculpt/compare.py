@@ -609,6 +609,15 @@ def _csv_value(v):
     return v
 
 
+def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+    """The rows as CSV with a header of `columns` (None as an empty cell, floats in full)."""
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _csv_value(r[k]) for k in columns})
+
+
 def run(out: Path, quick: bool = False, frames: int | None = None, docs: Path | None = None,
         stream=sys.stdout) -> dict:
     out.mkdir(parents=True, exist_ok=True)
@@ -624,11 +633,7 @@ def run(out: Path, quick: bool = False, frames: int | None = None, docs: Path | 
             timings[(mesh.key, motion)] = t
             print(f"{mesh.key} ({len(mesh.vertices)} vertices) {motion}: {len(r)} rows",
                   file=stream)
-    with open(out / "results.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: _csv_value(r[k]) for k in CSV_COLUMNS})
+    write_csv(out / "results.csv", rows, CSV_COLUMNS)
     summary = summarise(rows)
     verdict = verdict_text(summary)
     write_summary(out / "summary.md", summary, meshes, notes, verdict, frames)

@@ -34,7 +34,6 @@ Outputs under ``--out``: ``results.csv`` (one row per mesh/motion/rule/frame), `
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -378,11 +377,7 @@ def run(out: Path, quick: bool = False, frames: int | None = None, stream=sys.st
             rows += got
             print(f"{mesh.key} ({len(mesh.vertices)} vertices) {motion}: {len(got)} rows",
                   file=stream)
-    with open(out / "results.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: compare._csv_value(r[k]) for k in CSV_COLUMNS})
+    compare.write_csv(out / "results.csv", rows, CSV_COLUMNS)
     summary = summarise(rows)
     verdict = verdict_text(summary)
     write_summary(out / "summary.md", summary, meshes, notes, verdict, frames)
