@@ -80,6 +80,20 @@ def test_the_squeeze_narrows_under_distance_and_not_under_border(report):
         assert abs(narrowed["sum"]) < 0.05, (mesh, narrowed)
 
 
+def test_the_squeeze_of_the_teapot_follows_the_parallel_palms_closed_form(report):
+    """Between parallel palms a gap G = 2a apart, an object of depth D narrows by a D / (a^2 +
+    D^2 / 4) of the palms' approach under w / d^2 and by D / G under w / d (docs/two-hands.md).
+    The teapot's sides are nearly parallel to the palms; the fingers' closing adds a little."""
+    _, result, _, _, _ = report
+    case = next(m for m in result["meshes"] if m.key == "teapot-low")
+    depth = float(np.ptp(case.vertices[:, 2]))
+    a = depth / 2 + compare.GAP_MM
+    squeeze = {s["rule"]: s["squeeze"] for s in result["summary"]
+               if s["mesh"] == "teapot-low" and s["motion"] == "squeeze"}
+    assert squeeze["distance"] == pytest.approx(a * depth / (a * a + depth * depth / 4), abs=0.03)
+    assert squeeze["distance-p1"] == pytest.approx(depth / (2 * a), abs=0.03)
+
+
 def test_the_carry_moves_the_fully_shared_vertices_once_under_distance_twice_under_sum(report):
     _, _, _, rows, _ = report
     for mesh in QUICK_MESHES:
