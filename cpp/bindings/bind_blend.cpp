@@ -1,5 +1,4 @@
 // Bindings: two hands on one mesh (blend weights, combining the hands' offsets).
-#include <cmath>
 #include <string>
 #include <vector>
 
@@ -17,17 +16,6 @@ BlendRule AsRule(const std::string& rule) {
   if (rule == "border") return BlendRule::kBorder;
   if (rule == "sum") return BlendRule::kSum;
   throw std::invalid_argument("rule: expected 'distance', 'border' or 'sum', got '" + rule + "'");
-}
-
-// The first row of an (n, 3) array with a non-finite value, or n.
-std::size_t FirstNonFiniteRow(const float* data, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(data[3 * i]) || !std::isfinite(data[3 * i + 1]) ||
-        !std::isfinite(data[3 * i + 2])) {
-      return i;
-    }
-  }
-  return n;
 }
 
 }  // namespace
@@ -48,8 +36,9 @@ void BindBlend(py::module_& m) {
       },
       py::arg("first"), py::arg("second"), py::arg("rule") = "distance",
       "Blend weights (2, n) float32 of two hands bound to the same n vertices: row 0 the first "
-      "binding's, row 1 the second's. rule 'distance' (the default): w_h / d_h^2 normalised, so "
-      "a vertex takes the displacement of the palm it lies nearer; 'border': w_h normalised (an "
+      "binding's, row 1 the second's. rule 'distance' (the default): w_h / |d_h| normalised, so "
+      "a vertex takes more of the displacement of the palm it lies nearer (between parallel palms "
+      "a linear interpolation from one to the other); 'border': w_h normalised (an "
       "average where both map); 'sum': 1 wherever a hand maps (the offsets add up). A vertex "
       "one hand alone maps gets 1 for it under every rule, one neither maps 0.");
 
@@ -72,14 +61,6 @@ void BindBlend(py::module_& m) {
         }
         const py::ssize_t n = arrays[0].shape(0);
         auto w = AsArray<float>(weights, "weights", {py::ssize_t(hands), n});
-        for (py::ssize_t k = 0; k < w.size(); ++k) {
-          const float g = w.data()[k];
-          if (!(g >= 0.0f && g <= 1.0f)) {  // NaN fails too
-            throw std::invalid_argument(
-                "weights: row " + std::to_string(k / n) + ", vertex " + std::to_string(k % n) +
-                " is " + std::to_string(g) + ", expected a weight in [0, 1]");
-          }
-        }
         py::array_t<float, py::array::c_style> r;
         if (!rest.is_none()) r = AsArray<float>(rest, "rest", {n, 3});
         if (out.is_none()) out = py::array_t<float>({n, py::ssize_t(3)});
@@ -92,13 +73,20 @@ void BindBlend(py::module_& m) {
         std::size_t bad;
         {
           py::gil_scoped_release release;
-          CombineOffsets(std::size_t(n), hands, o.data(), g.data(), rest.is_none() ? nullptr : r.data(),
-                         dst);
-          bad = FirstNonFiniteRow(dst, std::size_t(n));
+          bad = CombineOffsets(std::size_t(n), hands, o.data(), g.data(),
+                               rest.is_none() ? nullptr : r.data(), dst);
         }
         if (bad < std::size_t(n)) {
+          for (std::size_t h = 0; h < hands; ++h) {
+            const float value = g[h][bad];
+            if (!(value >= 0.0f && value <= 1.0f)) {  // NaN fails too
+              throw std::invalid_argument("weights: row " + std::to_string(h) + ", vertex " +
+                                          std::to_string(bad) + " is " + std::to_string(value) +
+                                          ", expected a weight in [0, 1] (out is unspecified)");
+            }
+          }
           throw std::invalid_argument("offsets or rest: row " + std::to_string(bad) +
-                                      " is not finite (out is left unspecified)");
+                                      " is not finite (out is unspecified)");
         }
         return out;
       },

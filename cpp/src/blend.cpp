@@ -2,6 +2,9 @@
 #include "handsculpt/blend.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -44,13 +47,13 @@ void BlendWeights(const Binding& a, const Binding& b, BlendRule rule, float* gam
       }
       double na = wa, nb = wb;
       if (rule == BlendRule::kDistance) {
-        // w_a / d_a^2 : w_b / d_b^2, multiplied through by d_a^2 d_b^2 so that a vertex on one
+        // w_a / |d_a| : w_b / |d_b|, multiplied through by |d_a| |d_b| so that a vertex on one
         // hand's surface (d = 0) takes that hand whole instead of dividing by zero.
-        const double da2 = double(a.distance[i]) * a.distance[i];
-        const double db2 = double(b.distance[i]) * b.distance[i];
-        if (da2 + db2 > 0.0) {
-          na = wa * db2;
-          nb = wb * da2;
+        const double da = std::abs(double(a.distance[i]));
+        const double db = std::abs(double(b.distance[i]));
+        if (da + db > 0.0) {
+          na = wa * db;
+          nb = wb * da;
         }
       }
       const double sum = na + nb;  // > 0: both weights are positive
@@ -60,29 +63,74 @@ void BlendWeights(const Binding& a, const Binding& b, BlendRule rule, float* gam
   });
 }
 
-void CombineOffsets(std::size_t n, std::size_t hands, const float* const* offsets,
-                    const float* const* weights, const float* rest, float* out) {
+namespace {
+
+// One block of CombineOffsets for `hands` hands, kRest: with rest positions. The two-hand loop is
+// written out so that it vectorises.
+template <bool kRest>
+void CombineBlock(std::size_t begin, std::size_t end, std::size_t hands,
+                  const float* const* offsets, const float* const* weights, const float* rest,
+                  float* out) {
+  if (hands == 2) {
+    const float* ga = weights[0];
+    const float* gb = weights[1];
+    const float* oa = offsets[0];
+    const float* ob = offsets[1];
+    for (std::size_t i = begin; i < end; ++i) {
+      const float g0 = ga[i], g1 = gb[i];
+      for (int k = 0; k < 3; ++k) {
+        const std::size_t j = 3 * i + k;
+        out[j] = (kRest ? rest[j] : 0.0f) + g0 * oa[j] + g1 * ob[j];
+      }
+    }
+    return;
+  }
+  for (std::size_t i = begin; i < end; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const std::size_t j = 3 * i + k;
+      float sum = 0.0f;
+      for (std::size_t h = 0; h < hands; ++h) sum += weights[h][i] * offsets[h][j];
+      out[j] = (kRest ? rest[j] : 0.0f) + sum;
+    }
+  }
+}
+
+// The first vertex of [begin, end) with a weight outside [0, 1] or a result that is not finite.
+std::size_t FirstBad(std::size_t begin, std::size_t end, std::size_t hands,
+                     const float* const* weights, const float* out) {
+  for (std::size_t i = begin; i < end; ++i) {
+    bool ok = std::isfinite(out[3 * i]) && std::isfinite(out[3 * i + 1]) &&
+              std::isfinite(out[3 * i + 2]);
+    for (std::size_t h = 0; h < hands; ++h) {
+      const float g = weights[h][i];
+      ok = ok && g >= 0.0f && g <= 1.0f;
+    }
+    if (!ok) return i;
+  }
+  return end;
+}
+
+}  // namespace
+
+std::size_t CombineOffsets(std::size_t n, std::size_t hands, const float* const* offsets,
+                           const float* const* weights, const float* rest, float* out) {
+  std::atomic<std::size_t> first_bad{n};
   ParallelFor((n + kBlendBlock - 1) / kBlendBlock, [&](std::size_t task) {
     const std::size_t begin = task * kBlendBlock, end = std::min(n, begin + kBlendBlock);
-    for (std::size_t i = begin; i < end; ++i) {
-      float x = 0.0f, y = 0.0f, z = 0.0f;
-      for (std::size_t h = 0; h < hands; ++h) {
-        const float g = weights[h][i];
-        const float* o = offsets[h] + 3 * i;
-        x += g * o[0];
-        y += g * o[1];
-        z += g * o[2];
+    if (rest != nullptr) {
+      CombineBlock<true>(begin, end, hands, offsets, weights, rest, out);
+    } else {
+      CombineBlock<false>(begin, end, hands, offsets, weights, rest, out);
+    }
+    // The block's output is still in cache: checking it here costs little.
+    const std::size_t bad = FirstBad(begin, end, hands, weights, out);
+    if (bad < end) {
+      std::size_t seen = first_bad.load();
+      while (bad < seen && !first_bad.compare_exchange_weak(seen, bad)) {
       }
-      if (rest != nullptr) {
-        x += rest[3 * i];
-        y += rest[3 * i + 1];
-        z += rest[3 * i + 2];
-      }
-      out[3 * i] = x;
-      out[3 * i + 1] = y;
-      out[3 * i + 2] = z;
     }
   });
+  return first_bad.load();
 }
 
 }  // namespace handsculpt

@@ -18,6 +18,8 @@ Measures
 - :func:`edge_stretch`: mean and maximum of ``|len_def / len_rest - 1|`` over unique edges.
 - :func:`volume_change`: ``(V_def - V_rest) / V_rest`` of the signed volume, closed meshes only.
 - :func:`border_jump`: the largest displacement jump across an edge touching the border ring.
+- :func:`region_jump`: the largest displacement jump across an edge inside a region (both ends in
+  it): for two hands, the region both hands move, where only their blend weights change.
 - :func:`measure`: all of them in a dict.
 
 Tolerances
@@ -44,6 +46,7 @@ __all__ = [
     "edge_stretch",
     "volume_change",
     "border_jump",
+    "region_jump",
     "measure",
 ]
 
@@ -306,6 +309,26 @@ def volume_change(rest, deformed, faces) -> float:
     return (_signed_volume(deformed, faces) - v_rest) / v_rest
 
 
+def _largest_jump(rest, deformed, edges, rtol) -> float:
+    """The largest |d_i - d_j| / |r_i - r_j| over `edges`, leaving out edges of zero rest length."""
+    if len(edges) == 0:
+        return 0.0
+    d = deformed - rest
+    jump = np.linalg.norm(d[edges[:, 1]] - d[edges[:, 0]], axis=1)
+    length = np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1)
+    ok = length > rtol * _scale(rest)
+    if not ok.any():
+        return 0.0
+    return float((jump[ok] / length[ok]).max())
+
+
+def _vertex_values(name, value, n, dtype):
+    v = np.asarray(value, dtype=dtype)
+    if v.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
+    return v
+
+
 def border_jump(rest, deformed, faces, weight, rtol=RTOL) -> float:
     """The largest ``|d_i - d_j| / |r_i - r_j|`` over mesh edges (i, j) touching the border ring.
 
@@ -316,23 +339,22 @@ def border_jump(rest, deformed, faces, weight, rtol=RTOL) -> float:
     """
     rest, deformed, faces = _pair(rest, deformed, faces)
     rtol = _rtol(rtol)
-    w = np.asarray(weight, dtype=np.float64)
-    if w.shape != (rest.shape[0],):
-        raise ValueError(f"weight: expected shape ({rest.shape[0]},), got {w.shape}")
+    w = _vertex_values("weight", weight, rest.shape[0], np.float64)
     if not np.all(np.isfinite(w)):
         raise ValueError("weight: contains non-finite values")
     edges, _ = _edges(faces)
     ring = (w > 0.0) & (w < 1.0)
-    edges = edges[ring[edges[:, 0]] | ring[edges[:, 1]]]
-    if len(edges) == 0:
-        return 0.0
-    d = deformed - rest
-    jump = np.linalg.norm(d[edges[:, 1]] - d[edges[:, 0]], axis=1)
-    length = np.linalg.norm(rest[edges[:, 1]] - rest[edges[:, 0]], axis=1)
-    ok = length > rtol * _scale(rest)
-    if not ok.any():
-        return 0.0
-    return float((jump[ok] / length[ok]).max())
+    return _largest_jump(rest, deformed, edges[ring[edges[:, 0]] | ring[edges[:, 1]]], rtol)
+
+
+def region_jump(rest, deformed, faces, inside, rtol=RTOL) -> float:
+    """The largest ``|d_i - d_j| / |r_i - r_j|`` over mesh edges with both endpoints `inside`
+    (a boolean per vertex), as :func:`border_jump` measures it; 0.0 when no edge lies inside."""
+    rest, deformed, faces = _pair(rest, deformed, faces)
+    rtol = _rtol(rtol)
+    mask = _vertex_values("inside", inside, rest.shape[0], bool)
+    edges, _ = _edges(faces)
+    return _largest_jump(rest, deformed, edges[mask[edges[:, 0]] & mask[edges[:, 1]]], rtol)
 
 
 def measure(rest, deformed, faces, weight=None, rtol=RTOL) -> dict:

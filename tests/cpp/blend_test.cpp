@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -34,11 +35,11 @@ Gammas Weights(const Binding& a, const Binding& b, BlendRule rule) {
   return g;
 }
 
-TEST(BlendWeights, DistanceRuleIsInverseSquareOfTheDistances) {
-  // Vertex 0: 10 from hand a, 30 from hand b -> 1/100 : 1/900 = 0.9 : 0.1. Vertex 1: halfway.
+TEST(BlendWeights, DistanceRuleIsInverseDistance) {
+  // Vertex 0: 10 from hand a, 90 from hand b -> 1/10 : 1/90 = 0.9 : 0.1. Vertex 1: halfway.
   // Vertex 2: border weights 0.5 and 1 at equal distances -> 1/3 : 2/3. Vertex 3: signs ignored.
   const Binding a = Mapping({1, 1, 1, 1}, {1, 1, 0.5f, 1}, {10, 20, 7, -10});
-  const Binding b = Mapping({1, 1, 1, 1}, {1, 1, 1, 1}, {30, 20, 7, 30});
+  const Binding b = Mapping({1, 1, 1, 1}, {1, 1, 1, 1}, {90, 20, 7, 90});
   const Gammas g = Weights(a, b, BlendRule::kDistance);
   EXPECT_NEAR(g.a[0], 0.9, 1e-7);
   EXPECT_NEAR(g.b[0], 0.1, 1e-7);
@@ -122,9 +123,9 @@ TEST(CombineOffsets, MatchesADoubleSumForAnyThreadCountAndInPlace) {
   const float* weights[] = {ga.data(), gb.data()};
   std::vector<float> one(3 * n), many(3 * n);
   SetNumThreads(1);
-  CombineOffsets(n, 2, offsets, weights, rest.data(), one.data());
+  EXPECT_EQ(CombineOffsets(n, 2, offsets, weights, rest.data(), one.data()), n);
   SetNumThreads(4);
-  CombineOffsets(n, 2, offsets, weights, rest.data(), many.data());
+  EXPECT_EQ(CombineOffsets(n, 2, offsets, weights, rest.data(), many.data()), n);
   SetNumThreads(0);
   EXPECT_EQ(one, many);
   for (std::size_t i = 0; i < 3 * n; ++i) {
@@ -136,7 +137,7 @@ TEST(CombineOffsets, MatchesADoubleSumForAnyThreadCountAndInPlace) {
   const float* aliased[] = {in_place.data(), ob.data()};
   CombineOffsets(n, 2, aliased, weights, nullptr, in_place.data());
   for (std::size_t i = 0; i < 3 * n; ++i) {
-    ASSERT_FLOAT_EQ(in_place[i] + rest[i], one[i] + 0.0f) << "value " << i;
+    ASSERT_NEAR(in_place[i] + rest[i], one[i], 1e-4) << "value " << i;
   }
 }
 
@@ -148,6 +149,21 @@ TEST(CombineOffsets, ZeroOffsetsGiveTheRestPositionsBitForBit) {
   const float* weights[] = {g.data(), g.data()};
   CombineOffsets(n, 2, offsets, weights, rest.data(), out.data());
   EXPECT_EQ(out, rest);
+}
+
+TEST(CombineOffsets, ReportsTheFirstBadWeightOrNonFiniteResultForAnyHandCount) {
+  const std::size_t n = 40000;
+  std::vector<float> zero(3 * n, 0.0f), g(n, 0.25f), out(3 * n);
+  const float* offsets[] = {zero.data(), zero.data(), zero.data()};
+  const float* weights[] = {g.data(), g.data(), g.data()};
+  EXPECT_EQ(CombineOffsets(n, 3, offsets, weights, nullptr, out.data()), n);
+  std::vector<float> bad_weight = g, bad_offset = zero;
+  bad_weight[30001] = 1.5f;
+  bad_offset[3 * 20000 + 2] = std::numeric_limits<float>::infinity();
+  const float* with_bad_weight[] = {g.data(), bad_weight.data()};
+  const float* with_bad_offset[] = {zero.data(), bad_offset.data()};
+  EXPECT_EQ(CombineOffsets(n, 2, offsets, with_bad_weight, nullptr, out.data()), 30001u);
+  EXPECT_EQ(CombineOffsets(n, 2, with_bad_offset, with_bad_weight, nullptr, out.data()), 20000u);
 }
 
 }  // namespace

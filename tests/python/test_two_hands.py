@@ -11,7 +11,7 @@ import pytest
 
 import handsculpt as hs
 from handsculpt.hand import HandModel, gesture_angles
-from handsculpt.quality import border_jump, inverted_faces
+from handsculpt.quality import border_jump, inverted_faces, region_jump
 from handsculpt.two_hands import TwoHandBinding
 
 BORDER_MM = 15.0
@@ -22,20 +22,18 @@ CENTER_BEYOND_MM = 400.0  # each P_c: this far in front of its palm, past the sp
 REST_TOL = 1e-5
 
 
-def _surface(grid5):
-    grid7 = hs.extend_grid(grid5, BORDER_MM)
+def _surface(grid5, border=BORDER_MM):
+    grid7 = hs.extend_grid(grid5, border)
     return hs.HandSurface(grid7, *hs.chord_parameters(grid7))
 
 
-def _grid(model: HandModel, gesture: str, shift=(0.0, 0.0, 0.0)) -> np.ndarray:
+def _grid(model: HandModel, gesture: str, gap=GAP_MM) -> np.ndarray:
     """The hand's grid in the world: the right palm faces +z from z = -GAP/2, the left (turned
-    half a turn about y) faces -z from z = +GAP/2; `shift` moves the whole hand."""
+    half a turn about y) faces -z from z = +GAP/2."""
     grid = model.grid(gesture_angles(gesture))
     if model.handedness == "left":
-        grid = grid * np.array([-1.0, 1.0, -1.0]) + np.array([0.0, 0.0, GAP_MM / 2])
-    else:
-        grid = grid + np.array([0.0, 0.0, -GAP_MM / 2])
-    return grid + np.asarray(shift)
+        return grid * np.array([-1.0, 1.0, -1.0]) + np.array([0.0, 0.0, gap / 2])
+    return grid + np.array([0.0, 0.0, -gap / 2])
 
 
 def _sphere(center, radius, rings=24, segments=48):
@@ -56,10 +54,11 @@ def _sphere(center, radius, rings=24, segments=48):
 
 
 class Scene:
-    def __init__(self):
+    def __init__(self, border=BORDER_MM, gap=GAP_MM):
+        self.border = border
         self.models = {"left": HandModel(handedness="left"), "right": HandModel()}
-        self.grids = {h: _grid(m, "cup") for h, m in self.models.items()}
-        self.surfaces = {h: _surface(g) for h, g in self.grids.items()}
+        self.grids = {h: _grid(m, "cup", gap) for h, m in self.models.items()}
+        self.surfaces = {h: _surface(g, border) for h, g in self.grids.items()}
         self.centers, self.normals = {}, {}
         for h, s in self.surfaces.items():
             normal = np.asarray(s.palm_normal) * self.models[h].palm_sign
@@ -76,7 +75,8 @@ class Scene:
         """Surfaces refitted (with the bind parameters) to the hands moved by `shifts`."""
         out = {}
         for h, s in self.surfaces.items():
-            grid7 = hs.extend_grid(self.grids[h] + np.asarray(shifts.get(h, (0, 0, 0))), BORDER_MM)
+            grid7 = hs.extend_grid(self.grids[h] + np.asarray(shifts.get(h, (0, 0, 0))),
+                                   self.border)
             moved = hs.HandSurface(grid7, s.params_u, s.params_v)
             out[h] = moved
         return out
@@ -211,26 +211,27 @@ def test_two_hands_carrying_alike_move_the_sphere_once(scene):
     assert np.median(moved["sum"]) > 1.6 * np.median(moved["distance"])
 
 
-def test_no_seam_where_the_influence_changes(scene):
-    """The largest displacement jump across edges where both hands share a vertex is no worse
-    than the one-hand deformation's jump at its border ring, for the same motion."""
+@pytest.mark.parametrize("border, gap", [(15.0, 170.0), (20.0, 190.0), (25.0, 150.0)])
+def test_no_seam_where_the_influence_changes(border, gap):
+    """Where both hands move the vertices (both ends of an edge), only the blend weights change
+    from vertex to vertex: the largest displacement jump there stays below the one-hand
+    deformations' jump at their border rings, for the same squeeze, in several layouts. The
+    border rule (an average) does not keep this in every layout."""
+    scene = Scene(border, gap)
     shifts = {"left": 12.0 * scene.normals["left"], "right": 12.0 * scene.normals["right"]}
     surfaces = scene.moved(shifts)
     pair = TwoHandBinding(scene.bindings)
     out = pair.deform(scene.vertices, surfaces, scene.projections)
-    shared = ((pair.weights["left"] > 0) & (pair.weights["left"] < 1)).astype(np.float64) * 0.5
-    assert shared.any()
-    jump_two = border_jump(scene.vertices, out, scene.faces, shared)
-    ring = 0.0
+    arrays = {h: b.to_arrays() for h, b in scene.bindings.items()}
+    both = np.logical_and.reduce([a["mapped"].astype(bool) & (a["weight"] > 0)
+                                  for a in arrays.values()])
+    ring, folded = 0.0, 0
     for h in pair.hands:
         one = hs.deform(scene.bindings[h], scene.vertices, surfaces[h], scene.projections[h])
-        ring = max(ring, border_jump(scene.vertices, one, scene.faces,
-                                     scene.bindings[h].to_arrays()["weight"]))
-    assert 0 < jump_two <= ring
+        ring = max(ring, border_jump(scene.vertices, one, scene.faces, arrays[h]["weight"]))
+        folded += inverted_faces(scene.vertices, one, scene.faces)
+    assert 0 < region_jump(scene.vertices, out, scene.faces, both) < ring
     # Faces the one-hand deformations fold at their border rings, and no more.
-    folded = sum(inverted_faces(scene.vertices, hs.deform(scene.bindings[h], scene.vertices,
-                                                           surfaces[h], scene.projections[h]),
-                                scene.faces) for h in pair.hands)
     assert inverted_faces(scene.vertices, out, scene.faces) <= folded
 
 

@@ -16,9 +16,11 @@
 namespace handsculpt {
 
 enum class BlendRule {
-  // gamma_h = w_h / d_h^2 normalised over the hands that map the vertex (d_h the distance along
-  // hand h's ray at bind time): a vertex takes the displacement of the palm it lies nearer, so a
-  // squeeze between two palms presses both sides in, and two hands moving together move it once.
+  // gamma_h = w_h / |d_h| normalised over the hands that map the vertex (d_h the distance along
+  // hand h's ray at bind time): a vertex takes more of the displacement of the palm it lies
+  // nearer, so a squeeze between two palms presses both sides in (between parallel palms the
+  // displacement is interpolated linearly from one palm to the other: an even squeeze), and two
+  // hands moving together move it once.
   kDistance,
   // gamma_h = w_h normalised: an average of the hands where both map fully.
   kBorder,
@@ -35,8 +37,9 @@ void BlendWeights(const Binding& a, const Binding& b, BlendRule rule, float* gam
 // out = rest + sum_h weights[h] * offsets[h] (out = the sum alone when rest is null), per vertex
 // and axis, for `hands` hands of n vertices: offsets[h] and out are (n, 3) floats, weights[h]
 // n floats. Elementwise, so out may be one of the offsets or rest. Threaded, identical for any
-// thread count.
-void CombineOffsets(std::size_t n, std::size_t hands, const float* const* offsets,
+// thread count. Returns the first vertex with a weight outside [0, 1] or a result that is not
+// finite (out is then unspecified), or n when there is none.
+std::size_t CombineOffsets(std::size_t n, std::size_t hands, const float* const* offsets,
                     const float* const* weights, const float* rest, float* out);
 
 }  // namespace handsculpt
