@@ -172,8 +172,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     print(f"handsculpt camera: {totals.frames} frames, a hand found in {totals.detected} "
           f"({100.0 * totals.detection_rate:.1f} %), median latency {latency:.1f} ms "
           f"(landmarks {inference:.1f} ms), {totals.samples} samples{_of_hands(tracker, totals)}"
-          f"{f', {totals.other_hand} frames with the other hand' if totals.other_hand else ''}"
-          f"{f', {totals.label_disagreements} labels overruled by the geometry' if totals.label_disagreements else ''}"
+          f"{_counted(totals.other_hand, 'frames with the other hand')}"
+          f"{_counted(totals.label_disagreements, 'labels overruled by the geometry')}"
           f"{_dropped(totals)}", flush=True)
     return 0
 
@@ -183,6 +183,11 @@ def _of_hands(tracker, totals) -> str:
     if len(tracker.hands) == 1:
         return f" of the {tracker.hands[0]} hand"
     return f" ({', '.join(f'{h} {totals.hand_samples.get(h, 0)}' for h in tracker.hands)})"
+
+
+def _counted(count: int, what: str) -> str:
+    """The text ", N what" where N is not 0, else nothing."""
+    return f", {count} {what}" if count else ""
 
 
 def _dropped(totals) -> str:

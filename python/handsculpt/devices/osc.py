@@ -18,7 +18,8 @@ Address patterns (all arguments are OSC floats `f`; doubles `d` and integers `i`
     The wrist pose: a position and a rotation quaternion (w, x, y, z; normalised on arrival). It
     does not make a `JointsSample`; it is kept on the side channel `OscHand.wrist`
     (`latest()`, `drain()`, as `TrackerSample`s with station 0).
-``/handsculpt/<hand>/joints ...``, ``/handsculpt/<hand>/joints/<layout> ...``, ``/handsculpt/<hand>/wrist ...``
+``/handsculpt/<hand>/joints ...``, ``/handsculpt/<hand>/joints/<layout> ...``,
+``/handsculpt/<hand>/wrist ...``
     The same messages for a named hand, ``<hand>`` being ``left`` or ``right`` (lower case), so
     one sender can send both hands, each in its own messages (``/handsculpt/left/joints
     "mediapipe21" ...``, ``/handsculpt/right/wrist ...``). A message without a hand in its
