@@ -27,14 +27,13 @@ import handsculpt as hs
 from handsculpt.camera.hands import Call, resolve
 from handsculpt.camera.landmarker import Landmarker
 from handsculpt.camera.placement import place_hand, project, reference_length_mm
-from handsculpt.camera.recording import hand_log_path, log_paths, taken_paths
 from handsculpt.camera.source import CameraSource, followed_hands
 from handsculpt.devices.base import HANDS
 from handsculpt.devices.osc import OscHand
 from handsculpt.handedness import chirality
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.loginfo import describe
-from handsculpt.logs import read_log
+from handsculpt.logs import HandsReplay, read_hands, read_log
 
 import camera_video
 
@@ -67,11 +66,6 @@ def clips(tmp_path_factory):
             "gap": camera_video.write_video(root / "gap.avi", [image, blank, image], hold=10)}
 
 
-def hand_logs(log: Path) -> dict[str, Path]:
-    """The per-hand logs of a two-hand recording to `log`."""
-    return {hand: hand_log_path(log, hand) for hand in HANDS}
-
-
 def drain_until(source: OscHand, count: int, timeout: float = 2.0) -> list:
     deadline = time.monotonic() + timeout
     received = []
@@ -86,15 +80,14 @@ def drain_until(source: OscHand, count: int, timeout: float = 2.0) -> list:
 @pytest.fixture(scope="module")
 def photo_run(clips):
     """The photo clip through the tracker process (both hands, the default) into a real OscHand
-    and a log per hand."""
+    and a two-hand log."""
     log = clips["root"] / "hand.hslog.gz"
     with OscHand(port=0) as hand:
         assert hand.wait_listening(2.0)
         out = finish(tracker("--video", clips["photos"], "--record", log,
                              "--osc", f"127.0.0.1:{hand.port}"))
-        logs = {h: read_log(path) for h, path in hand_logs(log).items()}
+        logs = read_hands(log)
         received = drain_until(hand, sum(len(v) for v in logs.values()))
-    assert not log.exists()
     return {"out": out, "log": log, "logs": logs, "received": received}
 
 
@@ -105,6 +98,7 @@ def test_photo_clip_through_the_tracker_process(photo_run):
     assert int(found) / int(frames) > 0.8
     assert 0.0 < float(landmarks) <= float(latency) < 500.0
     logs = photo_run["logs"]
+    assert list(logs) == list(HANDS)
     assert sum(len(log) for log in logs.values()) == int(samples)
     for hand, log in logs.items():
         assert (log.kind, log.layout, log.units) == ("joints", "mediapipe21", "mm")
@@ -138,11 +132,12 @@ def test_photo_clip_through_the_tracker_process(photo_run):
 
 
 def test_recorded_hands_have_an_adult_hands_fingers(photo_run):
-    for hand, path in hand_logs(photo_run["log"]).items():
-        info = describe(path)
-        size = info["hand_size"]
+    info = describe(photo_run["log"])
+    assert list(info["per_hand"]) == list(HANDS)
+    for hand, per_hand in info["per_hand"].items():
+        size = per_hand["hand_size"]
         assert size["all_in_adult_range"], (hand, size["fingers"])
-        assert info["handedness"] == {"hand": hand, "source": "data"}
+        assert per_hand["handedness"] == {"hand": hand, "source": "data"}
 
 
 def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
@@ -166,11 +161,11 @@ def test_no_hand_gives_no_sample_and_a_no_hand_status(clips):
     fps, detection, latency, hand = messages[-1].params
     assert (detection, hand) == (0.0, 0.0) and fps > 0.0 and latency > 0.0
     assert "ms, no hand" in out and SUMMARY.search(out).group(2) == "0"
-    # Following both hands, each gets its log, empty; its file says whose it is.
-    for hand, path in hand_logs(log).items():
-        empty = read_log(path)
-        assert len(empty) == 0 and empty.header["hand_model"]["handedness"] == hand
-        assert empty.header["handedness_source"] == "declared"
+    # Following both hands: an empty two-hand log.
+    empty = read_hands(log)
+    assert list(empty) == list(HANDS) and all(len(v) == 0 for v in empty.values())
+    for hand, hand_log in empty.items():
+        assert hand_log.header["hand_model"]["handedness"] == hand
 
 
 def test_a_lost_hand_holds_then_returns_without_a_jump(clips):
@@ -209,7 +204,7 @@ def test_sigterm_ends_cleanly_with_the_log_closed(clips):
     out = finish(process)
     frames = int(SUMMARY.search(out).group(1))
     assert 0 < frames < 8 * 60
-    recorded = [read_log(path) for path in hand_logs(log).values()]
+    recorded = read_hands(log).values()
     assert not any(r.truncated for r in recorded) and sum(len(r) for r in recorded) > 0
 
 
@@ -264,7 +259,7 @@ def test_following_the_right_hand(clips):
     out = finish(tracker("--video", clips["photos"], "--record", log, "--hand", "right",
                          "--quiet"))
     recorded = read_log(log)
-    assert recorded.header["hand_model"]["handedness"] == "right"
+    assert recorded.header["hand_model"]["handedness"] == "right" == recorded.header["hand"]
     assert recorded.header["handedness_source"] == "declared"
     # The five right-hand photos are frames 15-39 (the clip is in name order: call, four, none,
     # rock, two each; call and the first four are left hands).
@@ -359,7 +354,7 @@ def test_two_hands_in_one_frame_are_sent_and_recorded_each_with_its_id(two_hand_
         assert receiver.wait_listening(2.0)
         out = finish(tracker("--video", two_hand_clips["pair"], "--record", log,
                              "--osc", f"127.0.0.1:{receiver.port}"))
-        logs = {hand: read_log(path) for hand, path in hand_logs(log).items()}
+        logs = read_hands(log)
         received = drain_until(receiver, sum(len(v) for v in logs.values()))
         assert receiver.hands_seen == HANDS and receiver.stats.corrupt_frames == 0
     left, right = logs["left"], logs["right"]
@@ -385,6 +380,13 @@ def test_two_hands_in_one_frame_are_sent_and_recorded_each_with_its_id(two_hand_
     mirrored = left.joints[li] * np.array([-1.0, 1.0, 1.0])
     depth = -right.joints[ri][..., 2].mean()
     assert np.linalg.norm(mirrored - right.joints[ri], axis=-1).mean() < 0.08 * depth
+    # The log replays as two hands, each at its own samples.
+    replay = HandsReplay(log)
+    grids = replay.grids_at(common[:3])
+    assert replay.hands == HANDS
+    for hand, recorded, index in (("left", left, li), ("right", right, ri)):
+        np.testing.assert_allclose(grids[hand], joints_to_grid(recorded.joints[index[:3]],
+                                                               "mediapipe21"), atol=1e-6)
     # The right hand is the photo as taken, in the image's left half: x < 0.
     assert np.all(right.joints[..., 0].mean(axis=-1) < 0) and np.all(
         left.joints[..., 0].mean(axis=-1) > 0)
@@ -417,12 +419,12 @@ def test_following_one_hand_of_two_records_that_hand_alone(two_hand_clips, clips
                              "--hands", "left", "--osc", f"127.0.0.1:{receiver.port}"))
         recorded = read_log(log)
         received = drain_until(receiver, len(recorded))
-    assert recorded.header["hand_model"]["handedness"] == "left"
+    assert recorded.header["hand_model"]["handedness"] == "left" == recorded.header["hand"]
     assert recorded.header["handedness_source"] == "declared"
     assert len(recorded) >= 12 and f"{len(recorded)} samples of the left hand" in out
     assert f"{int(SUMMARY.search(out).group(1)) - len(recorded)} frames with the other hand" \
         in out
-    assert not any(p.exists() for p in hand_logs(log).values())
+    assert list(read_hands(log)) == ["left"]
     # Sent with its id: the receiver, whose own hand is right, files them as left.
     assert len(received) == len(recorded) and {s.hand for s in received} == {"left"}
 
@@ -468,7 +470,7 @@ def test_resolve_keeps_one_detection_per_hand(calls, kept, dropped):
     assert [c.index for c in lost] == dropped
 
 
-def test_followed_hands_and_log_names(tmp_path):
+def test_followed_hands():
     assert followed_hands() == HANDS == followed_hands(hands="both")
     assert followed_hands("left") == ("left",) == followed_hands(hands="left")
     assert followed_hands(hands=("right", "left")) == HANDS
@@ -478,13 +480,6 @@ def test_followed_hands_and_log_names(tmp_path):
                                ("left", "right", "not among hands")):
         with pytest.raises(ValueError, match=match):
             followed_hands(hand, hands)
-    assert hand_log_path(tmp_path / "take.hslog.gz", "left") == tmp_path / "take.left.hslog.gz"
-    assert hand_log_path(tmp_path / "take.hslog", "right") == tmp_path / "take.right.hslog"
-    assert hand_log_path(tmp_path / "take", "right") == tmp_path / "take.right"
-    assert log_paths(tmp_path / "a.hslog", ("left",)) == {"left": tmp_path / "a.hslog"}
-    (tmp_path / "a.right.hslog").write_text("")
-    assert taken_paths(tmp_path / "a.hslog", HANDS) == [tmp_path / "a.right.hslog"]
-    assert taken_paths(tmp_path / "a.hslog", ("left",)) == []
 
 
 def test_hand_and_hands_together_are_refused(tmp_path):

@@ -13,16 +13,16 @@ per second, the share of frames where a hand was found, the median latency from 
 placed joints, and 1.0 when the last frame gave a sample of a hand followed, 0.0 for "no hand") is
 sent and printed, the printed line naming the hands of the last frame and, once there are any,
 the detections dropped because another in their frame was the same hand. The recording
-(`--record`, kind joints, layout mediapipe21, mm; `camera.recording`): following one hand, that
-log; following both, a log per hand beside it (take.left.hslog.gz, take.right.hslog.gz). Ends at
-the end of a video, after --max-frames, or on SIGTERM/SIGINT (exit 0, the logs closed); prints a
-summary: frames, detection rate, median latency (and the part of it until MediaPipe's landmarks),
-samples (per hand when following both).
+(`--record`, kind joints, layout mediapipe21, mm; `camera.recording`) is a one-hand log following
+one hand, a two-hand log following both. Ends at the end of a video, after --max-frames, or on
+SIGTERM/SIGINT (exit 0, the log closed); prints a summary: frames, detection rate, median latency
+(and the part of it until MediaPipe's landmarks), samples (per hand when following both).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -104,7 +104,7 @@ class _Sender(OscSender):
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     from .placement import DEFAULT_FOV_DEG
-    from .recording import HandLogs, taken_paths
+    from .recording import open_log
     from .smoothing import OneEuroFilter
     from .source import LAYOUT, Tracker, followed_hands
 
@@ -115,8 +115,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     smoothing = OneEuroFilter(args.min_cutoff, args.beta) if args.smoothing else None
     device = 0 if args.device is None and args.video is None else args.device
     hands = followed_hands(args.hand, getattr(args, "hands", None))
-    for path in taken_paths(args.record, hands) if args.record else ():
-        print(f"handsculpt camera: {path}: the log exists already", file=sys.stderr)
+    if args.record and os.path.lexists(args.record):
+        print(f"handsculpt camera: {args.record}: the log exists already", file=sys.stderr)
         return 2
     if args.exit_with_stdin:
         _watch_stdin(stop)
@@ -126,17 +126,20 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             handlers[number] = signal.signal(number, lambda *_: stop.set())
         except ValueError:          # not the main thread (tests): the caller's stop event
             pass
+    tracker = writer = None
     try:
         tracker = Tracker(device=device, video=args.video, model=args.model, fov_deg=fov,
                           hands=hands, hand_size=args.hand_size, mirrored=args.mirrored,
                           smoothing=smoothing)
+        if args.record:
+            writer = open_log(args.record, hands, video=tracker.frames.is_file,
+                              mirrored=args.mirrored, fov=fov, rate_hz=tracker.frames.fps)
     except (ImportError, OSError, ValueError) as exc:
         _restore(handlers)
+        if tracker is not None:
+            tracker.close()
         print(f"handsculpt camera: {exc}", file=sys.stderr)
         return 2
-    logs = None if not args.record else HandLogs(
-        args.record, hands, source="declared" if len(hands) == 1 else "data",
-        video=tracker.frames.is_file, mirrored=args.mirrored, fov=fov, rate_hz=tracker.frames.fps)
     sender = _Sender(*osc) if osc else None
     next_status = time.monotonic() + _STATUS_EVERY_S
     say(f"handsculpt camera: {tracker.frames.name} -> "
@@ -151,17 +154,17 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             if result.hands:
                 if sender is not None:
                     sender.send_hands(result.hands, LAYOUT)
-                if logs is not None:
+                if writer is not None:
                     for hand, joints in result.hands.items():
-                        logs.write(hand, result.time, joints)
+                        writer.write_joints(result.time, joints, hand=hand)
             if time.monotonic() >= next_status:
                 next_status += _STATUS_EVERY_S
                 _status(tracker, sender, say)
         _status(tracker, sender, say)
     finally:
         _restore(handlers)
-        if logs is not None:
-            logs.close()                        # a hand never seen: an empty log says so
+        if writer is not None:
+            writer.close()                      # no hand at all: an empty log says so
         if sender is not None:
             sender.close()
         totals = tracker.stats
