@@ -130,6 +130,12 @@ def _osc_seeds() -> dict[str, bytes]:
                                                    *[float(k) for k in range(63)]),
         "seed-wrist-ints.osc": _osc_message("/handsculpt/wrist", 1, 2, 3, 1, 0, 0, 0),
         "seed-bundle.osc": bundle,
+        # Two hands, each named in its addresses, in one bundle (the camera tracker sends so).
+        "seed-two-hands.osc": b"#bundle\x00" + struct.pack(">Q", 1) + b"".join(
+            struct.pack(">i", len(dgram)) + dgram for dgram in (
+                _osc_message("/handsculpt/left/joints/grid5x5", *grid),
+                _osc_message("/handsculpt/right/joints", "grid5x5", *grid),
+                _osc_message("/handsculpt/left/wrist", 1.0, 2.0, 3.0, 0.5, 0.5, 0.5, 0.5))),
     }
 
 
