@@ -4,7 +4,8 @@
 it in its main loop); `CameraSource` runs a Tracker on a LiveSource thread and delivers
 `JointsSample`s like every other source, each with its hand (`JointsSample.hand`). A frame without
 a hand followed gives no sample and sets `hand` to False in the stats: whoever shows the hand keeps
-its last shape. A hand not in a frame while the other is gives no sample of that hand alone.
+its last shape. So does a hand missing from a frame where the other hand is seen: only the hand
+seen gives a sample.
 
 Which hands: MediaPipe looks for two; `hands` (default both, "left" and "right") are followed,
 `hand="left"/"right"` follows that one only (a detection of the other is counted as `other_hand`).
