@@ -57,7 +57,8 @@ class CameraConfig:
     device: int = 0
     video: str = ""                     # a file path: play it instead of a camera
     mirror: bool = False                # the frames are mirror images (a flipping camera)
-    hand: str = ""                      # "left"/"right": the hand to follow (the panel's Hand)
+    hand: str = ""                      # "left"/"right": the hand to follow (the panel's Hand);
+                                        # "both": two hands, each sent with its id
 
 
 def missing_parts() -> list[str]:
@@ -111,7 +112,10 @@ def tracker_argv(config: CameraConfig, port: int, host: str = "127.0.0.1") -> li
     # add-on's, say) would shadow the library.
     prefix = TRACKER_PREFIX or [sys.executable, "-P", "-m", "handsculpt", "camera"]
     source = ["--video", config.video] if config.video else ["--device", str(int(config.device))]
-    hand = ["--hand", config.hand] if config.hand in ("left", "right") else []
+    if config.hand in ("left", "right"):
+        hand = ["--hand", config.hand]
+    else:                                   # "both": each hand it sees, sent with its id
+        hand = ["--hands", "both"] if config.hand == "both" else []
     return [*prefix, *source, "--osc", f"{host}:{int(port)}",
             "--mirror" if config.mirror else "--no-mirror", *hand, "--exit-with-stdin"]
 

@@ -11,6 +11,7 @@ from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import live
+from .hand_settings import HANDS, enabled_hands, hand_props
 from .properties import LIVE_SOURCES, apply_defaults, preferences
 
 # What an operator reports when the library or a device refuses: the errors a user can act on.
@@ -30,6 +31,26 @@ def _editable_meshes(context):
 
 def _selected_bound(context):
     return [obj for obj in _editable_meshes(context) if hsb.is_bound(obj)]
+
+
+def _hand_option():
+    return StringProperty(name="Hand", description="The hand (left or right); empty: every "
+                          "enabled hand", default="", options={'SKIP_SAVE'})
+
+
+def _clutches(scene) -> list[bool]:
+    """The clutch of each enabled hand: engaged or not."""
+    settings = scene.handsculpt
+    return [hand_props(settings, h).engaged for h in enabled_hands(settings)]
+
+
+def _hand(op) -> str | None:
+    """The operator's hand option (None: every enabled hand); ValueError for anything else."""
+    if not op.hand:
+        return None
+    if op.hand not in HANDS:
+        raise ValueError(f"hand: expected left or right, got {op.hand!r}")
+    return op.hand
 
 
 def _fail(op, exc) -> set:
@@ -66,12 +87,13 @@ class HANDSCULPT_OT_bind(bpy.types.Operator):
             self.report({'ERROR'}, "Select one or more mesh objects to bind")
             return {'CANCELLED'}
         try:
-            count, mapped = live.bind(context.scene, objects)
+            count, mapped, hands = live.bind(context.scene, objects)
         except USER_ERRORS as exc:
             return _fail(self, exc)
         total = sum(len(obj.data.vertices) for obj in objects)
+        onto = "the hand" if len(hands) == 1 else "the hands (" + ", ".join(hands) + ")"
         self.report({'INFO'}, f"Bound {count} object{'s' * (count != 1)}: {mapped:,} of "
-                              f"{total:,} vertices mapped onto the hand")
+                              f"{total:,} vertices mapped onto {onto}")
         return {'FINISHED'}
 
 
@@ -83,13 +105,15 @@ class HANDSCULPT_OT_unbind(bpy.types.Operator):
     bl_label = "Unbind"
     bl_options = {'REGISTER', 'UNDO'}
 
+    hand: _hand_option()
+
     @classmethod
     def poll(cls, context):
         return context.mode == 'OBJECT' and bool(_selected_bound(context))
 
     def execute(self, context):
         try:
-            count = live.unbind(context.scene, _selected_bound(context))
+            count = live.unbind(context.scene, _selected_bound(context), _hand(self))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         self.report({'INFO'}, f"Unbound {count} object{'s' * (count != 1)}")
@@ -104,15 +128,17 @@ class HANDSCULPT_OT_engage(bpy.types.Operator):
     bl_label = "Engage"
     bl_options = {'REGISTER', 'UNDO'}
 
+    hand: _hand_option()
+
     @classmethod
     def poll(cls, context):
         scene = context.scene
         return scene is not None and context.mode == 'OBJECT' and \
-            not scene.handsculpt.engaged and scene.handsculpt.anchor is not None
+            not all(_clutches(scene)) and scene.handsculpt.anchor is not None
 
     def execute(self, context):
         try:
-            count = live.engage(context.scene)
+            count = live.engage(context.scene, _hand(self))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         self.report({'INFO'}, f"Engaged: {count} object{'s follow' if count != 1 else ' follows'} "
@@ -127,12 +153,17 @@ class HANDSCULPT_OT_release(bpy.types.Operator):
     bl_label = "Release"
     bl_options = {'REGISTER', 'UNDO'}
 
+    hand: _hand_option()
+
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and context.scene.handsculpt.engaged
+        return context.scene is not None and any(_clutches(context.scene))
 
     def execute(self, context):
-        live.release(context.scene)
+        try:
+            live.release(context.scene, _hand(self))
+        except USER_ERRORS as exc:
+            return _fail(self, exc)
         return {'FINISHED'}
 
 

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import bpy
 
+import handsculpt.blender as hsb
+
 from . import camera, live
+from .hand_settings import HANDS, enabled_hands, hand_props, other_hand, scene_hand, two_hands
 from .properties import CUSTOM_PORT, LIVE_SOURCES
+from .sculpt import object_hands
 
 
 def _status_line(settings) -> str:
@@ -45,10 +49,12 @@ class VIEW3D_PT_handsculpt(bpy.types.Panel):
         row = layout.row(align=True)
         row.scale_y = 1.4
         row.operator("handsculpt.bind", icon='LINKED')
-        if settings.engaged:
-            row.operator("handsculpt.release", icon='PAUSE', depress=True)
+        if not two_hands(settings):
+            _clutch_button(row, settings.engaged)
         else:
-            row.operator("handsculpt.engage", icon='HAND')
+            for hand in enabled_hands(settings):
+                _draw_hand(layout, context.scene, hand)
+        _draw_bound_hands(layout, context)
 
         box = layout.box()
         box.label(text=_status_line(settings), icon='INFO')
@@ -60,6 +66,68 @@ class VIEW3D_PT_handsculpt(bpy.types.Panel):
             warn.label(text=message, icon='ERROR')
             op = warn.operator("handsculpt.bind", text=f"Re-bind {name}", icon='FILE_REFRESH')
             op.object_name = name
+
+
+def _clutch_button(layout, engaged: bool, hand: str = "", text: str | None = None) -> None:
+    """Release while engaged, Engage while released; `hand` empty: every enabled hand."""
+    if engaged:
+        op = layout.operator("handsculpt.release", icon='PAUSE', depress=True,
+                             **({} if text is None else {"text": text}))
+    else:
+        op = layout.operator("handsculpt.engage", icon='HAND',
+                             **({} if text is None else {"text": text}))
+    op.hand = hand
+
+
+def _draw_hand(layout, scene, hand: str) -> None:
+    """One hand's box: its status, its projection centre and its clutch."""
+    settings = scene.handsculpt
+    props = hand_props(settings, hand)
+    box = layout.box()
+    row = box.row(align=True)
+    row.label(text=f"{hand.capitalize()} hand", icon='VIEW_PAN')
+    _clutch_button(row, props.engaged, hand, "Release" if props.engaged else "Engage")
+    box.label(text=live.hand_status(scene, hand))
+    anchor = settings.anchor
+    center = None if anchor is None else hsb.find_center(anchor, hand=hand)
+    box.label(text=f"Centre: {center.name if center is not None else 'placed at Bind'}",
+              icon='EMPTY_AXIS')
+    col = box.column(align=True)
+    col.prop(props, "mode")
+    sub = col.column(align=True)
+    sub.active = props.mode == 'central'
+    sub.prop(props, "center_distance_mm")
+
+
+def _draw_bound_hands(layout, context) -> None:
+    """Which hands the selected objects are bound to."""
+    for obj in list(context.selected_objects)[:4]:
+        hands = object_hands(obj)
+        if hands:
+            layout.label(text=f"{obj.name}: bound to {', '.join(hands)}", icon='LINKED')
+
+
+def _draw_hands_choice(col, settings) -> None:
+    """The scene's hand, the second hand's switch, and its own channel where it has one."""
+    own = scene_hand(settings)
+    other = hand_props(settings, other_hand(own))
+    col.prop(settings, "handedness")
+    col.prop(other, "enabled", text=f"{other_hand(own).capitalize()} Hand Too")
+    if not other.enabled:
+        return
+    if settings.source == 'GLOVE':
+        for hand in HANDS:
+            props = hand_props(settings, hand)
+            col.label(text=f"{hand.capitalize()} glove")
+            if props is not settings:
+                col.prop(props, "glove_port")
+                if props.glove_port == CUSTOM_PORT:
+                    col.prop(props, "glove_port_text")
+                col.prop(props, "glove_baud")
+            if settings.tracker != 'NONE':
+                col.prop(props, "tracker_station")
+    elif settings.source == 'LOG':
+        col.prop(other, "log_path", text=f"{other_hand(own).capitalize()} Log")
 
 
 class _SubPanel:
@@ -113,7 +181,9 @@ class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
             col.prop(settings, "log_offset_s")
         elif source == 'ARMATURE':
             col.prop(settings, "armature")
-        if source in {'SIMULATED', 'GLOVE', 'ARMATURE', 'CAMERA'}:
+        if source in {'SIMULATED', 'GLOVE', 'OSC', 'CAMERA', 'LOG'}:
+            _draw_hands_choice(col, settings)
+        elif source == 'ARMATURE':
             col.prop(settings, "handedness")
         if source in {'SIMULATED', 'GLOVE'}:
             col.prop(settings, "hand_size")

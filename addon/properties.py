@@ -164,6 +164,12 @@ def _on_source(self, context):
     live.settings_changed(context.scene, "source")
 
 
+def _on_hands(self, context):
+    from . import live
+
+    live.settings_changed(context.scene, "hands")
+
+
 def _on_pose(self, context):
     from . import live
 
@@ -178,6 +184,41 @@ def _on_preview(self, context):
 
 def _poll_armature(self, obj):
     return obj.type == 'ARMATURE'
+
+
+# --- one hand's settings --------------------------------------------------------------------
+
+class HandSculptHand(bpy.types.PropertyGroup):
+    """The settings of one hand (`scene.handsculpt.left`, `.right`) when it is not the scene's hand.
+
+    The scene's hand (the Hand setting) keeps today's scene-level settings (d_c, mode, clutch,
+    glove port, log), so one-hand scenes and older files work unchanged; these settings are the
+    other hand's, used once it is enabled (two hands). See hand_settings.hand_props.
+    """
+
+    enabled: BoolProperty(name="Enabled", description="Use this hand as well as the scene's "
+                          "hand (two hands); the scene's hand is always on", default=False,
+                          update=_on_hands)
+    center_distance_mm: FloatProperty(name="d_c", description="Distance of this hand's "
+                                      "projection centre from its palm along the palm normal, in "
+                                      "millimetres", soft_min=-1000.0, soft_max=1000.0,
+                                      default=250.0, update=_on_center)
+    mode: EnumProperty(name="Mode", description="Central or parallel projection for this hand",
+                       items=MODES, default="central", update=_on_center)
+    engaged: BoolProperty(name="Engaged", description="Bound objects follow this hand (its "
+                          "clutch); released, this hand holds still", default=False)
+    # Its channel where the source has one per hand (two CyberGloves, one tracker).
+    glove_port: EnumProperty(name="Glove Port", description="This hand's glove serial port",
+                             items=_port_items)
+    glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
+                                    "of this hand's glove", default="")
+    glove_baud: IntProperty(name="Baud Rate", description="This hand's glove serial speed",
+                            min=300, max=4_000_000, default=115200)
+    tracker_station: IntProperty(name="Station", description="The tracker station (receiver) "
+                                 "on this hand's wrist", min=1, max=4, default=2)
+    log_path: StringProperty(name="Log", description="A one-hand log of this hand, replayed "
+                             "beside the scene's log (empty: the scene's log, if it holds both "
+                             "hands)", subtype='FILE_PATH', default="", update=_on_pose)
 
 
 # --- scene settings --------------------------------------------------------------------------
@@ -197,8 +238,9 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                           "instead of holding the blend", default=False, update=_on_pose)
 
     # Hand model
-    handedness: EnumProperty(name="Hand", description="Which hand the glove or rig is on",
-                             items=HANDEDNESS, default="right")
+    handedness: EnumProperty(name="Hand", description="Which hand the glove or rig is on (the "
+                             "scene's hand; with two hands, the one these settings are for)",
+                             items=HANDEDNESS, default="right", update=_on_hands)
     hand_size: FloatProperty(name="Hand Size", description="Scale of the average adult hand's "
                              "bone lengths", min=0.5, max=2.0, default=1.0)
     calibration_path: StringProperty(name="Calibration", description="A glove calibration "
@@ -221,6 +263,9 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                       "URL of the tracker", default="")
     tracker_baud: IntProperty(name="Tracker Baud Rate", description="The tracker's serial speed",
                               min=300, max=4_000_000, default=115200)
+    tracker_station: IntProperty(name="Station", description="With two gloves: the tracker "
+                                 "station (receiver) on the scene's hand's wrist", min=1, max=4,
+                                 default=1)
 
     # OSC
     osc_host: StringProperty(name="Host", description="Address to listen on",
@@ -293,6 +338,10 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                    options={'HIDDEN'})
     engaged: BoolProperty(name="Engaged", description="Bound objects follow the hand (the "
                           "clutch); released, their shape is frozen", default=False)
+
+    # The hands: the scene's hand (Hand) uses the settings above; the other one these.
+    left: PointerProperty(type=HandSculptHand)
+    right: PointerProperty(type=HandSculptHand)
 
     # Status, written by the live loop
     status_rate_hz: FloatProperty(name="Rate", description="Samples per second from the source",
@@ -375,7 +424,7 @@ def apply_defaults(settings, prefs) -> None:
     settings.osc_port = prefs.osc_port
 
 
-classes = (HandSculptSettings, HandSculptPreferences)
+classes = (HandSculptHand, HandSculptSettings, HandSculptPreferences)
 
 
 def register():

@@ -30,6 +30,7 @@ __all__ = [
     "blend_angles",
     "open_source",
     "simulated_grid",
+    "tracker_source",
 ]
 
 # The simulated glove: a 22-sensor CyberGlove streaming at 100 Hz.
@@ -249,7 +250,7 @@ def open_source(config: SourceConfig) -> LiveHand:
         # what the names look like on this one, instead of as a port that never opens.
         glove = CyberGlove(check_port(config.glove_url, what="Glove port"),
                            int(config.glove_baud))
-        tracker = _tracker(config)
+        tracker = tracker_source(config)
         hand = LiveHand(config.kind, Rig(glove, tracker, model=model, calibration=calibration),
                         glove.rate)
     elif config.kind == "OSC":
@@ -273,7 +274,8 @@ def open_source(config: SourceConfig) -> LiveHand:
     return hand.start()
 
 
-def _tracker(config: SourceConfig) -> Any:
+def tracker_source(config: SourceConfig) -> Any:
+    """The wrist tracker the config names (not started), or None."""
     if config.tracker == "NONE":
         return None
     if not config.tracker_url.strip():

@@ -1,0 +1,216 @@
+"""Live sources that give both hands, for the add-on's two-hand mode: no bpy in here.
+
+One connection, both hands: the simulated pair (handsculpt.devices.simulated_pair), an OSC
+listener or the camera's tracker (each message names its hand; OscHand.latest_grid(hand=...)),
+or two CyberGloves sharing one wrist tracker with a station per hand (devices.rig.HandPair). The
+live loop asks `grids()` each tick for the newest grid of every hand seen so far; a hand left out
+has not been seen yet (the caller holds it). `seen(hand)` says when a hand last sent something
+(time.monotonic() seconds), for the panel's "last sample" line.
+
+Each one-hand piece (the OscHand's LiveHand with its recorder support, the camera's tracker
+process) is reused from sources.py; only what two hands add is here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from . import sources
+
+__all__ = ["GloveChannel", "HandsSource", "OscHands", "PairConfig", "RigHands", "SimulatedHands",
+           "open_pair"]
+
+
+@dataclasses.dataclass
+class GloveChannel:
+    """One hand's CyberGlove: its port, speed and the tracker station on its wrist."""
+
+    url: str = ""
+    baud: int = 115200
+    station: int = 1
+
+
+@dataclasses.dataclass
+class PairConfig:
+    """What a two-hand source needs beyond the scene's one-hand settings."""
+
+    base: sources.SourceConfig
+    hands: tuple[str, ...] = ("left", "right")
+    gloves: dict[str, GloveChannel] = dataclasses.field(default_factory=dict)
+    sequence_time: float | None = None      # simulated pair: hold at this time (None: play)
+
+
+class HandsSource:
+    """What the live loop asks of a two-hand source (subclasses fill in `_read`)."""
+
+    kind = ""
+
+    def __init__(self, hands: tuple[str, ...], rate_hz: float | None,
+                 live: sources.LiveHand | None = None):
+        self.hands = tuple(hands)
+        rate = rate_hz or sources.DEFAULT_RATE_HZ
+        self.rate_hz = min(max(float(rate), sources.MIN_RATE_HZ), sources.MAX_RATE_HZ)
+        # The one-hand LiveHand underneath where there is one (OSC, camera): its recorder,
+        # statistics and errors are the connection's.
+        self.live = live
+        self._seen: dict[str, float] = {}
+        self._last: dict[str, bytes] = {}
+
+    def start(self) -> "HandsSource":
+        if self.live is not None:
+            self.live.start()
+        return self
+
+    def stop(self) -> None:
+        if self.live is not None:
+            self.live.stop()
+
+    def _read(self, drain: bool) -> dict[str, tuple[np.ndarray, float | None]]:
+        """{hand: (grid, sample time or None)} for the hands seen so far."""
+        raise NotImplementedError
+
+    def grids(self, drain: bool = True) -> dict[str, np.ndarray]:
+        """The newest (5, 5, 3) mm grid of each hand seen, in HANDS order; never blocks.
+
+        drain: discard the buffered samples in between (a recorder drains them itself)."""
+        now = time.monotonic()
+        out = {}
+        for hand, (grid, when) in self._read(drain).items():
+            if hand not in self.hands:
+                continue
+            key = grid.tobytes()
+            if when is not None or self._last.get(hand) != key:
+                self._seen[hand] = now if when is None else min(float(when), now)
+            self._last[hand] = key
+            out[hand] = grid
+        return {h: out[h] for h in self.hands if h in out}
+
+    def seen(self, hand: str) -> float | None:
+        """When `hand` last sent a new sample (time.monotonic()), or None if never."""
+        return self._seen.get(hand)
+
+    def status(self) -> str | None:
+        return None if self.live is None else self.live.status()
+
+    def error(self) -> str | None:
+        return None if self.live is None else self.live.error()
+
+
+class SimulatedHands(HandsSource):
+    """The simulated pair: the left hand holds a cup, the right pushes towards it and back.
+
+    Played on the clock (looping) or held at `sequence_time` seconds into the sequence."""
+
+    kind = "SIMULATED"
+
+    def __init__(self, hands: tuple[str, ...], sequence_time: float | None = None, pair=None):
+        from handsculpt.devices.simulated_pair import SimulatedPair
+
+        super().__init__(hands, sources.SIMULATED_RATE_HZ)
+        self.pair = pair or SimulatedPair.default()
+        self.sequence_time = sequence_time
+        self._start = time.monotonic()
+
+    def time_now(self) -> float:
+        if self.sequence_time is not None:
+            return float(self.sequence_time)
+        return (time.monotonic() - self._start) % self.pair.duration
+
+    def _read(self, drain: bool):
+        now = time.monotonic()
+        grids = self.pair.grids_at(self.time_now())
+        return {hand: (np.asarray(grids[hand], dtype=np.float64), now) for hand in grids}
+
+
+class OscHands(HandsSource):
+    """An OSC listener (or the camera's, which the tracker sends to) giving each hand by id."""
+
+    def __init__(self, hands: tuple[str, ...], live: sources.LiveHand):
+        super().__init__(hands, live.rate_hz, live)
+        self.kind = live.kind
+
+    @property
+    def osc(self):
+        return self.live.rig.glove
+
+    def _read(self, drain: bool):
+        if drain:
+            self.osc.drain()                  # only the newest of each hand is needed live
+        process = getattr(self.live, "process", None)
+        if process is not None and process.error() is not None:
+            return {}                         # the camera's tracker died (error() says why)
+        out = {}
+        for hand in self.hands:
+            grid = self.osc.latest_grid(hand=hand)
+            if grid is not None:
+                out[hand] = (np.asarray(grid, dtype=np.float64), None)
+        return out
+
+
+class RigHands(HandsSource):
+    """Two gloves with a tracker station each (devices.rig.HandPair)."""
+
+    kind = "GLOVE"
+
+    def __init__(self, hands: tuple[str, ...], pair, rate_hz: float | None):
+        super().__init__(hands, rate_hz)
+        self.pair = pair
+
+    def start(self) -> "RigHands":
+        self.pair.start()
+        return self
+
+    def stop(self) -> None:
+        self.pair.stop()
+
+    def _read(self, drain: bool):
+        return {hand: (frame.grid, None) for hand, frame in self.pair.latest().items()}
+
+    def error(self) -> str | None:
+        for rig in self.pair.rigs.values():
+            for device in (rig.glove, rig.tracker):
+                if device is not None and not device.stats.connected and device.stats.last_error:
+                    return f"{device.name}: {device.stats.last_error}"
+        return None
+
+
+def _glove_pair(config: PairConfig) -> RigHands:
+    from handsculpt.devices.cyberglove import CyberGlove
+    from handsculpt.devices.ports import check_port
+    from handsculpt.devices.rig import HandPair, Rig
+    from handsculpt.hand import HandModel
+
+    base = config.base
+    tracker = sources.tracker_source(base)
+    rigs, rate = {}, None
+    for hand in config.hands:
+        channel = config.gloves.get(hand) or GloveChannel()
+        if not channel.url.strip():
+            raise ValueError(f"{hand.capitalize()} glove port: choose a serial port or type a URL")
+        glove = CyberGlove(check_port(channel.url, what=f"{hand.capitalize()} glove port"),
+                           int(channel.baud))
+        rate = rate or glove.rate
+        rigs[hand] = Rig(glove, tracker, model=HandModel(handedness=hand, size=base.hand_size),
+                         calibration=base.calibration(),
+                         station=int(channel.station) if tracker is not None else None)
+    return RigHands(config.hands, HandPair(rigs), rate)
+
+
+def open_pair(config: PairConfig) -> HandsSource:
+    """Builds and starts a two-hand source of the config's kind. Raises ValueError for settings
+    that cannot work (as sources.open_source does)."""
+    kind = config.base.kind
+    if kind == "SIMULATED":
+        source: HandsSource = SimulatedHands(config.hands, config.sequence_time)
+    elif kind in ("OSC", "CAMERA"):
+        base = dataclasses.replace(config.base, camera=dataclasses.replace(
+            config.base.camera, hand="both"))
+        return OscHands(config.hands, sources.open_source(base))   # open_source starts it
+    elif kind == "GLOVE":
+        source = _glove_pair(config)
+    else:
+        raise ValueError(f"{kind.lower()}: one hand only (turn the second hand off)")
+    return source.start()

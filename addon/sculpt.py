@@ -1,0 +1,317 @@
+"""Bound objects and the clutch, for one hand or two: bind, unbind, engage, release and applying
+the hands' grids to every object bound to the scene's anchor.
+
+One enabled hand works exactly as before two hands: each object follows the scene's hand
+(hsb.deform_object with one grid) while its clutch is engaged. Two hands: an object may be bound
+to either or both; each frame the engaged hands' grids go to hsb.deform_object as a mapping, and a
+released hand holds the grid it had when it was released (stored on the scene, so undo, saving
+and reloading keep it); a hand not seen this frame holds too (the library keeps its last grid).
+
+Nothing here holds on to bpy objects between calls: objects are looked up by name, so undo,
+deleting an object or loading a file never leaves a dangling reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from handsculpt import blender as hsb
+
+from . import status
+from .grids import current_grids, ensure_anchor, palm_sign
+from .hand_settings import (HANDS, bind_settings, enabled_hands, engaged_hands, hand_props,
+                            scene_hand, two_hands)
+
+# Scene ID property: {hand: 75 floats}, the grid each released hand holds (hand mm).
+HELD_KEY = "handsculpt_held"
+
+# Objects whose mesh no longer fits its binding: name -> message (the panel offers re-bind).
+problems: dict[str, str] = {}
+# Bumped by invalidate(): the live loop applies its next frame even if the hands are still.
+generation = 0
+# Set by apply_grids when it left a bound object out (in edit mode): the live loop then applies
+# the next frame even if the hand has not moved, so the object catches up on leaving edit mode.
+skipped = False
+# Names of the objects the last applied frame found bound.
+_last_bound: frozenset = frozenset()
+# The grid last applied to each hand, per scene name: what a hand released now holds.
+_applied: dict[str, dict[str, np.ndarray]] = {}
+
+
+def invalidate() -> None:
+    """Makes the next tick apply its frame even if the hands have not moved."""
+    global generation
+    generation += 1
+
+
+# --- bound objects -------------------------------------------------------------------------
+
+def bound_anchor_name(obj) -> str | None:
+    """The name of the anchor obj's mesh is bound to, or None."""
+    if obj.type != "MESH":
+        return None
+    prop = obj.data.get(hsb.PROP_KEY)
+    return None if prop is None else prop.get("anchor")
+
+
+def bound_objects(scene, anchor=None):
+    """Mesh objects of the scene bound to `anchor` (default: the scene's)."""
+    anchor = anchor or scene.handsculpt.anchor
+    if anchor is None:
+        return []
+    return [obj for obj in scene.objects if bound_anchor_name(obj) == anchor.name]
+
+
+def object_hands(obj) -> tuple[str, ...]:
+    """The hands obj is bound to, in HANDS order (() when unbound)."""
+    if obj.type != "MESH" or not hsb.is_bound(obj):
+        return ()
+    return tuple(hsb.bound_hands(obj))
+
+
+def binding_counts(obj) -> tuple[int, int, int]:
+    """(mapped, fallback, unmapped) vertices of obj's stored binding (zeros if unbound); the
+    fallback ones are mapped, by the nearest hit instead of the exact one. Bound to two hands:
+    a vertex is mapped if either hand maps it (binding_info's counts)."""
+    prop = obj.data.get(hsb.PROP_KEY) if obj.type == "MESH" else None
+    if prop is None:
+        return 0, 0, 0
+    mapped = int(prop.get("mapped_count", 0))
+    return mapped, int(prop.get("fallback_count", 0)), int(prop.get("vertex_count", 0)) - mapped
+
+
+def mapped_count(obj) -> int:
+    return binding_counts(obj)[0]
+
+
+def update_mapped(scene) -> None:
+    counts = [binding_counts(o) for o in bound_objects(scene)]
+    settings = scene.handsculpt
+    settings.status_mapped = sum(c[0] for c in counts)
+    settings.status_fallback = sum(c[1] for c in counts)
+    settings.status_unmapped = sum(c[2] for c in counts)
+
+
+# --- held grids of released hands ----------------------------------------------------------
+
+def held_grids(scene) -> dict[str, np.ndarray]:
+    """{hand: grid} each released hand holds (stored on the scene when it was released)."""
+    stored = scene.get(HELD_KEY)
+    if stored is None:
+        return {}
+    out = {}
+    for hand in HANDS:
+        values = stored.get(hand)
+        if values is not None and len(values) == 75:
+            out[hand] = np.asarray(values, dtype=np.float64).reshape(5, 5, 3)
+    return out
+
+
+def _hold(scene, hand: str, grid: np.ndarray | None) -> None:
+    if grid is None and hand not in scene.get(HELD_KEY, {}):
+        return                                # nothing held: leave the scene untouched
+    stored = dict(scene.get(HELD_KEY, {}))
+    if grid is None:
+        stored.pop(hand, None)
+    else:
+        stored[hand] = [float(x) for x in np.asarray(grid, dtype=np.float64).ravel()]
+    scene[HELD_KEY] = stored
+
+
+# --- bind and the clutch -------------------------------------------------------------------
+
+def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
+    """Binds `objects` to the hands in `grids` (commit: from the shape shown now, only the
+    hands each is bound to already; else from rest, exactly the hands in `grids`). Places each
+    hand's centre first. Returns the vertices mapped over them."""
+    settings = scene.handsculpt
+    anchor = ensure_anchor(scene)
+    configs = {hand: bind_settings(settings, hand) for hand in grids}
+    signs = {hand: palm_sign(scene, hand) for hand in grids}
+    for hand, grid in grids.items():
+        hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=hand)
+    own = scene_hand(settings)
+    mapped = 0
+    for obj in objects:
+        bound = object_hands(obj)
+        if commit:
+            targets = {h: grids[h] for h in bound if h in grids}
+            if not targets and len(bound) == 1 and own in grids and not two_hands(settings):
+                targets = {bound[0]: grids[own]}      # one hand, stored under the other id
+        else:
+            targets = grids
+            for stale in (h for h in bound if h not in grids):
+                hsb.unbind_object(obj, hand=stale)
+        hit = None
+        for hand, grid in targets.items():
+            source = hand if hand in grids else own
+            binding = hsb.bind_object(obj, anchor, grid, configs[source],
+                                      palm_sign=signs[source], hand=hand,
+                                      from_shown_shape=commit)
+            hit = binding.mapped if hit is None else (hit | binding.mapped)
+        if hit is not None:
+            mapped += int(np.count_nonzero(hit))
+        problems.pop(obj.name, None)
+        hsb.write_mapping_view(obj, settings.mapping_view)
+    return mapped
+
+
+def _grids_or_raise(scene, session, hands) -> dict:
+    grids = {h: g for h, g in current_grids(scene, session).items() if h in hands}
+    if not grids:
+        raise ValueError(f"no {' or '.join(hands)} hand seen yet")
+    return grids
+
+
+def bind(scene, objects, session=None, grids: dict | None = None) -> tuple[int, int, tuple]:
+    """Binds `objects` (from their rest shape) to the enabled hands at their grids (default: the
+    source's grids now) and engages those hands' clutches. With a clutch released, the other
+    objects on the anchor are engaged at this pose too (as Engage does), so nothing jumps.
+    Returns (objects bound, vertices mapped over them, the hands bound to)."""
+    settings = scene.handsculpt
+    hands = enabled_hands(settings)
+    grids = _grids_or_raise(scene, session, hands) if grids is None else grids
+    mapped = _bind_all(scene, objects, grids, commit=False)
+    released = [h for h in grids if not hand_props(settings, h).engaged]
+    if released:
+        names = {obj.name for obj in objects}
+        others = [obj for obj in bound_objects(scene) if obj.name not in names]
+        _bind_all(scene, others, grids, commit=True)
+        for hand in released:
+            hand_props(settings, hand).engaged = True
+            _hold(scene, hand, None)
+    update_mapped(scene)
+    invalidate()
+    return len(objects), mapped, tuple(grids)
+
+
+def unbind(scene, objects, hand: str | None = None) -> int:
+    for obj in objects:
+        hsb.unbind_object(obj, hand=hand)
+        problems.pop(obj.name, None)
+    update_mapped(scene)
+    return len(objects)
+
+
+def engage(scene, session=None, hand: str | None = None) -> int:
+    """The clutch of `hand` (default: every enabled hand): every object on the anchor keeps the
+    shape it shows now (as the modifier's frozen displacement; the mesh data stays untouched) and
+    is bound again at the hands' poses now, then follows the engaged hands. A hand still
+    released is bound at its pose now too and holds that pose."""
+    objects = bound_objects(scene)
+    if not objects:
+        raise ValueError("nothing is bound to this scene's hand (Bind first)")
+    settings = scene.handsculpt
+    hands = enabled_hands(settings)
+    grids = _grids_or_raise(scene, session, hands if hand is None else (hand,))
+    if hand is not None:                      # the others at their poses now, or where held
+        others = {**held_grids(scene), **current_grids(scene, session)}
+        grids = {h: (grids[h] if h in grids else others[h]) for h in hands
+                 if h in grids or h in others}
+    _bind_all(scene, objects, grids, commit=True)
+    for h in hands:
+        props = hand_props(settings, h)
+        if hand is None or h == hand:
+            props.engaged = True
+            _hold(scene, h, None)
+        elif not props.engaged and h in grids:
+            _hold(scene, h, grids[h])         # rebound where it is: it holds that pose
+    update_mapped(scene)
+    invalidate()
+    return len(objects)
+
+
+def release(scene, hand: str | None = None) -> None:
+    """The clutch of `hand` (default: every enabled hand) released: its offsets stay as they
+    are, so the shape it gave is frozen while the other hand, if engaged, sculpts on."""
+    settings = scene.handsculpt
+    applied = _applied.get(scene.name, {})
+    for h in enabled_hands(settings):
+        if hand is None or h == hand:
+            props = hand_props(settings, h)
+            if props.engaged and h in applied:
+                _hold(scene, h, applied[h])
+            props.engaged = False
+    invalidate()
+
+
+# --- applying the hands' grids -------------------------------------------------------------
+
+def center_key(anchor, hands) -> tuple:
+    """Where each hand's projection centre is (a dragged centre re-applies the frame)."""
+    out = []
+    for hand in hands:
+        center = hsb.find_center(anchor, hand=hand)
+        out.append(None if center is None else
+                   tuple(np.round(hsb.world_matrix(center)[:3, 3], 9)))
+    return tuple(out)
+
+
+def apply_grids(scene, grids: dict) -> int:
+    """Shows each hand's grid (its preview) and deforms every object bound to the scene's anchor
+    by the engaged hands. Returns the vertices mapped over the objects deformed."""
+    global skipped
+    skipped = False
+    settings = scene.handsculpt
+    anchor = settings.anchor
+    if anchor is None or anchor.name not in scene.objects:
+        return 0
+    if settings.preview:
+        for hand, grid in grids.items():
+            hsb.update_preview(anchor, grid, bind_settings(settings, hand),
+                               triangles=settings.preview_triangles, hand=hand)
+    objects = bound_objects(scene, anchor)
+    _forget_missing(objects)
+    moving = {h: grids[h] for h in engaged_hands(settings) if h in grids}
+    if not moving:
+        return 0
+    applied = _applied.setdefault(scene.name, {})
+    applied.update(moving)
+    one = not two_hands(settings)
+    held = held_grids(scene)
+    mapped = 0
+    for obj in objects:
+        if obj.mode == "EDIT" or obj.data.is_editmode:
+            skipped = True                    # edit mode owns the mesh; resume on leaving it
+            continue
+        if obj.name in problems:
+            continue                          # waiting for a re-bind
+        try:
+            if one:                           # exactly as before two hands
+                hsb.deform_object(obj, anchor, moving[scene_hand(settings)])
+            else:
+                bound = object_hands(obj)
+                if not any(h in moving for h in bound):
+                    continue                  # its hands are released or not seen
+                hsb.deform_object(obj, anchor, {h: moving.get(h, held.get(h)) for h in bound
+                                                if h in moving or h in held})
+        except hsb.BindingMismatch as exc:      # the message names the object
+            problems[obj.name] = str(exc)
+            status.report(scene, str(exc))
+            continue
+        mapped += mapped_count(obj)
+    return mapped
+
+
+def _forget_missing(objects) -> None:
+    """Drops cached data of objects that left the scene since the last call (deleted, unbound,
+    renamed), so that nothing of theirs is kept."""
+    global _last_bound
+    names = frozenset(obj.name for obj in objects)
+    if names == _last_bound:
+        return
+    if _last_bound - names:
+        hsb.clear_cache()
+        for name in [n for n in problems if n not in names]:
+            del problems[name]
+    _last_bound = names
+
+
+def forget_data() -> None:
+    """Drops everything that refers to the current file's data (after undo or a file load)."""
+    global _last_bound
+    _last_bound = frozenset()
+    problems.clear()
+    _applied.clear()
+    hsb.clear_cache()
+    invalidate()
