@@ -1,0 +1,321 @@
+"""The add-on with two hands, inside the real bpy module, enabled from the source tree.
+
+Expected positions come from the core directly: each hand's hs.bind on the mesh's rest positions
+(in the object's local space) combined by handsculpt.two_hands.TwoHandBinding, never from the
+add-on or its Blender library. Hands: the simulated pair (a left hand holding a cup, the right
+pushing towards it), with a sphere between the palms; or the same grids sent over OSC.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from test_addon import (ATOL, BORDER_MM, MM, Oracle, add_sphere, bind_selected,  # noqa: I001
+                        dev_addon, evaluated_positions, key_positions, moved, palm_center_mm,
+                        palm_frame_mm, rest_positions, tick_until, undo_step,
+                        world)
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import handsculpt as hs  # noqa: E402
+from handsculpt.devices.simulated_pair import SimulatedPair  # noqa: E402
+from handsculpt.hand import HandModel  # noqa: E402
+from handsculpt.two_hands import HANDS, TwoHandBinding  # noqa: E402
+
+D_C_MM = 250.0
+PAIR = SimulatedPair.default()
+
+
+@pytest.fixture(scope="module")
+def addon():
+    with dev_addon("two-hands", "HandSculpt two hands") as added:
+        yield added
+
+
+@pytest.fixture
+def scene(addon):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    yield bpy.context.scene
+    addon.live.stop_all()
+
+
+def sign(hand: str) -> float:
+    return HandModel(handedness=hand).palm_sign
+
+
+def pair_grids(fraction: float) -> dict[str, np.ndarray]:
+    """The simulated pair's grids at `fraction` of its sequence (what the Blend slider picks)."""
+    return {h: np.asarray(g, dtype=np.float64)
+            for h, g in PAIR.grids_at(fraction * PAIR.duration).items()}
+
+
+def sphere_between(grids, radius_mm: float = 45.0):
+    """A UV sphere (metres) half way between the two palms."""
+    centres = [palm_frame_mm(grids[h], sign(h))[0] for h in HANDS]
+    return add_sphere(location=0.5 * (centres[0] + centres[1]) * MM, radius=radius_mm * MM,
+                      scale=1.0)
+
+
+class TwoOracle:
+    """The core's answer for a mesh bound to both hands at `grids` (object local space)."""
+
+    def __init__(self, obj, anchor, grids, rest=None, hands=HANDS, d_c=None):
+        d_c = d_c or {}
+        self.matrix = np.linalg.inv(world(obj)) @ world(anchor)
+        self.rest = rest_positions(obj) if rest is None else rest
+        self.surfaces, self.projections, bindings = {}, {}, {}
+        for hand in hands:
+            grid7 = self.local(hs.extend_grid(grids[hand], BORDER_MM))
+            self.surfaces[hand] = hs.HandSurface(grid7, *hs.chord_parameters(grid7))
+            centre = palm_center_mm(grids[hand], sign(hand), d_c.get(hand, D_C_MM))
+            self.projections[hand] = hs.CentralProjection(self.local(centre))
+            bindings[hand] = hs.bind(self.rest, self.surfaces[hand], self.projections[hand],
+                                     refine=True, ramp="linear")
+        self.binding = TwoHandBinding(bindings)
+        self.bindings = bindings
+
+    def local(self, points_mm):
+        return np.asarray(points_mm) @ self.matrix[:3, :3].T + self.matrix[:3, 3]
+
+    def positions(self, grids) -> np.ndarray:
+        for hand, grid in grids.items():
+            self.surfaces[hand].refit(self.local(hs.extend_grid(grid, BORDER_MM)))
+        return self.binding.deform(self.rest, self.surfaces, self.projections)
+
+
+def both_hands(scene, source='SIMULATED'):
+    settings = scene.handsculpt
+    settings.source = source
+    settings.left.enabled = True              # the scene's hand is the right one
+    return settings
+
+
+def bound_hands(obj):
+    return tuple(sys.modules["handsculpt.blender"].bound_hands(obj))
+
+
+# --- settings -----------------------------------------------------------------------------------
+
+def test_the_second_hand_is_off_by_default_and_the_scene_hand_keeps_its_settings(addon, scene):
+    settings = scene.handsculpt
+    hs_mod = sys.modules[addon.name + ".hand_settings"]
+    assert not settings.left.enabled and not settings.right.enabled
+    assert hs_mod.enabled_hands(settings) == ("right",)
+    assert hs_mod.hand_props(settings, "right") == settings      # today's settings
+    assert hs_mod.hand_props(settings, "left") == settings.left
+    settings.handedness = 'left'
+    assert hs_mod.enabled_hands(settings) == ("left",)
+    assert hs_mod.hand_props(settings, "left") == settings
+    settings.right.enabled = True
+    assert hs_mod.enabled_hands(settings) == HANDS
+    with pytest.raises(ValueError, match="hand: expected one of"):
+        hs_mod.hand_props(settings, "middle")
+
+
+# --- bind and deform ----------------------------------------------------------------------------
+
+def test_bind_to_both_hands_and_sculpt_with_the_simulated_pair(addon, scene):
+    settings = both_hands(scene)
+    settings.blend = 0.0
+    grids0 = pair_grids(0.0)
+    obj = sphere_between(grids0)
+    rest = rest_positions(obj)
+    bind_selected()
+    assert bound_hands(obj) == HANDS
+    assert settings.engaged and settings.left.engaged
+    anchor = settings.anchor
+    live = addon.live
+    for hand in HANDS:                        # each hand its own centre, in front of its palm
+        centre = sys.modules["handsculpt.blender"].find_center(anchor, hand=hand)
+        np.testing.assert_allclose(centre.location, palm_center_mm(grids0[hand], sign(hand)),
+                                   atol=1e-3)
+    oracle = TwoOracle(obj, anchor, grids0, rest)
+    for hand in HANDS:                        # both hands map part of the sphere
+        assert np.count_nonzero(oracle.bindings[hand].mapped) > 20
+    assert moved(evaluated_positions(obj), rest) < ATOL          # the bind pose moves nothing
+
+    settings.blend = 0.3                      # the slider plays the pair's sequence: a push
+    grids = pair_grids(0.3)
+    assert moved(grids["left"], grids0["left"]) < 1e-9 < moved(grids["right"], grids0["right"])
+    expected = oracle.positions(grids)
+    assert moved(expected, rest) > 0.002
+    np.testing.assert_allclose(evaluated_positions(obj), expected, atol=ATOL)
+    np.testing.assert_array_equal(rest_positions(obj), rest)
+    assert live.hand_status(scene, "left") == "not connected"
+
+
+def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addon, scene):
+    settings = both_hands(scene)
+    grids0 = pair_grids(0.0)
+    obj = sphere_between(grids0)
+    rest = rest_positions(obj)
+    bind_selected()
+    assert addon.live.unbind(scene, [obj], "left") == 1
+    assert bound_hands(obj) == ("right",)
+    oracle = Oracle(obj, settings.anchor, grids0["right"], rest, palm_sign=sign("right"))
+    settings.blend = 0.3
+    np.testing.assert_allclose(evaluated_positions(obj),
+                               oracle.positions(pair_grids(0.3)["right"]), atol=ATOL)
+
+
+# --- OSC: both hands from one sender ------------------------------------------------------------
+
+def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
+    from handsculpt.devices.osc import OscSender
+
+    settings = both_hands(scene, 'OSC')
+    settings.osc_port = 0
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    live = addon.live
+    osc = live.session().hand.glove
+    assert osc.wait_listening(2.0)
+    grids0 = pair_grids(0.0)
+    with OscSender("127.0.0.1", osc.port) as sender:
+        assert live.hand_status(scene, "left") == "connected · not seen"
+        for hand in HANDS:
+            sender.send_grid(grids0[hand], hand=hand)
+        assert tick_until(addon, lambda: set(live.session().pair.grids(drain=False)) == set(HANDS))
+        assert "last sample" in live.hand_status(scene, "left")
+        obj = sphere_between(grids0)
+        rest = rest_positions(obj)
+        bind_selected()
+        assert bound_hands(obj) == HANDS
+        oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+        # The left hand closes a little; the right one is still.
+        left = grids0["left"] + 0.0
+        left[1:, 2:] += 6.0 * (palm_frame_mm(grids0["left"], sign("left"))[1])
+        sender.send_grid(left, hand="left")
+        expected = oracle.positions({"left": left, "right": grids0["right"]})
+        assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+        shown = evaluated_positions(obj)
+        left_only = oracle.binding.weights["left"] == 0.0
+        np.testing.assert_array_equal(shown[left_only], rest[left_only])
+        assert moved(shown, rest) > 1e-3
+
+        # The left clutch released: the left hand moves on, the shape stays; the right sculpts.
+        assert bpy.ops.handsculpt.release(hand="left") == {'FINISHED'}
+        assert settings.engaged and not settings.left.engaged
+        sender.send_grid(grids0["left"], hand="left")
+        for _ in range(5):
+            live.tick()
+        np.testing.assert_allclose(evaluated_positions(obj), shown, atol=ATOL)
+        right = grids0["right"] + 0.0
+        right[1:, 2:] += 6.0 * (palm_frame_mm(grids0["right"], sign("right"))[1])
+        sender.send_grid(right, hand="right")
+        expected = oracle.positions({"left": left, "right": right})
+        assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+
+        # Engaged again: nothing jumps, and the left hand sculpts from where it is now.
+        frozen = evaluated_positions(obj)
+        assert bpy.ops.handsculpt.engage(hand="left") == {'FINISHED'}
+        for _ in range(3):
+            live.tick()
+        np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=5 * ATOL)
+
+
+# --- clutch, bake, undo, save -------------------------------------------------------------------
+
+def test_clutch_per_hand_with_the_simulated_pair(addon, scene):
+    settings = both_hands(scene)
+    obj = sphere_between(pair_grids(0.0))
+    bind_selected()
+    settings.blend = 0.3
+    pushed = evaluated_positions(obj)
+    assert bpy.ops.handsculpt.release(hand="right") == {'FINISHED'}
+    assert not settings.engaged and settings.left.engaged
+    settings.blend = 0.0                      # the right hand goes back: it holds the push
+    np.testing.assert_allclose(evaluated_positions(obj), pushed, atol=ATOL)
+    assert bpy.ops.handsculpt.release(hand="left") == {'FINISHED'}
+    assert not bpy.ops.handsculpt.release.poll()
+    assert bpy.ops.handsculpt.engage() == {'FINISHED'}          # every hand
+    assert settings.engaged and settings.left.engaged
+    np.testing.assert_allclose(evaluated_positions(obj), pushed, atol=5 * ATOL)
+
+
+def test_bake_undo_save_and_reload_with_two_hands(addon, scene, tmp_path):
+    settings = both_hands(scene)
+    grids0 = pair_grids(0.0)
+    obj = sphere_between(grids0)
+    name = obj.name
+    rest = rest_positions(obj)
+    bpy.ops.ed.undo_push(message="before bind")
+    bind_selected()
+    bpy.ops.ed.undo_push(message="Bind")
+    bpy.ops.ed.undo()                         # undo of Bind: nothing bound
+    obj = bpy.data.objects[name]
+    assert bound_hands(obj) == () and "HandSculpt" not in obj.modifiers
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects[name]
+    assert bound_hands(obj) == HANDS
+    settings = bpy.context.scene.handsculpt
+    oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+    settings.blend = 0.3
+    shaped = evaluated_positions(obj)
+    np.testing.assert_allclose(shaped, oracle.positions(pair_grids(0.3)), atol=ATOL)
+
+    undo_step(bpy.ops.handsculpt.bake_shape_key, "Bake")
+    obj = bpy.data.objects[name]
+    np.testing.assert_allclose(key_positions(obj, "HandSculpt"), shaped, atol=ATOL)
+
+    path = str(tmp_path / "two-hands.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects[name]
+    settings = bpy.context.scene.handsculpt
+    assert bound_hands(obj) == HANDS and settings.left.enabled
+    np.testing.assert_allclose(evaluated_positions(obj), shaped, atol=ATOL)
+    settings.blend = 0.15                     # and both hands sculpt on
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(pair_grids(0.15)),
+                               atol=ATOL)
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+@pytest.mark.parametrize("hand", ["right", "left"])
+def test_an_old_one_hand_file_deforms_identically(addon, scene, hand):
+    """A file saved by the add-on before two hands (make_one_hand_blend.py, commit a822253): a
+    sphere bound to the simulated glove on the Hand setting's hand, shown at blend 0.5. It opens
+    with the second hand off and deforms as the one-hand core says, the centre and the clutch
+    as they were."""
+    bpy.ops.wm.open_mainfile(filepath=str(DATA / f"one-hand-{hand}.blend"))
+    settings = bpy.context.scene.handsculpt
+    obj = bpy.data.objects["Sphere"]
+    hand_settings = sys.modules[addon.name + ".hand_settings"]
+    assert settings.handedness == hand and settings.engaged
+    assert hand_settings.enabled_hands(settings) == (hand,)
+    assert not settings.left.enabled and not settings.right.enabled
+    model = HandModel(handedness=hand)
+    rest = rest_positions(obj)
+
+    def grid(blend):
+        return model.grid(calibrated_angles(blend))
+
+    oracle = Oracle(obj, settings.anchor, grid(0.0), rest, palm_sign=model.palm_sign)
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid(0.5)), atol=ATOL)
+    settings.blend = 0.75
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(grid(0.75)),
+                               atol=ATOL)
+    settings.center_distance_mm = 150.0       # d_c still moves the centre the object uses
+    moved_centre = palm_center_mm(grid(0.75), model.palm_sign, 150.0)
+    np.testing.assert_allclose(evaluated_positions(obj),
+                               oracle.positions(grid(0.75), moved_centre), atol=ATOL)
+    assert bpy.ops.handsculpt.release() == {'FINISHED'}
+    frozen = evaluated_positions(obj)
+    settings.blend = 0.25
+    np.testing.assert_array_equal(evaluated_positions(obj), frozen)
+
+
+def calibrated_angles(blend: float) -> np.ndarray:
+    """The joint angles the simulated glove gives for the blended grasp (its raw bytes through
+    the default calibration)."""
+    from handsculpt.hand import Calibration, gesture_angles
+
+    flat = gesture_angles("flat")
+    angles = flat + blend * (gesture_angles("grasp") - flat)
+    calibration = Calibration.default(22)
+    return calibration.angles(calibration.raw(angles))
