@@ -213,7 +213,8 @@ def settings_changed(scene, what: str) -> None:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
                 hsb.place_center(anchor, grid, bind_settings(settings, hand),
-                                 palm_sign=grids.palm_sign(scene, hand), hand=hand)
+                                 palm_sign=grids.palm_sign(scene, hand),
+                                 hand=sculpt.library_hand(scene, hand))
             sculpt.invalidate()
             if not connected(scene):
                 sculpt.apply_grids(scene, grids_)   # no loop running: show the new region now
@@ -225,7 +226,7 @@ def settings_changed(scene, what: str) -> None:
                 hsb.write_mapping_view(obj, settings.mapping_view)
         elif what == "preview":
             for hand in enabled_hands(settings):
-                preview = hsb.find_preview(anchor, hand=hand)
+                preview = hsb.find_preview(anchor, hand=sculpt.library_hand(scene, hand))
                 if preview is not None:
                     preview.hide_viewport = not settings.preview
             sculpt.invalidate()
@@ -334,7 +335,8 @@ def _tick(session_: Session, scene) -> None:
     hands = enabled_hands(settings)
     engaged = tuple(hand_props(settings, h).engaged for h in hands)
     key = (tuple((h, g.tobytes()) for h, g in grids_.items()), engaged, sculpt.generation,
-           None if anchor is None else sculpt.center_key(anchor, hands))
+           None if anchor is None else sculpt.center_key(
+               anchor, [sculpt.library_hand(scene, h) for h in hands]))
     if key != session_.last_key:              # else the hands and the centres have not moved
         mapped = sculpt.apply_grids(scene, grids_)
         session_.last_key = None if sculpt.skipped else key

@@ -9,7 +9,7 @@ import handsculpt.blender as hsb
 from . import camera, live
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand, scene_hand, two_hands
 from .properties import CUSTOM_PORT, LIVE_SOURCES
-from .sculpt import object_hands
+from .sculpt import library_hand, object_hands
 
 
 def _status_line(settings) -> str:
@@ -89,7 +89,7 @@ def _draw_hand(layout, scene, hand: str) -> None:
     _clutch_button(row, props.engaged, hand, "Release" if props.engaged else "Engage")
     box.label(text=live.hand_status(scene, hand))
     anchor = settings.anchor
-    center = None if anchor is None else hsb.find_center(anchor, hand=hand)
+    center = None if anchor is None else hsb.find_center(anchor, hand=library_hand(scene, hand))
     box.label(text=f"Centre: {center.name if center is not None else 'placed at Bind'}",
               icon='EMPTY_AXIS')
     col = box.column(align=True)

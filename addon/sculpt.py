@@ -120,34 +120,47 @@ def _hold(scene, hand: str, grid: np.ndarray | None) -> None:
 
 # --- bind and the clutch -------------------------------------------------------------------
 
+def library_hand(scene, hand: str) -> str:
+    """The id the Blender library keeps `hand`'s binding, centre and preview under.
+
+    Two hands: the hand itself. One hand: the hand of the centre Empty the scene has, if it has
+    one hand's only; else the scene's hand. So a one-hand scene saved before hands had names,
+    whose untagged centre and bindings the library reads as the right hand's, keeps using them
+    whatever its Hand setting says, exactly as before."""
+    settings = scene.handsculpt
+    if two_hands(settings):
+        return hand
+    anchor = settings.anchor
+    if anchor is not None:
+        found = [h for h in HANDS if hsb.find_center(anchor, hand=h) is not None]
+        if len(found) == 1:
+            return found[0]
+    return scene_hand(settings)
+
+
 def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
     """Binds `objects` to the hands in `grids` (commit: from the shape shown now, only the
     hands each is bound to already; else from rest, exactly the hands in `grids`). Places each
     hand's centre first. Returns the vertices mapped over them."""
     settings = scene.handsculpt
     anchor = ensure_anchor(scene)
+    lib = {hand: library_hand(scene, hand) for hand in grids}
     configs = {hand: bind_settings(settings, hand) for hand in grids}
     signs = {hand: palm_sign(scene, hand) for hand in grids}
     for hand, grid in grids.items():
-        hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=hand)
-    own = scene_hand(settings)
+        hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=lib[hand])
     mapped = 0
     for obj in objects:
         bound = object_hands(obj)
-        if commit:
-            targets = {h: grids[h] for h in bound if h in grids}
-            if not targets and len(bound) == 1 and own in grids and not two_hands(settings):
-                targets = {bound[0]: grids[own]}      # one hand, stored under the other id
-        else:
-            targets = grids
-            for stale in (h for h in bound if h not in grids):
+        if not commit:
+            for stale in (h for h in bound if h not in lib.values()):
                 hsb.unbind_object(obj, hand=stale)
         hit = None
-        for hand, grid in targets.items():
-            source = hand if hand in grids else own
-            binding = hsb.bind_object(obj, anchor, grid, configs[source],
-                                      palm_sign=signs[source], hand=hand,
-                                      from_shown_shape=commit)
+        for hand, grid in grids.items():
+            if commit and lib[hand] not in bound:
+                continue                      # engage rebinds the hands it is bound to
+            binding = hsb.bind_object(obj, anchor, grid, configs[hand], palm_sign=signs[hand],
+                                      hand=lib[hand], from_shown_shape=commit)
             hit = binding.mapped if hit is None else (hit | binding.mapped)
         if hit is not None:
             mapped += int(np.count_nonzero(hit))
@@ -238,7 +251,8 @@ def release(scene, hand: str | None = None) -> None:
 # --- applying the hands' grids -------------------------------------------------------------
 
 def center_key(anchor, hands) -> tuple:
-    """Where each hand's projection centre is (a dragged centre re-applies the frame)."""
+    """Where each hand's projection centre is (hands: library ids); a dragged centre re-applies
+    the frame."""
     out = []
     for hand in hands:
         center = hsb.find_center(anchor, hand=hand)
@@ -259,7 +273,8 @@ def apply_grids(scene, grids: dict) -> int:
     if settings.preview:
         for hand, grid in grids.items():
             hsb.update_preview(anchor, grid, bind_settings(settings, hand),
-                               triangles=settings.preview_triangles, hand=hand)
+                               triangles=settings.preview_triangles,
+                               hand=library_hand(scene, hand))
     objects = bound_objects(scene, anchor)
     _forget_missing(objects)
     moving = {h: grids[h] for h in engaged_hands(settings) if h in grids}

@@ -184,6 +184,9 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
         bind_selected()
         assert bound_hands(obj) == HANDS
         oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+        live.tick()                           # both hands still: deformed at the bind pose
+        before = evaluated_positions(obj)
+        assert moved(before, rest) < ATOL
         # The left hand closes a little; the right one is still.
         left = grids0["left"] + 0.0
         left[1:, 2:] += 6.0 * (palm_frame_mm(grids0["left"], sign("left"))[1])
@@ -191,9 +194,11 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
         expected = oracle.positions({"left": left, "right": grids0["right"]})
         assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
         shown = evaluated_positions(obj)
-        left_only = oracle.binding.weights["left"] == 0.0
-        np.testing.assert_array_equal(shown[left_only], rest[left_only])
-        assert moved(shown, rest) > 1e-3
+        # Vertices the left hand does not weigh are exactly where they were.
+        not_left = oracle.binding.weights["left"] == 0.0
+        assert 20 < np.count_nonzero(not_left) < len(rest)
+        np.testing.assert_array_equal(shown[not_left], before[not_left])
+        assert moved(shown[~not_left], rest[~not_left]) > 1e-3
 
         # The left clutch released: the left hand moves on, the shape stays; the right sculpts.
         assert bpy.ops.handsculpt.release(hand="left") == {'FINISHED'}
