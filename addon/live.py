@@ -421,9 +421,9 @@ def start_recording(scene, path: str | None = None) -> str:
     session_ = _session
     if session_ is None or session_.hand is None:
         raise ValueError("connect a glove, OSC, camera or simulated source to record")
-    if session_.pair is not None and session_.kind not in ("OSC", "CAMERA"):
-        raise ValueError(f"{source_label(session_.kind)}: recording two hands is not supported "
-                         "yet (record each hand on its own)")
+    if session_.pair is not None:
+        raise ValueError("recording two hands is not supported yet: record with one hand on "
+                         "(or with the camera's own --record)")
     if session_.recording:
         raise ValueError(f"already recording to {session_.record_path}")
     path = path or record_path(scene)

@@ -142,11 +142,13 @@ class OscHands(HandsSource):
         process = getattr(self.live, "process", None)
         if process is not None and process.error() is not None:
             return {}                         # the camera's tracker died (error() says why)
+        from handsculpt.joint_layouts import joints_to_grid
+
         out = {}
         for hand in self.hands:
-            grid = self.osc.latest_grid(hand=hand)
-            if grid is not None:
-                out[hand] = (np.asarray(grid, dtype=np.float64), None)
+            sample = self.osc.latest(hand)    # as latest_grid(hand), with its arrival time
+            if sample is not None:
+                out[hand] = (joints_to_grid(sample.joints, sample.layout), sample.time)
         return out
 
 
@@ -167,7 +169,14 @@ class RigHands(HandsSource):
         self.pair.stop()
 
     def _read(self, drain: bool):
-        return {hand: (frame.grid, None) for hand, frame in self.pair.latest().items()}
+        if drain:
+            for source in self.pair.sources:
+                source.drain()                # only the newest record of each is needed live
+        return {hand: (frame.grid, frame.time) for hand, frame in self.pair.latest().items()}
+
+    def status(self) -> str | None:
+        """What looks wrong with the pair (a glove made for the other hand), or None."""
+        return "; ".join(self.pair.problems()) or None
 
     def error(self) -> str | None:
         for rig in self.pair.rigs.values():
@@ -184,10 +193,11 @@ def _glove_pair(config: PairConfig) -> RigHands:
     from handsculpt.hand import HandModel
 
     base = config.base
-    tracker = sources.tracker_source(base)
+    channels = {hand: config.gloves.get(hand) or GloveChannel() for hand in config.hands}
+    tracker = sources.tracker_source(base, tuple(c.station for c in channels.values()))
     rigs, rate = {}, None
     for hand in config.hands:
-        channel = config.gloves.get(hand) or GloveChannel()
+        channel = channels[hand]
         if not channel.url.strip():
             raise ValueError(f"{hand.capitalize()} glove port: choose a serial port or type a URL")
         glove = CyberGlove(check_port(channel.url, what=f"{hand.capitalize()} glove port"),

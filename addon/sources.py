@@ -274,8 +274,9 @@ def open_source(config: SourceConfig) -> LiveHand:
     return hand.start()
 
 
-def tracker_source(config: SourceConfig) -> Any:
-    """The wrist tracker the config names (not started), or None."""
+def tracker_source(config: SourceConfig, stations: tuple[int, ...] | None = None) -> Any:
+    """The wrist tracker the config names (not started), or None. stations: the receivers to
+    read (two hands: one on each wrist); None: the tracker's default (station 1)."""
     if config.tracker == "NONE":
         return None
     if not config.tracker_url.strip():
@@ -284,9 +285,15 @@ def tracker_source(config: SourceConfig) -> Any:
     if config.tracker == "FASTRAK":
         from handsculpt.devices.fastrak import Fastrak
 
+        if stations:
+            return Fastrak(url, int(config.tracker_baud), stations=tuple(sorted(set(stations))))
         return Fastrak(url, int(config.tracker_baud))
     if config.tracker == "FLOCK":
         from handsculpt.devices.flock import FlockOfBirds
+
+        if stations and len(set(stations)) > 1:
+            raise ValueError("Flock of Birds: one bird per serial connection; two hands need a "
+                             "FASTRAK with a receiver on each wrist")
 
         return FlockOfBirds(url, int(config.tracker_baud))
     raise ValueError(f"tracker: {config.tracker!r} is not a known tracker")

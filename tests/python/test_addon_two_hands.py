@@ -179,6 +179,8 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
             sender.send_grid(grids0[hand], hand=hand)
         assert tick_until(addon, lambda: set(live.session().pair.grids(drain=False)) == set(HANDS))
         assert "last sample" in live.hand_status(scene, "left")
+        with pytest.raises(RuntimeError, match="recording two hands is not supported"):
+            bpy.ops.handsculpt.record()
         obj = sphere_between(grids0)
         rest = rest_positions(obj)
         bind_selected()
@@ -324,3 +326,87 @@ def calibrated_angles(blend: float) -> np.ndarray:
     angles = flat + blend * (gesture_angles("grasp") - flat)
     calibration = Calibration.default(22)
     return calibration.angles(calibration.raw(angles))
+
+
+# --- live two-hand sources ----------------------------------------------------------------------
+
+def test_the_simulated_pair_live(addon, scene):
+    settings = both_hands(scene)
+    grids0 = pair_grids(0.0)
+    obj = sphere_between(grids0)
+    rest = rest_positions(obj)
+    bind_selected()
+    oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    live = addon.live
+    session = live.session()
+    assert session.pair is not None and session.hands == HANDS
+    settings.blend = 0.3                      # held at that point of the sequence
+    expected = oracle.positions(pair_grids(0.3))
+    assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+    assert all("last sample" in live.hand_status(scene, h) for h in HANDS)
+    assert settings.status_message.startswith("Live")
+    for hand in HANDS:                        # each hand shows its own surface
+        preview = sys.modules["handsculpt.blender"].find_preview(settings.anchor, hand=hand)
+        assert preview is not None and len(preview.data.vertices) > 0
+    assert not bpy.ops.handsculpt.record.poll()       # no one-hand glove underneath
+    # Turning the second hand off disconnects (the source was opened for both).
+    settings.left.enabled = False
+    assert live.session() is None
+
+
+def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, tmp_path):
+    """Two emulated CyberGloves and one emulated FASTRAK with a receiver on each wrist, through
+    real ptys: each hand's grid is its glove's angles on its hand model, placed at its station."""
+    import contextlib
+
+    from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
+    from handsculpt.devices.emulate.fastrak import FastrakEmulator
+    from handsculpt.hand import Calibration
+
+    raws = {h: np.random.default_rng(i).integers(40, 220, size=22).astype(np.uint8)
+            for i, h in enumerate(HANDS)}
+    poses = {1: ((-8.0, 5.0, 30.0), (30.0, 10.0, -5.0)), 2: ((9.0, -4.0, 28.0), (-40.0, 5.0, 15.0))}
+    with contextlib.ExitStack() as stack:
+        gloves = {}
+        for hand in HANDS:
+            emulator = CyberGloveEmulator(22, right_handed=hand == "right",
+                                          link=str(tmp_path / f"glove-{hand}"))
+            emulator.set_raw(raws[hand])
+            gloves[hand] = stack.enter_context(emulator)
+        tracker = stack.enter_context(FastrakEmulator(stations=2, poses=poses, rate_hz=120))
+        settings = both_hands(scene, 'GLOVE')
+        settings.tracker, settings.tracker_port_text = 'FASTRAK', tracker.path
+        settings.glove_port_text, settings.tracker_station = gloves["right"].path, 2
+        settings.left.glove_port_text, settings.left.tracker_station = gloves["left"].path, 1
+        assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+        live = addon.live
+        try:
+            pair = live.session().pair
+            assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=5.0)
+            assert tick_until(addon, lambda: all(f.tracker is not None
+                                                 for f in pair.pair.latest().values()))
+            frames = pair.pair.latest()
+            for hand, station in (("left", 1), ("right", 2)):
+                frame = frames[hand]
+                assert frame.tracker.station == station
+                expected = HandModel(handedness=hand).grid(
+                    Calibration.default(22).angles(raws[hand]), frame.tracker.position,
+                    frame.tracker.orientation, units="cm")
+                np.testing.assert_allclose(frame.grid, expected, atol=1e-9)
+                assert "last sample" in live.hand_status(scene, hand)
+        finally:
+            live.disconnect()
+
+
+def test_the_panel_names_real_hand_settings(addon, scene):
+    import re
+
+    source = (Path(addon.module.__file__).parent / "panel.py").read_text()
+    named = set(re.findall(r'\.prop\((?:props|other), "(\w+)"', source))
+    assert {"enabled", "center_distance_mm", "mode", "glove_port", "log_path"} <= named
+    group = set(scene.handsculpt.left.bl_rna.properties.keys())
+    scene_level = set(scene.handsculpt.bl_rna.properties.keys())
+    assert named <= group, named - group
+    # The scene's hand has the same names at the scene level (hand_props gives either).
+    assert named - {"enabled"} <= scene_level, (named - {"enabled"}) - scene_level
