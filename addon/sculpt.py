@@ -34,6 +34,8 @@ generation = 0
 skipped = False
 # Names of the objects the last applied frame found bound.
 _last_bound: frozenset = frozenset()
+# (mapped, fallback, unmapped) per object name (binding_counts).
+_counts: dict[str, tuple[int, int, int]] = {}
 # The grid last applied to each hand, per scene name: what a hand released now holds.
 _applied: dict[str, dict[str, np.ndarray]] = {}
 
@@ -69,15 +71,35 @@ def object_hands(obj) -> tuple[str, ...]:
     return tuple(hsb.bound_hands(obj))
 
 
-def binding_counts(obj) -> tuple[int, int, int]:
-    """(mapped, fallback, unmapped) vertices of obj's stored binding (zeros if unbound); the
-    fallback ones are mapped, by the nearest hit instead of the exact one. Bound to two hands:
-    a vertex is mapped if either hand maps it (binding_info's counts)."""
+def _stored_counts(obj) -> tuple[int, int, int]:
     prop = obj.data.get(hsb.PROP_KEY) if obj.type == "MESH" else None
     if prop is None:
         return 0, 0, 0
     mapped = int(prop.get("mapped_count", 0))
     return mapped, int(prop.get("fallback_count", 0)), int(prop.get("vertex_count", 0)) - mapped
+
+
+def binding_counts(obj) -> tuple[int, int, int]:
+    """(mapped, fallback, unmapped) vertices of obj's stored binding (zeros if unbound); the
+    fallback ones are mapped, by the nearest hit instead of the exact one. Bound to two hands:
+    mapped by either hand (fallback: by the nearest hit of either). Cached per object until it
+    is bound or unbound again, or the file's data changes (undo, load)."""
+    cached = _counts.get(obj.name)
+    if cached is not None:
+        return cached
+    counts = _stored_counts(obj)
+    hands = object_hands(obj)
+    if len(hands) == 2:
+        try:
+            bindings = [hsb.load_binding(obj, hand) for hand in hands]
+        except (hsb.BindingMismatch, hsb.NotBoundError):
+            bindings = []                     # reported when it is deformed
+        if bindings:
+            mapped = int(np.count_nonzero(bindings[0].mapped | bindings[1].mapped))
+            fallback = sum(int(b.fallback_count) for b in bindings)
+            counts = (mapped, min(fallback, mapped), len(bindings[0].mapped) - mapped)
+    _counts[obj.name] = counts
+    return counts
 
 
 def mapped_count(obj) -> int:
@@ -151,6 +173,7 @@ def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
         hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=lib[hand])
     mapped = 0
     for obj in objects:
+        _counts.pop(obj.name, None)
         bound = object_hands(obj)
         if not commit:
             for stale in (h for h in bound if h not in lib.values()):
@@ -202,6 +225,7 @@ def unbind(scene, objects, hand: str | None = None) -> int:
     for obj in objects:
         hsb.unbind_object(obj, hand=hand)
         problems.pop(obj.name, None)
+        _counts.pop(obj.name, None)
     update_mapped(scene)
     return len(objects)
 
@@ -315,6 +339,7 @@ def _forget_missing(objects) -> None:
     names = frozenset(obj.name for obj in objects)
     if names == _last_bound:
         return
+    _counts.clear()
     if _last_bound - names:
         hsb.clear_cache()
         for name in [n for n in problems if n not in names]:
@@ -328,5 +353,6 @@ def forget_data() -> None:
     _last_bound = frozenset()
     problems.clear()
     _applied.clear()
+    _counts.clear()
     hsb.clear_cache()
     invalidate()

@@ -135,6 +135,9 @@ def test_bind_to_both_hands_and_sculpt_with_the_simulated_pair(addon, scene):
     oracle = TwoOracle(obj, anchor, grids0, rest)
     for hand in HANDS:                        # both hands map part of the sphere
         assert np.count_nonzero(oracle.bindings[hand].mapped) > 20
+    either = oracle.bindings["left"].mapped | oracle.bindings["right"].mapped
+    assert settings.status_mapped == int(np.count_nonzero(either)) < len(rest)
+    assert settings.status_unmapped == len(rest) - settings.status_mapped
     assert moved(evaluated_positions(obj), rest) < ATOL          # the bind pose moves nothing
 
     settings.blend = 0.3                      # the slider plays the pair's sequence: a push
@@ -153,8 +156,10 @@ def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addo
     obj = sphere_between(grids0)
     rest = rest_positions(obj)
     bind_selected()
-    assert addon.live.unbind(scene, [obj], "left") == 1
+    assert bpy.ops.handsculpt.unbind(hand="left") == {'FINISHED'}
     assert bound_hands(obj) == ("right",)
+    with pytest.raises(RuntimeError, match="hand: expected left or right"):
+        bpy.ops.handsculpt.unbind(hand="both")
     oracle = Oracle(obj, settings.anchor, grids0["right"], rest, palm_sign=sign("right"))
     settings.blend = 0.3
     np.testing.assert_allclose(evaluated_positions(obj),
