@@ -67,24 +67,46 @@ def _refuse_tracker_log(full: str, log) -> None:
                          "and no hand to replay (import a glove, angles or joints log)")
 
 
-def load_replay(path: str, required: bool = True):
-    """The Replay of a one-hand log file, cached until the file changes. Raises (ValueError,
-    OSError) when required, else returns None for a missing or unreadable log."""
-    from handsculpt.logs import Replay
+def load_replay(path: str, required: bool = True, hand: str = "right"):
+    """The Replay of a log file, cached until the file changes: a one-hand log as it is, a
+    two-hand log's `hand`. Raises (ValueError, OSError) when required, else returns None for a
+    missing or unreadable log."""
+    from handsculpt.logs import HandsReplay, Replay
 
     try:
         full, mtime = _log_file(path)
 
         def make():
-            replay = Replay(full)
+            try:
+                replay = Replay(full)
+            except ValueError as exc:         # a two-hand log (read_log asks for hand=)?
+                try:
+                    both = HandsReplay(full)
+                except (OSError, ValueError):
+                    raise exc from None
+                if len(both.hands) < 2:
+                    raise exc from None
+                if hand not in both.hands:
+                    raise ValueError(f"{os.path.basename(full)}: holds no {hand} hand "
+                                     f"(it has {', '.join(both.hands)})") from None
+                replay = both.replays[hand]
             _refuse_tracker_log(full, replay.log)
             return replay
 
-        return _cached(("one", full, mtime), make)
+        return _cached(("one", full, mtime, hand), make)
     except (OSError, ValueError):
         if required:
             raise
         return None
+
+
+def log_hands(path: str) -> tuple[str, ...]:
+    """The hands a log file holds (HANDS order), e.g. to turn both hands on for a two-hand log.
+    Raises (ValueError, OSError) for a missing or unreadable log."""
+    from handsculpt.logs import read_hands
+
+    full, _ = _log_file(path)
+    return tuple(read_hands(full))
 
 
 def load_hands_replay(settings, required: bool = True):
@@ -130,7 +152,7 @@ def palm_sign(scene, hand: str | None = None) -> float:
     hand = hand or scene_hand(settings)
     if settings.source == "LOG":
         if len(enabled_hands(settings)) == 1:
-            replay = load_replay(settings.log_path, required=False)
+            replay = load_replay(settings.log_path, required=False, hand=hand)
             if replay is not None:
                 return replay.hand()[0].palm_sign
         else:
@@ -169,7 +191,7 @@ def current_grid(scene, session=None, frame: float | None = None, depsgraph=None
         return sources.simulated_grid(settings.gesture, settings.blend, hand_model(settings),
                                       calibration)
     if kind == "LOG":
-        replay = load_replay(settings.log_path)
+        replay = load_replay(settings.log_path, hand=scene_hand(settings))
         return hsb.log_grid_at_frame(replay, scene, _frame(scene, frame),
                                      offset=log_offset(scene, replay))
     if kind == "ARMATURE":

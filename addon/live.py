@@ -14,18 +14,17 @@ The hand now (grids.py), the bound objects and the clutch (sculpt.py) and the ha
 from __future__ import annotations
 
 import collections
-import datetime
-import os
 import time
 
 import bpy
 
-from . import grids, pair_sources, sculpt, sources, status
-from .grids import ensure_anchor, load_replay, source_label  # noqa: F401 - the add-on's API
+from . import grids, pair_sources, recording, sculpt, sources, status
+from .grids import (ensure_anchor, load_hands_replay, load_replay, log_hands,  # noqa: F401
+                    source_label)
 import handsculpt.blender as hsb
 
 from .hand_settings import bind_settings, enabled_hands, hand_props, scene_hand, two_hands
-from .properties import LIVE_SOURCES, preferences, resolve_port
+from .properties import LIVE_SOURCES, resolve_port
 from .sculpt import problems  # noqa: F401 - the panel's and the tests' view of it
 
 # Seconds between status line updates: the status is for people, and every property write
@@ -397,76 +396,21 @@ def on_frame_change(scene, depsgraph=None) -> None:
         status.report(scene, str(exc) or type(exc).__name__, exc)
 
 
-# --- recording -----------------------------------------------------------------------------
-
-def record_path(scene) -> str:
-    settings = scene.handsculpt
-    prefs = preferences()
-    folder = settings.record_directory or (prefs.record_directory if prefs else "")
-    if folder:
-        folder = bpy.path.abspath(folder)
-    elif bpy.data.filepath:
-        folder = os.path.dirname(bpy.data.filepath)
-    else:
-        folder = bpy.app.tempdir or os.getcwd()
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return os.path.join(folder, f"handsculpt-{stamp}.hslog")
-
+# --- recording (recording.py) ---------------------------------------------------------------
 
 def start_recording(scene, path: str | None = None) -> str:
-    """Records the connected glove (and tracker) into a new HSLOG file; returns its path."""
-    from handsculpt.devices.base import JointsSample
-    from handsculpt.logs import LogWriter, Recorder
-
-    session_ = _session
-    if session_ is None or session_.hand is None:
-        raise ValueError("connect a glove, OSC, camera or simulated source to record")
-    if session_.pair is not None:
-        raise ValueError("recording two hands is not supported yet: record with one hand on "
-                         "(or with the camera's own --record)")
-    if session_.recording:
-        raise ValueError(f"already recording to {session_.record_path}")
-    path = path or record_path(scene)
-    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    rig = session_.hand.rig
-    tracker = rig.tracker
-    units = getattr(tracker, "units", "cm") if tracker is not None else "cm"
-    options = dict(device=rig.glove.name, units=units, rate_hz=session_.hand.rate_hz,
-                   hand_model=rig.model.to_dict())
-    latest = rig.glove.latest()
-    if isinstance(latest, JointsSample) or session_.kind in ("OSC", "CAMERA"):
-        if latest is None:
-            raise ValueError("no hand received yet: start the sender (or show the camera "
-                             "your hand), then record")
-        writer = LogWriter(path, kind="joints", layout=latest.layout, **options)
-        tracker = getattr(rig.glove, "wrist", None)
-    else:
-        sensors = len(latest.raw) if latest is not None else sources.SIMULATED_SENSORS
-        calibration = rig.calibration.to_dict() if rig.calibration is not None and \
-            rig.calibration.sensors == sensors else None
-        writer = LogWriter(path, kind="glove", sensors=sensors, calibration=calibration, **options)
-    recorder = Recorder(writer, rig.glove, tracker)
-    rig.glove.drain()                         # start the log now, not at the buffer's oldest
-    session_.writer, session_.recorder, session_.record_path = writer, recorder.start(), path
-    return path
+    """Records the connected source into a new HSLOG file; returns its path."""
+    return recording.start(scene, _session, path)
 
 
 def _stop_recorder(session_: Session) -> str | None:
-    recorder, writer, path = session_.recorder, session_.writer, session_.record_path
-    session_.recorder = session_.writer = session_.record_path = None
-    if recorder is None:
-        return None
-    try:
-        recorder.stop()
-    finally:
-        writer.close()
-    return path
+    return recording.stop(session_)
 
 
 def stop_recording() -> str:
     if _session is None or not _session.recording:
         raise ValueError("not recording")
-    return _stop_recorder(_session)
+    return recording.stop(_session)
 
 
 # --- cleanup -------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import live
-from .hand_settings import HANDS, enabled_hands, hand_props
+from .hand_settings import HANDS, enabled_hands, hand_props, other_hand
 from .properties import LIVE_SOURCES, apply_defaults, preferences
 
 # What an operator reports when the library or a device refuses: the errors a user can act on.
@@ -304,20 +304,28 @@ class HANDSCULPT_OT_load_log(bpy.types.Operator, ImportHelper):
         scene = context.scene
         settings = scene.handsculpt
         try:
-            replay = live.load_replay(self.filepath)
+            hands = live.log_hands(self.filepath)
+            replay = live.load_replay(self.filepath, hand=settings.handedness)
         except USER_ERRORS as exc:
             return _fail(self, exc)
         if live.connected(scene):
             live.disconnect()
         settings.log_path = self.filepath
         settings.source = 'LOG'
+        if len(hands) == 2:                   # a two-hand log: both hands play
+            other = hand_props(settings, other_hand(settings.handedness))
+            other.log_path = ""
+            other.enabled = True
+            replay = live.load_hands_replay(settings)
         fps = scene.render.fps / scene.render.fps_base
         if self.set_frame_range:
             scene.frame_end = scene.frame_start + max(1, round(replay.duration * fps))
         # Frame-change handlers write mesh data: a render must not draw the UI meanwhile.
         scene.render.use_lock_interface = True
         live.on_frame_change(scene)
-        self.report({'INFO'}, f"Loaded {len(replay):,} samples, {replay.duration:.2f} s "
+        count = sum(len(r) for r in (replay.replays.values() if len(hands) == 2 else [replay]))
+        both = " (both hands)" if len(hands) == 2 else ""
+        self.report({'INFO'}, f"Loaded {count:,} samples{both}, {replay.duration:.2f} s "
                               f"({replay.duration * fps:.0f} frames)")
         return {'FINISHED'}
 

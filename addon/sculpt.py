@@ -316,10 +316,10 @@ def apply_grids(scene, grids: dict) -> int:
         if obj.name in problems:
             continue                          # waiting for a re-bind
         try:
-            if one:                           # exactly as before two hands
+            bound = object_hands(obj)
+            if one and len(bound) <= 1:       # exactly as before two hands
                 hsb.deform_object(obj, anchor, moving[scene_hand(settings)])
-            else:
-                bound = object_hands(obj)
+            else:                             # (one hand on: the other one holds)
                 if not any(h in moving for h in bound):
                     continue                  # its hands are released or not seen
                 hsb.deform_object(obj, anchor, {h: moving.get(h, held.get(h)) for h in bound

@@ -184,8 +184,6 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
             sender.send_grid(grids0[hand], hand=hand)
         assert tick_until(addon, lambda: set(live.session().pair.grids(drain=False)) == set(HANDS))
         assert "last sample" in live.hand_status(scene, "left")
-        with pytest.raises(RuntimeError, match="recording two hands is not supported"):
-            bpy.ops.handsculpt.record()
         obj = sphere_between(grids0)
         rest = rest_positions(obj)
         bind_selected()
@@ -415,3 +413,126 @@ def test_the_panel_names_real_hand_settings(addon, scene):
     assert named <= group, named - group
     # The scene's hand has the same names at the scene level (hand_props gives either).
     assert named - {"enabled"} <= scene_level, (named - {"enabled"}) - scene_level
+
+
+# --- logs on the timeline -----------------------------------------------------------------------
+
+def write_pair_logs(folder, fps: float = 50.0) -> list:
+    """The simulated pair's sequence as a left and a right glove log (raw bytes, wrist poses in
+    mm, each hand's calibration and model), HANDS order."""
+    from handsculpt.logs import LogWriter
+
+    times = np.arange(round(PAIR.duration * fps) + 1) / fps
+    paths = []
+    for hand in HANDS:
+        path = folder / f"pair-{hand}.hslog"
+        raw = PAIR.raw_at(hand, times)
+        position, orientation = PAIR.poses_at(hand, times)
+        with LogWriter(path, kind="glove", sensors=22, units="mm", rate_hz=fps,
+                       calibration=PAIR.calibrations[hand].to_dict(),
+                       hand_model=PAIR.models[hand].to_dict(), hand=hand) as writer:
+            for k, t in enumerate(times):
+                writer.write(float(t), raw[k], position[k], orientation[k])
+        paths.append(path)
+    return paths
+
+
+def log_grids(replay, t: float) -> dict[str, np.ndarray]:
+    return {h: g[0] for h, g in replay.grids_at(np.array([t])).items()}
+
+
+def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
+    from handsculpt.logs import HandsReplay
+
+    left, right = write_pair_logs(tmp_path)
+    replay = HandsReplay([left, right])
+    scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
+    scene.frame_set(1)
+    settings = both_hands(scene, 'LOG')
+    settings.log_path, settings.left.log_path = str(right), str(left)
+    grids0 = log_grids(replay, replay.start)
+    obj = sphere_between(grids0)
+    rest = rest_positions(obj)
+    bind_selected()
+    assert bound_hands(obj) == HANDS
+    oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+    for frame in (40, 70):                    # on the way in, and pushed in
+        scene.frame_set(frame)
+        expected = oracle.positions(log_grids(replay, replay.start + (frame - 1) / 50.0))
+        assert moved(expected, rest) > 1e-3
+        np.testing.assert_allclose(evaluated_positions(obj), expected, atol=ATOL)
+
+
+def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
+    from handsculpt.logs import HandsReplay, read_log, write_hands
+
+    left, right = write_pair_logs(tmp_path)
+    both = tmp_path / "both.hslog"
+    write_hands({"left": read_log(left), "right": read_log(right)}, both)
+    replay = HandsReplay(both)
+    assert replay.hands == HANDS
+    scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
+    scene.frame_set(1)
+    settings = scene.handsculpt
+    assert bpy.ops.handsculpt.load_log(filepath=str(both)) == {'FINISHED'}
+    assert settings.source == 'LOG' and settings.left.enabled
+    assert scene.frame_end == 1 + round(replay.duration * 50)
+    grids0 = log_grids(replay, replay.start)
+    obj = sphere_between(grids0)
+    rest = rest_positions(obj)
+    bind_selected()
+    oracle = TwoOracle(obj, settings.anchor, grids0, rest)
+    scene.frame_set(61)
+    np.testing.assert_allclose(evaluated_positions(obj),
+                               oracle.positions(log_grids(replay, replay.start + 60 / 50.0)),
+                               atol=ATOL)
+    # One hand again: the scene's hand plays its part of the two-hand log, as one hand.
+    settings.left.enabled = False
+    obj2 = add_sphere()
+    rest2 = rest_positions(obj2)
+    bpy.ops.object.select_all(action='DESELECT')
+    obj2.select_set(True)
+    bpy.context.view_layer.objects.active = obj2
+    bind_selected()
+    one = Oracle(obj2, settings.anchor, log_grids(replay, replay.start + 60 / 50.0)["right"],
+                 rest2, palm_sign=sign("right"))
+    scene.frame_set(100)
+    at_61, at_100 = (log_grids(replay, replay.start + k / 50.0) for k in (60, 99))
+    np.testing.assert_allclose(evaluated_positions(obj2), one.positions(at_100["right"]),
+                               atol=ATOL)
+    # The sphere bound to both follows the right hand (from the right centre the second Bind
+    # placed, as one hand does for every object on it); the left one, off, holds where it was.
+    oracle.projections["right"] = hs.CentralProjection(
+        oracle.local(palm_center_mm(at_61["right"], sign("right"))))
+    np.testing.assert_allclose(evaluated_positions(obj),
+                               oracle.positions({"left": at_61["left"], "right": at_100["right"]}),
+                               atol=ATOL)
+
+
+def test_recording_both_hands_from_osc_makes_a_two_hand_log(addon, scene, tmp_path):
+    from handsculpt.devices.osc import OscSender
+    from handsculpt.logs import read_hands
+
+    settings = both_hands(scene, 'OSC')
+    settings.osc_port = 0
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    live = addon.live
+    osc = live.session().hand.glove
+    assert osc.wait_listening(2.0)
+    grids0 = pair_grids(0.0)
+    path = tmp_path / "both.hslog"
+    with OscSender("127.0.0.1", osc.port) as sender:
+        for hand in HANDS:
+            sender.send_grid(grids0[hand], hand=hand)
+        assert tick_until(addon, lambda: len(live.session().pair.grids(drain=False)) == 2)
+        assert bpy.ops.handsculpt.record(filepath=str(path)) == {'FINISHED'}
+        for _ in range(3):
+            for hand in HANDS:
+                sender.send_grid(grids0[hand], hand=hand)
+        assert tick_until(addon, lambda: live.session().recorder.samples_recorded >= 6)
+        assert bpy.ops.handsculpt.stop_recording() == {'FINISHED'}
+    logs = read_hands(path)
+    assert tuple(logs) == HANDS and settings.log_path == str(path)
+    for hand in HANDS:
+        assert logs[hand].header["hand_model"]["handedness"] == hand
+        assert len(logs[hand].times) >= 3

@@ -1,0 +1,85 @@
+"""Recording the live source into a glove log: the connected glove (and tracker) as a one-hand
+log, or both hands of an OSC or camera source as one two-hand log (each sample its hand's)."""
+
+from __future__ import annotations
+
+import datetime
+import os
+
+import bpy
+from handsculpt.hand import HandModel
+
+from . import sources
+from .grids import source_label
+from .properties import preferences
+
+
+def record_path(scene) -> str:
+    settings = scene.handsculpt
+    prefs = preferences()
+    folder = settings.record_directory or (prefs.record_directory if prefs else "")
+    if folder:
+        folder = bpy.path.abspath(folder)
+    elif bpy.data.filepath:
+        folder = os.path.dirname(bpy.data.filepath)
+    else:
+        folder = bpy.app.tempdir or os.getcwd()
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return os.path.join(folder, f"handsculpt-{stamp}.hslog")
+
+
+def start(scene, session_, path: str | None = None) -> str:
+    """Records the connected session's glove (and tracker), or both hands of an OSC or camera
+    source, into a new HSLOG file; returns its path."""
+    from handsculpt.devices.base import JointsSample
+    from handsculpt.logs import LogWriter, Recorder
+
+    if session_ is None or session_.hand is None:
+        raise ValueError("connect a glove, OSC, camera or simulated source to record")
+    if session_.pair is not None and session_.kind not in ("OSC", "CAMERA"):
+        raise ValueError(f"{source_label(session_.kind)}: recording two hands is not supported "
+                         "yet: record with one hand on")
+    if session_.recording:
+        raise ValueError(f"already recording to {session_.record_path}")
+    path = path or record_path(scene)
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    rig = session_.hand.rig
+    tracker = rig.tracker
+    units = getattr(tracker, "units", "cm") if tracker is not None else "cm"
+    options = dict(device=rig.glove.name, units=units, rate_hz=session_.hand.rate_hz,
+                   hand_model=rig.model.to_dict())
+    if session_.pair is not None:             # one two-hand log, each sample as its hand's
+        size = scene.handsculpt.hand_size
+        options.pop("hand_model")
+        options.update(hands=session_.hands, hand_headers={
+            hand: {"hand_model": HandModel(handedness=hand, size=size).to_dict()}
+            for hand in session_.hands})
+    latest = rig.glove.latest()
+    if isinstance(latest, JointsSample) or session_.kind in ("OSC", "CAMERA"):
+        if latest is None:
+            raise ValueError("no hand received yet: start the sender (or show the camera "
+                             "your hand), then record")
+        writer = LogWriter(path, kind="joints", layout=latest.layout, **options)
+        tracker = getattr(rig.glove, "wrist", None)
+    else:
+        sensors = len(latest.raw) if latest is not None else sources.SIMULATED_SENSORS
+        calibration = rig.calibration.to_dict() if rig.calibration is not None and \
+            rig.calibration.sensors == sensors else None
+        writer = LogWriter(path, kind="glove", sensors=sensors, calibration=calibration, **options)
+    recorder = Recorder(writer, rig.glove, tracker)
+    rig.glove.drain()                         # start the log now, not at the buffer's oldest
+    session_.writer, session_.recorder, session_.record_path = writer, recorder.start(), path
+    return path
+
+
+def stop(session_) -> str | None:
+    """Stops the session's recorder, if any, and closes its log; returns the log's path."""
+    recorder, writer, path = session_.recorder, session_.writer, session_.record_path
+    session_.recorder = session_.writer = session_.record_path = None
+    if recorder is None:
+        return None
+    try:
+        recorder.stop()
+    finally:
+        writer.close()
+    return path
