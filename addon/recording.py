@@ -48,7 +48,9 @@ def start(scene, session_, path: str | None = None) -> str:
     units = getattr(tracker, "units", "cm") if tracker is not None else "cm"
     options = dict(device=rig.glove.name, units=units, rate_hz=session_.hand.rate_hz,
                    hand_model=rig.model.to_dict())
-    if session_.pair is not None:             # one two-hand log, each sample as its hand's
+    if session_.pair is None:                 # a one-hand log names its hand
+        options["hand"] = rig.model.handedness
+    else:                                     # one two-hand log, each sample as its hand's
         size = scene.handsculpt.hand_size
         options.pop("hand_model")
         options.update(hands=session_.hands, hand_headers={

@@ -256,7 +256,9 @@ def open_source(config: SourceConfig) -> LiveHand:
     elif config.kind == "OSC":
         from handsculpt.devices.osc import OscHand
 
-        hand = LiveHand(config.kind, Rig(OscHand(config.osc_host, int(config.osc_port))), None)
+        # Messages that name no hand (senders older than two hands) are the scene's hand.
+        osc = OscHand(config.osc_host, int(config.osc_port), hand=config.handedness)
+        hand = LiveHand(config.kind, Rig(osc, model=model), None)
     elif config.kind == "CAMERA":
         from handsculpt.devices.osc import OscHand
 
@@ -268,7 +270,8 @@ def open_source(config: SourceConfig) -> LiveHand:
         if config.camera.video and not os.path.isfile(config.camera.video):
             raise ValueError(f"Camera: no video file {config.camera.video}")
         # Port 0: a free loopback port, passed to the tracker with --osc.
-        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera"), config.camera, model)
+        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera", hand=config.handedness),
+                          config.camera, model)
     else:
         raise ValueError(f"source: {config.kind!r} is not a live device")
     return hand.start()

@@ -47,9 +47,10 @@ def sign(hand: str) -> float:
 
 
 def pair_grids(fraction: float) -> dict[str, np.ndarray]:
-    """The simulated pair's grids at `fraction` of its sequence (what the Blend slider picks)."""
-    return {h: np.asarray(g, dtype=np.float64)
-            for h, g in PAIR.grids_at(fraction * PAIR.duration).items()}
+    """The simulated pair's grids at `fraction` of its sequence (what the Blend slider picks: a
+    float32 property, and a raw byte can round the other way for a t a float32 step away)."""
+    t = float(np.float32(fraction)) * PAIR.duration
+    return {h: np.asarray(g, dtype=np.float64) for h, g in PAIR.grids_at(t).items()}
 
 
 def sphere_between(grids, radius_mm: float = 45.0):
