@@ -537,3 +537,132 @@ def test_recording_both_hands_from_osc_makes_a_two_hand_log(addon, scene, tmp_pa
     for hand in HANDS:
         assert logs[hand].header["hand_model"]["handedness"] == hand
         assert len(logs[hand].times) >= 3
+
+
+# --- the camera: a stand-in tracker sending both hands ------------------------------------------
+
+CAMERA_STANDIN = """
+import argparse, sys, time
+import numpy as np
+from handsculpt.devices.osc import OscSender
+
+parser = argparse.ArgumentParser()
+parser.add_argument("--device", type=int)
+parser.add_argument("--video")
+parser.add_argument("--osc")
+parser.add_argument("--mirror", action="store_true")
+parser.add_argument("--no-mirror", action="store_true")
+parser.add_argument("--hands")
+parser.add_argument("--exit-with-stdin", action="store_true")
+args = parser.parse_args()
+with open(args.video + ".argv", "w") as fh:
+    fh.write(" ".join(sys.argv[1:]))
+grids = np.load(args.video)
+host, port = args.osc.rsplit(":", 1)
+sender = OscSender(host, int(port))
+while True:
+    for k, hand in enumerate(("left", "right")):
+        sender.send_grid(grids[k], hand=hand)
+    sender.send_camera_status(25.0, 1.0, 10.0, True)
+    time.sleep(0.02)
+"""
+
+
+def test_the_camera_sends_both_hands(addon, scene, tmp_path, monkeypatch):
+    script = tmp_path / "standin.py"
+    script.write_text(CAMERA_STANDIN)
+    camera = sys.modules[addon.name + ".camera"]
+    monkeypatch.setattr(camera, "TRACKER_PREFIX", [sys.executable, str(script)])
+    grids0 = pair_grids(0.0)
+    clip = tmp_path / "two.npy"
+    np.save(clip, np.stack([grids0["left"], grids0["right"]]))
+    settings = both_hands(scene, 'CAMERA')
+    settings.camera_input, settings.camera_video = 'VIDEO', str(clip)
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    live = addon.live
+    try:
+        pair = live.session().pair
+        assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=10.0)
+        argv = (tmp_path / "two.npy.argv").read_text().split()
+        assert argv[argv.index("--hands") + 1] == "both" and "--hand" not in argv
+        for hand in HANDS:
+            np.testing.assert_allclose(pair.grids(drain=False)[hand], grids0[hand], atol=1e-3)
+        obj = sphere_between(grids0)
+        bind_selected()
+        assert bound_hands(obj) == HANDS
+        assert tick_until(addon, lambda: "camera" in settings.status_message)
+    finally:
+        live.disconnect()
+    assert camera._running == set()
+
+
+# --- the panel, drawn into a recording layout ---------------------------------------------------
+
+class Layout:
+    """Stands in for Blender's UILayout (which needs a window): records what is drawn, and
+    checks each property against the data's RNA and each operator against bpy.types."""
+
+    def __init__(self, log: list):
+        self.log = log
+
+    def __getattr__(self, name):               # use_property_split, active, alert, scale_y...
+        return None
+
+    def _child(self, *args, **kwargs):
+        return Layout(self.log)
+
+    row = column = box = split = _child
+
+    def separator(self, *args, **kwargs):
+        pass
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties.keys(), (data, name)
+        self.log.append(("prop", type(data).__name__, name))
+
+    def operator(self, idname, **kwargs):
+        group, op = idname.split(".")
+        assert hasattr(bpy.types, f"{group.upper()}_OT_{op}"), idname
+        self.log.append(("operator", idname, kwargs.get("text")))
+        return type("Op", (), {})()           # the operator's properties, set by the panel
+
+
+def draw_panels(context) -> list:
+    log: list = []
+    for name in ("VIEW3D_PT_handsculpt", "VIEW3D_PT_handsculpt_source",
+                 "VIEW3D_PT_handsculpt_binding"):
+        panel = getattr(bpy.types, name)
+        panel.draw(type("Panel", (), {"layout": Layout(log)})(), context)
+    return log
+
+
+@pytest.mark.parametrize("source", ['SIMULATED', 'GLOVE', 'OSC', 'CAMERA', 'LOG'])
+def test_the_panel_draws_a_box_per_hand(addon, scene, source):
+    settings = scene.handsculpt
+    settings.source = source
+    if source == 'GLOVE':
+        settings.tracker = 'FASTRAK'
+    log = draw_panels(bpy.context)
+    assert ("label", "Left hand") not in log and ("prop", "HandSculptHand", "enabled") in log
+    settings.left.enabled = True
+    if source == 'SIMULATED':
+        obj = sphere_between(pair_grids(0.0))
+        bind_selected()
+    log = draw_panels(bpy.context)
+    labels = [entry[1] for entry in log if entry[0] == "label"]
+    assert "Left hand" in labels and "Right hand" in labels
+    clutches = [entry for entry in log if entry[0] == "operator" and entry[2] in ("Engage",
+                                                                                  "Release")]
+    assert len(clutches) == 2
+    assert ("prop", "HandSculptHand", "center_distance_mm") in log
+    if source == 'SIMULATED':
+        assert f"{obj.name}: bound to left, right" in labels
+        assert any(label.startswith("Centre: HandSculpt") for label in labels)
+    if source == 'GLOVE':
+        assert ("prop", "HandSculptHand", "glove_port") in log
+        assert ("prop", "HandSculptHand", "tracker_station") in log
+    if source == 'LOG':
+        assert ("prop", "HandSculptHand", "log_path") in log
