@@ -246,6 +246,31 @@ def test_clutch_per_hand_with_the_simulated_pair(addon, scene):
     np.testing.assert_allclose(evaluated_positions(obj), pushed, atol=5 * ATOL)
 
 
+def test_undo_of_a_hand_release_and_a_release_kept_through_save_and_reload(addon, scene,
+                                                                          tmp_path):
+    settings = both_hands(scene)
+    obj = sphere_between(pair_grids(0.0))
+    name = obj.name
+    bind_selected()
+    settings.blend = 0.3
+    pushed = evaluated_positions(obj)
+    undo_step(lambda: bpy.ops.handsculpt.release(hand="right"), "Release right")
+    bpy.ops.ed.undo()
+    settings = bpy.context.scene.handsculpt
+    assert settings.engaged and settings.left.engaged       # undone: the right follows again
+    bpy.ops.ed.redo()
+    settings = bpy.context.scene.handsculpt
+    assert not settings.engaged and settings.left.engaged
+    path = str(tmp_path / "released.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    settings = bpy.context.scene.handsculpt
+    obj = bpy.data.objects[name]
+    settings.blend = 0.0                      # the right hand goes back; released, it holds
+    np.testing.assert_allclose(evaluated_positions(obj), pushed, atol=ATOL)
+
+
 def test_bake_undo_save_and_reload_with_two_hands(addon, scene, tmp_path):
     settings = both_hands(scene)
     grids0 = pair_grids(0.0)
