@@ -13,8 +13,9 @@ from pathlib import Path
 
 from test_addon import (ATOL, BORDER_MM, MM, Oracle, add_sphere, bind_selected,  # noqa: I001
                         dev_addon, evaluated_positions, key_positions, moved, palm_center_mm,
-                        palm_frame_mm, rest_positions, tick_until, undo_step,
+                        palm_frame_mm, rest_positions, scene, tick_until, undo_step,
                         world)
+from test_two_hand_sources import stack, studio  # the emulated gloves and tracker
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
@@ -27,19 +28,15 @@ from handsculpt.two_hands import HANDS, TwoHandBinding  # noqa: E402
 
 D_C_MM = 250.0
 PAIR = SimulatedPair.default()
+# Fixtures of other modules, requested by name: test_addon's empty scene (with this module's
+# `addon`), test_two_hand_sources' emulated gloves and FASTRAK.
+IMPORTED_FIXTURES = (scene, stack, studio)
 
 
 @pytest.fixture(scope="module")
 def addon():
     with dev_addon("two-hands", "HandSculpt two hands") as added:
         yield added
-
-
-@pytest.fixture
-def scene(addon):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    yield bpy.context.scene
-    addon.live.stop_all()
 
 
 def sign(hand: str) -> float:
@@ -58,6 +55,14 @@ def sphere_between(grids, radius_mm: float = 45.0):
     centres = [palm_frame_mm(grids[h], sign(h))[0] for h in HANDS]
     return add_sphere(location=0.5 * (centres[0] + centres[1]) * MM, radius=radius_mm * MM,
                       scale=1.0)
+
+
+def bind_between(grids):
+    """A sphere between the palms, bound (Bind) to the enabled hands: (object, rest)."""
+    obj = sphere_between(grids)
+    rest = rest_positions(obj)
+    bind_selected()
+    return obj, rest
 
 
 class TwoOracle:
@@ -122,9 +127,7 @@ def test_bind_to_both_hands_and_sculpt_with_the_simulated_pair(addon, scene):
     settings = both_hands(scene)
     settings.blend = 0.0
     grids0 = pair_grids(0.0)
-    obj = sphere_between(grids0)
-    rest = rest_positions(obj)
-    bind_selected()
+    obj, rest = bind_between(grids0)
     assert bound_hands(obj) == HANDS
     assert settings.engaged and settings.left.engaged
     anchor = settings.anchor
@@ -154,9 +157,7 @@ def test_bind_to_both_hands_and_sculpt_with_the_simulated_pair(addon, scene):
 def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addon, scene):
     settings = both_hands(scene)
     grids0 = pair_grids(0.0)
-    obj = sphere_between(grids0)
-    rest = rest_positions(obj)
-    bind_selected()
+    obj, rest = bind_between(grids0)
     assert bpy.ops.handsculpt.unbind(hand="left") == {'FINISHED'}
     assert bound_hands(obj) == ("right",)
     with pytest.raises(RuntimeError, match="hand: expected left or right"):
@@ -169,25 +170,29 @@ def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addo
 
 # --- OSC: both hands from one sender ------------------------------------------------------------
 
-def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
+def connect_osc(addon, scene):
+    """Both hands on, from an OSC listener on a free loopback port; a sender to it."""
     from handsculpt.devices.osc import OscSender
 
     settings = both_hands(scene, 'OSC')
     settings.osc_port = 0
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
-    live = addon.live
-    osc = live.session().hand.glove
+    osc = addon.live.session().hand.glove
     assert osc.wait_listening(2.0)
+    return settings, OscSender("127.0.0.1", osc.port)
+
+
+def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
+    settings, sender = connect_osc(addon, scene)
+    live = addon.live
     grids0 = pair_grids(0.0)
-    with OscSender("127.0.0.1", osc.port) as sender:
+    with sender:
         assert live.hand_status(scene, "left") == "connected · not seen"
         for hand in HANDS:
             sender.send_grid(grids0[hand], hand=hand)
         assert tick_until(addon, lambda: set(live.session().pair.grids(drain=False)) == set(HANDS))
         assert "last sample" in live.hand_status(scene, "left")
-        obj = sphere_between(grids0)
-        rest = rest_positions(obj)
-        bind_selected()
+        obj, rest = bind_between(grids0)
         assert bound_hands(obj) == HANDS
         oracle = TwoOracle(obj, settings.anchor, grids0, rest)
         live.tick()                           # both hands still: deformed at the bind pose
@@ -362,9 +367,7 @@ def calibrated_angles(blend: float) -> np.ndarray:
 def test_the_simulated_pair_live(addon, scene):
     settings = both_hands(scene)
     grids0 = pair_grids(0.0)
-    obj = sphere_between(grids0)
-    rest = rest_positions(obj)
-    bind_selected()
+    obj, rest = bind_between(grids0)
     oracle = TwoOracle(obj, settings.anchor, grids0, rest)
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
@@ -384,48 +387,35 @@ def test_the_simulated_pair_live(addon, scene):
     assert live.session() is None
 
 
-def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, tmp_path):
+def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, studio):
     """Two emulated CyberGloves and one emulated FASTRAK with a receiver on each wrist, through
-    real ptys: each hand's grid is its glove's angles on its hand model, placed at its station."""
-    import contextlib
-
-    from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
-    from handsculpt.devices.emulate.fastrak import FastrakEmulator
+    real ptys (test_two_hand_sources' studio): each hand's grid is its glove's angles on its hand
+    model, placed at its station."""
     from handsculpt.hand import Calibration
 
-    raws = {h: np.random.default_rng(i).integers(40, 220, size=22).astype(np.uint8)
-            for i, h in enumerate(HANDS)}
-    poses = {1: ((-8.0, 5.0, 30.0), (30.0, 10.0, -5.0)), 2: ((9.0, -4.0, 28.0), (-40.0, 5.0, 15.0))}
-    with contextlib.ExitStack() as stack:
-        gloves = {}
-        for hand in HANDS:
-            emulator = CyberGloveEmulator(22, right_handed=hand == "right",
-                                          link=str(tmp_path / f"glove-{hand}"))
-            emulator.set_raw(raws[hand])
-            gloves[hand] = stack.enter_context(emulator)
-        tracker = stack.enter_context(FastrakEmulator(stations=2, poses=poses, rate_hz=120))
-        settings = both_hands(scene, 'GLOVE')
-        settings.tracker, settings.tracker_port_text = 'FASTRAK', tracker.path
-        settings.glove_port_text, settings.tracker_station = gloves["right"].path, 2
-        settings.left.glove_port_text, settings.left.tracker_station = gloves["left"].path, 1
-        assert bpy.ops.handsculpt.connect() == {'FINISHED'}
-        live = addon.live
-        try:
-            pair = live.session().pair
-            assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=5.0)
-            assert tick_until(addon, lambda: all(f.tracker is not None
-                                                 for f in pair.pair.latest().values()))
-            frames = pair.pair.latest()
-            for hand, station in (("left", 1), ("right", 2)):
-                frame = frames[hand]
-                assert frame.tracker.station == station
-                expected = HandModel(handedness=hand).grid(
-                    Calibration.default(22).angles(raws[hand]), frame.tracker.position,
-                    frame.tracker.orientation, units="cm")
-                np.testing.assert_allclose(frame.grid, expected, atol=1e-9)
-                assert "last sample" in live.hand_status(scene, hand)
-        finally:
-            live.disconnect()
+    settings = both_hands(scene, 'GLOVE')
+    settings.tracker, settings.tracker_port_text = 'FASTRAK', studio["tracker"].path
+    settings.glove_port_text, settings.tracker_station = studio["gloves"]["right"].path, 2
+    settings.left.glove_port_text = studio["gloves"]["left"].path
+    settings.left.tracker_station = 1
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    live = addon.live
+    try:
+        pair = live.session().pair
+        assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=5.0)
+        assert tick_until(addon, lambda: all(f.tracker is not None
+                                             for f in pair.pair.latest().values()))
+        frames = pair.pair.latest()
+        for hand, station in (("left", 1), ("right", 2)):
+            frame = frames[hand]
+            assert frame.tracker.station == station
+            expected = HandModel(handedness=hand).grid(
+                Calibration.default(22).angles(studio["raws"][hand]), frame.tracker.position,
+                frame.tracker.orientation, units="cm")
+            np.testing.assert_allclose(frame.grid, expected, atol=1e-9)
+            assert "last sample" in live.hand_status(scene, hand)
+    finally:
+        live.disconnect()
 
 
 def test_the_panel_names_real_hand_settings(addon, scene):
@@ -477,9 +467,7 @@ def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
     settings = both_hands(scene, 'LOG')
     settings.log_path, settings.left.log_path = str(right), str(left)
     grids0 = log_grids(replay, replay.start)
-    obj = sphere_between(grids0)
-    rest = rest_positions(obj)
-    bind_selected()
+    obj, rest = bind_between(grids0)
     assert bound_hands(obj) == HANDS
     oracle = TwoOracle(obj, settings.anchor, grids0, rest)
     for frame in (40, 70):                    # on the way in, and pushed in
@@ -504,9 +492,7 @@ def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
     assert settings.source == 'LOG' and settings.left.enabled
     assert scene.frame_end == 1 + round(replay.duration * 50)
     grids0 = log_grids(replay, replay.start)
-    obj = sphere_between(grids0)
-    rest = rest_positions(obj)
-    bind_selected()
+    obj, rest = bind_between(grids0)
     oracle = TwoOracle(obj, settings.anchor, grids0, rest)
     scene.frame_set(61)
     np.testing.assert_allclose(evaluated_positions(obj),
@@ -536,18 +522,13 @@ def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
 
 
 def test_recording_both_hands_from_osc_makes_a_two_hand_log(addon, scene, tmp_path):
-    from handsculpt.devices.osc import OscSender
     from handsculpt.logs import read_hands
 
-    settings = both_hands(scene, 'OSC')
-    settings.osc_port = 0
-    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    settings, sender = connect_osc(addon, scene)
     live = addon.live
-    osc = live.session().hand.glove
-    assert osc.wait_listening(2.0)
     grids0 = pair_grids(0.0)
     path = tmp_path / "both.hslog"
-    with OscSender("127.0.0.1", osc.port) as sender:
+    with sender:
         for hand in HANDS:
             sender.send_grid(grids0[hand], hand=hand)
         assert tick_until(addon, lambda: len(live.session().pair.grids(drain=False)) == 2)
@@ -572,14 +553,9 @@ import numpy as np
 from handsculpt.devices.osc import OscSender
 
 parser = argparse.ArgumentParser()
-parser.add_argument("--device", type=int)
-parser.add_argument("--video")
-parser.add_argument("--osc")
-parser.add_argument("--mirror", action="store_true")
-parser.add_argument("--no-mirror", action="store_true")
-parser.add_argument("--hands")
-parser.add_argument("--exit-with-stdin", action="store_true")
-args = parser.parse_args()
+for option in ("--video", "--osc", "--hands"):
+    parser.add_argument(option)
+args, _ = parser.parse_known_args()         # the rest: as the real tracker's (not needed here)
 with open(args.video + ".argv", "w") as fh:
     fh.write(" ".join(sys.argv[1:]))
 grids = np.load(args.video)
