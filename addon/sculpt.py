@@ -307,6 +307,7 @@ def apply_grids(scene, grids: dict) -> int:
     applied = _applied.setdefault(scene.name, {})
     applied.update(moving)
     one = not two_hands(settings)
+    own = library_hand(scene, scene_hand(settings)) if one else None
     held = held_grids(scene)
     mapped = 0
     for obj in objects:
@@ -318,6 +319,8 @@ def apply_grids(scene, grids: dict) -> int:
         try:
             bound = object_hands(obj)
             if one and len(bound) <= 1:       # exactly as before two hands
+                if bound and bound[0] != own:
+                    continue                  # bound to the hand that is off: it holds
                 hsb.deform_object(obj, anchor, moving[scene_hand(settings)])
             else:                             # (one hand on: the other one holds)
                 if not any(h in moving for h in bound):

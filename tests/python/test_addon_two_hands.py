@@ -166,6 +166,11 @@ def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addo
     settings.blend = 0.3
     np.testing.assert_allclose(evaluated_positions(obj),
                                oracle.positions(pair_grids(0.3)["right"]), atol=ATOL)
+    # Bound to the right hand only, with the right hand off: it holds while the left moves.
+    settings.handedness, settings.right.enabled = 'left', False
+    shown = evaluated_positions(obj)
+    settings.blend = 0.5
+    np.testing.assert_array_equal(evaluated_positions(obj), shown)
 
 
 # --- OSC: both hands from one sender ------------------------------------------------------------
