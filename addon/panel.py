@@ -229,6 +229,8 @@ class VIEW3D_PT_handsculpt_binding(_SubPanel, bpy.types.Panel):
         earlier = settings.method == 'earlier'
         if earlier:
             col.prop(settings, "alpha", slider=True)
+        if two_hands(settings):
+            col.prop(settings, "blend_rule")
         sub = col.column()
         sub.active = not earlier            # the earlier method has no projection centre
         sub.prop(settings, "mode")

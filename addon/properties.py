@@ -1,10 +1,14 @@
 """The add-on's settings: one PropertyGroup on every scene (`scene.handsculpt`) and the add-on's
 preferences (default ports, units).
 
-Settings that shape the hand surface (border, ramp, refine, parameterisation) and the method
-(the paper's ray projection or its earlier method, with alpha) take effect at the next Bind or
-Engage; the projection centre (d_c, mode), strength and the mapping view act at once
-on every object bound to the scene's anchor.
+Settings that shape the hand surface (border, ramp, refine, parameterisation), the method
+(the paper's ray projection or its earlier method, with alpha) and the two hands' blend rule take
+effect at the next Bind or Engage; the projection centre (d_c, mode), strength and the mapping
+view act at once on every object bound to the scene's anchor.
+
+Two hands: the scene-level settings are the scene's hand's (its Hand setting), as they were before
+two hands; the other hand's own (enabled, d_c, mode, clutch, glove port, tracker station, log) are
+in `left` / `right` (HandSculptHand). hand_settings.py says which is which.
 """
 
 from __future__ import annotations
@@ -83,6 +87,14 @@ METHODS = (
     ("earlier", "Earlier method (\u00a72)", "The authors' earlier method (paper \u00a72): a "
      "Bezier hand surface, parallel projection onto the base plane of the flat hand, the normal "
      "blended with alpha; no projection centre, no border fade"),
+)
+
+BLEND_RULES = (
+    ("distance", "Distance", "Each vertex follows the hands by their border weight over the "
+     "squared distance along each ray: near a palm it follows that palm, between two palms it "
+     "is squeezed; a vertex one hand maps follows that hand alone"),
+    ("border", "Border", "The hands' offsets averaged by their border weights where both map"),
+    ("sum", "Sum", "The hands' offsets added (an object carried by both moves twice as far)"),
 )
 
 HANDEDNESS = (
@@ -310,6 +322,9 @@ class HandSculptSettings(bpy.types.PropertyGroup):
     # Binding
     method: EnumProperty(name="Method", description="How meshes are bound to the hand (at the "
                          "next Bind or Engage)", items=METHODS, default="ray")
+    blend_rule: EnumProperty(name="Two Hands", description="How two hands' deformations blend "
+                             "on a mesh bound to both (at the next Bind or Engage)",
+                             items=BLEND_RULES, default="distance")
     alpha: FloatProperty(name="Alpha", description="Earlier method: blend of the current surface "
                          "normal (0) and the base plane's normal N0 (1)", min=0.0, max=1.0,
                          default=0.5)

@@ -171,6 +171,7 @@ def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
     signs = {hand: palm_sign(scene, hand) for hand in grids}
     for hand, grid in grids.items():
         hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=lib[hand])
+    rule = settings.blend_rule if two_hands(settings) else None   # None: the stored one
     mapped = 0
     for obj in objects:
         _counts.pop(obj.name, None)
@@ -183,7 +184,7 @@ def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
             if commit and lib[hand] not in bound:
                 continue                      # engage rebinds the hands it is bound to
             binding = hsb.bind_object(obj, anchor, grid, configs[hand], palm_sign=signs[hand],
-                                      hand=lib[hand], from_shown_shape=commit)
+                                      hand=lib[hand], from_shown_shape=commit, rule=rule)
             hit = binding.mapped if hit is None else (hit | binding.mapped)
         if hit is not None:
             mapped += int(np.count_nonzero(hit))

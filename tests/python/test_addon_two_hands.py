@@ -68,7 +68,7 @@ def bind_between(grids):
 class TwoOracle:
     """The core's answer for a mesh bound to both hands at `grids` (object local space)."""
 
-    def __init__(self, obj, anchor, grids, rest=None, hands=HANDS, d_c=None):
+    def __init__(self, obj, anchor, grids, rest=None, hands=HANDS, d_c=None, rule="distance"):
         d_c = d_c or {}
         self.matrix = np.linalg.inv(world(obj)) @ world(anchor)
         self.rest = rest_positions(obj) if rest is None else rest
@@ -80,7 +80,7 @@ class TwoOracle:
             self.projections[hand] = hs.CentralProjection(self.local(centre))
             bindings[hand] = hs.bind(self.rest, self.surfaces[hand], self.projections[hand],
                                      refine=True, ramp="linear")
-        self.binding = TwoHandBinding(bindings)
+        self.binding = TwoHandBinding(bindings, rule=rule)
         self.bindings = bindings
 
     def local(self, points_mm):
@@ -152,6 +152,28 @@ def test_bind_to_both_hands_and_sculpt_with_the_simulated_pair(addon, scene):
     np.testing.assert_allclose(evaluated_positions(obj), expected, atol=ATOL)
     np.testing.assert_array_equal(rest_positions(obj), rest)
     assert live.hand_status(scene, "left") == "not connected"
+
+
+@pytest.mark.parametrize("rule", ["border", "sum"])
+def test_the_blend_rule_and_its_d_c_per_hand(addon, scene, rule):
+    settings = both_hands(scene)
+    settings.blend_rule = rule
+    settings.left.center_distance_mm = 320.0  # the left hand's own projection centre
+    grids0 = pair_grids(0.0)
+    obj, rest = bind_between(grids0)
+    assert sys.modules["handsculpt.blender"].binding_info(obj)["rule"] == rule
+    oracle = TwoOracle(obj, settings.anchor, grids0, rest, d_c={"left": 320.0}, rule=rule)
+    settings.blend = 0.3
+    np.testing.assert_allclose(evaluated_positions(obj), oracle.positions(pair_grids(0.3)),
+                               atol=ATOL)
+
+
+def test_the_earlier_method_is_one_hand_only(addon, scene):
+    settings = both_hands(scene)
+    settings.method = 'earlier'
+    sphere_between(pair_grids(0.0))
+    with pytest.raises(RuntimeError, match="earlier"):
+        bind_selected()
 
 
 def test_a_sphere_bound_to_one_hand_in_two_hand_mode_follows_that_hand_only(addon, scene):
@@ -664,6 +686,7 @@ def test_the_panel_draws_a_box_per_hand(addon, scene, source):
                                                                                   "Release")]
     assert len(clutches) == 2
     assert ("prop", "HandSculptHand", "center_distance_mm") in log
+    assert ("prop", "HandSculptSettings", "blend_rule") in log
     if source == 'SIMULATED':
         assert f"{obj.name}: bound to left, right" in labels
         assert any(label.startswith("Centre: HandSculpt") for label in labels)
