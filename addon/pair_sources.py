@@ -57,7 +57,6 @@ class HandsSource:
         # statistics and errors are the connection's.
         self.live = live
         self._seen: dict[str, float] = {}
-        self._last: dict[str, bytes] = {}
 
     def start(self) -> "HandsSource":
         if self.live is not None:
@@ -68,8 +67,8 @@ class HandsSource:
         if self.live is not None:
             self.live.stop()
 
-    def _read(self, drain: bool) -> dict[str, tuple[np.ndarray, float | None]]:
-        """{hand: (grid, sample time or None)} for the hands seen so far."""
+    def _read(self, drain: bool) -> dict[str, tuple[np.ndarray, float]]:
+        """{hand: (grid, its sample's time.monotonic() time)} for the hands seen so far."""
         raise NotImplementedError
 
     def grids(self, drain: bool = True) -> dict[str, np.ndarray]:
@@ -77,16 +76,14 @@ class HandsSource:
 
         drain: discard the buffered samples in between (a recorder drains them itself)."""
         now = time.monotonic()
+        read = self._read(drain)
         out = {}
-        for hand, (grid, when) in self._read(drain).items():
-            if hand not in self.hands:
-                continue
-            key = grid.tobytes()
-            if when is not None or self._last.get(hand) != key:
-                self._seen[hand] = now if when is None else min(float(when), now)
-            self._last[hand] = key
-            out[hand] = grid
-        return {h: out[h] for h in self.hands if h in out}
+        for hand in self.hands:
+            if hand in read:
+                grid, when = read[hand]
+                self._seen[hand] = min(float(when), now)
+                out[hand] = grid
+        return out
 
     def seen(self, hand: str) -> float | None:
         """When `hand` last sent a new sample (time.monotonic()), or None if never."""
@@ -106,11 +103,11 @@ class SimulatedHands(HandsSource):
 
     kind = "SIMULATED"
 
-    def __init__(self, hands: tuple[str, ...], sequence_time: float | None = None, pair=None):
+    def __init__(self, hands: tuple[str, ...], sequence_time: float | None = None):
         from handsculpt.devices.simulated_pair import SimulatedPair
 
         super().__init__(hands, sources.SIMULATED_RATE_HZ)
-        self.pair = pair or SimulatedPair.default()
+        self.pair = SimulatedPair.default()
         self.sequence_time = sequence_time
         self._start = time.monotonic()
 
