@@ -460,26 +460,6 @@ def test_the_panel_names_real_hand_settings(addon, scene):
 
 # --- logs on the timeline -----------------------------------------------------------------------
 
-def write_pair_logs(folder, fps: float = 50.0) -> list:
-    """The simulated pair's sequence as a left and a right glove log (raw bytes, wrist poses in
-    mm, each hand's calibration and model), HANDS order."""
-    from handsculpt.logs import LogWriter
-
-    times = np.arange(round(PAIR.duration * fps) + 1) / fps
-    paths = []
-    for hand in HANDS:
-        path = folder / f"pair-{hand}.hslog"
-        raw = PAIR.raw_at(hand, times)
-        position, orientation = PAIR.poses_at(hand, times)
-        with LogWriter(path, kind="glove", sensors=22, units="mm", rate_hz=fps,
-                       calibration=PAIR.calibrations[hand].to_dict(),
-                       hand_model=PAIR.models[hand].to_dict(), hand=hand) as writer:
-            for k, t in enumerate(times):
-                writer.write(float(t), raw[k], position[k], orientation[k])
-        paths.append(path)
-    return paths
-
-
 def log_grids(replay, t: float) -> dict[str, np.ndarray]:
     return {h: g[0] for h, g in replay.grids_at(np.array([t])).items()}
 
@@ -487,7 +467,7 @@ def log_grids(replay, t: float) -> dict[str, np.ndarray]:
 def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
     from handsculpt.logs import HandsReplay
 
-    left, right = write_pair_logs(tmp_path)
+    left, right = PAIR.write_log(tmp_path / "pair.hslog", fps=50.0)
     replay = HandsReplay([left, right])
     scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
     scene.frame_set(1)
@@ -507,7 +487,7 @@ def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
 def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
     from handsculpt.logs import HandsReplay, read_log, write_hands
 
-    left, right = write_pair_logs(tmp_path)
+    left, right = PAIR.write_log(tmp_path / "pair.hslog", fps=50.0)
     both = tmp_path / "both.hslog"
     write_hands({"left": read_log(left), "right": read_log(right)}, both)
     replay = HandsReplay(both)
