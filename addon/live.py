@@ -182,6 +182,7 @@ def settings_changed(scene, what: str) -> None:
             if connected(scene) and _session.hands != (enabled_hands(settings)
                                                        if two_hands(settings) else ()):
                 disconnect()                  # connected for other hands: connect again
+            sculpt.show_previews(scene)
             sculpt.invalidate()
             return
         if what in ("pose", "source"):
@@ -224,10 +225,7 @@ def settings_changed(scene, what: str) -> None:
             for obj in objects:
                 hsb.write_mapping_view(obj, settings.mapping_view)
         elif what == "preview":
-            for hand in enabled_hands(settings):
-                preview = hsb.find_preview(anchor, hand=sculpt.library_hand(scene, hand))
-                if preview is not None:
-                    preview.hide_viewport = not settings.preview
+            sculpt.show_previews(scene)
             sculpt.invalidate()
     except Exception as exc:  # an update callback must never raise into the UI
         status.report(scene, f"{what}: {exc}", exc)

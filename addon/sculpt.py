@@ -286,6 +286,20 @@ def center_key(anchor, hands) -> tuple:
     return tuple(out)
 
 
+def show_previews(scene) -> None:
+    """Shows the enabled hands' previews (if the Preview setting is on) and hides the others."""
+    settings = scene.handsculpt
+    anchor = settings.anchor
+    if anchor is None:
+        return
+    shown = {library_hand(scene, h) for h in enabled_hands(settings)} if settings.preview \
+        else set()
+    for hand in HANDS:
+        preview = hsb.find_preview(anchor, hand=hand)
+        if preview is not None:
+            preview.hide_viewport = hand not in shown
+
+
 def apply_grids(scene, grids: dict) -> int:
     """Shows each hand's grid (its preview) and deforms every object bound to the scene's anchor
     by the engaged hands. Returns the vertices mapped over the objects deformed."""

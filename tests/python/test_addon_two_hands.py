@@ -409,9 +409,17 @@ def test_the_simulated_pair_live(addon, scene):
         preview = sys.modules["handsculpt.blender"].find_preview(settings.anchor, hand=hand)
         assert preview is not None and len(preview.data.vertices) > 0
     assert not bpy.ops.handsculpt.record.poll()       # no one-hand glove underneath
-    # Turning the second hand off disconnects (the source was opened for both).
+    # Turning the second hand off disconnects (the source was opened for both) and hides its
+    # preview; the Preview setting hides and shows the enabled hands'.
     settings.left.enabled = False
     assert live.session() is None
+    previews = {h: sys.modules["handsculpt.blender"].find_preview(settings.anchor, hand=h)
+                for h in HANDS}
+    assert previews["left"].hide_viewport and not previews["right"].hide_viewport
+    settings.preview = False
+    assert previews["right"].hide_viewport
+    settings.left.enabled, settings.preview = True, True
+    assert not previews["left"].hide_viewport and not previews["right"].hide_viewport
 
 
 def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, studio):
