@@ -105,9 +105,14 @@ def current_grids(scene, frame: float | None = None, depsgraph=None) -> dict:
 def hand_status(scene, hand: str) -> str:
     """The panel's line for one hand: connected and how old its last sample is, or not seen."""
     session_ = _scene_session(scene)
+    settings = scene.handsculpt
     if session_ is None:
-        return "following the timeline" if scene.handsculpt.source in ("LOG", "ARMATURE") \
-            else "not connected"
+        if settings.source == "LOG" and two_hands(settings):
+            replay = load_hands_replay(settings, required=False)
+            if replay is None:
+                return "no log loaded"
+            return "on the timeline" if hand in replay.hands else "not in the log"
+        return "on the timeline" if settings.source in ("LOG", "ARMATURE") else "not connected"
     if session_.pair is None:
         return "connected"
     seen = session_.pair.seen(hand)

@@ -480,7 +480,10 @@ def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
     scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
     scene.frame_set(1)
     settings = both_hands(scene, 'LOG')
-    settings.log_path, settings.left.log_path = str(right), str(left)
+    settings.log_path = str(right)
+    assert addon.live.hand_status(scene, "left") == "not in the log"
+    settings.left.log_path = str(left)
+    assert addon.live.hand_status(scene, "left") == "on the timeline"
     grids0 = log_grids(replay, replay.start)
     obj, rest = bind_between(grids0)
     assert bound_hands(obj) == HANDS
