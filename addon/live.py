@@ -188,6 +188,7 @@ def settings_changed(scene, what: str) -> None:
                                                        if two_hands(settings) else ()):
                 disconnect()                  # connected for other hands: connect again
             sculpt.show_previews(scene)
+            sculpt.recheck()
             sculpt.invalidate()
             return
         if what in ("pose", "source"):

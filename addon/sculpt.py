@@ -20,7 +20,7 @@ from handsculpt import blender as hsb
 from . import status
 from .grids import current_grids, ensure_anchor, palm_sign
 from .hand_settings import (HANDS, bind_settings, enabled_hands, engaged_hands, hand_props,
-                            scene_hand, two_hands)
+                            other_hand, scene_hand, two_hands)
 
 # Scene ID property: {hand: 75 floats}, the grid each released hand holds (hand mm).
 HELD_KEY = "handsculpt_held"
@@ -315,7 +315,8 @@ def apply_grids(scene, grids: dict) -> int:
                                triangles=settings.preview_triangles,
                                hand=library_hand(scene, hand))
     objects = bound_objects(scene, anchor)
-    _forget_missing(objects)
+    if _forget_missing(objects):
+        _check_hand_ids(scene, objects)
     moving = {h: grids[h] for h in engaged_hands(settings) if h in grids}
     if not moving:
         return 0
@@ -350,19 +351,47 @@ def apply_grids(scene, grids: dict) -> int:
     return mapped
 
 
-def _forget_missing(objects) -> None:
+def _forget_missing(objects) -> bool:
     """Drops cached data of objects that left the scene since the last call (deleted, unbound,
-    renamed), so that nothing of theirs is kept."""
+    renamed), so that nothing of theirs is kept. Returns whether the set of objects changed."""
     global _last_bound
     names = frozenset(obj.name for obj in objects)
     if names == _last_bound:
-        return
+        return False
     _counts.clear()
     if _last_bound - names:
         hsb.clear_cache()
         for name in [n for n in problems if n not in names]:
             del problems[name]
     _last_bound = names
+    return True
+
+
+def recheck() -> None:
+    """Makes the next apply look at every bound object afresh (the hands in use changed)."""
+    global _last_bound
+    _last_bound = frozenset()
+
+
+def _check_hand_ids(scene, objects) -> None:
+    """Two hands on: an object whose binding for a hand was made with the other hand's palm side
+    (a one-hand left-hand scene saved before hands had names keeps its binding as the library's
+    right hand) would follow the wrong hand. It waits for a re-bind, with a message saying why."""
+    settings = scene.handsculpt
+    if not two_hands(settings):
+        return
+    for obj in objects:
+        try:
+            for hand in object_hands(obj):
+                stored = hsb.binding_info(obj, hand).get("palm_sign")
+                if stored is not None and np.sign(stored) != np.sign(palm_sign(scene, hand)):
+                    problems[obj.name] = (
+                        f"{obj.name}: bound to the {other_hand(hand)} hand before two hands "
+                        f"(stored as the {hand} hand's): re-bind it to sculpt with both hands")
+                    status.report(scene, problems[obj.name])
+                    break
+        except hsb.BindingMismatch as exc:    # the message names the object
+            problems[obj.name] = str(exc)
 
 
 def forget_data() -> None:

@@ -378,6 +378,24 @@ def test_an_old_one_hand_file_deforms_identically(addon, scene, hand):
     np.testing.assert_array_equal(evaluated_positions(obj), frozen)
 
 
+def test_an_old_left_hand_file_with_two_hands_waits_for_a_re_bind(addon, scene):
+    """The old left-hand file's binding is the library's untagged (right) one: with both hands on
+    it would follow the right hand, so it holds and the panel offers a re-bind, after which it
+    is bound to both."""
+    bpy.ops.wm.open_mainfile(filepath=str(DATA / "one-hand-left.blend"))
+    settings = bpy.context.scene.handsculpt
+    obj = bpy.data.objects["Sphere"]
+    live = addon.live
+    shown = evaluated_positions(obj)
+    settings.right.enabled = True
+    settings.blend = 0.625
+    assert obj.name in live.problems and "re-bind" in live.problems[obj.name]
+    assert "left hand before two hands" in live.problems[obj.name]
+    np.testing.assert_array_equal(evaluated_positions(obj), shown)
+    assert bpy.ops.handsculpt.bind(object_name=obj.name) == {'FINISHED'}
+    assert obj.name not in live.problems and bound_hands(obj) == HANDS
+
+
 def calibrated_angles(blend: float) -> np.ndarray:
     """The joint angles the simulated glove gives for the blended grasp (its raw bytes through
     the default calibration)."""
