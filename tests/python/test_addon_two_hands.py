@@ -259,6 +259,26 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
         np.testing.assert_allclose(evaluated_positions(obj), frozen, atol=5 * ATOL)
 
 
+def test_bind_with_a_hand_not_seen_yet_binds_the_hand_seen(addon, scene):
+    settings, sender = connect_osc(addon, scene)
+    live = addon.live
+    grids0 = pair_grids(0.0)
+    with sender:
+        obj = sphere_between(grids0)
+        with pytest.raises(RuntimeError, match="no hand data received yet"):
+            bind_selected()                   # no hand at all yet
+        sender.send_grid(grids0["right"], hand="right")
+        assert tick_until(addon, lambda: list(live.session().pair.grids(drain=False)) ==
+                          ["right"])
+        bind_selected()
+        assert bound_hands(obj) == ("right",) and settings.engaged
+        assert live.hand_status(scene, "left") == "connected · not seen"
+        sender.send_grid(grids0["left"], hand="left")
+        assert tick_until(addon, lambda: len(live.session().pair.grids(drain=False)) == 2)
+        bind_selected()                       # both seen now: bound to both
+        assert bound_hands(obj) == HANDS and settings.left.engaged
+
+
 # --- clutch, bake, undo, save -------------------------------------------------------------------
 
 def test_clutch_per_hand_with_the_simulated_pair(addon, scene):
