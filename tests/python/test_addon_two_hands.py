@@ -506,6 +506,19 @@ def test_the_panel_names_real_hand_settings(addon, scene):
 
 # --- logs on the timeline -----------------------------------------------------------------------
 
+def pair_logs(folder) -> list:
+    """The simulated pair's sequence as a left and a right one-hand log, HANDS order (its
+    two-hand log split with handsculpt.logs)."""
+    from handsculpt.logs import read_hands, write_hands
+
+    both = read_hands(PAIR.write_log(folder / "pair.hslog", fps=50.0))
+    paths = []
+    for hand in HANDS:
+        paths.append(folder / f"pair-{hand}.hslog")
+        write_hands({hand: both[hand]}, paths[-1])
+    return paths
+
+
 def log_grids(replay, t: float) -> dict[str, np.ndarray]:
     return {h: g[0] for h, g in replay.grids_at(np.array([t])).items()}
 
@@ -513,7 +526,7 @@ def log_grids(replay, t: float) -> dict[str, np.ndarray]:
 def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
     from handsculpt.logs import HandsReplay
 
-    left, right = PAIR.write_log(tmp_path / "pair.hslog", fps=50.0)
+    left, right = pair_logs(tmp_path)
     replay = HandsReplay([left, right])
     scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
     scene.frame_set(1)
@@ -534,11 +547,9 @@ def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
 
 
 def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
-    from handsculpt.logs import HandsReplay, read_log, write_hands
+    from handsculpt.logs import HandsReplay
 
-    left, right = PAIR.write_log(tmp_path / "pair.hslog", fps=50.0)
-    both = tmp_path / "both.hslog"
-    write_hands({"left": read_log(left), "right": read_log(right)}, both)
+    both = PAIR.write_log(tmp_path / "both.hslog", fps=50.0)
     replay = HandsReplay(both)
     assert replay.hands == HANDS
     scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1
