@@ -361,12 +361,12 @@ def test_bake_undo_save_and_reload_with_two_hands(addon, scene, tmp_path):
                                atol=ATOL)
 
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data" / "addon"
 
 
 @pytest.mark.parametrize("hand", ["right", "left"])
 def test_an_old_one_hand_file_deforms_identically(addon, scene, hand):
-    """A file saved by the add-on before two hands (make_one_hand_blend.py, commit a822253): a
+    """A file saved by the add-on before two hands (tests/data/addon, commit a822253): a
     sphere bound to the simulated glove on the Hand setting's hand, shown at blend 0.5. It opens
     with the second hand off and deforms as the one-hand core says, the centre and the clutch
     as they were."""

@@ -1,9 +1,11 @@
-"""Makes tests/python/data/one-hand-{right,left}.blend: a scene saved by the add-on as it was
-before two hands (commit a822253), for test_addon_two_hands' old-file test.
+"""Makes tests/data/addon/one-hand-{right,left}.blend: a scene saved by the add-on as it was
+before two hands (commit a822253), for test_addon_two_hands' old-file tests.
 
-Run from a checkout of that commit (its addon/ and python/ with the built core), e.g.
+Run with a checkout of that commit (its addon/, python/ with the built core, and its
+tests/python/test_addon.py for dev_addon), e.g.
     git archive a822253 addon python/handsculpt tests/python/test_addon.py | tar -x -C /tmp/old
     cp <the built _core*.so> /tmp/old/python/handsculpt/
+    cp tests/data/addon/make_one_hand_blend.py /tmp/old/tests/python/
     cd /tmp/old && PYTHONPATH=python python tests/python/make_one_hand_blend.py OUT_DIR
 Each file: the Simulated source, Hand right or left, a UV sphere bound at the flat hand
 (blend 0) and shown at blend 0.5, saved compressed.
