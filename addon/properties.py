@@ -143,6 +143,17 @@ def _port_items(self, context):
     return _ports_cache["items"]
 
 
+def _port_choice(name: str, description: str):
+    """A serial port chosen from the ports on this machine (or "Custom": the text field)."""
+    return EnumProperty(name=name, description=description, items=_port_items)
+
+
+def _baud(name: str, description: str):
+    """A serial speed, 300 baud to 4 Mbaud; 115200 by default."""
+    return IntProperty(name=name, description=description, min=300, max=4_000_000,
+                       default=115200)
+
+
 def resolve_port(choice: str, text: str) -> str:
     """The port to open: the listed one chosen, else the typed text."""
     if choice and choice != CUSTOM_PORT:
@@ -220,12 +231,10 @@ class HandSculptHand(bpy.types.PropertyGroup):
     engaged: BoolProperty(name="Engaged", description="Bound objects follow this hand (its "
                           "clutch); released, this hand holds still", default=False)
     # Its channel where the source has one per hand (two CyberGloves, one tracker).
-    glove_port: EnumProperty(name="Glove Port", description="This hand's glove serial port",
-                             items=_port_items)
+    glove_port: _port_choice("Glove Port", "This hand's glove serial port")
     glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
                                     "of this hand's glove", default="")
-    glove_baud: IntProperty(name="Baud Rate", description="This hand's glove serial speed",
-                            min=300, max=4_000_000, default=115200)
+    glove_baud: _baud("Baud Rate", "This hand's glove serial speed")
     tracker_station: IntProperty(name="Station", description="The tracker station (receiver) "
                                  "on this hand's wrist", min=1, max=4, default=2)
     log_path: StringProperty(name="Log", description="A one-hand log of this hand, replayed "
@@ -260,21 +269,17 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                      subtype='FILE_PATH', default="")
 
     # CyberGlove + tracker
-    glove_port: EnumProperty(name="Glove Port", description="The glove's serial port",
-                             items=_port_items)
+    glove_port: _port_choice("Glove Port", "The glove's serial port")
     glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
                                     f"({example_port(0)}, socket://host:port, rfc2217://host:port)",
                                     default="")
-    glove_baud: IntProperty(name="Baud Rate", description="The glove's serial speed",
-                            min=300, max=4_000_000, default=115200)
+    glove_baud: _baud("Baud Rate", "The glove's serial speed")
     tracker: EnumProperty(name="Tracker", description="The wrist tracker", items=TRACKERS,
                           default="NONE")
-    tracker_port: EnumProperty(name="Tracker Port", description="The tracker's serial port",
-                               items=_port_items)
+    tracker_port: _port_choice("Tracker Port", "The tracker's serial port")
     tracker_port_text: StringProperty(name="Tracker URL", description="Serial port or pyserial "
                                       "URL of the tracker", default="")
-    tracker_baud: IntProperty(name="Tracker Baud Rate", description="The tracker's serial speed",
-                              min=300, max=4_000_000, default=115200)
+    tracker_baud: _baud("Tracker Baud Rate", "The tracker's serial speed")
     tracker_station: IntProperty(name="Station", description="With two gloves: the tracker "
                                  "station (receiver) on the scene's hand's wrist", min=1, max=4,
                                  default=1)
@@ -386,8 +391,7 @@ class HandSculptPreferences(bpy.types.AddonPreferences):
     tracker_port: StringProperty(name="Tracker Port", description="Port or URL new scenes use "
                                  f"for the tracker, e.g. {example_port(1)}",
                                  default=default_port(1))
-    baud_rate: IntProperty(name="Baud Rate", description="Serial speed new scenes use",
-                           min=300, max=4_000_000, default=115200)
+    baud_rate: _baud("Baud Rate", "Serial speed new scenes use")
     osc_port: IntProperty(name="OSC Port", description="UDP port new scenes listen on", min=0,
                           max=65535, default=9400)
     units: EnumProperty(name="Units", description="How hand millimetres map to scene units when "
