@@ -4,9 +4,10 @@ The scene's hand is its Hand setting (`handedness`) and it is always on: its pro
 (d_c, mode), clutch, glove port and log are today's scene-level settings, so a one-hand scene and a
 file saved before two hands existed behave exactly as before. The other hand has its own group
 (`settings.left` or `settings.right`, a `HandSculptHand`) and is used once its `enabled` flag is
-set. `hand_props` returns whichever object holds a hand's settings; both carry the same property
-names (center_distance_mm, mode, engaged, glove_port, glove_port_text, glove_baud,
-tracker_station, log_path), so callers and the panel read and write them alike.
+set (both groups' flags are kept equal, so changing the Hand setting keeps two hands on).
+`hand_props` returns whichever object holds a hand's settings; both carry the same property names
+(center_distance_mm, mode, engaged, glove_port, glove_port_text, glove_baud, tracker_station,
+log_path), so callers and the panel read and write them alike.
 
 Hand ids are "left" and "right", listed in that order wherever both are (HANDS).
 """

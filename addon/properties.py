@@ -193,6 +193,16 @@ def _on_hands(self, context):
     live.settings_changed(context.scene, "hands")
 
 
+def _on_enabled(self, context):
+    """Both hands' flags say the same (two hands on or off), so switching the Hand setting with
+    two hands on keeps both on; then the live loop hears of it."""
+    settings = self.id_data.handsculpt
+    for group in (settings.left, settings.right):
+        if group.enabled != self.enabled:
+            group.enabled = self.enabled        # its own update finds them equal and stops
+    _on_hands(self, context)
+
+
 def _on_pose(self, context):
     from . import live
 
@@ -219,9 +229,9 @@ class HandSculptHand(bpy.types.PropertyGroup):
     other hand's, used once it is enabled (two hands). See hand_settings.hand_props.
     """
 
-    enabled: BoolProperty(name="Enabled", description="Use this hand as well as the scene's "
-                          "hand (two hands); the scene's hand is always on", default=False,
-                          update=_on_hands)
+    enabled: BoolProperty(name="Enabled", description="Use both hands: this one as well as "
+                          "the scene's hand, which is always on (the two groups' flags are kept "
+                          "equal)", default=False, update=_on_enabled)
     center_distance_mm: FloatProperty(name="d_c", description="Distance of this hand's "
                                       "projection centre from its palm along the palm normal, in "
                                       "millimetres", soft_min=-1000.0, soft_max=1000.0,

@@ -117,6 +117,11 @@ def test_the_second_hand_is_off_by_default_and_the_scene_hand_keeps_its_settings
     assert hs_mod.hand_props(settings, "left") == settings
     settings.right.enabled = True
     assert hs_mod.enabled_hands(settings) == HANDS
+    assert settings.left.enabled                  # the two flags say the same: two hands on
+    settings.handedness = 'right'                 # so switching the Hand keeps both on
+    assert hs_mod.enabled_hands(settings) == HANDS
+    settings.left.enabled = False
+    assert hs_mod.enabled_hands(settings) == ("right",) and not settings.right.enabled
     with pytest.raises(ValueError, match="hand: expected one of"):
         hs_mod.hand_props(settings, "middle")
 
