@@ -30,6 +30,7 @@ __all__ = [
     "blend_angles",
     "open_source",
     "simulated_grid",
+    "tracker_source",
 ]
 
 # The simulated glove: a 22-sensor CyberGlove streaming at 100 Hz.
@@ -249,15 +250,15 @@ def open_source(config: SourceConfig) -> LiveHand:
         # what the names look like on this one, instead of as a port that never opens.
         glove = CyberGlove(check_port(config.glove_url, what="Glove port"),
                            int(config.glove_baud))
-        tracker = _tracker(config)
+        tracker = tracker_source(config)
         hand = LiveHand(config.kind, Rig(glove, tracker, model=model, calibration=calibration),
                         glove.rate)
     elif config.kind == "OSC":
         from handsculpt.devices.osc import OscHand
 
-        # Messages that name no hand (one-hand senders) are the panel's hand.
-        hand = LiveHand(config.kind, Rig(OscHand(config.osc_host, int(config.osc_port),
-                                                 hand=config.handedness)), None)
+        # Messages that name no hand (senders older than two hands) are the scene's hand.
+        osc = OscHand(config.osc_host, int(config.osc_port), hand=config.handedness)
+        hand = LiveHand(config.kind, Rig(osc, model=model), None)
     elif config.kind == "CAMERA":
         from handsculpt.devices.osc import OscHand
 
@@ -276,7 +277,9 @@ def open_source(config: SourceConfig) -> LiveHand:
     return hand.start()
 
 
-def _tracker(config: SourceConfig) -> Any:
+def tracker_source(config: SourceConfig, stations: tuple[int, ...] | None = None) -> Any:
+    """The wrist tracker the config names (not started), or None. stations: the receivers to
+    read (two hands: one on each wrist); None: the tracker's default (station 1)."""
     if config.tracker == "NONE":
         return None
     if not config.tracker_url.strip():
@@ -285,9 +288,15 @@ def _tracker(config: SourceConfig) -> Any:
     if config.tracker == "FASTRAK":
         from handsculpt.devices.fastrak import Fastrak
 
+        if stations:
+            return Fastrak(url, int(config.tracker_baud), stations=tuple(sorted(set(stations))))
         return Fastrak(url, int(config.tracker_baud))
     if config.tracker == "FLOCK":
         from handsculpt.devices.flock import FlockOfBirds
+
+        if stations and len(set(stations)) > 1:
+            raise ValueError("Flock of Birds: one bird per serial connection; two hands need a "
+                             "FASTRAK with a receiver on each wrist")
 
         return FlockOfBirds(url, int(config.tracker_baud))
     raise ValueError(f"tracker: {config.tracker!r} is not a known tracker")
