@@ -171,19 +171,28 @@ def _width(vertices, scene, near_mm=10.0):
 
 
 def test_a_squeeze_between_the_palms_narrows_the_sphere(scene):
-    """Both palms 15 mm towards each other: the distance rule narrows the sphere between them by
-    most of the 30 mm; averaging (border) or adding (sum) the offsets cancels the two pushes."""
-    inwards = {h: 15.0 * scene.normals[h] for h in scene.models}
-    surfaces = scene.moved(inwards)
+    """Both palms 15 mm towards each other. The distance rule interpolates the two pushes
+    linearly between the palms: a vertex d_near from one palm and d_far from the other moves
+    15 (d_far - d_near) / (d_far + d_near) mm towards the far palm, so the sphere's two poles
+    close in by that much each (the closed form, from the bindings' own distances).
+    Averaging (border) or adding (sum) the offsets cancels the two pushes out."""
+    push = 15.0
+    surfaces = scene.moved({h: push * scene.normals[h] for h in scene.models})
     rest_width = _width(scene.vertices, scene)
     widths = {}
     for rule in ("distance", "border", "sum"):
         out = TwoHandBinding(scene.bindings, rule).deform(scene.vertices, surfaces,
                                                           scene.projections)
         widths[rule] = _width(out, scene)
-    assert widths["distance"] < rest_width - 18.0
+    d = {h: np.abs(b.to_arrays()["distance"]) for h, b in scene.bindings.items()}
+    expected = 0.0
+    for near, far in (("left", "right"), ("right", "left")):
+        pole = int(np.argmin(np.where(d[near] > 0, d[near], np.inf)))
+        expected += push * (d[far][pole] - d[near][pole]) / (d[far][pole] + d[near][pole])
+    assert expected > 10.0
+    assert rest_width - widths["distance"] == pytest.approx(expected, abs=0.5)
     for rule in ("border", "sum"):
-        assert abs(widths[rule] - rest_width) < 0.5 * (rest_width - widths["distance"])
+        assert abs(widths[rule] - rest_width) < 0.1 * expected
 
 
 def test_two_hands_carrying_alike_move_the_sphere_once(scene):
