@@ -8,7 +8,8 @@ P_c in front of its palm, past the object (so past the other palm too). Both han
 the flat pose, then four motions are played, every frame deformed under every rule of
 `two_hands.RULES` (each hand's `hs.deform` offsets combined by `hs.combine_offsets` with the
 gammas of `hs.blend_weights`, as `TwoHandBinding.deform` does) and under a candidate rule that
-is not in the core, "distance-p1" (gamma_h proportional to w_h / d_h instead of w_h / d_h^2):
+is not in the core, "distance-p2" (gamma_h proportional to w_h / d_h^2, the core's rule before it
+became w_h / |d_h|):
 
 - squeeze: both palms move towards each other and both hands close part of the way to a grasp;
 - carry: both hands move alike (the same translation, no finger motion);
@@ -21,11 +22,20 @@ Empty parented to the hand would), so a rigid motion of a hand moves what it alo
 
 Measured per mesh x motion x rule x frame against the rest mesh (`handsculpt.quality`): inverted
 and degenerate faces, self-intersecting face pairs (and those beyond the rest mesh's own), edge
-stretch, volume change, the border jump at each hand's border ring, the jump across the shared
-region (0 < gamma < 1; none under "sum", whose gammas are 0 or 1), the worse one-hand jump at its
-own border ring for the same frame (each hand alone, `hs.deform`: the reference the issue sets)
-and the more faces either hand alone inverts, the width between the palms (`width_between`), the palms' gap, and for the carry the mean
-displacement of the vertices both hands map fully over the hands' motion (1 = moved once).
+stretch, volume change; two seam measures (largest displacement jump over an edge / its rest
+length):
+
+- both_jump: over the edges whose two ends both hands move (`quality.region_jump`), the only
+  place where the blend itself changes anything (elsewhere a vertex follows one hand exactly),
+  against one_hand_ring_jump, the worse jump of either hand deforming alone (`hs.deform`) at its
+  own border ring for the same frame: the reference the issue sets;
+- edge_jump_left / edge_jump_right: over the edges touching that hand's mapping edge (its border
+  ring, or a vertex it moves beside one it does not: a silhouette), where the other hand may
+  push the other way, against one_hand_edge_jump, either hand alone at its own mapping edge;
+
+and the more faces either hand alone inverts, the width between the palms (`width_between`), the
+palms' gap, and for the carry the mean displacement of the vertices both hands map fully over the
+hands' motion (1 = moved once).
 
 Outputs under ``--out``: ``results.csv`` (one row per mesh/motion/rule/frame), ``summary.md``
 (maxima per mesh/motion/rule, the squeeze and carry figures, and the verdict), also printed.
@@ -52,10 +62,11 @@ from handsculpt.two_palms import (
     width_between,
 )
 
-# Not a core rule: gamma_h proportional to w_h / d_h (the distance rule's exponent 1 instead of
-# 2), computed here to show what the exponent costs; between parallel palms it interpolates the
-# two palms' motions linearly across the gap.
-CANDIDATE = "distance-p1"
+# Not a core rule: gamma_h proportional to w_h / d_h^2 (the core's "distance" has the exponent 1),
+# computed here to show what the exponent buys and costs: between parallel palms it follows the
+# nearer palm more (a larger squeeze) but compresses the middle of the gap twice as hard.
+CANDIDATE = "distance-p2"
+CANDIDATE_POWER = 2
 COMPARED = RULES + (CANDIDATE,)
 # The width is taken over rest vertices this close to the line joining the palm centres, or 1.5
 # median edges where the mesh is coarser (so the line meets vertices on both sides).
@@ -73,20 +84,20 @@ CARRY_ONCE = 0.05
 CSV_COLUMNS = ["mesh", "vertices", "faces", "motion", "rule", "frame", "mapped_left",
                "mapped_right", "mapped_both", "inverted_faces", "degenerate_faces",
                "self_intersections", "rest_self_intersections", "extra_self_intersections",
-               "stretch_mean", "stretch_max", "volume_change", "border_jump_left",
-               "border_jump_right", "shared_jump", "one_hand_ring_jump", "one_hand_inverted", "width_mm",
-               "palm_gap_mm", "carry_ratio", "max_displacement_mm"]
+               "stretch_mean", "stretch_max", "volume_change", "both_jump", "one_hand_ring_jump",
+               "edge_jump_left", "edge_jump_right", "one_hand_edge_jump", "one_hand_inverted",
+               "width_mm", "palm_gap_mm", "carry_ratio", "max_displacement_mm"]
 
 
-def linear_distance_weights(first: hs.Binding, second: hs.Binding) -> np.ndarray:
-    """(2, n) float32 gammas of the candidate rule: w_h / d_h normalised where both hands move a
-    vertex (multiplied through by d_first d_second, so d = 0 takes that hand whole; both 0: the
-    border weights), 1 for a hand that alone moves it, 0 where neither does: `hs.blend_weights`
-    with the exponent 1."""
+def distance_weights(first: hs.Binding, second: hs.Binding, power: float) -> np.ndarray:
+    """(2, n) float32 gammas of the distance rule with exponent `power`: w_h / |d_h|^power
+    normalised where both hands move a vertex (multiplied through by |d_first d_second|^power, so
+    d = 0 takes that hand whole; both 0: the border weights), 1 for a hand that alone moves it, 0
+    where neither does. power 1 is `hs.blend_weights(..., "distance")`; power 2 the candidate."""
     arrays = [b.to_arrays() for b in (first, second)]
     w = [np.where(a["mapped"].astype(bool), np.maximum(a["weight"], 0.0), 0.0).astype(np.float64)
          for a in arrays]
-    d = [np.abs(a["distance"].astype(np.float64)) for a in arrays]
+    d = [np.abs(a["distance"].astype(np.float64)) ** power for a in arrays]
     both = (w[0] > 0) & (w[1] > 0)
     scaled = (d[0] + d[1]) > 0
     num = [np.where(scaled, w[0] * d[1], w[0]), np.where(scaled, w[1] * d[0], w[1])]
@@ -96,10 +107,24 @@ def linear_distance_weights(first: hs.Binding, second: hs.Binding) -> np.ndarray
     return gamma.astype(np.float32)
 
 
+def mapping_edge(faces: np.ndarray, moved: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Boolean per vertex: a hand's mapping edge, the vertices of its border ring (0 < weight < 1)
+    and those on either side of an edge with one end `moved` by the hand and the other not (a
+    silhouette, or the ring's outer edge). `quality.border_jump` with this as the weight measures
+    the edges touching it."""
+    moved = np.asarray(moved, bool)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    cut = edges[moved[edges[:, 0]] != moved[edges[:, 1]]]
+    out = (weight > 0.0) & (weight < 1.0)
+    out[cut.ravel()] = True
+    return out
+
+
 class HandsCase:
     """One mesh bound to both hands of a TwoPalms whose palms lie compare.GAP_MM from it: the
     rest mesh, the bindings, and the gammas (2, n) of every compared rule (`hs.blend_weights`
-    for the core's, `linear_distance_weights` for the candidate)."""
+    for the core's, `distance_weights` for the candidate), the vertices each hand moves and both
+    do, and each hand's mapping edge (`mapping_edge`)."""
 
     def __init__(self, mesh: compare.Mesh, models=None):
         self.mesh = mesh
@@ -116,10 +141,14 @@ class HandsCase:
         self.weight = {h: arrays[h]["weight"].astype(np.float64) for h in HANDS}
         self.full = np.logical_and.reduce([self.mapped[h] & (self.weight[h] >= FULL)
                                            for h in HANDS])
+        moved = {h: self.mapped[h] & (self.weight[h] > 0) for h in HANDS}
+        self.both = moved["left"] & moved["right"]
+        # As border_jump's weight: 0.5 on the mapping edge, 0 elsewhere.
+        self.edge = {h: 0.5 * mapping_edge(mesh.faces, moved[h], self.weight[h]) for h in HANDS}
         self.gammas = {rule: hs.blend_weights(self.bindings["left"], self.bindings["right"], rule)
                        for rule in RULES}
-        self.gammas[CANDIDATE] = linear_distance_weights(self.bindings["left"],
-                                                         self.bindings["right"])
+        self.gammas[CANDIDATE] = distance_weights(self.bindings["left"], self.bindings["right"],
+                                                  CANDIDATE_POWER)
         edges = np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]]])
         edge = float(np.median(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)))
         self.near = max(NEAR_MM, 1.5 * edge)
@@ -142,9 +171,9 @@ def _measures(case: HandsCase, deformed: np.ndarray) -> dict:
         "extra_self_intersections": si - case.rest_si,
         "stretch_mean": mean, "stretch_max": worst,
         "volume_change": quality.volume_change(rest64, deformed, case.faces) if closed else None,
-        "border_jump_left": quality.border_jump(rest64, deformed, case.faces, case.weight["left"]),
-        "border_jump_right": quality.border_jump(rest64, deformed, case.faces,
-                                                 case.weight["right"]),
+        "both_jump": quality.region_jump(rest64, deformed, case.faces, case.both),
+        **{f"edge_jump_{h}": quality.border_jump(rest64, deformed, case.faces, case.edge[h])
+           for h in HANDS},
         "max_displacement_mm": float(np.linalg.norm(deformed - rest64, axis=1).max()),
     }
 
@@ -164,20 +193,20 @@ def run_case(case: HandsCase, motion: str, frames: int) -> list[dict]:
                              offsets=True) for h in HANDS]
         ring = max(quality.border_jump(rest64, rest64 + o, case.faces, case.weight[h])
                    for h, o in zip(HANDS, offsets))
+        edge = max(quality.border_jump(rest64, rest64 + o, case.faces, case.edge[h])
+                   for h, o in zip(HANDS, offsets))
         folded = max(quality.inverted_faces(rest64, rest64 + o, case.faces) for o in offsets)
         gap = float(np.linalg.norm(palms["left"] - palms["right"]))
         shift = float(np.linalg.norm(moved["left"]))
         for rule, gamma in case.gammas.items():
             deformed = hs.combine_offsets(offsets, gamma, rest=case.rest).astype(np.float64)
-            shared = (gamma[0] > 0) & (gamma[0] < 1)
             carry = None
             if motion == "carry" and shift > 0 and case.full.any():
                 carry = float(np.linalg.norm(deformed[case.full] - rest64[case.full],
                                              axis=1).mean() / shift)
             rows.append({**base, "rule": rule, "frame": k, **_measures(case, deformed),
-                         "shared_jump": quality.border_jump(rest64, deformed, case.faces,
-                                                            gamma[0]) if shared.any() else None,
-                         "one_hand_ring_jump": ring, "one_hand_inverted": folded,
+                         "one_hand_ring_jump": ring, "one_hand_edge_jump": edge,
+                         "one_hand_inverted": folded,
                          "width_mm": width_between(rest64, deformed, case.scene.palms["right"],
                                                    case.scene.palms["left"], case.near),
                          "palm_gap_mm": gap, "carry_ratio": carry})
@@ -212,9 +241,10 @@ def summarise(rows: list[dict]) -> list[dict]:
             "max_stretch": max(r["stretch_max"] for r in rs),
             "max_volume": _max([abs(r["volume_change"]) for r in rs
                                 if r["volume_change"] is not None]),
-            "max_ring_jump": max(max(r["border_jump_left"], r["border_jump_right"]) for r in rs),
-            "max_shared_jump": _max([r["shared_jump"] for r in rs]),
-            "max_one_hand_jump": max(r["one_hand_ring_jump"] for r in rs),
+            "max_both_jump": max(r["both_jump"] for r in rs),
+            "max_one_hand_ring_jump": max(r["one_hand_ring_jump"] for r in rs),
+            "max_edge_jump": max(max(r["edge_jump_left"], r["edge_jump_right"]) for r in rs),
+            "max_one_hand_edge_jump": max(r["one_hand_edge_jump"] for r in rs),
             "max_one_hand_inverted": max(r["one_hand_inverted"] for r in rs),
             "narrowed_mm": narrowed, "approach_mm": approach,
             "squeeze": narrowed / approach if abs(approach) > 1e-9 else None,
@@ -229,8 +259,9 @@ def _by(summary, motion, rule):
 
 def rule_figures(summary: list[dict]) -> dict[str, dict]:
     """Per compared rule, over the meshes: the squeeze's and the carry's (min, max), the sums of
-    the maxima of inverted faces and extra self-intersections, and the cases whose jump across
-    the shared region exceeds the one-hand jump at a border ring (of how many)."""
+    the maxima of inverted faces and extra self-intersections, the cases (of how many) whose jump
+    in the region both hands move exceeds the one-hand jump at a border ring, and those whose
+    jump at a hand's mapping edge exceeds the one-hand jump there."""
     nan = (float("nan"),) * 2
     figures = {}
     for rule in COMPARED:
@@ -238,14 +269,16 @@ def rule_figures(summary: list[dict]) -> dict[str, dict]:
         carry = [s["carry_ratio"] for s in _by(summary, "carry", rule)
                  if s["carry_ratio"] is not None]
         rs = [s for s in summary if s["rule"] == rule]
-        seams = [s for s in rs if s["max_shared_jump"] is not None]
         figures[rule] = {
             "squeeze": (min(squeeze), max(squeeze)) if squeeze else nan,
             "carry": (min(carry), max(carry)) if carry else nan,
             "inverted": sum(s["max_inverted"] for s in rs),
             "si": sum(s["max_extra_si"] for s in rs),
-            "seams_worse": sum(1 for s in seams if s["max_shared_jump"] > s["max_one_hand_jump"]),
-            "seam_cases": len(seams),
+            "seams_worse": sum(1 for s in rs
+                               if s["max_both_jump"] > s["max_one_hand_ring_jump"]),
+            "edges_worse": sum(1 for s in rs
+                               if s["max_edge_jump"] > s["max_one_hand_edge_jump"]),
+            "cases": len(rs),
         }
     return figures
 
@@ -273,8 +306,9 @@ def verdict_text(summary: list[dict]) -> str:
             f"{f['squeeze'][1]:.2f} of the palms' approach; the carry moves the vertices both "
             f"hands map fully {f['carry'][0]:.3f} to {f['carry'][1]:.3f} times the hands' "
             f"motion; inverted faces (sum of the maxima over the cases) {f['inverted']}, extra "
-            f"self-intersecting pairs {f['si']}; the jump across the shared region exceeds the "
-            f"one-hand jump at a border ring in {f['seams_worse']} of {f['seam_cases']} cases.")
+            f"self-intersecting pairs {f['si']}; the jump in the region both hands move exceeds "
+            f"the one-hand jump at a border ring in {f['seams_worse']} of {f['cases']} cases, the "
+            f"jump at a hand's mapping edge the one-hand jump there in {f['edges_worse']}.")
     if not good:
         head = ("**Verdict.** No core rule both squeezes and carries once on every mesh here; "
                 "see the figures.")
@@ -287,16 +321,15 @@ def verdict_text(summary: list[dict]) -> str:
                 f"the palms' approach) and carries it once (within {CARRY_ONCE:.0%})"
                 + (f"; {' and '.join(failed)} fail{'s' if len(failed) == 1 else ''} that"
                    if failed else "") + ".")
-        c = figures[CANDIDATE]
-        if qualifies(c) and folds[CANDIDATE] < folds[best]:
-            head += (f" The candidate {CANDIDATE} (w / d instead of w / d^2) squeezes too, by "
+        c, b = figures[CANDIDATE], figures[best]
+        if qualifies(c):
+            more = "more" if c["squeeze"][0] > b["squeeze"][0] else "no more"
+            cost = ("folds more" if folds[CANDIDATE] > folds[best] else "folds no more")
+            head += (f" The candidate {CANDIDATE} (w / d^2) squeezes {more}, by "
                      f"{c['squeeze'][0]:.2f} to {c['squeeze'][1]:.2f} of the approach against "
-                     f"{figures[best]['squeeze'][0]:.2f} to {figures[best]['squeeze'][1]:.2f}, "
-                     f"and folds far less: {folds[CANDIDATE]} inverted faces and extra "
-                     f"self-intersections against {folds[best]}. The inverse square "
-                     "concentrates the squeeze in the middle of the object (between parallel "
-                     "palms its gamma's slope there is twice the linear one's), so it is worth "
-                     "changing the core's exponent.")
+                     f"{b['squeeze'][0]:.2f} to {b['squeeze'][1]:.2f}, and {cost}: "
+                     f"{folds[CANDIDATE]} inverted faces and extra self-intersections against "
+                     f"{folds[best]}.")
     alone = sum(s["max_one_hand_inverted"] for s in summary if s["rule"] == RULES[0])
     lines.append(f"- either hand deforming alone, the same frames: inverted faces (the more of the "
                  f"two hands, summed the same way) {alone}.")
@@ -304,7 +337,8 @@ def verdict_text(summary: list[dict]) -> str:
 
 
 def totals_rows(summary: list[dict]) -> list[str]:
-    """Markdown rows per motion and rule: the sums over the meshes, the ranges of the ratios."""
+    """Markdown rows per motion and rule: the sums over the meshes, the ranges of the ratios, and
+    on how many meshes each seam measure exceeds its one-hand reference."""
     def span(values, digits):
         values = [v for v in values if v is not None]
         return f"{min(values):.{digits}f} to {max(values):.{digits}f}" if values else "n/a"
@@ -314,12 +348,27 @@ def totals_rows(summary: list[dict]) -> list[str]:
         for rule in COMPARED:
             rs = _by(summary, motion, rule)
             pressed = motion in ("squeeze", "push-hold")
+            both = sum(s["max_both_jump"] > s["max_one_hand_ring_jump"] for s in rs)
+            edge = sum(s["max_edge_jump"] > s["max_one_hand_edge_jump"] for s in rs)
             out.append(f"| {motion} | {rule} | {sum(s['max_inverted'] for s in rs)} | "
                        f"{sum(s['max_extra_si'] for s in rs)} | "
                        f"{sum(s['max_one_hand_inverted'] for s in rs)} | "
                        f"{span([s['squeeze'] for s in rs], 2) if pressed else 'n/a'} | "
-                       f"{span([s['carry_ratio'] for s in rs], 3)} |")
+                       f"{span([s['carry_ratio'] for s in rs], 3)} | {both} of {len(rs)} | "
+                       f"{edge} of {len(rs)} |")
     return out
+
+
+TOTALS_HEADER = ("| motion | rule | inverted | si+ | one hand inv. | squeeze | carry | "
+                 "both > ring | edge > one hand |")
+LEGEND = ("si+ = self-intersecting face pairs beyond the rest mesh's own; both = the largest jump "
+          "over the edges whose two ends both hands move; ring = the worse jump of either hand "
+          "deforming alone at its own border ring (the reference for both); edge = the larger "
+          "jump at either hand's mapping edge (its ring or silhouette); one hand edge = the worse "
+          "jump of either hand alone at its own mapping edge; one hand inv. = the more inverted "
+          "faces of either hand deforming alone, for the same frames; narrowed = the width "
+          "between the palms at the first frame less the last's; squeeze = narrowed / the palms' "
+          "approach; carry = mean displacement of the fully shared vertices / the hands' motion.")
 
 
 def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
@@ -332,33 +381,27 @@ def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
              f"way to grasp. Carry: both hands {CARRY_FRACTION:g} x the object's size along "
              f"(1, 1, 1). Push-hold: the right palm {compare.PUSH_FRACTION:g} x the depth in, "
              "the left still. Grasp: both hands flat, cup, grasp.")
-    legend = ("si+ = self-intersecting face pairs beyond the rest mesh's own; ring = the larger "
-              "border jump at either hand's border ring; shared = the jump across 0 < gamma < 1; "
-              "one hand = the worse one-hand jump at its own ring (and inv.: the more inverted "
-              "faces of either hand deforming alone, for the same frames); narrowed = the width "
-              "between the palms at the first frame less the last's; squeeze = narrowed / the palms' "
-              "approach; carry = mean displacement of the fully shared vertices / the hands' "
-              "motion.")
     lines = ["# HandSculpt: two hands, the blend rules compared", "", setup, "",
              "| mesh | vertices | faces |", "|---|---|---|"]
     lines += [f"| {m.key} | {len(m.vertices)} | {len(m.faces)} |" for m in meshes]
     lines += [""] + [f"- {n}" for n in notes] + ["", "## Totals per motion and rule", "",
               ("Sums over the meshes of the maxima over the frames; squeeze and carry as below, "
-               "their range over the meshes."), "",
-              "| motion | rule | inverted | si+ | one hand inv. | squeeze | carry |",
-              "|---" * 7 + "|"]
+               "their range over the meshes; the last two columns count the meshes where the seam "
+               "measure exceeds its one-hand reference (both > ring, edge > one hand edge)."), "",
+              TOTALS_HEADER, "|---" * 9 + "|"]
     lines += totals_rows(summary)
-    lines += ["", "## Maxima over the frames", "", legend, "",
-              ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | ring | shared | "
-               "one hand | one hand inv. | narrowed mm | squeeze | carry |"), "|---" * 14 + "|"]
+    lines += ["", "## Maxima over the frames", "", LEGEND, "",
+              ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | both | ring | "
+               "edge | one hand edge | one hand inv. | narrowed mm | squeeze | carry |"),
+              "|---" * 15 + "|"]
     for s in summary:
         pressed = s["motion"] in ("squeeze", "push-hold")
         lines.append(
             f"| {s['mesh']} | {s['motion']} | {s['rule']} | {s['max_inverted']} | "
             f"{s['max_extra_si']} | {num(s['max_stretch'])} | {num(s['max_volume'])} | "
-            f"{num(s['max_ring_jump'])} | {num(s['max_shared_jump'])} | "
-            f"{num(s['max_one_hand_jump'])} | {s['max_one_hand_inverted']} | "
-            f"{num(s['narrowed_mm'] if pressed else None, 1)} | "
+            f"{num(s['max_both_jump'])} | {num(s['max_one_hand_ring_jump'])} | "
+            f"{num(s['max_edge_jump'])} | {num(s['max_one_hand_edge_jump'])} | "
+            f"{s['max_one_hand_inverted']} | {num(s['narrowed_mm'] if pressed else None, 1)} | "
             f"{num(s['squeeze'] if pressed else None, 2)} | {num(s['carry_ratio'], 3)} |")
     lines += ["", "## Verdict", "", verdict]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8", newline="\n")
