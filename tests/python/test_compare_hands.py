@@ -1,7 +1,9 @@
 """The two-hand comparison (handsculpt.compare_hands) in quick mode: files, rows, and the figures
-the geometry fixes (a squeeze narrows under "distance", not under "border"; a carry moves the
-fully shared vertices once under "distance", twice under "sum"), plus its scene
-(handsculpt.two_palms: the placement, the width measure) against closed forms."""
+the geometry fixes (a squeeze narrows under "distance", w/|d|, by the parallel-palms closed form,
+more under the candidate w/d^2 and not under "border"; a carry moves the fully shared vertices
+once under "distance", twice under "sum"), the candidate's weights against numpy, the mapping
+edge on a strip, plus its scene (handsculpt.two_palms: the placement, the width measure) against
+closed forms."""
 
 from __future__ import annotations
 
@@ -52,7 +54,10 @@ def test_the_csv_has_every_mesh_motion_rule_and_frame(report):
         assert int(r["extra_self_intersections"]) == (int(r["self_intersections"])
                                                       - int(r["rest_self_intersections"]))
         assert float(r["stretch_max"]) >= float(r["stretch_mean"]) >= 0.0
-        assert r["shared_jump"] == "" if r["rule"] == "sum" else float(r["shared_jump"]) >= 0
+        assert float(r["both_jump"]) >= 0 and float(r["one_hand_ring_jump"]) > 0
+        # The mapping edge holds the border ring: its one-hand jump is never the smaller.
+        assert float(r["one_hand_edge_jump"]) >= float(r["one_hand_ring_jump"])
+        assert min(float(r["edge_jump_left"]), float(r["edge_jump_right"])) >= 0
         assert (r["carry_ratio"] != "") == (r["motion"] == "carry" and r["frame"] != "0")
 
 
@@ -64,34 +69,57 @@ def test_every_rule_gives_the_rest_mesh_back_at_the_bind_pose(report):
 
 
 def test_the_squeeze_narrows_under_distance_and_not_under_border(report):
+    """Following each palm by gamma narrows the object; averaging or adding cancels the pushes.
+    The inverse square follows the nearer palm harder: it narrows more (the closed form's
+    aD / (a^2 + D^2 / 4) >= D / 2a for D <= 2a)."""
     _, _, _, rows, _ = report
     last = str(QUICK_FRAMES - 1)
     for mesh in QUICK_MESHES:
         narrowed = {}
-        for rule in ("distance", "border", "sum"):
+        for rule in ch.COMPARED:
             first, end = (_rows(rows, mesh=mesh, motion="squeeze", rule=rule, frame=k)[0]
                           for k in ("0", last))
             approach = float(first["palm_gap_mm"]) - float(end["palm_gap_mm"])
             assert approach == pytest.approx(2 * ch.SQUEEZE_FRACTION * float(first["width_mm"]),
                                              rel=0.2)
             narrowed[rule] = (float(first["width_mm"]) - float(end["width_mm"])) / approach
-        assert narrowed["distance"] > 0.5, (mesh, narrowed)
+        assert narrowed["distance"] > 0.3, (mesh, narrowed)
+        assert narrowed[ch.CANDIDATE] > narrowed["distance"] + 0.1, (mesh, narrowed)
         assert abs(narrowed["border"]) < 0.05, (mesh, narrowed)
         assert abs(narrowed["sum"]) < 0.05, (mesh, narrowed)
 
 
 def test_the_squeeze_of_the_teapot_follows_the_parallel_palms_closed_form(report):
-    """Between parallel palms a gap G = 2a apart, an object of depth D narrows by a D / (a^2 +
-    D^2 / 4) of the palms' approach under w / d^2 and by D / G under w / d (docs/two-hands.md).
-    The teapot's sides are nearly parallel to the palms; the fingers' closing adds a little."""
+    """Between parallel palms moving in by s each, gamma_h proportional to w / d^p moves a vertex
+    d_near from one palm and d_far from the other s (d_far^p - d_near^p) / (d_far^p + d_near^p)
+    towards the far palm (docs/two-hands.md): for p = 1 a linear interpolation. The width between
+    the palms narrows by the two poles' moves, so the squeeze (narrowed / 2s) is the mean of that
+    ratio over the two poles, from the bindings' own distances. The teapot's sides are nearly
+    parallel to the palms; the fingers' closing adds a little."""
     _, result, _, _, _ = report
-    case = next(m for m in result["meshes"] if m.key == "teapot-low")
-    depth = float(np.ptp(case.vertices[:, 2]))
-    a = depth / 2 + compare.GAP_MM
+    mesh = next(m for m in result["meshes"] if m.key == "teapot-low")
+    case = ch.HandsCase(mesh)
+    rest = case.rest.astype(np.float64)
+    palms = case.scene.palms
+    axis = (palms["left"] - palms["right"]) / np.linalg.norm(palms["left"] - palms["right"])
+    rel = rest - palms["right"]
+    near = np.flatnonzero(np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1) < case.near)
+    along = rel[near] @ axis
+    poles = {"right": near[np.argmin(along)], "left": near[np.argmax(along)]}   # nearest palm
+    d = {h: np.abs(b.to_arrays()["distance"].astype(np.float64)) for h, b in case.bindings.items()}
     squeeze = {s["rule"]: s["squeeze"] for s in result["summary"]
                if s["mesh"] == "teapot-low" and s["motion"] == "squeeze"}
-    assert squeeze["distance"] == pytest.approx(a * depth / (a * a + depth * depth / 4), abs=0.03)
-    assert squeeze["distance-p1"] == pytest.approx(depth / (2 * a), abs=0.03)
+    for rule, p in (("distance", 1), (ch.CANDIDATE, ch.CANDIDATE_POWER)):
+        ratios = []
+        for near_hand, far_hand in (("right", "left"), ("left", "right")):
+            pole = poles[near_hand]
+            dn, df = d[near_hand][pole] ** p, d[far_hand][pole] ** p
+            assert 0 < dn < df
+            ratios.append((df - dn) / (df + dn))
+        assert squeeze[rule] == pytest.approx(np.mean(ratios), abs=0.02), rule
+    # p = 1 and a centred object: the ratio is the object's depth over the gap, D / G.
+    depth = float(np.ptp(rest[:, 2]))
+    assert squeeze["distance"] == pytest.approx(depth / (depth + 2 * compare.GAP_MM), abs=0.03)
 
 
 def test_the_carry_moves_the_fully_shared_vertices_once_under_distance_twice_under_sum(report):
@@ -100,7 +128,7 @@ def test_the_carry_moves_the_fully_shared_vertices_once_under_distance_twice_und
         ratios = {rule: [float(r["carry_ratio"]) for r in _rows(rows, mesh=mesh, motion="carry",
                                                                 rule=rule) if r["carry_ratio"]]
                   for rule in ch.COMPARED}
-        for rule, expected in (("distance", 1.0), ("border", 1.0), ("distance-p1", 1.0),
+        for rule, expected in (("distance", 1.0), ("border", 1.0), (ch.CANDIDATE, 1.0),
                                ("sum", 2.0)):
             assert len(ratios[rule]) == QUICK_FRAMES - 1
             np.testing.assert_allclose(ratios[rule], expected, rtol=1e-3, err_msg=(mesh, rule))
@@ -169,25 +197,48 @@ def test_width_between_closed_form():
     assert np.isnan(two_palms.width_between(rest[4:] + [100.0, 0, 0], rest[4:], a, b, 0.5))
 
 
-def test_the_candidate_rule_weights_by_one_over_distance():
+def test_the_candidate_weights_by_one_over_distance_squared_and_the_core_by_one_over_distance():
+    """The candidate's gammas against w / d^2 normalised, computed here from the bindings' arrays;
+    the core's "distance" against w / |d| the same way (and distance_weights with power 1)."""
     case = ch.HandsCase(compare.make_button(300))
-    gamma = case.gammas[ch.CANDIDATE]
-    assert gamma.shape == (2, len(case.rest)) and gamma.dtype == np.float32
     arrays = [case.bindings[h].to_arrays() for h in HANDS]
-    w = [np.where(a["mapped"].astype(bool), a["weight"], 0.0) for a in arrays]
-    d = [a["distance"].astype(np.float64) for a in arrays]
+    w = [np.where(a["mapped"].astype(bool), a["weight"], 0.0).astype(np.float64) for a in arrays]
+    d = [np.abs(a["distance"].astype(np.float64)) for a in arrays]
     both = (w[0] > 0) & (w[1] > 0)
-    assert both.any()
-    np.testing.assert_allclose(gamma.sum(axis=0)[both], 1.0, atol=1e-6)
-    # gamma_left / gamma_right = (w_left / d_left) / (w_right / d_right)
-    np.testing.assert_allclose(gamma[0, both] / gamma[1, both],
-                               (w[0] * d[1])[both] / (w[1] * d[0])[both], rtol=1e-5)
     alone = (w[0] > 0) & ~(w[1] > 0)
-    assert (gamma[0, alone] == 1).all() and (gamma[1, alone] == 0).all()
-    # The core's distance rule: the same with the squares.
-    core = case.gammas["distance"]
-    np.testing.assert_allclose(core[0, both] / core[1, both],
-                               (w[0] * d[1] ** 2)[both] / (w[1] * d[0] ** 2)[both], rtol=1e-4)
+    assert both.any() and (d[0][both] > 0).all() and (d[1][both] > 0).all()
+    for rule, p in ((ch.CANDIDATE, 2), ("distance", 1)):
+        gamma = case.gammas[rule]
+        assert gamma.shape == (2, len(case.rest)) and gamma.dtype == np.float32
+        k = [w[0] / d[0] ** p, w[1] / d[1] ** p]
+        np.testing.assert_allclose(gamma[0, both], (k[0] / (k[0] + k[1]))[both], atol=1e-6,
+                                   err_msg=rule)
+        np.testing.assert_allclose(gamma[1, both], (k[1] / (k[0] + k[1]))[both], atol=1e-6,
+                                   err_msg=rule)
+        assert (gamma[0, alone] == 1).all() and (gamma[1, alone] == 0).all()
+    np.testing.assert_allclose(ch.distance_weights(case.bindings["left"], case.bindings["right"],
+                                                   1), case.gammas["distance"], atol=1e-6)
+    # The exponents differ where it matters: off the middle the squares favour the nearer palm.
+    off = both & (np.abs(d[0] - d[1]) > 5.0)
+    nearer = np.where(d[0] < d[1], 0, 1)[off]
+    g1, g2 = (case.gammas[r][:, off] for r in ("distance", ch.CANDIDATE))
+    cols = np.arange(off.sum())
+    assert (g2[nearer, cols] > g1[nearer, cols] + 0.01).all()
+
+
+def test_the_mapping_edge_is_the_ring_and_both_sides_of_a_silhouette():
+    """A strip of two rows of six vertices: the hand moves columns 0 to 2, column 1 in its ring
+    (weight 0.5), column 2 fully (weight 1) beside column 3, which it does not move: the mapping
+    edge is the ring (column 1) and both sides of the cut (columns 2 and 3)."""
+    columns = 6
+    faces = np.array([[c, c + 1, columns + c] for c in range(columns - 1)]
+                     + [[c + 1, columns + c + 1, columns + c] for c in range(columns - 1)])
+    col = np.tile(np.arange(columns), 2)
+    moved = col <= 2
+    weight = np.select([col == 1, moved], [0.5, 1.0], 0.0)
+    edge = ch.mapping_edge(faces, moved, weight)
+    np.testing.assert_array_equal(np.flatnonzero(edge), np.flatnonzero(np.isin(col, [1, 2, 3])))
+    assert not ch.mapping_edge(faces, np.ones(2 * columns, bool), np.ones(2 * columns)).any()
 
 
 def test_bad_arguments_are_named(tmp_path, capsys):
