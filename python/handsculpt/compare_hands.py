@@ -38,7 +38,8 @@ palms' gap, and for the carry the mean displacement of the vertices both hands m
 hands' motion (1 = moved once).
 
 Outputs under ``--out``: ``results.csv`` (one row per mesh/motion/rule/frame), ``summary.md``
-(maxima per mesh/motion/rule, the squeeze and carry figures, and the verdict), also printed.
+(the rules side by side per motion over the meshes, maxima per mesh/motion/rule, and the
+verdict), also printed.
 """
 
 from __future__ import annotations
@@ -336,31 +337,51 @@ def verdict_text(summary: list[dict]) -> str:
     return head + "\n\n" + "\n".join(lines) + "\n"
 
 
-def totals_rows(summary: list[dict]) -> list[str]:
-    """Markdown rows per motion and rule: the sums over the meshes, the ranges of the ratios, and
-    on how many meshes each seam measure exceeds its one-hand reference."""
-    def span(values, digits):
-        values = [v for v in values if v is not None]
-        return f"{min(values):.{digits}f} to {max(values):.{digits}f}" if values else "n/a"
+# The side-by-side table's columns: the core's default, the candidate beside it, then the others.
+SIDE = ("distance", CANDIDATE, "border", "sum")
 
+
+def _span(values, digits):
+    values = [v for v in values if v is not None]
+    if not values:
+        return "n/a"
+    low, high = f"{min(values):.{digits}f}", f"{max(values):.{digits}f}"
+    return low if low == high else f"{low} to {high}"
+
+
+def side_by_side_rows(summary: list[dict]) -> list[str]:
+    """Markdown rows, one per motion and measure, a column per rule of SIDE and one for either hand
+    alone: the squeeze or carry ratio (range over the meshes), inverted faces and extra
+    self-intersecting pairs (sums of the maxima), and the meshes where a seam measure exceeds its
+    one-hand reference (in the region both hands move; at a hand's mapping edge)."""
     out = []
     for motion in MOTIONS:
-        for rule in COMPARED:
-            rs = _by(summary, motion, rule)
-            pressed = motion in ("squeeze", "push-hold")
-            both = sum(s["max_both_jump"] > s["max_one_hand_ring_jump"] for s in rs)
-            edge = sum(s["max_edge_jump"] > s["max_one_hand_edge_jump"] for s in rs)
-            out.append(f"| {motion} | {rule} | {sum(s['max_inverted'] for s in rs)} | "
-                       f"{sum(s['max_extra_si'] for s in rs)} | "
-                       f"{sum(s['max_one_hand_inverted'] for s in rs)} | "
-                       f"{span([s['squeeze'] for s in rs], 2) if pressed else 'n/a'} | "
-                       f"{span([s['carry_ratio'] for s in rs], 3)} | {both} of {len(rs)} | "
-                       f"{edge} of {len(rs)} |")
+        by = {rule: _by(summary, motion, rule) for rule in SIDE}
+        n = len(by[SIDE[0]])
+        cells = []
+        if motion in ("squeeze", "push-hold"):
+            cells.append(("narrowed / palms' approach",
+                          [_span([s["squeeze"] for s in by[r]], 2) for r in SIDE], "n/a"))
+        if motion == "carry":
+            cells.append(("moved / hands' motion",
+                          [_span([s["carry_ratio"] for s in by[r]], 3) for r in SIDE], "1"))
+        cells += [
+            ("inverted faces", [str(sum(s["max_inverted"] for s in by[r])) for r in SIDE],
+             str(sum(s["max_one_hand_inverted"] for s in by[SIDE[0]]))),
+            ("extra self-intersecting pairs",
+             [str(sum(s["max_extra_si"] for s in by[r])) for r in SIDE], "n/a"),
+            (f"both > one-hand ring (of {n})",
+             [str(sum(s["max_both_jump"] > s["max_one_hand_ring_jump"] for s in by[r]))
+              for r in SIDE], "n/a"),
+            (f"edge > one-hand edge (of {n})",
+             [str(sum(s["max_edge_jump"] > s["max_one_hand_edge_jump"] for s in by[r]))
+              for r in SIDE], "n/a")]
+        out += [f"| {motion} | {name} | {' | '.join(values)} | {alone} |"
+                for name, values, alone in cells]
     return out
 
 
-TOTALS_HEADER = ("| motion | rule | inverted | si+ | one hand inv. | squeeze | carry | "
-                 "both > ring | edge > one hand |")
+SIDE_HEADER = "| motion | measure | " + " | ".join(SIDE) + " | one hand |"
 LEGEND = ("si+ = self-intersecting face pairs beyond the rest mesh's own; both = the largest jump "
           "over the edges whose two ends both hands move; ring = the worse jump of either hand "
           "deforming alone at its own border ring (the reference for both); edge = the larger "
@@ -384,12 +405,12 @@ def write_summary(path: Path, summary: list[dict], meshes, notes, verdict: str,
     lines = ["# HandSculpt: two hands, the blend rules compared", "", setup, "",
              "| mesh | vertices | faces |", "|---|---|---|"]
     lines += [f"| {m.key} | {len(m.vertices)} | {len(m.faces)} |" for m in meshes]
-    lines += [""] + [f"- {n}" for n in notes] + ["", "## Totals per motion and rule", "",
-              ("Sums over the meshes of the maxima over the frames; squeeze and carry as below, "
-               "their range over the meshes; the last two columns count the meshes where the seam "
-               "measure exceeds its one-hand reference (both > ring, edge > one hand edge)."), "",
-              TOTALS_HEADER, "|---" * 9 + "|"]
-    lines += totals_rows(summary)
+    lines += [""] + [f"- {n}" for n in notes] + ["", "## The rules side by side", "",
+              ("Over the meshes: ratios as their range, faces and pairs as sums of each case's "
+               "maximum over the frames, seams as the number of meshes where the measure exceeds "
+               "its one-hand reference; one hand = either hand deforming alone (the more inverted "
+               "faces of the two)."), "", SIDE_HEADER, "|---" * (len(SIDE) + 3) + "|"]
+    lines += side_by_side_rows(summary)
     lines += ["", "## Maxima over the frames", "", LEGEND, "",
               ("| mesh | motion | rule | inverted | si+ | stretch max | abs dV | both | ring | "
                "edge | one hand edge | one hand inv. | narrowed mm | squeeze | carry |"),

@@ -141,7 +141,11 @@ def test_summary_and_verdict(report):
         for motion in ch.MOTIONS:
             for rule in ch.COMPARED:
                 assert f"| {mesh} | {motion} | {rule} |" in text
-                assert f"\n| {motion} | {rule} | " in text          # the totals table
+    assert ch.SIDE_HEADER in text and set(ch.SIDE) == set(ch.COMPARED)
+    for motion in ch.MOTIONS:                                  # the side-by-side table
+        assert f"\n| {motion} | inverted faces | " in text
+    assert "| squeeze | narrowed / palms' approach | " in text
+    assert "| carry | moved / hands' motion | 1.000 | 1.000 | 1.000 | 2.000 | 1 |" in text
     # Border cancels the squeeze and sum carries twice: distance is the core's only rule left.
     assert 'Default to "distance"' in result["verdict"]
     assert result["verdict"] in text and "## Verdict" in printed
