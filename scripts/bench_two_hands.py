@@ -4,8 +4,10 @@ a left and a right palm (handsculpt.two_palms), both hands at the last frame of 
 Timed (median of `repeats` calls each, after a warm-up): one hand's `hs.deform` (positions, as a
 one-hand frame writes them), one hand's `hs.deform(offsets=True)` (what each hand does inside a
 two-hand frame), the two-hand frame `TwoHandBinding.deform` (two deforms into offsets, then
-`combine_offsets` with the rest positions), and `hs.combine_offsets` alone (the one pass over the
-offsets). The issue's target: two hands <= 2 x one hand + one pass. rows() returns the rows for
+`combine_offsets` with the rest positions), `hs.combine_offsets` alone (the one pass over the
+offsets), and the frame's parts called in a row (the left and the right deform to offsets, then
+the combine), which tells the frame's own overhead from the stages timed alone and hot. The
+issue's target: two hands <= 2 x one hand + one pass. rows() returns the rows for
 scripts/bench.py's table; run alone it prints them.
 """
 
@@ -46,6 +48,12 @@ def measure(n: int = 1_000_000, repeats: int = 15) -> dict:
         hs.deform(bindings[h], vertices, surfaces[h], projections[h], out=o, offsets=True)
     gamma = np.stack([pair.weights[h] for h in HANDS])
     right = (surfaces["right"], projections["right"])
+
+    def parts():
+        for h, o in zip(HANDS, offsets):
+            hs.deform(bindings[h], vertices, surfaces[h], projections[h], out=o, offsets=True)
+        hs.combine_offsets(offsets, gamma, rest=vertices, out=out)
+
     return {
         "vertices": len(vertices),
         "mapped": {h: bindings[h].mapped_count for h in HANDS},
@@ -55,6 +63,7 @@ def measure(n: int = 1_000_000, repeats: int = 15) -> dict:
         "two": _median(lambda: pair.deform(vertices, surfaces, projections, out=out), repeats),
         "combine": _median(lambda: hs.combine_offsets(offsets, gamma, rest=vertices, out=out),
                            repeats),
+        "parts": _median(parts, repeats),
     }
 
 
@@ -74,6 +83,9 @@ def rows(fmt=str, n: int = 1_000_000, repeats: int = 15) -> list[tuple[str, ...]
          f"{two / budget:.2f}x the target's {fmt(budget)}"),
         ("two hands: combine_offsets alone (the one pass)", count, "", "", fmt(combine),
          fmt(combine / n), f"{combine / one:.2f}x one hand's deform"),
+        ("two hands: the frame's parts in a row (two deforms to offsets, combine)", count, "",
+         "", fmt(m["parts"]), fmt(m["parts"] / n),
+         f"the frame takes {two / m['parts']:.2f}x its parts"),
     ]
 
 
