@@ -3,13 +3,13 @@
     python -m handsculpt.compare_hands --out out/compare-hands [--quick] [--frames N]
 
 Each mesh of `handsculpt.compare` (button, teapots, apple, face) is held between a left and a
-right hand whose palms face each other (`handsculpt.two_palms`: facing_palms, TwoPalms), each hand with its own projection centre
-P_c in front of its palm, past the object (so past the other palm too). Both hands are bound at
-the flat pose, then four motions are played, every frame deformed under every rule of
-`two_hands.RULES` (each hand's `hs.deform` offsets combined by `hs.combine_offsets` with the
-gammas of `hs.blend_weights`, as `TwoHandBinding.deform` does) and under a candidate rule that
-is not in the core, "distance-p2" (gamma_h proportional to w_h / d_h^2, the core's rule before it
-became w_h / |d_h|):
+right hand whose palms face each other (`handsculpt.two_palms`: facing_palms, TwoPalms), each
+hand with its own projection centre P_c in front of its palm, past the object (so past the other
+palm too). Both hands are bound at the flat pose, then four motions are played, every frame
+deformed under every rule of `two_hands.RULES` (each hand's `hs.deform` offsets combined by
+`hs.combine_offsets` with the gammas of `hs.blend_weights`, as `TwoHandBinding.deform` does) and
+under a candidate rule that is not in the core, "distance-p2" (gamma_h proportional to
+w_h / d_h^2, the core's rule before it became w_h / |d_h|):
 
 - squeeze: both palms move towards each other and both hands close part of the way to a grasp;
 - carry: both hands move alike (the same translation, no finger motion);

@@ -197,7 +197,8 @@ def test_width_between_closed_form():
     squashed = rest * [1.0, 1.0, 0.5]
     assert two_palms.width_between(rest, rest, a, b, 0.5) == pytest.approx(60.0)
     assert two_palms.width_between(rest, squashed, a, b, 0.5) == pytest.approx(30.0)
-    assert two_palms.width_between(rest, squashed + [5.0, -3.0, 7.0], b, a, 0.5) == pytest.approx(30.0)
+    moved = squashed + [5.0, -3.0, 7.0]
+    assert two_palms.width_between(rest, moved, b, a, 0.5) == pytest.approx(30.0)
     assert np.isnan(two_palms.width_between(rest[4:] + [100.0, 0, 0], rest[4:], a, b, 0.5))
 
 
