@@ -387,8 +387,10 @@ def test_a_squeeze_between_the_palms_narrows_the_sphere(scene):
     assert before == pytest.approx(2 * RADIUS_MM, abs=1e-3)
     hsb.deform_object(obj, anchor, SQUEEZED)
     after = width_between_palms(hand_mm(obj, anchor, evaluated_positions(obj)), rest_mm)
-    # Each side follows its own palm in: most of the 2 x 15 mm (measured 25.7 mm).
-    assert after < before - 0.6 * 2 * SQUEEZE_MM
+    # The distance rule interpolates the two pushes linearly between the palms: each pole moves
+    # 15 (d_far - d_near) / (d_far + d_near) mm in, 2 x 15 x 80 / 140.8 = 17.0 mm in all for
+    # poles 30.4 and 110.4 mm from the palms (measured 17.0 mm).
+    assert after < before - 0.5 * 2 * SQUEEZE_MM
 
 
 def test_no_seam_where_the_influence_changes(scene):
@@ -565,7 +567,7 @@ def test_two_hands_from_logs_on_disk(scene, tmp_path):
     squeezed = hsb.deform_object(obj, anchor, {hand: grids[hand][1] for hand in HANDS})
     rest_mm = hand_mm(obj, anchor, rest)
     assert width_between_palms(hand_mm(obj, anchor, rest + squeezed), rest_mm) < \
-        2 * RADIUS_MM - 0.6 * 2 * SQUEEZE_MM
+        2 * RADIUS_MM - 0.5 * 2 * SQUEEZE_MM
     np.testing.assert_allclose(squeezed, hsb.deform_object(direct, anchor, SQUEEZED),
                                rtol=0, atol=tolerance(obj))
 

@@ -308,10 +308,11 @@ def test_two_hand_plate_squeezes_between_the_palms_and_returns(demo_out, reopene
     (lo0, hi0), (lo1, hi1) = extent(rest), extent(squeezed)
     assert reported["width_rest_mm"] == pytest.approx(hi0 - lo0, abs=0.5)
     assert reported["width_squeeze_mm"] == pytest.approx(hi1 - lo1, abs=0.5)
-    # Narrower: the right side follows the right palm's push (40 mm) most of the way in, the
-    # left side (at the holding palm) hardly moves; the ball is squeezed, not carried.
+    # Narrower: the right side follows the right palm's push (40 mm) most of the way in; the
+    # space between the palms shrinks evenly (the distance rule interpolates linearly), so the
+    # left side, near the holding palm, moves in far less: squeezed, not carried.
     assert hi1 - lo1 < (hi0 - lo0) - 25.0
-    assert hi0 - hi1 > 25.0 and abs(lo1 - lo0) < 3.0
+    assert hi0 - hi1 > 25.0 and abs(lo1 - lo0) < 0.25 * (hi0 - hi1)
     # Back at rest at the loop's rest frame, the last.
     assert level[-1] == 0.0
     np.testing.assert_allclose(keys[-1], keys[0], rtol=0, atol=1e-6)

@@ -158,14 +158,20 @@ def test_moving_only_the_left_hand_moves_only_what_it_maps(scene):
     assert touched.any() and (pair.weights["left"][touched] > 0).all()
 
 
-def _width(vertices, scene, near_mm=10.0):
-    """The sphere's width between the palms: the span, along the line joining the palm centres,
-    of the rest vertices within near_mm of that line (taken at their positions in `vertices`)."""
+def _axis(scene, near_mm=10.0):
+    """The unit line from the right palm centre to the left, and which rest vertices lie within
+    near_mm of it."""
     a = np.asarray(scene.surfaces["right"].palm_center)
     axis = np.asarray(scene.surfaces["left"].palm_center) - a
     axis /= np.linalg.norm(axis)
     rel = scene.vertices - a
-    near = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1) < near_mm
+    return axis, np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1) < near_mm
+
+
+def _width(vertices, scene):
+    """The sphere's width between the palms: the span, along the line joining the palm centres,
+    of the rest vertices near that line (taken at their positions in `vertices`)."""
+    axis, near = _axis(scene)
     along = vertices[near] @ axis
     return float(along.max() - along.min())
 
@@ -185,9 +191,11 @@ def test_a_squeeze_between_the_palms_narrows_the_sphere(scene):
                                                           scene.projections)
         widths[rule] = _width(out, scene)
     d = {h: np.abs(b.to_arrays()["distance"]) for h, b in scene.bindings.items()}
+    axis, near_axis = _axis(scene)
+    along = np.where(near_axis, scene.vertices @ axis, np.nan)
     expected = 0.0
-    for near, far in (("left", "right"), ("right", "left")):
-        pole = int(np.argmin(np.where(d[near] > 0, d[near], np.inf)))
+    for pole, near, far in ((np.nanargmax(along), "left", "right"),
+                            (np.nanargmin(along), "right", "left")):
         expected += push * (d[far][pole] - d[near][pole]) / (d[far][pole] + d[near][pole])
     assert expected > 10.0
     assert rest_width - widths["distance"] == pytest.approx(expected, abs=0.5)
