@@ -49,18 +49,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import gzip
 import hashlib
 import json
 import math
 import os
 import shutil
-import socket
-import struct
 import sys
 import time
-import warnings
 import zlib
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -68,10 +64,15 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .batch_checks import Displacement, JobFigures
+from .batch_hands import RULES, HandFrames, JobHands, bind_hand, log_stem, pair_logs, \
+    read_job_hands
+from .batch_lock import LOCK_NAME, OutputLock
 from .batch_mesh import AXES, AXIS_FORMATS, BatchError, _clean, _operator, check_axes, \
     load_mesh, mesh_axes
+from .batch_pc2 import PC2_HEADER, PC2_MAGIC, PC2_MAX_SAMPLES, PC2Writer, pc2_header, read_pc2
 
-__all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "OutputLock", "PC2Writer",
+__all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "LOCK_NAME", "OutputLock",
+           "PC2_HEADER", "PC2_MAGIC", "PC2Writer",
            "PlanLimits", "FORMATS", "JobFigures", "add_arguments", "frame_count", "frame_times",
            "load_mesh", "make_jobs", "planned_bytes", "read_pc2", "run_batch", "run_job", "main"]
 
@@ -88,11 +89,7 @@ STOP_EXIT_CODE = 75
 # for up to PAUSE_SECONDS, so that a test can start a second run beside it or kill it.
 PAUSE_AFTER_ENV = "HANDSCULPT_BATCH_PAUSE_AFTER"
 PAUSE_SECONDS = 120.0
-PC2_MAGIC = b"POINTCACHE2\0"
-PC2_HEADER = struct.Struct("<12siiffi")   # magic, version, points, start frame, sample rate, samples
 _FINGERPRINT_VERSION = 1
-# PC2 stores the frame count as an int32.
-PC2_MAX_SAMPLES = 2**31 - 1
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 # Default plan limits (PlanLimits, --max-frames / --max-gb). 1,000,000 frames are 9.3 hours at
@@ -112,10 +109,6 @@ MIN_CENTER_DISTANCE_MM = 1.0
 # Lengths in mm (d_c, the border) beyond a kilometre are typos: P_c that far is the parallel
 # mode, and its float32 scene position would be coarser than 0.1 mm at the default scale.
 MAX_LENGTH_MM = 1e6
-
-# The lock file of an output folder (OutputLock).
-LOCK_NAME = ".handsculpt-batch.lock"
-
 
 # ---------------------------------------------------------------------------------------------
 # Settings and jobs
@@ -144,6 +137,7 @@ class BatchSettings:
     alpha: float = 0.5                  # earlier method: normal blend, 0..1
     up_axis: str | None = None          # mesh import axes (batch_mesh.AXES names; None: the
     forward_axis: str | None = None     # importer's default)
+    blend_rule: str = "distance"        # two hands: two_hands.RULES (one hand: not used)
 
     def __post_init__(self):
         if not (math.isfinite(float(self.fps)) and float(self.fps) > 0):
@@ -178,6 +172,9 @@ class BatchSettings:
                 raise ValueError(f"anchor: expected tx,ty,tz,scale (finite in float32, scale "
                                  f"not 0), got {self.anchor}")
             self.anchor = anchor
+        if self.blend_rule not in RULES:
+            raise ValueError(f"blend_rule: expected one of {', '.join(RULES)}, got "
+                             f"{self.blend_rule!r}")
         self.method = str(self.method)
         self.alpha = float(self.alpha)
         check_axes(None, self.up_axis, self.forward_axis)
@@ -209,6 +206,7 @@ class BatchSettings:
         for name in ("up_axis", "forward_axis"):     # unset: the fingerprint of earlier runs
             if d[name] is None:
                 del d[name]
+        del d["blend_rule"]      # a two-hand job's fingerprint adds it; one hand never uses it
         return d
 
 
@@ -241,9 +239,15 @@ class Job:
     settings: BatchSettings
     limits: PlanLimits = dataclasses.field(default_factory=PlanLimits)
     strict: bool = False      # an empty result (batch_checks) fails the job instead of a warning
+    right_log: str | None = None  # --pair: the right hand's log, log the left's (batch_hands)
 
     def path(self, suffix: str) -> Path:
         return Path(self.out_dir) / f"{self.name}{suffix}"
+
+    @property
+    def source(self) -> str:
+        """The job's log, or its two logs 'LEFT + RIGHT' (--pair), for messages."""
+        return self.log if self.right_log is None else f"{self.log} + {self.right_log}"
 
 
 @dataclasses.dataclass
@@ -262,31 +266,29 @@ class JobResult:
     outputs: list[str] = dataclasses.field(default_factory=list)
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
     figures: JobFigures | None = None    # mapped fraction, largest displacement, mesh axes
-
-
-def _log_stem(path: str) -> str:
-    name = Path(path).name
-    for suffix in (".gz", ".hslog", ".log", ".txt"):
-        if name.lower().endswith(suffix):
-            name = name[: -len(suffix)]
-    return name or "log"
+    hands: str = ""                  # two hands: which, from which files (JobHands.label)
 
 
 def make_jobs(logs: Sequence[str | os.PathLike], mesh: str | os.PathLike,
               out_dir: str | os.PathLike, settings: BatchSettings,
-              limits: PlanLimits | None = None, strict: bool = False) -> list[Job]:
+              limits: PlanLimits | None = None, strict: bool = False,
+              pair: bool = False) -> list[Job]:
     """One job per log, named after the log's file name (without .hslog / .gz); repeated names
-    get -2, -3, ...; strict: an empty result fails the job (batch_checks)."""
+    get -2, -3, ...; strict: an empty result fails the job (batch_checks). pair: STEM.left.EXT
+    and STEM.right.EXT are one two-hand job named STEM (batch_hands.pair_logs; ValueError
+    naming a .left / .right log without its partner)."""
     jobs, seen = [], {}
     limits = limits or PlanLimits()
-    for log in logs:
-        stem = _log_stem(str(log))
+    groups = pair_logs(logs) if pair else [(log_stem(str(log)), (log,)) for log in logs]
+    for stem, files in groups:
         count = seen.get(stem, 0) + 1
         seen[stem] = count
         name = stem if count == 1 else f"{stem}-{count}"
-        jobs.append(Job(log=str(Path(log).absolute()), mesh=str(Path(mesh).absolute()),
+        paths = [str(Path(f).absolute()) for f in files]
+        jobs.append(Job(log=paths[0], mesh=str(Path(mesh).absolute()),
                         out_dir=str(Path(out_dir).absolute()), name=name, settings=settings,
-                        limits=limits, strict=strict))
+                        limits=limits, strict=strict,
+                        right_log=paths[1] if len(paths) > 1 else None))
     return jobs
 
 
@@ -317,78 +319,6 @@ def planned_bytes(frames: int, vertices: int, triangles: int,
         if f in formats:
             sizes[f] = pc2
     return sizes
-
-
-# ---------------------------------------------------------------------------------------------
-# PC2
-
-
-def pc2_header(points: int, samples: int, start_frame: float, sample_rate: float = 1.0) -> bytes:
-    """The 32-byte PC2 header of a cache of samples frames of points points."""
-    return PC2_HEADER.pack(PC2_MAGIC, 1, int(points), float(start_frame), float(sample_rate),
-                           int(samples))
-
-
-class PC2Writer:
-    """A PC2 point cache written frame by frame: the 32-byte header (magic, version 1, points,
-    start frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
-    resume_frames > 0 reopens an existing file, keeps its first resume_frames frames (the header
-    must match) and truncates what comes after."""
-
-    def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
-                 sample_rate: float = 1.0, resume_frames: int = 0):
-        self.path = Path(path)
-        self.points, self.samples = int(points), int(samples)
-        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
-        self.frame_bytes = 12 * self.points
-        self.frames = 0
-        if resume_frames > 0:
-            f = open(self.path, "r+b")
-            if f.read(PC2_HEADER.size) != self.header:
-                f.close()
-                raise BatchError(f"{self.path}: its header does not match this job")
-            self.frames = int(resume_frames)
-            f.truncate(PC2_HEADER.size + self.frames * self.frame_bytes)
-            f.seek(0, os.SEEK_END)
-        else:
-            f = open(self.path, "wb")
-            f.write(self.header)
-        self._file = f
-
-    def write(self, positions: np.ndarray) -> None:
-        if self.frames >= self.samples:
-            raise BatchError(f"{self.path}: all {self.samples} frames are already written")
-        data = np.ascontiguousarray(positions, dtype="<f4")
-        if data.shape != (self.points, 3):
-            raise ValueError(f"positions: expected ({self.points}, 3), got {data.shape}")
-        self._file.write(memoryview(data).cast("B"))
-        self.frames += 1
-
-    def sync(self) -> None:
-        self._file.flush()
-        os.fsync(self._file.fileno())
-
-    def close(self) -> None:
-        if not self._file.closed:
-            self.sync()
-            self._file.close()
-
-
-def read_pc2(path: str | os.PathLike) -> tuple[dict[str, Any], np.ndarray]:
-    """(header fields, (samples, points, 3) float32 memory map) of a PC2 file."""
-    path = Path(path)
-    with open(path, "rb") as f:
-        raw = f.read(PC2_HEADER.size)
-    if len(raw) < PC2_HEADER.size:
-        raise BatchError(f"{path}: too short for a PC2 header")
-    magic, version, points, start, rate, samples = PC2_HEADER.unpack(raw)
-    if magic != PC2_MAGIC:
-        raise BatchError(f"{path}: not a PC2 file (magic {magic!r})")
-    header = {"version": version, "points": points, "start_frame": start, "sample_rate": rate,
-              "samples": samples}
-    frames = np.memmap(path, dtype="<f4", mode="r", offset=PC2_HEADER.size,
-                       shape=(samples, points, 3))
-    return header, frames
 
 
 # ---------------------------------------------------------------------------------------------
@@ -456,10 +386,14 @@ def _fingerprint(job: Job) -> dict[str, Any]:
     """What a finished or partial output depends on; a resume only continues a matching one."""
     mesh = Path(job.mesh)
     stat = mesh.stat() if mesh.exists() else None
-    return {"version": _FINGERPRINT_VERSION, "log": job.log, "log_sha256": _sha256(job.log),
-            "mesh": job.mesh, "mesh_size": stat.st_size if stat else None,
-            "mesh_mtime_ns": stat.st_mtime_ns if stat else None,
-            "settings": job.settings.to_dict()}
+    fingerprint = {"version": _FINGERPRINT_VERSION, "log": job.log,
+                   "log_sha256": _sha256(job.log), "mesh": job.mesh,
+                   "mesh_size": stat.st_size if stat else None,
+                   "mesh_mtime_ns": stat.st_mtime_ns if stat else None,
+                   "settings": job.settings.to_dict()}
+    if job.right_log is not None:
+        fingerprint.update(right_log=job.right_log, right_log_sha256=_sha256(job.right_log))
+    return fingerprint
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -473,16 +407,6 @@ def _read_json(path: Path) -> dict | None:
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-
-
-def _read_log(path: str):
-    """The log, with its warnings (a truncated log) returned as messages rather than raised."""
-    from .logs import read_log  # noqa: PLC0415
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        log = read_log(path)
-    return log, [str(w.message) for w in caught]
 
 
 def _outputs_exist(job: Job, manifest: dict) -> bool:
@@ -534,9 +458,12 @@ def _sample_lines(path: str, indices: Sequence[int]) -> dict[int, int]:
     return found
 
 
-def _range_cause(job: Job, replay, start: float, end: float) -> str:
+def _range_cause(job: Job, replay, start: float, end: float, lines: bool = True) -> str:
     """What makes the range long: --start / --end beyond the log, one gap between two samples
-    that is most of it (a stray timestamp, named by line and time), or the log's own span."""
+    that is most of it (a stray timestamp, named by line and time; by sample without lines),
+    or the log's own span. replay: a Replay, or a job's JobHands (said for each hand)."""
+    if isinstance(replay, JobHands):
+        return replay.range_cause(job, start, end, _range_cause)
     settings, times = job.settings, replay.times
     if settings.end is not None and end > replay.end:
         return (f"--end {end:g} is {end - replay.end:g} s after the log's last sample "
@@ -551,8 +478,8 @@ def _range_cause(job: Job, replay, start: float, end: float) -> str:
         k = int(np.argmax(gaps))
         if gaps[k] > 0.5 * (end - start):
             a, b = first + k, first + k + 1
-            lines = _sample_lines(job.log, (a, b))
-            where = [f"line {lines[i]} " if i in lines else f"sample {i + 1} " for i in (a, b)]
+            found = _sample_lines(job.log, (a, b)) if lines else {}
+            where = [f"line {found[i]} " if i in found else f"sample {i + 1} " for i in (a, b)]
             return (f"One gap is most of it: in {job.log} the samples at {where[0]}"
                     f"(t = {times[a]:g} s) and {where[1]}(t = {times[b]:g} s) are "
                     f"{gaps[k]:g} s apart; a stray timestamp?")
@@ -585,7 +512,7 @@ def _check_plan(job: Job, replay, start: float, end: float, frames: int, vertice
     parts = ", ".join(f"{name} {_size(size)}" for name, size in sizes.items())
     allowed = f", or allow it with {' '.join(allow)}" if frames <= PC2_MAX_SAMPLES else ""
     raise BatchError(
-        f"{job.log}: refused before writing anything: the plan is {_count(frames)} frames "
+        f"{job.source}: refused before writing anything: the plan is {_count(frames)} frames "
         f"(t = {start:g} .. {end:g} s at --fps {settings.fps:g}) of {vertices:,} vertices, "
         f"{_size(total)} ({parts}), over the limit of {' and '.join(over)}. "
         f"{_range_cause(job, replay, start, end)} Narrow the range with --start / --end"
@@ -653,103 +580,6 @@ def _resume_state(job: Job, fingerprint: dict, points: int, frames: int, header:
     return done, notes
 
 
-def _lock_exclusive(fd: int) -> bool:
-    """Takes an exclusive lock on the open file fd without waiting; False when another process
-    holds it. fcntl.flock on POSIX, msvcrt.locking of its first byte on Windows: both are
-    dropped by the system when the process ends (imported here: neither exists everywhere)."""
-    if os.name == "nt":
-        import msvcrt
-        try:
-            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
-        except OSError:
-            return False
-        return True
-    import fcntl
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return False
-    return True
-
-
-class OutputLock:
-    """One run at a time in an output folder: an exclusive fcntl.flock on folder/name
-    (LOCK_NAME; run_job takes one per job too, .NAME.lock, held by the process that writes, so
-    a worker left running by a killed parent still holds its job). The kernel drops a flock
-    when its process ends, however it ends (SIGKILL included), so a killed run never leaves a
-    stale lock; the file names the holder (pid, host, start time) for the error a second run
-    gives, and is removed on release (with the folder, if acquire made it and it is still
-    empty). Use as a context manager, or acquire() / release()."""
-
-    def __init__(self, folder: str | os.PathLike, name: str = LOCK_NAME, what: str = ""):
-        self.folder = Path(folder)
-        self.path = self.folder / name
-        self.what = what or str(self.folder)
-        self._fd: int | None = None
-        self._made_folder = False
-
-    def acquire(self) -> OutputLock:
-        """Takes the lock or raises BatchError naming the run that holds it."""
-        if self._fd is not None:
-            return self
-        self._made_folder = not self.folder.exists()
-        while True:
-            try:
-                self.folder.mkdir(parents=True, exist_ok=True)
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-            except OSError as exc:
-                raise BatchError(f"{self.folder}: cannot be an output folder "
-                                 f"({exc.strerror or exc})") from None
-            if not _lock_exclusive(fd):
-                holder = self._holder(fd)
-                os.close(fd)
-                raise BatchError(f"{self.what}: in use by another run ({holder}); wait for it "
-                                 f"to end or choose another --out") from None
-            # The holder may have released (and removed) the file between our open and flock:
-            # then this lock is on a file no one else will open; try again with a fresh one.
-            try:
-                if os.stat(self.path).st_ino == os.fstat(fd).st_ino:
-                    break
-            except FileNotFoundError:
-                pass
-            os.close(fd)
-        since = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
-        info = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since})
-        os.ftruncate(fd, 0)
-        os.write(fd, info.encode("utf-8") + b"\n")
-        self._fd = fd
-        return self
-
-    @staticmethod
-    def _holder(fd: int) -> str:
-        try:
-            os.lseek(fd, 0, os.SEEK_SET)
-            info = json.loads(os.read(fd, 4096).decode("utf-8"))
-            return f"pid {info['pid']}, host {info['host']}, since {info['since']}"
-        except (OSError, ValueError, KeyError, TypeError):
-            return "it has not written its pid and host yet"
-
-    def release(self) -> None:
-        if self._fd is None:
-            return
-        try:
-            self.path.unlink(missing_ok=True)    # while still held: no one has it open locked
-        finally:
-            os.close(self._fd)
-            self._fd = None
-        if self._made_folder:
-            try:
-                self.folder.rmdir()
-            except OSError:
-                pass                             # not empty: the run wrote something
-
-    def __enter__(self) -> OutputLock:
-        return self.acquire()
-
-    def __exit__(self, *exc) -> None:
-        self.release()
-
-
 def run_job(job: Job, *, resume: bool = False,
             progress: Callable[[str, int, int], None] | None = None) -> JobResult:
     """Runs one job, holding its lock (OutputLock on .NAME.lock in the output folder); never
@@ -768,42 +598,42 @@ def run_job(job: Job, *, resume: bool = False,
         elif isinstance(exc, OSError) and getattr(exc, "filename", None):
             result.error = f"{exc.filename}: {exc.strerror or exc}"
         else:
-            result.error = f"{job.log}: {type(exc).__name__}: {exc}"
+            result.error = f"{job.source}: {type(exc).__name__}: {exc}"
     return result
 
 
 def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     import handsculpt as hs  # noqa: PLC0415
-    from .logs import Replay  # noqa: PLC0415
 
     settings = job.settings
     out_dir = Path(job.out_dir)
     t0 = time.perf_counter()
     timings = result.timings
 
-    # The log: read before Blender is touched, so a bad log fails fast.
-    if not Path(job.log).is_file():
-        raise BatchError(f"{job.log}: no such log file")
-    log, messages = _read_log(job.log)
+    # The log(s): read before Blender is touched, so a bad log fails fast. One hand or two.
+    hands, messages = read_job_hands(job.log, job.right_log)
     result.warnings += messages
-    if len(log) == 0:
-        raise BatchError(f"{job.log}: the log has no samples")
-    replay = Replay(log)
-    model, calibration = replay.hand()
-    start = replay.start if settings.start is None else settings.start
-    end = replay.end if settings.end is None else settings.end
+    result.hands = hands.label()
+    two = len(hands.hands) == 2
+    if two and settings.method == "earlier":
+        raise BatchError(f"{hands.label()}: --method earlier binds one hand only; two hands "
+                         "use the ray method (the default)")
+    start = hands.start if settings.start is None else settings.start
+    end = hands.end if settings.end is None else settings.end
     if end < start:
-        raise BatchError(f"{job.log}: the range {start} .. {end} s is empty")
+        raise BatchError(f"{job.source}: the range {start} .. {end} s is empty")
     try:
         frames = frame_count(start, end, settings.fps)
     except ValueError:
-        raise BatchError(f"{job.log}: refused before writing anything: the range t = "
+        raise BatchError(f"{job.source}: refused before writing anything: the range t = "
                          f"{start:g} .. {end:g} s at --fps {settings.fps:g} has more frames "
-                         f"than a float can count. {_range_cause(job, replay, start, end)} "
+                         f"than a float can count. {_range_cause(job, hands, start, end)} "
                          f"Narrow the range with --start / --end.") from None
     result.frames = frames
     fingerprint = _fingerprint(job)
     fingerprint["frames"] = frames
+    if two:                              # one-hand fingerprints stay those of earlier runs
+        fingerprint.update(hands=list(hands.hands), blend_rule=settings.blend_rule)
     manifest_path = job.path(".json")
     if resume:
         manifest = _read_json(manifest_path)
@@ -825,11 +655,11 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     axes = mesh_axes(job.mesh, settings.up_axis, settings.forward_axis)
     timings["import_s"] = time.perf_counter() - t
     triangles = _triangle_count(obj.data) if "ply" in settings.formats else 0
-    planned = _check_plan(job, replay, start, end, frames, len(obj.data.vertices), triangles)
+    planned = _check_plan(job, hands, start, end, frames, len(obj.data.vertices), triangles)
     result.planned_bytes = planned
     times = frame_times(start, end, settings.fps)
 
-    # The anchor and the bind, as the add-on does it.
+    # The anchor and the bind of each hand, as the add-on binds one.
     t = time.perf_counter()
     import handsculpt.blender as hsb  # noqa: PLC0415
     from .blender._common import local_from_anchor, read_positions, transform_points  # noqa
@@ -837,41 +667,35 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     anchor = _setup_anchor(obj, settings)
     bind_settings = settings.bind_settings()
     bind_time = start if settings.bind_time is None else settings.bind_time
-    bind_grid = replay.grids_at([bind_time], model=model, calibration=calibration)[0]
+    bind_grids = {h: g[0] for h, g in hands.grids_at([bind_time]).items()}
     if hsb.is_bound(obj):
         hsb.unbind_object(obj)
     earlier = bind_settings.method == "earlier"
-    if not earlier:                      # the earlier method has no projection centre
-        hsb.place_center(anchor, bind_grid, bind_settings, palm_sign=model.palm_sign)
-    try:
-        binding = hsb.bind_object(obj, anchor, bind_grid, bind_settings,
-                                  palm_sign=model.palm_sign)
-    except ValueError as exc:
-        raise BatchError(f"{job.mesh}: cannot bind {obj.name!r} to the hand of {job.log} at "
-                         f"{bind_time} s ({exc})") from None
+    bindings = {}
+    for h in hands.hands:
+        try:
+            bindings[h] = bind_hand(obj, anchor, bind_grids[h], bind_settings,
+                                    hands.models[h].palm_sign)
+        except ValueError as exc:
+            raise BatchError(f"{job.mesh}: cannot bind {obj.name!r} to the "
+                             f"{h + ' ' if two else ''}hand of {hands.files[h]} at "
+                             f"{bind_time} s ({exc})") from None
     mesh = obj.data
     rest = read_positions(mesh)
     n = len(rest)
     result.vertices = n
     matrix = local_from_anchor(obj, anchor)
-    projection = surface = None          # the earlier method needs neither
-    if not earlier:
-        projection_info = binding.projection
-        if projection_info.mode == "central":
-            projection = hs.CentralProjection(np.asarray(projection_info.center,
-                                                         dtype=np.float64))
-        else:
-            projection = hs.ParallelProjection(np.asarray(projection_info.direction,
-                                                          dtype=np.float64))
-        grid7 = transform_points(matrix, hs.extend_grid(bind_grid, settings.border_mm))
-        surface = hs.HandSurface(grid7, np.asarray(binding.params_u),
-                                 np.asarray(binding.params_v))
+    binding = bindings[hands.hands[0]]
+    deformer = None if earlier else HandFrames(bindings, rest, matrix, bind_grids,
+                                               settings.border_mm, settings.blend_rule)
     faces = _triangles(mesh) if "ply" in settings.formats else None
     timings["bind_s"] = time.perf_counter() - t
-    figures = result.figures = JobFigures(vertices=n, mapped=int(binding.mapped_count),
-                                          axes=str(axes), axes_hint=axes.hint())
+    by_hand = deformer.mapped() if two else None      # {left, right, both}
+    figures = result.figures = JobFigures(
+        vertices=n, mapped=by_hand.pop("both") if two else int(binding.mapped_count),
+        axes=str(axes), axes_hint=axes.hint(), mapped_by_hand=by_hand)
     if job.strict and figures.few_mapped():      # nothing worth writing
-        raise BatchError(f"job {job.name} ({job.log}, mesh {job.mesh}), --strict: "
+        raise BatchError(f"job {job.name} ({job.source}, mesh {job.mesh}), --strict: "
                          f"{figures.few_mapped()}; nothing written")
 
     # Resume state, the disk, then the first writes.
@@ -900,7 +724,6 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     if done:
         moved.show_frames(np.memmap(part_path, dtype="<f4", mode="r", offset=PC2_HEADER.size,
                                     shape=(done, n, 3)))
-    border = settings.border_mm
     t_frames = time.perf_counter()
     t_write = 0.0
     last_sync = time.monotonic()
@@ -916,16 +739,16 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
             checkpoint()
         for chunk_start in range(done - done % GRID_CHUNK, len(times), GRID_CHUNK):
             chunk = times[chunk_start:chunk_start + GRID_CHUNK]
-            grids = replay.grids_at(chunk, model=model, calibration=calibration)
+            grids = hands.grids_at(chunk)
             for j in range(max(done - chunk_start, 0), len(chunk)):
-                grid_now = transform_points(matrix, hs.extend_grid(grids[j], border))
                 moved.wait()                 # the last frame's measure is done with out
                 if earlier:
+                    grid_now = transform_points(matrix, hs.extend_grid(
+                        grids[hands.hands[0]][j], settings.border_mm))
                     hs.deform_earlier(binding, rest, grid_now, alpha=bind_settings.alpha,
                                       out=out)
                 else:
-                    surface.refit(grid_now)
-                    hs.deform(binding, rest, surface, projection, out=out)
+                    deformer.deform(grids, j, out)
                 moved.start(out, chunk_start + j)    # beside the writes
                 tw = time.perf_counter()
                 writer.write(out)
@@ -987,7 +810,7 @@ def _check_figures(job: Job, result: JobResult, warn: bool = True) -> None:
     problems = figures.problems() if figures is not None else []
     if job.strict and problems:              # said once, as the error
         result.warnings = [w for w in result.warnings if w not in problems]
-        raise BatchError(f"job {job.name} ({job.log}, mesh {job.mesh}), --strict: "
+        raise BatchError(f"job {job.name} ({job.source}, mesh {job.mesh}), --strict: "
                          f"{'; '.join(problems)}")
     if warn:
         result.warnings += problems
@@ -1212,8 +1035,9 @@ def _report(result: JobResult, stream, quiet: bool) -> None:
         how = "already complete, skipped" if result.skipped else \
             (f"resumed at frame {result.resumed_from}" if result.resumed_from else "done")
         size = f" ({_size(result.planned_bytes)})" if result.planned_bytes else ""
-        print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices{size}, "
-              f"{how}: {', '.join(result.outputs)}", file=stream, flush=True)
+        hands = f", {result.hands}" if result.hands else ""
+        print(f"{result.name}: {result.frames} frames x {result.vertices:,} vertices{size}"
+              f"{hands}, {how}: {', '.join(result.outputs)}", file=stream, flush=True)
         if result.figures is not None:
             print(f"{result.name}: {result.figures.line()}", file=stream, flush=True)
 
@@ -1267,7 +1091,8 @@ _OPTIONS = {"fps": "--fps", "start": "--start", "end": "--end", "bind_time": "--
             "mode": "--mode", "center_distance_mm": "--dc", "border_mm": "--border",
             "ramp": "--ramp", "parameterization": "--parameterization", "anchor": "--anchor",
             "object_name": "--object", "format": "--format", "method": "--method",
-            "alpha": "--alpha", "up_axis": "--up-axis", "forward_axis": "--forward-axis"}
+            "alpha": "--alpha", "up_axis": "--up-axis", "forward_axis": "--forward-axis",
+            "blend_rule": "--blend-rule"}
 
 
 def _axis(text: str) -> str:
@@ -1279,7 +1104,15 @@ def _axis(text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("logs", nargs="+", metavar="LOG", help="glove logs (HSLOG, .gz too)")
+    parser.add_argument("logs", nargs="+", metavar="LOG", help="glove logs (HSLOG, .gz too); a "
+                        "two-hand log deforms with both hands")
+    parser.add_argument("--pair", action="store_true", help="join a left and a right log named "
+                        "STEM.left.hslog and STEM.right.hslog (any log suffix) into one two-hand "
+                        "job named STEM; other logs stay jobs of their own")
+    parser.add_argument("--blend-rule", choices=RULES, default="distance",
+                        help="two hands: how their displacements combine where both map a "
+                        "vertex: distance (the nearer palm leads: a squeeze; default), border "
+                        "(an average), sum (added)")
     parser.add_argument("--mesh", required=True, help=".blend, OBJ, PLY, STL, glTF/GLB, USD, "
                         "Alembic")
     parser.add_argument("--object", help="the mesh object's name (needed when the file has "
@@ -1353,7 +1186,8 @@ def run_from_args(args: argparse.Namespace) -> int:
             refine=not args.no_refine, parameterization=args.parameterization,
             anchor=args.anchor, object_name=args.object, formats=tuple(args.format),
             method=args.method, alpha=args.alpha, up_axis=getattr(args, "up_axis", None),
-            forward_axis=getattr(args, "forward_axis", None))
+            forward_axis=getattr(args, "forward_axis", None),
+            blend_rule=getattr(args, "blend_rule", "distance"))
         check_axes(args.mesh, settings.up_axis, settings.forward_axis)
     except ValueError as exc:
         field, _, problem = str(exc).partition(": ")
@@ -1364,8 +1198,11 @@ def run_from_args(args: argparse.Namespace) -> int:
     # Past 1e12 GB (a zettabyte) a limit is no limit; the cap keeps the int finite.
     limits = PlanLimits(max_frames=args.max_frames,
                         max_bytes=max(int(min(args.max_gb, 1e12) * 1e9), 1))
-    jobs = make_jobs(args.logs, args.mesh, args.out, settings, limits,
-                     strict=getattr(args, "strict", False))
+    try:
+        jobs = make_jobs(args.logs, args.mesh, args.out, settings, limits,
+                         strict=getattr(args, "strict", False), pair=getattr(args, "pair", False))
+    except ValueError as exc:                # --pair: a log without its other hand
+        return _usage_error(args, f"argument --pair: {exc}")
     try:
         results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet)
     except BatchError as exc:                # the output folder is another run's

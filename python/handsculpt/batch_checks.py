@@ -6,7 +6,9 @@ its bind pose. Each job's summary therefore names the mapped fraction (vertices 
 onto the hand / all vertices) and the largest displacement of any vertex in any frame, in the
 hand's millimetres (the mesh's local units through the anchor transform). A mapped fraction
 under MIN_MAPPED_FRACTION or a largest displacement under ZERO_DISPLACEMENT_MM is a warning,
-and with --strict a failure of the job.
+and with --strict a failure of the job. A two-hand job names the fraction of each hand and of
+the two together (vertices either maps), and each hand under MIN_MAPPED_FRACTION is a warning:
+a hand that maps nothing would sculpt nothing.
 """
 
 from __future__ import annotations
@@ -106,18 +108,28 @@ class JobFigures:
     largest_frame: int | None = None
     axes: str = ""
     axes_hint: str = ""
+    # Two hands: vertices each maps ({"left": ..., "right": ...}; mapped: those either maps).
+    mapped_by_hand: dict[str, int] | None = None
 
     @property
     def mapped_fraction(self) -> float:
         return self.mapped / self.vertices if self.vertices else 0.0
 
+    def _fraction(self, mapped: int) -> float:
+        return mapped / self.vertices if self.vertices else 0.0
+
     def few_mapped(self) -> str | None:
-        """The warning for a mapped fraction under MIN_MAPPED_FRACTION, or None."""
-        if self.mapped_fraction >= MIN_MAPPED_FRACTION:
+        """The warning for a mapped fraction under MIN_MAPPED_FRACTION (with two hands: of
+        either hand), or None."""
+        counts = self.mapped_by_hand or {"": self.mapped}
+        few = {h: m for h, m in counts.items() if self._fraction(m) < MIN_MAPPED_FRACTION}
+        if not few:
             return None
-        return (f"only {self.mapped:,} of {self.vertices:,} vertices "
-                f"({100 * self.mapped_fraction:.2f}%) map onto the hand (under "
-                f"{100 * MIN_MAPPED_FRACTION:g}%): the result is (nearly) the undeformed mesh. "
+        what = "; ".join(f"only {m:,} of {self.vertices:,} vertices ({100 * self._fraction(m):.2f}"
+                         f"%) map onto the {h + ' ' if h else ''}hand" for h, m in few.items())
+        result = "the result is (nearly) the undeformed mesh" if len(few) == len(counts) else \
+            f"the {' and '.join(few)} hand sculpts (nearly) nothing"
+        return (f"{what} (under {100 * MIN_MAPPED_FRACTION:g}%): {result}. "
                 f"Likely cause: {self.axes_hint}")
 
     def no_displacement(self) -> str | None:
@@ -139,6 +151,10 @@ class JobFigures:
         up=Y forward=-Z (the OBJ importer's default)'."""
         text = (f"mapped {self.mapped:,}/{self.vertices:,} "
                 f"({100 * self.mapped_fraction:.1f}%)")
+        if self.mapped_by_hand:
+            text += " by either hand (" + ", ".join(
+                f"{h} {m:,}, {100 * self._fraction(m):.1f}%"
+                for h, m in self.mapped_by_hand.items()) + ")"
         if self.largest_mm is not None:
             text += f", largest displacement {self.largest_mm:.3g} mm"
             if self.largest_frame is not None and self.largest_frame >= 0:
@@ -150,7 +166,8 @@ class JobFigures:
                 "mapped_fraction": self.mapped_fraction,
                 "largest_displacement_mm": self.largest_mm,
                 "largest_displacement_frame": self.largest_frame, "mesh_axes": self.axes,
-                "axes_hint": self.axes_hint, "warnings": self.problems()}
+                "axes_hint": self.axes_hint, "warnings": self.problems(),
+                **({"mapped_by_hand": dict(self.mapped_by_hand)} if self.mapped_by_hand else {})}
 
     @classmethod
     def from_dict(cls, d: Any) -> JobFigures | None:
@@ -160,6 +177,8 @@ class JobFigures:
                        largest_mm=None if d["largest_displacement_mm"] is None
                        else float(d["largest_displacement_mm"]),
                        largest_frame=d.get("largest_displacement_frame"),
-                       axes=str(d.get("mesh_axes", "")), axes_hint=str(d.get("axes_hint", "")))
+                       axes=str(d.get("mesh_axes", "")), axes_hint=str(d.get("axes_hint", "")),
+                       mapped_by_hand={str(h): int(m) for h, m in d["mapped_by_hand"].items()}
+                       if d.get("mapped_by_hand") else None)
         except (KeyError, TypeError, ValueError):
             return None

@@ -1,0 +1,91 @@
+"""Batch point caches: the PC2 files batch writes frame by frame, and their reader.
+
+PC2 (Blender's Mesh Cache modifier reads it): a 32-byte header (magic, version 1, points, start
+frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .batch_mesh import BatchError
+
+__all__ = ["PC2_HEADER", "PC2_MAGIC", "PC2_MAX_SAMPLES", "PC2Writer", "pc2_header", "read_pc2"]
+
+PC2_MAGIC = b"POINTCACHE2\0"
+PC2_HEADER = struct.Struct("<12siiffi")   # magic, version, points, start frame, sample rate, samples
+# PC2 stores the frame count as an int32.
+PC2_MAX_SAMPLES = 2**31 - 1
+
+
+def pc2_header(points: int, samples: int, start_frame: float, sample_rate: float = 1.0) -> bytes:
+    """The 32-byte PC2 header of a cache of samples frames of points points."""
+    return PC2_HEADER.pack(PC2_MAGIC, 1, int(points), float(start_frame), float(sample_rate),
+                           int(samples))
+
+
+class PC2Writer:
+    """A PC2 point cache written frame by frame: the 32-byte header (magic, version 1, points,
+    start frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
+    resume_frames > 0 reopens an existing file, keeps its first resume_frames frames (the header
+    must match) and truncates what comes after."""
+
+    def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
+                 sample_rate: float = 1.0, resume_frames: int = 0):
+        self.path = Path(path)
+        self.points, self.samples = int(points), int(samples)
+        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
+        self.frame_bytes = 12 * self.points
+        self.frames = 0
+        if resume_frames > 0:
+            f = open(self.path, "r+b")
+            if f.read(PC2_HEADER.size) != self.header:
+                f.close()
+                raise BatchError(f"{self.path}: its header does not match this job")
+            self.frames = int(resume_frames)
+            f.truncate(PC2_HEADER.size + self.frames * self.frame_bytes)
+            f.seek(0, os.SEEK_END)
+        else:
+            f = open(self.path, "wb")
+            f.write(self.header)
+        self._file = f
+
+    def write(self, positions: np.ndarray) -> None:
+        if self.frames >= self.samples:
+            raise BatchError(f"{self.path}: all {self.samples} frames are already written")
+        data = np.ascontiguousarray(positions, dtype="<f4")
+        if data.shape != (self.points, 3):
+            raise ValueError(f"positions: expected ({self.points}, 3), got {data.shape}")
+        self._file.write(memoryview(data).cast("B"))
+        self.frames += 1
+
+    def sync(self) -> None:
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self.sync()
+            self._file.close()
+
+
+def read_pc2(path: str | os.PathLike) -> tuple[dict[str, Any], np.ndarray]:
+    """(header fields, (samples, points, 3) float32 memory map) of a PC2 file."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        raw = f.read(PC2_HEADER.size)
+    if len(raw) < PC2_HEADER.size:
+        raise BatchError(f"{path}: too short for a PC2 header")
+    magic, version, points, start, rate, samples = PC2_HEADER.unpack(raw)
+    if magic != PC2_MAGIC:
+        raise BatchError(f"{path}: not a PC2 file (magic {magic!r})")
+    header = {"version": version, "points": points, "start_frame": start, "sample_rate": rate,
+              "samples": samples}
+    frames = np.memmap(path, dtype="<f4", mode="r", offset=PC2_HEADER.size,
+                       shape=(samples, points, 3))
+    return header, frames
