@@ -138,8 +138,12 @@ class JobHands:
                          "move together; pair logs recorded at the same time")
 
     def range_cause(self, job, start: float, end: float, cause: Callable) -> str:
-        """What makes a two-hand job's range long: cause (batch's one-hand explanation) for
-        each hand, its file named (lines only where the file is that hand's alone)."""
+        """What makes the job's range long: cause (batch's one-hand explanation) as it is for
+        one hand; for two, said for each hand with its file (lines only where the file is that
+        hand's alone: a two-hand log's lines interleave both hands' samples)."""
+        if len(self.hands) == 1:
+            (h, replay), = self.replays.items()
+            return cause(job, replay, start, end)
         own = len(set(self.files.values())) == len(self.files)
         return " ".join(
             f"The {h} hand: " + cause(dataclasses.replace(job, log=self.files[h]), r, start, end,
