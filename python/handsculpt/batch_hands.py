@@ -195,8 +195,9 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
             other, = found
             declared = next(iter(found.values())).header.get("hand")
             if declared is not None:
-                raise BatchError(f"{path}: given as the {want} hand (--pair, by its name), but "
-                                 f"its header says it is the {other} hand")
+                partner = right_log if want == "left" else log
+                raise BatchError(f"{path}: paired as the {want} hand with {partner} (--pair, "
+                                 f"by its name), but its header says it is the {other} hand")
             found = {want: found[other]}
         else:
             raise BatchError(f"{path}: holds no {want} hand")
