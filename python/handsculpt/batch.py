@@ -675,7 +675,8 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     for h in hands.hands:
         try:
             bindings[h] = bind_hand(obj, anchor, bind_grids[h], bind_settings,
-                                    hands.models[h].palm_sign)
+                                    hands.models[h].palm_sign, h if two else None,
+                                    settings.blend_rule)
         except ValueError as exc:
             raise BatchError(f"{job.mesh}: cannot bind {obj.name!r} to the "
                              f"{h + ' ' if two else ''}hand of {hands.files[h]} at "

@@ -7,8 +7,9 @@ named STEM.left.EXT and STEM.right.EXT (pair_logs) into one job named STEM. The 
 the union of the hands' spans; each hand holds its first / last pose outside its own (Replay's
 clamping); hands whose spans do not overlap are refused, naming both files.
 
-Each hand is bound at the bind time to its own grid exactly as a one-hand job binds (bind_hand:
-its P_c placed on its own palm normal at d_c, the binding in the object's local space), and
+Each hand is bound at the bind time to its own grid as the add-on binds it (bind_hand, through
+hsb.bind_object(hand=): its own centre Empty placed on its own palm normal at d_c, the binding in
+the object's local space), and
 HandFrames deforms every frame with handsculpt.two_hands.TwoHandBinding: with one hand that is
 hs.deform itself, so a one-hand job writes the same bytes as before; with two, each hand's
 offsets combined by the blend rule (--blend-rule: distance, border or sum). The earlier method
@@ -161,12 +162,8 @@ def _read(read: Callable, path: str) -> tuple[dict, list[str]]:
 
 def _read_hands(path: str) -> dict:
     """{hand: GloveLog} of any log (logs.read_hands)."""
-    try:
-        from .logs import read_hands  # noqa: PLC0415
-    except ImportError:          # TEMP until the logs helper's read_hands is on main
-        from .logs import read_log  # noqa: PLC0415
-        log = read_log(path)
-        return {log.header.get("hand", "right"): log}
+    from .logs import read_hands  # noqa: PLC0415
+
     return read_hands(path)
 
 
@@ -210,16 +207,22 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
     return hands, messages
 
 
-def bind_hand(obj, anchor, grid5_mm, settings, palm_sign: float):
-    """obj bound to one hand at its bind grid, as a one-hand job binds (P_c placed on the palm
+def bind_hand(obj, anchor, grid5_mm, settings, palm_sign: float, hand: str | None = None,
+              rule: str | None = None):
+    """obj bound to one hand at its bind grid, as the add-on binds (P_c placed on the palm
     normal at d_c first, except for the earlier method): the one call into the Blender library
-    for a bind. Each call binds the object afresh (the library keeps one binding per object); the
-    Binding returned stays valid, and batch deforms from the returned bindings, not the object's."""
+    for a bind. hand None (a one-hand job): the library's one-hand bind, exactly as batch bound
+    before two hands; "left" / "right": that hand's own centre Empty and binding, keeping the
+    other hand's (hsb.bind_object(hand=)), so the object ends bound to both, with the blend
+    rule. Returns the hand's Binding: batch deforms from these, not from the object."""
     import handsculpt.blender as hsb  # noqa: PLC0415
 
+    which = {} if hand is None else {"hand": hand}
     if settings.method != "earlier":     # the earlier method has no projection centre
-        hsb.place_center(anchor, grid5_mm, settings, palm_sign=palm_sign)
-    return hsb.bind_object(obj, anchor, grid5_mm, settings, palm_sign=palm_sign)
+        hsb.place_center(anchor, grid5_mm, settings, palm_sign=palm_sign, **which)
+    if hand is not None:
+        which["rule"] = rule
+    return hsb.bind_object(obj, anchor, grid5_mm, settings, palm_sign=palm_sign, **which)
 
 
 class HandFrames:

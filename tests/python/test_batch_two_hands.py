@@ -22,7 +22,7 @@ import handsculpt as hs  # noqa: E402
 from handsculpt import batch, sample  # noqa: E402
 from handsculpt.devices.simulated import SimulatedGlove  # noqa: E402
 from handsculpt.hand import HandModel  # noqa: E402
-from handsculpt.logs import LogWriter, Replay  # noqa: E402
+from handsculpt.logs import LogWriter, Replay, read_log, write_hands  # noqa: E402
 from handsculpt.plyio import write_ply  # noqa: E402
 from handsculpt.two_hands import TwoHandBinding  # noqa: E402
 
@@ -48,7 +48,7 @@ def write_hand(path: Path, hand: str, push=lambda t: 0.0, seconds: float = 1.0,
     model = HandModel(handedness=hand)
     glove = SimulatedGlove(sequence=[("cup", 1.0)], loop=False)
     with LogWriter(path, sensors=22, rate_hz=100.0, hand_model=model.to_dict(),
-                   extra={"hand": hand}) as writer:
+                   hand=hand) as writer:
         for t in start + np.arange(0.0, seconds, 0.01):
             z = SIDE[hand] * (PALM_CM - push(float(t)))
             writer.write(float(t), glove.raw_at(float(t - start)), position=(x_cm, 0.0, z),
@@ -166,6 +166,26 @@ def test_a_squeeze_between_the_palms(data, tmp_path):
     assert manifest["fingerprint"]["blend_rule"] == "distance"
     assert set(manifest["checks"]["mapped_by_hand"]) == {"left", "right"}
     assert "by either hand (left " in figures.line()
+
+
+def test_a_two_hand_log_is_the_pair_it_was_written_from(data, tmp_path):
+    left, right = data["squeeze"]
+    both = tmp_path / "both.hslog.gz"
+    write_hands({"left": read_log(left), "right": read_log(right)}, both)
+    (paired,) = run(data["squeeze"], data["mesh"], tmp_path / "pair")
+    (single,) = run([both], data["mesh"], tmp_path / "one", pair_logs=False)
+    assert paired.ok and single.ok, (paired.error, single.error)
+    assert single.hands == "hands left + right (both.hslog.gz)"
+    assert (tmp_path / "one" / "both.pc2").read_bytes() == \
+        (tmp_path / "pair" / "squeeze.pc2").read_bytes()
+    assert single.figures.mapped_by_hand == paired.figures.mapped_by_hand
+    # On the command line: one log, both hands; the summary names them.
+    proc = cli(both, "--mesh", data["mesh"], "--out", tmp_path / "cli")
+    assert proc.returncode == 0, proc.stderr
+    assert "both: 30 frames x 1,510 vertices" in proc.stderr
+    assert "hands left + right (both.hslog.gz)" in proc.stderr
+    assert (tmp_path / "cli" / "both.pc2").read_bytes() == \
+        (tmp_path / "pair" / "squeeze.pc2").read_bytes()
 
 
 def test_the_blend_rule_option_reaches_the_core(data, tmp_path):
