@@ -2,6 +2,8 @@
 
     handsculpt batch take1.hslog take2.hslog.gz --mesh apple.blend --object Apple --out caches/
     handsculpt batch take.hslog --mesh bust.obj --anchor "0,0,0,0.001" --format pc2 ply blend
+    handsculpt batch both.hslog --mesh ball.ply --out caches/            # a two-hand log
+    handsculpt batch t.left.hslog t.right.hslog --pair --mesh ball.ply --out caches/
 
 Each log is one job: the mesh is loaded in Blender (bpy) from a .blend (object by name) or
 through Blender's importers (OBJ, PLY, STL, glTF/GLB, USD, Alembic), bound in the object's local
@@ -43,6 +45,11 @@ Empty results (handsculpt.batch_checks): each job's summary, on stderr and in NA
 (handsculpt.batch_mesh): --up-axis / --forward-axis go to the OBJ, PLY and STL importers (glTF,
 USD, Alembic and .blend take none: an error), and the summary says which convention each mesh
 was read with.
+
+Two hands (handsculpt.batch_hands): a two-hand log, or with --pair a left and a right log named
+STEM.left.* and STEM.right.*, is one job; each hand is bound to its own grid with its own P_c,
+and their displacements combine by --blend-rule (two_hands.TwoHandBinding). A one-hand log runs
+exactly as before, byte for byte.
 """
 
 from __future__ import annotations
