@@ -91,29 +91,33 @@ def pair_logs(paths: Sequence[str | os.PathLike]) -> list[tuple[str, tuple[str, 
 
 
 class JobHands:
-    """The hands of one job: a Replay per hand (HANDS order), the file each came from, each
-    hand's model and calibration (from its log's header, as Replay.hand), and the span of the
-    job (the union of the hands')."""
+    """The hands of one job: logs.HandsReplay of its logs ({hand: GloveLog}), the file each hand
+    came from, each hand's model and calibration (from its log's header, as Replay.hand), and the
+    span of the job (the union of the hands')."""
 
-    def __init__(self, replays: dict, files: dict[str, str]):
-        self.hands = tuple(h for h in HANDS if h in replays)
-        self.replays = {h: replays[h] for h in self.hands}
+    def __init__(self, logs: dict, files: dict[str, str]):
+        from .logs import HandsReplay  # noqa: PLC0415
+
+        self.replay = HandsReplay(logs)
+        self.hands = self.replay.hands
+        self.replays = self.replay.replays
         self.files = {h: files[h] for h in self.hands}
         self.models, self.calibrations = {}, {}
         for h in self.hands:
-            self.models[h], self.calibrations[h] = self.replays[h].hand()
+            self.models[h], self.calibrations[h] = self.replay.hand_model(h)
 
     @property
     def start(self) -> float:
-        return min(r.start for r in self.replays.values())
+        return self.replay.start
 
     @property
     def end(self) -> float:
-        return max(r.end for r in self.replays.values())
+        return self.replay.end
 
     def grids_at(self, times) -> dict[str, np.ndarray]:
         """{hand: (m, 5, 5, 3) grids in mm} at the times, each hand as a one-hand job's
-        (Replay.grids_at with its model and calibration; clamped to its own samples)."""
+        (Replay.grids_at with its model and calibration, read from its header once; clamped to
+        its own samples)."""
         return {h: r.grids_at(times, model=self.models[h], calibration=self.calibrations[h])
                 for h, r in self.replays.items()}
 
@@ -172,8 +176,6 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
     log; a hand a two-hand log has no sample of is left out), or log the left hand's and
     right_log the right's (--pair: each file's header must name that hand or none). BatchError
     naming the file for a missing or empty log, or a file that is the other hand's."""
-    from .logs import Replay  # noqa: PLC0415
-
     given = {"left": log, "right": right_log} if right_log is not None else {None: log}
     logs, files, messages = {}, {}, []
     for want, path in given.items():
@@ -202,7 +204,7 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
             if len(glove_log) == 0:
                 raise BatchError(f"{path}: the log has no samples")
             logs[hand], files[hand] = glove_log, path
-    hands = JobHands({h: Replay(g) for h, g in logs.items()}, files)
+    hands = JobHands(logs, files)
     hands.check_overlap()
     return hands, messages
 

@@ -84,9 +84,9 @@ def data(tmp_path_factory):
             "middle_mm": middle, "vertices": vertices.astype(np.float32)}
 
 
-def run(logs, mesh, out, pair_logs=True, resume=False, **kw):
+def run(logs, mesh, out, pair_logs=True, resume=False, n_jobs=1, **kw):
     jobs = batch.make_jobs(logs, mesh, out, batch.BatchSettings(**kw), pair=pair_logs)
-    return batch.run_batch(jobs, resume=resume, quiet=True)
+    return batch.run_batch(jobs, n_jobs=n_jobs, resume=resume, quiet=True)
 
 
 def cli(*args, env=None):
@@ -217,8 +217,11 @@ def test_only_the_left_hand_moved(data, tmp_path):
 
 def test_a_two_hand_job_twice_and_resumed_gives_the_same_bytes(data, tmp_path):
     first = run(data["squeeze"], data["mesh"], tmp_path / "a", formats=("pc2", "ply"))
-    again = run(data["squeeze"], data["mesh"], tmp_path / "b", formats=("pc2", "ply"))
-    assert first[0].ok and again[0].ok, (first[0].error, again[0].error)
+    # Again, beside another two-hand job in worker processes (--jobs 2).
+    again = run([*data["left_only"], *data["squeeze"]], data["mesh"], tmp_path / "b",
+                formats=("pc2", "ply"), n_jobs=2)
+    assert [r.name for r in again] == ["leftonly", "squeeze"]
+    assert first[0].ok and all(r.ok for r in again), (first[0].error, again[1].error)
     reference = (tmp_path / "a" / "squeeze.pc2").read_bytes()
     assert (tmp_path / "b" / "squeeze.pc2").read_bytes() == reference
     plys = sorted((tmp_path / "a" / "squeeze_ply").glob("*.ply"))
