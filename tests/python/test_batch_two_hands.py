@@ -337,6 +337,14 @@ def test_bad_pairs(data, tmp_path):
     proc = cli(root / "alone.left.hslog", "--pair", "--mesh", data["mesh"], "--out", root / "o4")
     assert proc.returncode == 2 and "argument --pair: " in proc.stderr
     assert "alone.left.hslog" in proc.stderr
+    # A plan past the limits is explained for each hand.
+    jobs = batch.make_jobs(data["squeeze"], data["mesh"], root / "o6", batch.BatchSettings(),
+                           batch.PlanLimits(max_frames=10), pair=True)
+    (result,) = batch.run_batch(jobs, quiet=True)
+    assert not result.ok and "squeeze.right.hslog: refused before writing anything" in result.error
+    assert "the plan is 30 frames" in result.error and "--max-frames 30" in result.error
+    assert "The left hand: The log's 100 samples span t = 0 .. 0.99 s. The right hand: The " \
+        "log's 100 samples" in result.error
     # The earlier method is one hand's.
     (result,) = run(data["squeeze"], data["mesh"], root / "o5", method="earlier")
     assert not result.ok and "--method earlier binds one hand only" in result.error
