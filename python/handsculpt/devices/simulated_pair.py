@@ -36,11 +36,11 @@ import numpy as np
 
 from ..hand import Calibration, HandModel, gesture_angles
 from ..rotations import matrix_to_quaternion
+from .base import HANDS
 from .simulated import SimulatedGlove
 
 __all__ = ["GAP_MM", "HANDS", "PUSH_MM", "PairGlove", "SimulatedPair", "smooth_levels"]
 
-HANDS = ("left", "right")
 # The palms' centres at rest, across the x axis (mm): room for a ball of ~100 mm between them
 # with some 25 mm to spare on each side.
 GAP_MM = 150.0
@@ -96,11 +96,14 @@ def smooth_levels(steps: Sequence[tuple[float, float]], t, loop: bool = True) ->
 class PairGlove(SimulatedGlove):
     """A simulated glove whose joint angles move between two poses by a level curve:
     angles(t) = rest + level(t) (push - rest), level from `smooth_levels(steps, t)`. Same samples
-    as any SimulatedGlove (raw bytes through its calibration), so it also works as a live source."""
+    as any SimulatedGlove (raw bytes through its calibration, each sample's `hand` the glove's),
+    so it also works as a live source."""
 
     def __init__(self, rest_angles, push_angles, steps: Sequence[tuple[float, float]], *,
-                 calibration: Calibration | None = None, rate_hz: float = 100.0):
-        super().__init__("flat", loop=True, sensors=22, rate_hz=rate_hz, calibration=calibration)
+                 calibration: Calibration | None = None, rate_hz: float = 100.0,
+                 hand: str | None = None):
+        super().__init__("flat", loop=True, sensors=22, rate_hz=rate_hz, calibration=calibration,
+                         hand=hand)
         self.rest_angles = np.asarray(rest_angles, np.float64)
         self.push_angles = np.asarray(push_angles, np.float64)
         if self.rest_angles.shape != (22,) or self.push_angles.shape != (22,):
@@ -157,7 +160,7 @@ class SimulatedPair:
         self._hands: dict[str, _Hand] = {}
         for hand in HANDS:
             rest, push, hand_steps = poses[hand]
-            glove = PairGlove(rest, push, hand_steps, calibration=calibrations.get(hand))
+            glove = PairGlove(rest, push, hand_steps, calibration=calibrations.get(hand), hand=hand)
             model = HandModel(handedness=hand, size=size)
             q = matrix_to_quaternion(axes[hand])
             # Put the rest pose's palm centre at (side * gap / 2, -PALM_BEHIND_MM, 0): where the
@@ -216,35 +219,30 @@ class SimulatedPair:
                                               position, orientation)
         return out
 
-    def write_log(self, path: str | os.PathLike, fps: float, *,
-                  overwrite: bool = False) -> list[Path]:
+    def write_log(self, path: str | os.PathLike, fps: float, *, overwrite: bool = False) -> Path:
         """Writes one loop of the sequence (t = 0 .. duration, fps samples a second, the end
-        included) as glove logs with wrist poses in mm: one log per hand, PATH-left.EXT and
-        PATH-right.EXT (header "hand": its hand, its hand model and calibration). Returns the
-        paths, HANDS order."""
+        included) as one two-hand glove log (HSLOG version 3, handsculpt.logs): raw bytes and
+        wrist poses in mm, the left and the right sample of each time on consecutive lines, each
+        hand's hand model and calibration in its own header fields. Returns the path."""
         from ..logs import LogWriter
 
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps: expected a positive rate, got {fps}")
-        path = Path(path)
-        count = round(self.duration * fps)
-        times = np.arange(count + 1) / float(fps)
-        suffix = "".join(path.suffixes)
-        stem = path.name[:len(path.name) - len(suffix)] if suffix else path.name
-        paths = []
+        times = np.arange(round(self.duration * fps) + 1) / float(fps)
+        samples = {}
         for hand, h in self._hands.items():
-            target = path.with_name(f"{stem}-{hand}{suffix}")
-            raw = h.glove.raw_at(times)
-            position, orientation = self.poses_at(hand, times)
-            with LogWriter(target, kind="glove", sensors=22, device="simulated CyberGlove",
-                           units="mm", rate_hz=float(fps), clock="sequence",
-                           calibration=h.glove.calibration.to_dict(),
-                           hand_model=h.model.to_dict(), hand=hand,
-                           overwrite=overwrite) as writer:
-                for k, t in enumerate(times):
-                    writer.write(float(t), raw[k], position[k], orientation[k])
-            paths.append(target)
-        return paths
+            samples[hand] = (h.glove.raw_at(times), *self.poses_at(hand, times))
+        headers = {hand: {"hand_model": h.model.to_dict(),
+                          "calibration": h.glove.calibration.to_dict()}
+                   for hand, h in self._hands.items()}
+        with LogWriter(path, kind="glove", sensors=22, device="simulated CyberGlove pair",
+                       units="mm", rate_hz=float(fps), clock="sequence", hands=HANDS,
+                       hand_headers=headers, overwrite=overwrite) as writer:
+            for k, t in enumerate(times):
+                for hand in HANDS:
+                    raw, position, orientation = samples[hand]
+                    writer.write(float(t), raw[k], position[k], orientation[k], hand=hand)
+        return Path(path)
 
     def _hand(self, hand: str) -> _Hand:
         try:
