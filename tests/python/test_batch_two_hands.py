@@ -22,7 +22,8 @@ import handsculpt as hs  # noqa: E402
 from handsculpt import batch, sample  # noqa: E402
 from handsculpt.devices.simulated import SimulatedGlove  # noqa: E402
 from handsculpt.hand import HandModel  # noqa: E402
-from handsculpt.logs import LogWriter, Replay, read_log, write_hands  # noqa: E402
+from handsculpt.devices.simulated_pair import SimulatedPair  # noqa: E402
+from handsculpt.logs import HandsReplay, LogWriter, Replay, read_log, write_hands  # noqa: E402
 from handsculpt.plyio import write_ply  # noqa: E402
 from handsculpt.two_hands import TwoHandBinding  # noqa: E402
 
@@ -96,10 +97,11 @@ def cli(*args, env=None):
                           text=True, timeout=120)
 
 
-def core_frames(logs: dict, rest: np.ndarray, rule: str = "distance"):
-    """The two-hand frames from the core alone: each hand bound in local (= world) space at the
-    union's first frame, P_c d_c along its palm-side normal; TwoHandBinding combines them."""
-    replays = {h: Replay(p) for h, p in logs.items()}
+def core_frames(logs, rest: np.ndarray, rule: str = "distance"):
+    """The two-hand frames from the core alone: each hand of logs (what HandsReplay takes)
+    bound in local (= world) space at the union's first frame, P_c d_c along its palm-side
+    normal; TwoHandBinding combines them."""
+    replays = HandsReplay(logs).replays
     start = min(r.start for r in replays.values())
     end = max(r.end for r in replays.values())
     times = start + np.arange(int(np.floor((end - start) * FPS + 1e-9)) + 1) / FPS
@@ -186,6 +188,35 @@ def test_a_two_hand_log_is_the_pair_it_was_written_from(data, tmp_path):
     assert "hands left + right (both.hslog.gz)" in proc.stderr
     assert (tmp_path / "cli" / "both.pc2").read_bytes() == \
         (tmp_path / "pair" / "squeeze.pc2").read_bytes()
+
+
+def test_the_built_in_two_hand_sequence(tmp_path):
+    """The demo's SimulatedPair (the left hand holds, the right pushes towards it and back) as a
+    two-hand log on disk deforms a ball between the palms: the left region holds still, the
+    ball narrows between the palms at the squeeze and is whole again at the end."""
+    pair = SimulatedPair.default()
+    log = pair.write_log(tmp_path / "pair.hslog", fps=20.0)
+    vertices, faces = sample.uv_sphere(1500, np.zeros(3), 45.0 * MM)
+    write_ply(tmp_path / "ball.ply", vertices, faces)
+    (result,) = run([log], tmp_path / "ball.ply", tmp_path / "out", pair_logs=False)
+    assert result.ok, result.error
+    assert result.hands == "hands left + right (pair.hslog)"
+    _, frames = batch.read_pc2(tmp_path / "out" / "pair.pc2")
+    rest = vertices.astype(np.float32)
+    expected, bindings = core_frames(log, rest)
+    np.testing.assert_allclose(frames, expected, atol=ATOL)
+    np.testing.assert_allclose(frames[0], rest, atol=ATOL)
+    right = np.asarray(bindings["right"].mapped)
+    assert 0 < right.sum() < len(rest)
+    np.testing.assert_allclose(frames[:, ~right], np.broadcast_to(rest[~right],
+                                                                  frames[:, ~right].shape),
+                               atol=ATOL)                       # the still left hand's part
+    squeeze = int(np.argmax(pair.level_at(np.arange(len(frames)) / 20.0)))
+    x = np.asarray(frames, np.float64)[..., 0] / MM
+    near = np.hypot(rest[:, 1], rest[:, 2]) / MM < 8.0          # along the palms' axis (x)
+    width = x[:, near].max(axis=1) - x[:, near].min(axis=1)
+    assert width[squeeze] < width[0] - 30.0, (width[0], width[squeeze])   # pushed 40 mm
+    np.testing.assert_allclose(frames[-1], rest, atol=1e-5)     # back at rest: the loop's end
 
 
 def test_the_blend_rule_option_reaches_the_core(data, tmp_path):
