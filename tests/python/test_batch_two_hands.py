@@ -211,7 +211,7 @@ def test_the_built_in_two_hand_sequence(tmp_path):
     np.testing.assert_allclose(frames[:, ~right], np.broadcast_to(rest[~right],
                                                                   frames[:, ~right].shape),
                                atol=ATOL)                       # the still left hand's part
-    squeeze = int(np.argmax(pair.level_at(np.arange(len(frames)) / 20.0)))
+    squeeze = int(np.argmax(pair.level_at(np.arange(len(frames)) / FPS)))   # batch at 30 fps
     x = np.asarray(frames, np.float64)[..., 0] / MM
     near = np.hypot(rest[:, 1], rest[:, 2]) / MM < 8.0          # along the palms' axis (x)
     width = x[:, near].max(axis=1) - x[:, near].min(axis=1)
