@@ -1,10 +1,14 @@
 """The add-on's settings: one PropertyGroup on every scene (`scene.handsculpt`) and the add-on's
 preferences (default ports, units).
 
-Settings that shape the hand surface (border, ramp, refine, parameterisation) and the method
-(the paper's ray projection or its earlier method, with alpha) take effect at the next Bind or
-Engage; the projection centre (d_c, mode), strength and the mapping view act at once
-on every object bound to the scene's anchor.
+Settings that shape the hand surface (border, ramp, refine, parameterisation), the method
+(the paper's ray projection or its earlier method, with alpha) and the two hands' blend rule take
+effect at the next Bind or Engage; the projection centre (d_c, mode), strength and the mapping
+view act at once on every object bound to the scene's anchor.
+
+Two hands: the scene-level settings are the scene's hand's (its Hand setting), as they were before
+two hands; the other hand's own (enabled, d_c, mode, clutch, glove port, tracker station, log) are
+in `left` / `right` (HandSculptHand). hand_settings.py says which is which.
 """
 
 from __future__ import annotations
@@ -85,6 +89,14 @@ METHODS = (
      "blended with alpha; no projection centre, no border fade"),
 )
 
+BLEND_RULES = (
+    ("distance", "Distance", "Each vertex follows the hands by their border weight over the "
+     "squared distance along each ray: near a palm it follows that palm, between two palms it "
+     "is squeezed; a vertex one hand maps follows that hand alone"),
+    ("border", "Border", "The hands' offsets averaged by their border weights where both map"),
+    ("sum", "Sum", "The hands' offsets added (an object carried by both moves twice as far)"),
+)
+
 HANDEDNESS = (
     ("right", "Right", "A right hand"),
     ("left", "Left", "A left hand"),
@@ -131,6 +143,17 @@ def _port_items(self, context):
     return _ports_cache["items"]
 
 
+def _port_choice(name: str, description: str):
+    """A serial port chosen from the ports on this machine (or "Custom": the text field)."""
+    return EnumProperty(name=name, description=description, items=_port_items)
+
+
+def _baud(name: str, description: str):
+    """A serial speed, 300 baud to 4 Mbaud; 115200 by default."""
+    return IntProperty(name=name, description=description, min=300, max=4_000_000,
+                       default=115200)
+
+
 def resolve_port(choice: str, text: str) -> str:
     """The port to open: the listed one chosen, else the typed text."""
     if choice and choice != CUSTOM_PORT:
@@ -164,6 +187,22 @@ def _on_source(self, context):
     live.settings_changed(context.scene, "source")
 
 
+def _on_hands(self, context):
+    from . import live
+
+    live.settings_changed(context.scene, "hands")
+
+
+def _on_enabled(self, context):
+    """Both hands' flags say the same (two hands on or off), so switching the Hand setting with
+    two hands on keeps both on; then the live loop hears of it."""
+    settings = self.id_data.handsculpt
+    for group in (settings.left, settings.right):
+        if group.enabled != self.enabled:
+            group.enabled = self.enabled        # its own update finds them equal and stops
+    _on_hands(self, context)
+
+
 def _on_pose(self, context):
     from . import live
 
@@ -178,6 +217,39 @@ def _on_preview(self, context):
 
 def _poll_armature(self, obj):
     return obj.type == 'ARMATURE'
+
+
+# --- one hand's settings --------------------------------------------------------------------
+
+class HandSculptHand(bpy.types.PropertyGroup):
+    """The settings of one hand (`scene.handsculpt.left`, `.right`) when it is not the scene's hand.
+
+    The scene's hand (the Hand setting) keeps today's scene-level settings (d_c, mode, clutch,
+    glove port, log), so one-hand scenes and older files work unchanged; these settings are the
+    other hand's, used once it is enabled (two hands). See hand_settings.hand_props.
+    """
+
+    enabled: BoolProperty(name="Enabled", description="Use both hands: this one as well as "
+                          "the scene's hand, which is always on (the two groups' flags are kept "
+                          "equal)", default=False, update=_on_enabled)
+    center_distance_mm: FloatProperty(name="d_c", description="Distance of this hand's "
+                                      "projection centre from its palm along the palm normal, in "
+                                      "millimetres", soft_min=-1000.0, soft_max=1000.0,
+                                      default=250.0, update=_on_center)
+    mode: EnumProperty(name="Mode", description="Central or parallel projection for this hand",
+                       items=MODES, default="central", update=_on_center)
+    engaged: BoolProperty(name="Engaged", description="Bound objects follow this hand (its "
+                          "clutch); released, this hand holds still", default=False)
+    # Its channel where the source has one per hand (two CyberGloves, one tracker).
+    glove_port: _port_choice("Glove Port", "This hand's glove serial port")
+    glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
+                                    "of this hand's glove", default="")
+    glove_baud: _baud("Baud Rate", "This hand's glove serial speed")
+    tracker_station: IntProperty(name="Station", description="The tracker station (receiver) "
+                                 "on this hand's wrist", min=1, max=4, default=2)
+    log_path: StringProperty(name="Log", description="A one-hand log of this hand, replayed "
+                             "beside the scene's log (empty: the scene's log, if it holds both "
+                             "hands)", subtype='FILE_PATH', default="", update=_on_pose)
 
 
 # --- scene settings --------------------------------------------------------------------------
@@ -197,8 +269,9 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                           "instead of holding the blend", default=False, update=_on_pose)
 
     # Hand model
-    handedness: EnumProperty(name="Hand", description="Which hand the glove or rig is on",
-                             items=HANDEDNESS, default="right")
+    handedness: EnumProperty(name="Hand", description="Which hand the glove or rig is on (the "
+                             "scene's hand; with two hands, the one these settings are for)",
+                             items=HANDEDNESS, default="right", update=_on_hands)
     hand_size: FloatProperty(name="Hand Size", description="Scale of the average adult hand's "
                              "bone lengths", min=0.5, max=2.0, default=1.0)
     calibration_path: StringProperty(name="Calibration", description="A glove calibration "
@@ -206,21 +279,20 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                                      subtype='FILE_PATH', default="")
 
     # CyberGlove + tracker
-    glove_port: EnumProperty(name="Glove Port", description="The glove's serial port",
-                             items=_port_items)
+    glove_port: _port_choice("Glove Port", "The glove's serial port")
     glove_port_text: StringProperty(name="Glove URL", description="Serial port or pyserial URL "
                                     f"({example_port(0)}, socket://host:port, rfc2217://host:port)",
                                     default="")
-    glove_baud: IntProperty(name="Baud Rate", description="The glove's serial speed",
-                            min=300, max=4_000_000, default=115200)
+    glove_baud: _baud("Baud Rate", "The glove's serial speed")
     tracker: EnumProperty(name="Tracker", description="The wrist tracker", items=TRACKERS,
                           default="NONE")
-    tracker_port: EnumProperty(name="Tracker Port", description="The tracker's serial port",
-                               items=_port_items)
+    tracker_port: _port_choice("Tracker Port", "The tracker's serial port")
     tracker_port_text: StringProperty(name="Tracker URL", description="Serial port or pyserial "
                                       "URL of the tracker", default="")
-    tracker_baud: IntProperty(name="Tracker Baud Rate", description="The tracker's serial speed",
-                              min=300, max=4_000_000, default=115200)
+    tracker_baud: _baud("Tracker Baud Rate", "The tracker's serial speed")
+    tracker_station: IntProperty(name="Station", description="With two gloves: the tracker "
+                                 "station (receiver) on the scene's hand's wrist", min=1, max=4,
+                                 default=1)
 
     # OSC
     osc_host: StringProperty(name="Host", description="Address to listen on",
@@ -265,6 +337,9 @@ class HandSculptSettings(bpy.types.PropertyGroup):
     # Binding
     method: EnumProperty(name="Method", description="How meshes are bound to the hand (at the "
                          "next Bind or Engage)", items=METHODS, default="ray")
+    blend_rule: EnumProperty(name="Two Hands", description="How two hands' deformations blend "
+                             "on a mesh bound to both (at the next Bind or Engage)",
+                             items=BLEND_RULES, default="distance")
     alpha: FloatProperty(name="Alpha", description="Earlier method: blend of the current surface "
                          "normal (0) and the base plane's normal N0 (1)", min=0.0, max=1.0,
                          default=0.5)
@@ -294,6 +369,10 @@ class HandSculptSettings(bpy.types.PropertyGroup):
     engaged: BoolProperty(name="Engaged", description="Bound objects follow the hand (the "
                           "clutch); released, their shape is frozen", default=False)
 
+    # The hands: the scene's hand (Hand) uses the settings above; the other one these.
+    left: PointerProperty(type=HandSculptHand)
+    right: PointerProperty(type=HandSculptHand)
+
     # Status, written by the live loop
     status_rate_hz: FloatProperty(name="Rate", description="Samples per second from the source",
                                   default=0.0)
@@ -322,8 +401,7 @@ class HandSculptPreferences(bpy.types.AddonPreferences):
     tracker_port: StringProperty(name="Tracker Port", description="Port or URL new scenes use "
                                  f"for the tracker, e.g. {example_port(1)}",
                                  default=default_port(1))
-    baud_rate: IntProperty(name="Baud Rate", description="Serial speed new scenes use",
-                           min=300, max=4_000_000, default=115200)
+    baud_rate: _baud("Baud Rate", "Serial speed new scenes use")
     osc_port: IntProperty(name="OSC Port", description="UDP port new scenes listen on", min=0,
                           max=65535, default=9400)
     units: EnumProperty(name="Units", description="How hand millimetres map to scene units when "
@@ -375,7 +453,7 @@ def apply_defaults(settings, prefs) -> None:
     settings.osc_port = prefs.osc_port
 
 
-classes = (HandSculptSettings, HandSculptPreferences)
+classes = (HandSculptHand, HandSculptSettings, HandSculptPreferences)
 
 
 def register():
