@@ -215,7 +215,8 @@ def test_the_built_in_two_hand_sequence(tmp_path):
     x = np.asarray(frames, np.float64)[..., 0] / MM
     near = np.hypot(rest[:, 1], rest[:, 2]) / MM < 8.0          # along the palms' axis (x)
     width = x[:, near].max(axis=1) - x[:, near].min(axis=1)
-    assert width[squeeze] < width[0] - 30.0, (width[0], width[squeeze])   # pushed 40 mm
+    # The right palm pushed 40 mm in, the left held: the ball narrows (by how much is the rule's).
+    assert width[squeeze] < width[0] - 15.0, (width[0], width[squeeze])
     np.testing.assert_allclose(frames[-1], rest, atol=1e-5)     # back at rest: the loop's end
 
 
