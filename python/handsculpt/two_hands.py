@@ -9,9 +9,12 @@ where the hand does not map the vertex. The mesh moves by
 with blend weights gamma_h fixed at bind time (`handsculpt.blend_weights`) from each binding's
 border weight w_h and its distance d_h along the hand's ray:
 
-- "distance" (the default): gamma_h = (w_h / d_h^2) / sum over the hands that map the vertex.
-  A vertex takes the displacement of the palm it lies nearer: pressed between two palms, each
-  side follows its own palm in (a squeeze); carried by two hands moving alike it moves once.
+- "distance" (the default): gamma_h = (w_h / |d_h|) / sum over the hands that map the vertex.
+  A vertex takes more of the displacement of the palm it lies nearer: between two parallel
+  palms the two displacements are interpolated linearly from one palm to the other, so pressed
+  between them the object is squeezed evenly; carried by two hands moving alike it moves once.
+  (w_h / d_h^2 squeezes the middle twice as hard as the gap closes, and folds more faces: see
+  docs/two-hands.md.)
 - "border": gamma_h = w_h / sum: an average where both hands map fully (a squeeze cancels out).
 - "sum": gamma_h = 1 where hand h maps: the offsets add up (carried by both, it moves twice).
 
