@@ -39,7 +39,9 @@ def command(*args, cwd: Path):
 def test_camera_log_deforms_a_mesh_through_batch(tmp_path):
     clip = camera_video.photo_clip(tmp_path / "clip.avi")
     log_path = tmp_path / "hand.hslog.gz"
-    command("camera", "--video", clip, "--record", log_path, "--quiet", cwd=tmp_path)
+    # The clip's photos show left and right hands; following one gives a one-hand log.
+    command("camera", "--video", clip, "--record", log_path, "--hand", "right", "--quiet",
+            cwd=tmp_path)
     log = read_log(log_path)
     assert len(log) >= 10
     # A sphere over the palm of the recorded hand at its first sample.
