@@ -228,28 +228,43 @@ def test_two_hands_carrying_alike_move_the_sphere_once(scene):
     assert np.median(moved["sum"]) > 1.6 * np.median(moved["distance"])
 
 
-@pytest.mark.parametrize("border, gap", [(15.0, 170.0), (20.0, 190.0), (25.0, 150.0)])
-def test_no_seam_where_the_influence_changes(border, gap):
-    """Where both hands move the vertices (both ends of an edge), only the blend weights change
-    from vertex to vertex: the largest displacement jump there stays below the one-hand
-    deformations' jump at their border rings, for the same squeeze, in several layouts. The
-    border rule (an average) does not keep this in every layout."""
+LAYOUTS = [(border, gap) for border in (15.0, 20.0, 25.0) for gap in (150.0, 170.0, 190.0)]
+
+
+def _seam(border, gap, rule):
+    """(largest jump across edges both hands move, the one-hand border-ring jump, inverted faces
+    of the two hands, inverted faces of the hands alone) for a 12 mm squeeze."""
     scene = Scene(border, gap)
-    shifts = {"left": 12.0 * scene.normals["left"], "right": 12.0 * scene.normals["right"]}
-    surfaces = scene.moved(shifts)
-    pair = TwoHandBinding(scene.bindings)
-    out = pair.deform(scene.vertices, surfaces, scene.projections)
+    surfaces = scene.moved({h: 12.0 * scene.normals[h] for h in scene.models})
+    out = TwoHandBinding(scene.bindings, rule).deform(scene.vertices, surfaces, scene.projections)
     arrays = {h: b.to_arrays() for h, b in scene.bindings.items()}
     both = np.logical_and.reduce([a["mapped"].astype(bool) & (a["weight"] > 0)
                                   for a in arrays.values()])
     ring, folded = 0.0, 0
-    for h in pair.hands:
+    for h in scene.models:
         one = hs.deform(scene.bindings[h], scene.vertices, surfaces[h], scene.projections[h])
         ring = max(ring, border_jump(scene.vertices, one, scene.faces, arrays[h]["weight"]))
         folded += inverted_faces(scene.vertices, one, scene.faces)
-    assert 0 < region_jump(scene.vertices, out, scene.faces, both) < ring
-    # Faces the one-hand deformations fold at their border rings, and no more.
-    assert inverted_faces(scene.vertices, out, scene.faces) <= folded
+    return (region_jump(scene.vertices, out, scene.faces, both), ring,
+            inverted_faces(scene.vertices, out, scene.faces), folded)
+
+
+@pytest.mark.parametrize("border, gap", LAYOUTS)
+def test_no_seam_where_the_influence_changes(border, gap):
+    """Where both hands move the vertices (both ends of an edge), only the blend weights change
+    from vertex to vertex: the largest displacement jump there stays below the one-hand
+    deformations' jump at their border rings, for the same squeeze, in nine layouts; and the two
+    hands fold no face the one-hand deformations do not."""
+    jump, ring, inverted, folded = _seam(border, gap, "distance")
+    assert 0 < jump < ring
+    assert inverted <= folded
+
+
+def test_the_seam_measure_tells_the_rules_apart():
+    """The border rule (an average) exceeds the one-hand border-ring jump in some of the same
+    layouts (4 of the 9 when measured): the measure is not met by every blend."""
+    exceeded = sum(jump > ring for jump, ring, _, _ in (_seam(b, g, "border") for b, g in LAYOUTS))
+    assert exceeded >= 2
 
 
 def test_bad_inputs_are_named(scene):
