@@ -31,6 +31,7 @@ import pytest  # noqa: E402
 
 import handsculpt as hs  # noqa: E402
 from handsculpt.hand import Calibration, HandModel, gesture_angles  # noqa: E402
+from bpy_mesh import evaluated_positions, rest_positions  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 ADDON_DIR = ROOT / "addon"
@@ -113,23 +114,6 @@ def scene(addon):
 
 def world(obj) -> np.ndarray:
     return np.array(obj.matrix_world, dtype=np.float64)
-
-
-def rest_positions(obj) -> np.ndarray:
-    out = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
-    obj.data.vertices.foreach_get("co", out)
-    return out.reshape(-1, 3)
-
-
-def evaluated_positions(obj) -> np.ndarray:
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    mesh = obj.evaluated_get(depsgraph).to_mesh()
-    try:
-        out = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-        mesh.vertices.foreach_get("co", out)
-    finally:
-        obj.evaluated_get(depsgraph).to_mesh_clear()
-    return out.reshape(-1, 3)
 
 
 def simulated_grid(blend: float, gesture: str = "grasp") -> np.ndarray:

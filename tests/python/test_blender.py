@@ -21,6 +21,7 @@ import handsculpt as hs  # noqa: E402
 import handsculpt.blender as hsb  # noqa: E402
 from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
 from handsculpt.logs import LogWriter, Replay  # noqa: E402
+from bpy_mesh import evaluated_positions, rest_positions  # noqa: E402
 
 MODEL = HandModel()                       # a right hand: palm_sign -1
 FLAT = MODEL.grid(gesture_angles("flat"))
@@ -70,24 +71,6 @@ def add_suzanne(anchor):
 
 
 ADDERS = {"sphere": add_sphere, "suzanne": add_suzanne}
-
-
-def rest_positions(obj) -> np.ndarray:
-    out = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
-    obj.data.vertices.foreach_get("co", out)
-    return out.reshape(-1, 3)
-
-
-def evaluated_positions(obj) -> np.ndarray:
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = obj.evaluated_get(depsgraph)
-    mesh = evaluated.to_mesh()
-    try:
-        out = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-        mesh.vertices.foreach_get("co", out)
-    finally:
-        evaluated.to_mesh_clear()
-    return out.reshape(-1, 3)
 
 
 def local_matrix(obj, anchor) -> np.ndarray:

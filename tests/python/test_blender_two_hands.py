@@ -21,6 +21,7 @@ from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
 from handsculpt.logs import LogWriter, Replay  # noqa: E402
 from handsculpt.quality import border_jump  # noqa: E402
 from handsculpt.two_hands import HANDS, RULES, TwoHandBinding  # noqa: E402
+from bpy_mesh import evaluated_positions, rest_positions  # noqa: E402
 
 MODELS = {"left": HandModel(handedness="left"), "right": HandModel()}
 # The wrist sensors' orientations (w, x, y, z): the left hand turned half a turn about y, so
@@ -129,24 +130,6 @@ def bind_hands(obj, anchor, hands=HANDS, grids=BIND, **kwargs):
     return {hand: hsb.bind_object(obj, anchor, grids[hand], SETTINGS,
                                   palm_sign=MODELS[hand].palm_sign, hand=hand, **kwargs)
             for hand in hands}
-
-
-def rest_positions(obj) -> np.ndarray:
-    out = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
-    obj.data.vertices.foreach_get("co", out)
-    return out.reshape(-1, 3)
-
-
-def evaluated_positions(obj) -> np.ndarray:
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = obj.evaluated_get(depsgraph)
-    mesh = evaluated.to_mesh()
-    try:
-        out = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-        mesh.vertices.foreach_get("co", out)
-    finally:
-        evaluated.to_mesh_clear()
-    return out.reshape(-1, 3)
 
 
 def triangles(obj) -> np.ndarray:
