@@ -9,15 +9,14 @@ set (both groups' flags are kept equal, so changing the Hand setting keeps two h
 (center_distance_mm, mode, engaged, glove_port, glove_port_text, glove_baud, tracker_station,
 log_path), so callers and the panel read and write them alike.
 
-Hand ids are "left" and "right", listed in that order wherever both are (HANDS).
+Hand ids are "left" and "right", listed in that order wherever both are (two_hands.HANDS).
 """
 
 from __future__ import annotations
 
 import handsculpt.blender as hsb
 from handsculpt.hand import HandModel
-
-HANDS = ("left", "right")
+from handsculpt.two_hands import HANDS
 
 
 def other_hand(hand: str) -> str:

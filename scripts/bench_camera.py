@@ -1,5 +1,6 @@
 """The camera tracker's per-frame cost on a clip made from the shared hand photos, stage by stage:
-frame read (OpenCV, from an MJPG file), MediaPipe's hand landmarker, the pinhole placement, the
+frame read (OpenCV, from an MJPG file), MediaPipe's hand landmarker (looking for two hands, as
+the tracker does), the pinhole placement, the
 One Euro filter and the OSC send (to an OscHand listening on loopback, as the add-on's is), then
 the whole loop's throughput. rows() returns the rows for scripts/bench.py's table; run alone it
 prints them.
@@ -81,7 +82,8 @@ def measure() -> dict:
         smoothing = OneEuroFilter()
         reference = reference_length_mm(1.0)
         detected = 0
-        with FrameReader(video=clip) as reader, Landmarker() as landmarker, \
+        # Two hands, as the tracker looks for (camera.source: even when it follows one).
+        with FrameReader(video=clip) as reader, Landmarker(hands=2) as landmarker, \
                 OscSender(port=receiver.port) as sender:
             loop_start = time.perf_counter()
             while True:
