@@ -65,32 +65,58 @@ void BlendWeights(const Binding& a, const Binding& b, BlendRule rule, float* gam
 
 namespace {
 
-// One block of CombineOffsets for `hands` hands, kRest: with rest positions. The two-hand loop is
-// written out so that it vectorises.
-template <bool kRest>
-void CombineBlock(std::size_t begin, std::size_t end, std::size_t hands,
+// Two hands, out = [rest +] ga * oa + gb * ob, with no pointer aliasing another (kInPlace: oa is
+// out itself, read and written at the same index). Written so that it vectorises: the compiler
+// may assume the restrict-qualified arrays do not overlap out.
+template <bool kRest, bool kInPlace>
+void CombineTwo(std::size_t begin, std::size_t end, const float* __restrict ga,
+                const float* __restrict gb, const float* oa, const float* __restrict ob,
+                const float* __restrict rest, float* out) {
+  const float* __restrict a = kInPlace ? nullptr : oa;
+  for (std::size_t i = begin; i < end; ++i) {
+    const float g0 = ga[i], g1 = gb[i];
+    for (int k = 0; k < 3; ++k) {
+      const std::size_t j = 3 * i + k;
+      const float first = kInPlace ? out[j] : a[j];
+      out[j] = (kRest ? rest[j] : 0.0f) + (g0 * first + g1 * ob[j]);  // as the general loop
+    }
+  }
+}
+
+// One block of CombineOffsets for `hands` hands: the two-hand loops above where their pointers
+// allow (no overlap, or out being the first hand's offsets), else the general loop, which is
+// elementwise and so right for any overlap.
+void CombineBlock(std::size_t begin, std::size_t end, std::size_t n, std::size_t hands,
                   const float* const* offsets, const float* const* weights, const float* rest,
                   float* out) {
-  if (hands == 2) {
-    const float* ga = weights[0];
-    const float* gb = weights[1];
+  auto overlaps = [n, out](const float* p) {
+    return p != nullptr && p < out + 3 * n && out < p + 3 * n;
+  };
+  if (hands == 2 && !overlaps(offsets[1]) && !overlaps(rest)) {
     const float* oa = offsets[0];
-    const float* ob = offsets[1];
-    for (std::size_t i = begin; i < end; ++i) {
-      const float g0 = ga[i], g1 = gb[i];
-      for (int k = 0; k < 3; ++k) {
-        const std::size_t j = 3 * i + k;
-        out[j] = (kRest ? rest[j] : 0.0f) + g0 * oa[j] + g1 * ob[j];
+    if (oa == out) {
+      if (rest != nullptr) {
+        CombineTwo<true, true>(begin, end, weights[0], weights[1], oa, offsets[1], rest, out);
+      } else {
+        CombineTwo<false, true>(begin, end, weights[0], weights[1], oa, offsets[1], rest, out);
       }
+      return;
     }
-    return;
+    if (!overlaps(oa)) {
+      if (rest != nullptr) {
+        CombineTwo<true, false>(begin, end, weights[0], weights[1], oa, offsets[1], rest, out);
+      } else {
+        CombineTwo<false, false>(begin, end, weights[0], weights[1], oa, offsets[1], rest, out);
+      }
+      return;
+    }
   }
   for (std::size_t i = begin; i < end; ++i) {
     for (int k = 0; k < 3; ++k) {
       const std::size_t j = 3 * i + k;
       float sum = 0.0f;
       for (std::size_t h = 0; h < hands; ++h) sum += weights[h][i] * offsets[h][j];
-      out[j] = (kRest ? rest[j] : 0.0f) + sum;
+      out[j] = (rest != nullptr ? rest[j] : 0.0f) + sum;
     }
   }
 }
@@ -117,11 +143,7 @@ std::size_t CombineOffsets(std::size_t n, std::size_t hands, const float* const*
   std::atomic<std::size_t> first_bad{n};
   ParallelFor((n + kBlendBlock - 1) / kBlendBlock, [&](std::size_t task) {
     const std::size_t begin = task * kBlendBlock, end = std::min(n, begin + kBlendBlock);
-    if (rest != nullptr) {
-      CombineBlock<true>(begin, end, hands, offsets, weights, rest, out);
-    } else {
-      CombineBlock<false>(begin, end, hands, offsets, weights, rest, out);
-    }
+    CombineBlock(begin, end, n, hands, offsets, weights, rest, out);
     // The block's output is still in cache: checking it here costs little.
     const std::size_t bad = FirstBad(begin, end, hands, weights, out);
     if (bad < end) {
