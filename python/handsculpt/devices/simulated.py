@@ -28,6 +28,24 @@ def _smooth(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
+def smooth_steps(values, seconds, t, loop: bool = False) -> np.ndarray:
+    """values (k, ...) at times t (scalar or array, seconds): step i moves from step i - 1's value
+    to its own over seconds[i] by a smoothstep (zero velocity at both ends, so the curve is C1);
+    the first step holds its value. loop: t modulo the total, else clamped to the span. The
+    callers check that every step has a positive, finite number of seconds."""
+    values = np.asarray(values, np.float64)
+    seconds = np.asarray(seconds, np.float64)
+    t = np.asarray(t, np.float64)
+    total = seconds.sum()
+    t = np.mod(t, total) if loop else np.clip(t, 0.0, total)
+    ends = np.cumsum(seconds)
+    k = np.minimum(np.searchsorted(ends, t, side="right"), len(seconds) - 1)
+    frac = _smooth(np.clip((t - (ends[k] - seconds[k])) / seconds[k], 0.0, 1.0))
+    frac = frac.reshape(frac.shape + (1,) * (values.ndim - 1))
+    previous = values[np.maximum(k - 1, 0)]
+    return previous + frac * (values[k] - previous)
+
+
 def blend_sequence(sequence: Sequence[tuple[str, float]], t, loop: bool = False) -> np.ndarray:
     """22 joint angles at times t (scalar or array, seconds) of a sequence of (gesture, seconds):
     each entry blends smoothly from the previous gesture to its own over its duration (the first
@@ -38,15 +56,7 @@ def blend_sequence(sequence: Sequence[tuple[str, float]], t, loop: bool = False)
     durations = np.array([float(d) for _, d in sequence])
     if not (np.isfinite(durations).all() and (durations > 0).all()):
         raise ValueError("sequence: every duration must be a positive number of seconds")
-    t = np.asarray(t, np.float64)
-    total = durations.sum()
-    t = np.mod(t, total) if loop else np.clip(t, 0.0, total)
-    ends = np.cumsum(durations)
-    k = np.minimum(np.searchsorted(ends, t, side="right"), len(sequence) - 1)
-    start = ends[k] - durations[k]
-    frac = _smooth(np.clip((t - start) / durations[k], 0.0, 1.0))[..., None]
-    previous = poses[np.maximum(k - 1, 0)]
-    return previous + frac * (poses[k] - previous)
+    return smooth_steps(poses, durations, t, loop)
 
 
 class SimulatedGlove(LiveSource):

@@ -37,7 +37,7 @@ import numpy as np
 from ..hand import Calibration, HandModel, gesture_angles
 from ..rotations import matrix_to_quaternion
 from .base import HANDS
-from .simulated import SimulatedGlove
+from .simulated import SimulatedGlove, smooth_steps
 
 __all__ = ["GAP_MM", "HANDS", "PUSH_MM", "PairGlove", "SimulatedPair", "smooth_levels"]
 
@@ -70,10 +70,6 @@ _RIGHT_AXES = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]).T
 _LEFT_AXES = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]).T
 
 
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    return x * x * (3.0 - 2.0 * x)
-
-
 def smooth_levels(steps: Sequence[tuple[float, float]], t, loop: bool = True) -> np.ndarray:
     """The level at times t (scalar or array, s) of (level, seconds) steps: each step moves by a
     smoothstep from the previous step's level to its own over its seconds (zero velocity at both
@@ -83,14 +79,7 @@ def smooth_levels(steps: Sequence[tuple[float, float]], t, loop: bool = True) ->
     seconds = np.array([float(s) for _, s in steps])
     if len(steps) == 0 or not (np.isfinite(seconds).all() and (seconds > 0).all()):
         raise ValueError("steps: expected (level, seconds) entries with positive seconds")
-    t = np.asarray(t, np.float64)
-    total = seconds.sum()
-    t = np.mod(t, total) if loop else np.clip(t, 0.0, total)
-    ends = np.cumsum(seconds)
-    k = np.minimum(np.searchsorted(ends, t, side="right"), len(steps) - 1)
-    frac = _smoothstep(np.clip((t - (ends[k] - seconds[k])) / seconds[k], 0.0, 1.0))
-    previous = levels[np.maximum(k - 1, 0)]
-    return previous + frac * (levels[k] - previous)
+    return smooth_steps(levels, seconds, t, loop)
 
 
 class PairGlove(SimulatedGlove):
