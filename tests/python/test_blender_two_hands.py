@@ -652,3 +652,16 @@ def test_mapping_view_shows_the_hand_with_the_larger_weight(scene):
     hsb.bind_object(obj, anchor, SQUEEZED["left"], SETTINGS, MODELS["left"].palm_sign,
                     hand="left")
     assert obj.data.attributes.get(hsb.ATTR_MAPPING) is not None
+
+
+def test_binding_one_hand_after_an_edit_binds_the_other_again(scene):
+    anchor = scene.anchor
+    obj = add_sphere(anchor)
+    bind_hands(obj, anchor)
+    obj.data.vertices.add(1)                   # an edit: a loose vertex at the origin
+    obj.data.update()
+    with pytest.raises(hsb.BindingMismatch, match="483 vertices but had 482"):
+        hsb.deform_object(obj, anchor, SQUEEZED)
+    bind_hands(obj, anchor, hands=("left",))
+    assert [hsb.binding_info(obj, h)["vertex_count"] for h in HANDS] == [483, 483]
+    assert np.abs(hsb.deform_object(obj, anchor, BIND)).max() <= tolerance(obj)

@@ -34,7 +34,7 @@ from .. import CentralProjection, EarlierBinding, HandSurface, ParallelProjectio
     bind_earlier, deform, deform_earlier, extend_grid
 from . import cache, storage
 from ._common import (ATTR_BASE, ATTR_MAPPING, ATTR_OFFSET, BINDING_FORMAT, PROP_KEY,
-                      BindSettings, check_grid5, check_hand, local_from_anchor,
+                      BindingMismatch, BindSettings, check_grid5, check_hand, local_from_anchor,
                       mesh_of, parameters, point_attribute, remove_attribute, tag_mesh,
                       transform_points, world_matrix)
 from .cache import REST_REFRESH_FRAMES, Entry, HandEntry, clear_cache  # noqa: F401 (re-exported)
@@ -276,8 +276,8 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     modifier adds, so the mesh data itself stays untouched. A plain bind starts from the mesh's
     own positions again (and drops hs_base). The other hand's binding, if there is one, is kept
     as it is while the shape the bindings start from stays the same; where that shape changed
-    (a clutch that froze a deformation, a plain bind that dropped one), the other hand is bound
-    again too, from the new shape, at the grid it was last deformed to (its bind grid if it was
+    (a clutch that froze a deformation, a plain bind that dropped one, an edit that changed the
+    vertex count), the other hand is bound again too, from the new shape, at the grid it was last deformed to (its bind grid if it was
     not since the file loaded), with its own settings, centre, palm_sign and anchor, so that
     both hands deform from where they are and nothing jumps.
 
@@ -294,9 +294,12 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     refuse_earlier(obj, hand, settings, bound)
     grid5 = check_grid5(grid5_mm)
     others = [h for h in bound if h != hand]
-    kept = {h: _entry(obj).hands[h] for h in others}   # BindingMismatch when it is stale
     again = {h: _rebind_args(obj, anchor, bound[h]) for h in others}
-    before = cache.bound_rest(mesh)[0] if others else None
+    try:
+        kept = {h: _entry(obj).hands[h] for h in others}
+    except BindingMismatch:                            # the mesh changed: bind it again too
+        kept = {}
+    before = cache.bound_rest(mesh)[0] if kept else None
     if from_shown_shape and bound:
         _freeze_shown_shape(obj, mesh)
     elif not from_shown_shape:
@@ -304,6 +307,8 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     rest, frozen = cache.bound_rest(mesh)
     if before is not None and np.array_equal(before, rest):
         again = {}                                     # the other hand's binding still fits
+    else:
+        kept = {}
 
     first = find_modifier(obj) is None
     entries, result = dict(kept), None
