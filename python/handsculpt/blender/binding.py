@@ -277,9 +277,10 @@ def bind_object(obj, anchor, grid5_mm, settings: BindSettings | None = None,
     own positions again (and drops hs_base). The other hand's binding, if there is one, is kept
     as it is while the shape the bindings start from stays the same; where that shape changed
     (a clutch that froze a deformation, a plain bind that dropped one, an edit that changed the
-    vertex count), the other hand is bound again too, from the new shape, at the grid it was last deformed to (its bind grid if it was
-    not since the file loaded), with its own settings, centre, palm_sign and anchor, so that
-    both hands deform from where they are and nothing jumps.
+    vertex count), the other hand is bound again too, from the new shape, at the grid it was
+    last deformed to (its bind grid if it was not since the file loaded), with its own
+    settings, centre, palm_sign and anchor, so that both hands deform from where they are and
+    nothing jumps.
 
     rule, one of handsculpt.two_hands.RULES, is how two hands' offsets blend (stored with the
     bindings; None keeps the stored one, "distance" when none is). Returns `hand`'s binding."""
