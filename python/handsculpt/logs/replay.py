@@ -23,7 +23,7 @@ from .format import GloveLog, LogFormatError
 from .reader import read_log
 
 # Frames interpolated together by Replay.frames.
-_FRAME_CHUNK = 1024
+FRAME_CHUNK = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,8 +200,8 @@ class Replay:
         and the pose.
         """
         first, count = self._span(rate_hz, start, end)
-        for chunk in range(0, count, _FRAME_CHUNK):
-            steps = np.arange(chunk, min(chunk + _FRAME_CHUNK, count), dtype=np.float64)
+        for chunk in range(0, count, FRAME_CHUNK):
+            steps = np.arange(chunk, min(chunk + FRAME_CHUNK, count), dtype=np.float64)
             arrays = self._interpolate(first + steps / rate_hz)
             for j in range(len(steps)):
                 yield self._frame(arrays, j)
@@ -231,13 +231,19 @@ class Replay:
 
     def hand(self, model=None, calibration=None):
         """The hand model and calibration for this log: the given ones, else the header's, else
-        the defaults (an average right hand, the default calibration for its sensor count)."""
+        the defaults (an average hand of the log's hand, `GloveLog.hand`: a header's hand model
+        without a handedness is of that hand; the default calibration for its sensor count)."""
         from ..hand import Calibration, HandModel
 
         header = self.log.header
         if model is None:
-            model = self._from_header("hand_model", HandModel.from_dict) \
-                if header.get("hand_model") else HandModel()
+            try:
+                side = self.log.hand
+            except ValueError as exc:
+                raise LogFormatError(self.log.path or "log", None, f"header: {exc}") from None
+            model = self._from_header(
+                "hand_model", lambda fields: HandModel.from_dict({"handedness": side, **fields})) \
+                if header.get("hand_model") else HandModel(handedness=side)
         if calibration is None and self.log.kind == "glove":
             calibration = self._from_header("calibration", Calibration.from_dict) \
                 if header.get("calibration") else Calibration.default(self.log.sensors)
@@ -288,8 +294,8 @@ class Replay:
         computed in vectorised chunks: the iterator of hand grids for batch use."""
         first, count = self._span(rate_hz, start, end)
         model, calibration = self.hand(model, calibration)
-        for chunk in range(0, count, _FRAME_CHUNK):
-            ts = first + np.arange(chunk, min(chunk + _FRAME_CHUNK, count)) / rate_hz
+        for chunk in range(0, count, FRAME_CHUNK):
+            ts = first + np.arange(chunk, min(chunk + FRAME_CHUNK, count)) / rate_hz
             for t, grid in zip(ts, self.grids_at(ts, model=model, calibration=calibration)):
                 yield float(t), grid
 
