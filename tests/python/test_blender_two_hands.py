@@ -4,7 +4,8 @@ object bound to both.
 
 Oracles: the same mesh bound to one hand only (a second object), the core's one-hand and
 two-hand deformations (hs.deform, TwoHandBinding) computed here in the object's local space, the
-mesh's own rest positions, and two one-hand logs written to disk and read back."""
+mesh's own rest positions, and logs written to disk (one two-hand log, or a left and a right
+log) played back by logs.HandsReplay."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ bpy = pytest.importorskip("bpy")
 import handsculpt as hs  # noqa: E402
 import handsculpt.blender as hsb  # noqa: E402
 from handsculpt.hand import HandModel, gesture_angles  # noqa: E402
-from handsculpt.logs import LogWriter, Replay  # noqa: E402
+from handsculpt.logs import HandsReplay, LogWriter  # noqa: E402
 from handsculpt.quality import border_jump  # noqa: E402
 from handsculpt.two_hands import HANDS, RULES, TwoHandBinding  # noqa: E402
 
@@ -525,39 +526,47 @@ def test_bake_with_two_hands_holds_the_evaluated_positions(scene):
 
 
 # ---------------------------------------------------------------------------------------------
-# Two one-hand logs on disk
+# Logs on disk: one two-hand log, or a left and a right log
 
 
-def write_hand_log(path, hand: str, shift_mm) -> None:
-    """An angles log of `hand` (its hand model in the header): the cupped hand at its bind
-    pose at t = 0, moved by shift_mm at t = 1, its wrist pose in mm."""
-    with LogWriter(path, kind="angles", units="mm", rate_hz=1.0,
-                   hand_model=MODELS[hand].to_dict()) as writer:
-        for t, shift in ((0.0, (0.0, 0.0, 0.0)), (1.0, shift_mm)):
-            position, orientation = wrist_pose(hand, shift)
-            writer.write_angles(t, gesture_angles(GESTURE), position, orientation)
+def write_hand_logs(tmp_path, both: bool) -> list:
+    """Angles logs of the two hands (each hand's model in its header): the cupped hands at their
+    bind poses at t = 0, each palm SQUEEZE_MM towards the other at t = 1, wrist poses in mm. One
+    two-hand log (both) or a left and a right one; returns the paths."""
+    paths = [tmp_path / "both.hslog"] if both else [tmp_path / f"{h}.hslog" for h in HANDS]
+    writers = [LogWriter(paths[0], kind="angles", units="mm", rate_hz=1.0, hands=HANDS,
+                         hand_headers={h: {"hand_model": MODELS[h].to_dict()} for h in HANDS})] \
+        if both else [LogWriter(path, kind="angles", units="mm", rate_hz=1.0, hand=h,
+                                hand_model=MODELS[h].to_dict()) for path, h in zip(paths, HANDS)]
+    for t in (0.0, 1.0):
+        for k, hand in enumerate(HANDS):
+            position, orientation = wrist_pose(hand, t * SQUEEZE_MM * palm_normal(hand))
+            writers[0 if both else k].write_angles(t, gesture_angles(GESTURE), position,
+                                                   orientation, hand=hand if both else None)
+    for writer in writers:
+        writer.close()
+    return paths
 
 
-def test_two_hands_from_logs_on_disk(scene, tmp_path):
-    """A left and a right log, both palms pushing towards each other between t = 0 and 1: bound
-    at t = 0 the sphere's rest pose is exact, at t = 1 it is squeezed, exactly as the same
-    grids given directly squeeze it."""
+@pytest.mark.parametrize("both", [True, False], ids=["two-hand log", "left and right logs"])
+def test_two_hands_from_logs_on_disk(scene, tmp_path, both):
+    """Both palms pushing towards each other between t = 0 and 1, played by logs.HandsReplay:
+    bound at t = 0 the sphere's rest pose is exact, at t = 1 it is squeezed, as the same grids
+    given directly squeeze it."""
     anchor = scene.anchor
-    replays = {}
+    paths = write_hand_logs(tmp_path, both)
+    replay = HandsReplay(paths[0] if both else paths)
+    assert replay.hands == HANDS
     for hand in HANDS:
-        path = tmp_path / f"{hand}.hslog"
-        write_hand_log(path, hand, SQUEEZE_MM * palm_normal(hand))
-        replays[hand] = Replay(path)
-        assert replays[hand].hand()[0].handedness == hand
-    grids = {hand: replay.grids_at(np.array([0.0, 1.0])) for hand, replay in replays.items()}
+        assert replay.hand_model(hand)[0].handedness == hand
+    grids = replay.grids_at(np.array([0.0, 1.0]))
     for hand in HANDS:
         np.testing.assert_allclose(grids[hand][0], BIND[hand], rtol=0, atol=1e-9)
         np.testing.assert_allclose(grids[hand][1], SQUEEZED[hand], rtol=0, atol=1e-9)
 
     obj = add_sphere(anchor)
     direct = twin(obj, "Direct")
-    for hand in HANDS:
-        hsb.bind_object(obj, anchor, grids[hand][0], SETTINGS, MODELS[hand].palm_sign, hand=hand)
+    bind_hands(obj, anchor, grids={hand: grids[hand][0] for hand in HANDS})
     bind_hands(direct, anchor)
     rest = rest_positions(obj)
     at_rest = hsb.deform_object(obj, anchor, {hand: grids[hand][0] for hand in HANDS})
