@@ -311,7 +311,11 @@ def test_runs_started_together_never_race(data, tmp_path):
     codes = [p.returncode for p in procs]
     assert 0 in codes, errors
     for code, err in zip(codes, errors, strict=True):
-        assert code == 0 or (code == 1 and "in use by another run (pid " in err), err
+        # Refused: the holder is named, or (caught between taking the lock and writing its pid)
+        # said not to have named itself yet.
+        refused = "in use by another run (pid " in err or \
+            "in use by another run (it has not written its pid and host yet)" in err
+        assert code == 0 or (code == 1 and refused), err
     assert (out / "take.pc2").read_bytes() == (tmp_path / "ref" / "take.pc2").read_bytes()
     assert sorted(p.name for p in out.iterdir()) == ["take.json", "take.pc2"]
 
