@@ -244,13 +244,7 @@ class HandFrames:
         self.surfaces, self.projections = {}, {}
         for h in self.hands:
             binding = bindings[h]
-            info = binding.projection
-            if info.mode == "central":
-                self.projections[h] = hs.CentralProjection(np.asarray(info.center,
-                                                                      dtype=np.float64))
-            else:
-                self.projections[h] = hs.ParallelProjection(np.asarray(info.direction,
-                                                                       dtype=np.float64))
+            self.projections[h] = binding.projection      # the bind-time projection
             grid7 = transform_points(matrix, hs.extend_grid(bind_grids[h], border_mm))
             self.surfaces[h] = hs.HandSurface(grid7, np.asarray(binding.params_u),
                                               np.asarray(binding.params_v))

@@ -276,13 +276,19 @@ def test_rest_pose_is_exact_with_both_hands_bound(scene):
     assert both.mean() > 0.5                       # most vertices are held by both hands
 
 
-def test_a_vertex_only_one_hand_maps_follows_it_exactly(scene):
-    anchor = scene.anchor
+def sphere_with_one_hand_twins(anchor):
+    """A sphere bound to both hands, and {hand: a copy of it bound to that hand only}."""
     obj = add_sphere(anchor)
     alone = {hand: twin(obj, f"Only {hand}") for hand in HANDS}
     bind_hands(obj, anchor)
     for hand, other in alone.items():
         bind_hands(other, anchor, hands=(hand,))
+    return obj, alone
+
+
+def test_a_vertex_only_one_hand_maps_follows_it_exactly(scene):
+    anchor = scene.anchor
+    obj, alone = sphere_with_one_hand_twins(anchor)
     moved = {"left": hand_grid("left", (4.0, -6.0, -9.0)),
              "right": hand_grid("right", (-3.0, 5.0, 7.0))}
     both = hsb.deform_object(obj, anchor, moved).copy()
@@ -382,11 +388,7 @@ def test_no_seam_where_the_influence_changes(scene):
     (0 < gamma < 1) is no worse than a one-hand binding's at its border ring, for the same
     motion (each palm 12 mm towards the other), measured by handsculpt.quality.border_jump."""
     anchor = scene.anchor
-    obj = add_sphere(anchor)
-    alone = {hand: twin(obj, f"Only {hand}") for hand in HANDS}
-    bind_hands(obj, anchor)
-    for hand, other in alone.items():
-        bind_hands(other, anchor, hands=(hand,))
+    obj, alone = sphere_with_one_hand_twins(anchor)
     moved = {hand: hand_grid(hand, 12.0 * palm_normal(hand)) for hand in HANDS}
     faces = triangles(obj)
     rest = rest_positions(obj)

@@ -31,7 +31,7 @@ import bpy
 import numpy as np
 
 from .. import CentralProjection, EarlierBinding, HandSurface, ParallelProjection, bind, \
-    bind_earlier, deform, deform_earlier, extend_grid
+    bind_earlier, deform_earlier, extend_grid
 from . import cache, storage
 from ._common import (ATTR_BASE, ATTR_MAPPING, ATTR_OFFSET, BINDING_FORMAT, PROP_KEY,
                       BindingMismatch, BindSettings, check_grid5, check_hand, local_from_anchor,
@@ -81,11 +81,11 @@ def _hand_entry(hand: str, binding, data, settings: BindSettings) -> HandEntry:
 def _new_entry(obj, hands: dict[str, HandEntry], count: int) -> Entry:
     entry = Entry(hands=hands, count=count, rest=np.empty((count, 3), dtype=np.float32),
                   offsets=np.zeros((count, 3), dtype=np.float32))
-    if len(hands) > 1:
+    if next(iter(hands.values())).method == "earlier":     # one hand: two refuse the method
+        entry.positions = np.empty((count, 3), dtype=np.float32)
+    else:
         entry.pair = pair_of(obj, {h: e.binding for h, e in hands.items()},
                              storage.stored_rule(obj))
-    elif next(iter(hands.values())).method == "earlier":
-        entry.positions = np.empty((count, 3), dtype=np.float32)
     return entry
 
 
@@ -421,8 +421,8 @@ def _fit(found: HandEntry, grid5_mm, placement: np.ndarray, name: str) -> np.nda
 def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
     """Deforms obj to the hands' grids: per bound hand refits its cached surface (in local
     space, with its bind's parameters) and builds its projection, then runs the core's deform
-    with offsets=True into a cached float32 buffer (two hands: TwoHandBinding.deform, which
-    blends their offsets), writes it to hs_offset with foreach_set and tags the mesh.
+    with offsets=True into a cached float32 buffer (through TwoHandBinding.deform: one hand is
+    exactly hs.deform, two are blended), writes it to hs_offset with foreach_set and tags the mesh.
 
     grid5_mm: a (5, 5, 3) grid (hand mm) for an object bound to one hand, or a Mapping {hand:
     grid}: each bound hand in it moves, a bound hand left out holds the grid it was last
@@ -476,13 +476,9 @@ def deform_object(obj, anchor, grid5_mm, *, center_world=None) -> np.ndarray:
             projections[hand] = CentralProjection(center)
         else:
             projections[hand] = ParallelProjection(found.direction)
-    rest = cache.rest(obj, mesh, entry)
-    if entry.pair is None:
-        (hand,) = entry.hands
-        deform(entry.hands[hand].binding, rest, surfaces[hand], projections[hand],
-               out=entry.offsets, offsets=True)
-    else:
-        entry.pair.deform(rest, surfaces, projections, out=entry.offsets, offsets=True)
+    # One hand: TwoHandBinding.deform is exactly hs.deform.
+    entry.pair.deform(cache.rest(obj, mesh, entry), surfaces, projections, out=entry.offsets,
+                      offsets=True)
     _write_frame(obj, mesh, entry)
     return entry.offsets
 

@@ -46,7 +46,7 @@ class Entry:
     count: int
     rest: np.ndarray               # (n, 3) float32, the mesh's positions + hs_base (rest())
     offsets: np.ndarray            # (n, 3) float32, the output buffer
-    pair: object = None            # two hands: their handsculpt.two_hands.TwoHandBinding
+    pair: object = None            # the ray method: the hands' handsculpt.two_hands.TwoHandBinding
     positions: np.ndarray | None = None  # earlier method: (n, 3) float32 deformed positions
     rest_valid: bool = False       # rest still matches the mesh (see rest())
     rest_age: int = 0              # frames since rest was read
