@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import socket
 import struct
-import time
 
 import numpy as np
 import pytest
@@ -27,18 +26,10 @@ from handsculpt.devices.osc_wire import Address, Malformed, read_address
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
 from handsculpt.joint_layouts import joints_to_grid
+from test_trackers import wait_until  # polls until true, 2 s (ARRIVAL) by default
 
 # Seconds to wait for a datagram on loopback, or for devices on ptys, before failing.
 ARRIVAL = 2.0
-
-
-def wait_until(predicate, timeout: float = ARRIVAL) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 def as_float32(values) -> np.ndarray:
