@@ -14,7 +14,9 @@ model it carries.
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -79,6 +81,22 @@ def blender_site(release: str) -> Path:
     site = ROOT / "build" / "blender" / f"bpy-{release}"
     assert (site / "bpy").is_dir()
     return site
+
+
+# Set to 1 to keep the installed releases between runs (a rerun then installs nothing). By
+# default each is removed once the tests of its release are done, so that the disk holds one
+# extra Blender at a time (seven of them took 8 GB, more than a CI machine had free).
+KEEP_ENV = "HANDSCULPT_KEEP_BLENDERS"
+
+
+@pytest.fixture(scope="module", params=TARGET.tested if TARGET else [])
+def release_site(request):
+    """(release, its site folder): pytest runs the tests of one release together."""
+    release = request.param
+    site = blender_site(release)
+    yield release, site
+    if os.environ.get(KEEP_ENV) != "1":
+        shutil.rmtree(site, ignore_errors=True)
 
 
 # What every install script starts with: the release's bpy, a local extension repository
@@ -175,10 +193,10 @@ def test_zip_holds_only_its_own_pythons_wheels_and_claims_its_range():
     assert manifest["platforms"] == extension_checks.blender_platforms(wheels)
 
 
-@pytest.mark.parametrize("release", TARGET.tested if TARGET else [])
-def test_zip_installs_enables_binds_and_deforms(release, tmp_path):
+def test_zip_installs_enables_binds_and_deforms(release_site, tmp_path):
+    release, site = release_site
     zip_path = built_zip(TARGET)
-    done = install(zip_path, blender_site(release), tmp_path)
+    done = install(zip_path, site, tmp_path)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     errors = [line for line in done.stderr.splitlines() if ERROR_LINE.search(line)]
     assert errors == [], done.stderr[-3000:]
@@ -198,13 +216,14 @@ def test_zip_installs_enables_binds_and_deforms(release, tmp_path):
     assert lines["DISABLED"] == "True"
 
 
-def test_the_other_pythons_zip_is_refused_by_its_version_range(tmp_path):
+@pytest.mark.parametrize("release_site", TARGET.tested[-1:] if TARGET else [], indirect=True)
+def test_the_other_pythons_zip_is_refused_by_its_version_range(release_site, tmp_path):
     """A zip never installs where its wheel cannot load: the other Python's zip is refused by
     the newest release this Python runs, through blender_version_min / _max, with a message."""
     if OTHER is None:
         pytest.skip("one target only")
     zip_path = built_zip(OTHER)
-    done = install(zip_path, blender_site(TARGET.tested[-1]), tmp_path)
+    done = install(zip_path, release_site[1], tmp_path)
     assert done.returncode != 0
     assert re.search(r"Blender version|incompatible|not compatible", done.stdout + done.stderr,
                      re.IGNORECASE), done.stdout[-2000:] + done.stderr[-2000:]
@@ -248,10 +267,10 @@ CAMERA_SCRIPT = SCRIPT_HEAD + textwrap.dedent("""
 """) + SCRIPT_TAIL
 
 
-@pytest.mark.parametrize("release", TARGET.tested if TARGET else [])
-def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(release, tmp_path):
+def test_camera_zip_installs_beside_the_main_one_and_its_packages_import(release_site, tmp_path):
+    release, site = release_site
     camera = camera_zip(TARGET)
-    done = install(built_zip(TARGET), blender_site(release), tmp_path, CAMERA_SCRIPT,
+    done = install(built_zip(TARGET), site, tmp_path, CAMERA_SCRIPT,
                    HS_CAMERA_ZIP=str(camera))
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     lines = dict(line.split(" ", 1) for line in done.stdout.splitlines()
