@@ -21,9 +21,9 @@ bpy = pytest.importorskip("bpy")
 
 import handsculpt as hs  # noqa: E402
 from handsculpt import batch, sample  # noqa: E402
-from handsculpt.batch_checks import (  # noqa: E402
+from handsculpt.batch.checks import (  # noqa: E402
     MIN_MAPPED_FRACTION, ZERO_DISPLACEMENT_MM, Displacement)
-from handsculpt.batch_mesh import load_mesh, mesh_axes  # noqa: E402
+from handsculpt.batch.mesh import load_mesh, mesh_axes  # noqa: E402
 from handsculpt.blender._common import read_positions  # noqa: E402
 from handsculpt.devices.simulated import SimulatedGlove  # noqa: E402
 from handsculpt.hand import HandModel  # noqa: E402

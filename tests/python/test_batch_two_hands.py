@@ -285,7 +285,7 @@ def _one_hand_the_old_way(log: Path, mesh: Path) -> bytes:
     the default anchor, P_c placed and the object bound by the Blender library at the first
     sample, then hs.deform of every frame with the bind's surface refitted."""
     import handsculpt.blender as hsb
-    from handsculpt.batch_mesh import load_mesh
+    from handsculpt.batch.mesh import load_mesh
     from handsculpt.blender._common import (BindSettings, local_from_anchor, read_positions,
                                             transform_points)
 

@@ -12,7 +12,7 @@ import os
 import socket
 from pathlib import Path
 
-from .batch_mesh import BatchError
+from .mesh import BatchError
 
 __all__ = ["LOCK_NAME", "OutputLock"]
 

@@ -70,13 +70,13 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .batch_checks import Displacement, JobFigures
-from .batch_hands import RULES, HandFrames, JobHands, bind_hand, log_stem, pair_logs, \
+from .checks import Displacement, JobFigures
+from .hands import RULES, HandFrames, JobHands, bind_hand, log_stem, pair_logs, \
     read_job_hands
-from .batch_lock import LOCK_NAME, OutputLock
-from .batch_mesh import AXES, AXIS_FORMATS, BatchError, _clean, _operator, check_axes, \
+from .lock import LOCK_NAME, OutputLock
+from .mesh import AXES, AXIS_FORMATS, BatchError, _clean, _operator, check_axes, \
     load_mesh, mesh_axes
-from .batch_pc2 import PC2_HEADER, PC2_MAGIC, PC2_MAX_SAMPLES, PC2Writer, pc2_header, read_pc2
+from .pc2 import PC2_HEADER, PC2_MAGIC, PC2_MAX_SAMPLES, PC2Writer, pc2_header, read_pc2
 
 __all__ = ["BatchError", "BatchSettings", "Job", "JobResult", "LOCK_NAME", "OutputLock",
            "PC2_HEADER", "PC2_MAGIC", "PC2Writer",
@@ -200,7 +200,7 @@ class BatchSettings:
                              f"the palm or - behind the hand, got {self.center_distance_mm}")
 
     def bind_settings(self):
-        from .blender._common import BindSettings  # noqa: PLC0415 (imports bpy)
+        from ..blender._common import BindSettings  # noqa: PLC0415 (imports bpy)
         return BindSettings(border_mm=self.border_mm, ramp=self.ramp, refine=self.refine,
                             parameterization=self.parameterization, mode=self.mode,
                             center_distance_mm=self.center_distance_mm, method=self.method,
@@ -598,7 +598,7 @@ def run_job(job: Job, *, resume: bool = False,
             _run_job(job, resume, progress, result)
         result.ok = True
     except Exception as exc:  # noqa: BLE001: a job's failure is reported, the others go on
-        from .logs import LogFormatError  # noqa: PLC0415
+        from ..logs import LogFormatError  # noqa: PLC0415
 
         if isinstance(exc, (BatchError, LogFormatError)):
             result.error = str(exc)
@@ -669,7 +669,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
     # The anchor and the bind of each hand, as the add-on binds one.
     t = time.perf_counter()
     import handsculpt.blender as hsb  # noqa: PLC0415
-    from .blender._common import local_from_anchor, read_positions, transform_points  # noqa
+    from ..blender._common import local_from_anchor, read_positions, transform_points  # noqa
 
     anchor = _setup_anchor(obj, settings)
     bind_settings = settings.bind_settings()
@@ -761,7 +761,7 @@ def _run_job(job: Job, resume: bool, progress, result: JobResult) -> None:
                 tw = time.perf_counter()
                 writer.write(out)
                 if faces is not None:
-                    from .plyio import write_ply  # noqa: PLC0415
+                    from ..plyio import write_ply  # noqa: PLC0415
                     write_ply(ply_dir / f"{job.name}_{chunk_start + j:05d}.ply", out, faces)
                 t_write += time.perf_counter() - tw
                 written += 1

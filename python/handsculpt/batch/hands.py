@@ -26,8 +26,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .batch_mesh import BatchError
-from .two_hands import HANDS, RULES, TwoHandBinding
+from .mesh import BatchError
+from ..two_hands import HANDS, RULES, TwoHandBinding
 
 __all__ = ["HANDS", "RULES", "HandFrames", "JobHands", "bind_hand", "log_stem", "pair_logs",
            "read_job_hands"]
@@ -96,7 +96,7 @@ class JobHands:
     span of the job (the union of the hands')."""
 
     def __init__(self, logs: dict, files: dict[str, str]):
-        from .logs import HandsReplay  # noqa: PLC0415
+        from ..logs import HandsReplay  # noqa: PLC0415
 
         self.replay = HandsReplay(logs)
         self.hands = self.replay.hands
@@ -166,7 +166,7 @@ def _read(read: Callable, path: str) -> tuple[dict, list[str]]:
 
 def _read_hands(path: str) -> dict:
     """{hand: GloveLog} of any log (logs.read_hands)."""
-    from .logs import read_hands  # noqa: PLC0415
+    from ..logs import read_hands  # noqa: PLC0415
 
     return read_hands(path)
 
@@ -235,7 +235,7 @@ class HandFrames:
     def __init__(self, bindings: dict, rest: np.ndarray, matrix: np.ndarray, bind_grids: dict,
                  border_mm: float, rule: str = "distance"):
         import handsculpt as hs  # noqa: PLC0415
-        from .blender._common import transform_points  # noqa: PLC0415
+        from ..blender._common import transform_points  # noqa: PLC0415
 
         self._hs, self._transform = hs, transform_points
         self.rest, self.matrix, self.border = rest, matrix, border_mm

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .batch_mesh import BatchError
+from .mesh import BatchError
 
 __all__ = ["PC2_HEADER", "PC2_MAGIC", "PC2_MAX_SAMPLES", "PC2Writer", "pc2_header", "read_pc2"]
 
