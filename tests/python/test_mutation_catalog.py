@@ -41,7 +41,7 @@ def test_every_active_mutant_applies_and_names_existing_tests(mutate):
     files = {m.file for m in mutants if not m.pending}
     for wanted in ("cpp/src/deform.cpp", "cpp/src/kernels/kernels.cpp", "cpp/src/surface.cpp",
                    "cpp/src/grid.cpp", "cpp/src/bspline.cpp", "python/handsculpt/logs/reader.py",
-                   "python/handsculpt/batch/__init__.py", "python/handsculpt/blender/nodes.py"):
+                   "python/handsculpt/batch/plan.py", "python/handsculpt/blender/nodes.py"):
         assert wanted in files, f"no mutant of {wanted}"
     survivors = [m.id for m in mutants if m.why.startswith("(issue 10)")]
     assert len(survivors) == 4

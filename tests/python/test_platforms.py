@@ -300,12 +300,12 @@ def test_calibration_json_is_lf_and_reads_back_crlf_and_bom(tmp_path, windows_te
 
 
 def test_batch_state_json_is_lf(tmp_path, windows_text_mode):
-    from handsculpt import batch
+    from handsculpt.batch import files
 
     path = tmp_path / "state.json"
-    batch._write_json(path, {"frames": 3, "log": "C:\\logs\\a.hslog"})
+    files.write_json(path, {"frames": 3, "log": "C:\\logs\\a.hslog"})
     assert b"\r" not in path.read_bytes()
-    assert batch._read_json(path) == {"frames": 3, "log": "C:\\logs\\a.hslog"}
+    assert files.read_json(path) == {"frames": 3, "log": "C:\\logs\\a.hslog"}
 
 
 # --- no POSIX-only imports where Windows loads the library -------------------------------------

@@ -10,6 +10,7 @@ import datetime
 import json
 import os
 import socket
+import time
 from pathlib import Path
 
 from .mesh import BatchError
@@ -48,8 +49,10 @@ class OutputLock:
     gives, and is removed on release (with the folder, if acquire made it and it is still
     empty). Use as a context manager, or acquire() / release()."""
 
-    def __init__(self, folder: str | os.PathLike, name: str = LOCK_NAME, what: str = ""):
+    def __init__(self, folder: str | os.PathLike, name: str = LOCK_NAME, what: str = "",
+                 wait: float = 0.0):
         self.folder = Path(folder)
+        self.wait = float(wait)      # seconds to wait for a holder to finish before refusing
         self.path = self.folder / name
         self.what = what or str(self.folder)
         self._fd: int | None = None
@@ -60,6 +63,7 @@ class OutputLock:
         if self._fd is not None:
             return self
         self._made_folder = not self.folder.exists()
+        deadline = time.monotonic() + self.wait
         while True:
             try:
                 self.folder.mkdir(parents=True, exist_ok=True)
@@ -70,6 +74,9 @@ class OutputLock:
             if not _lock_exclusive(fd):
                 holder = self._holder(fd)
                 os.close(fd)
+                if time.monotonic() < deadline:
+                    time.sleep(0.2)
+                    continue
                 raise BatchError(f"{self.what}: in use by another run ({holder}); wait for it "
                                  f"to end or choose another --out") from None
             # The holder may have released (and removed) the file between our open and flock:

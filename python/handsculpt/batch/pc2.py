@@ -33,22 +33,27 @@ class PC2Writer:
     """A PC2 point cache written frame by frame: the 32-byte header (magic, version 1, points,
     start frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
     resume_frames > 0 reopens an existing file, keeps its first resume_frames frames (the header
-    must match) and truncates what comes after."""
+    must match) and truncates what comes after. A part of a cache cut into chunks of frames
+    (batch's plan): frames is how many of the samples this file holds (default: all), and
+    header=False writes the frames alone (a chunk after the first, appended to it later)."""
 
     def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
-                 sample_rate: float = 1.0, resume_frames: int = 0):
+                 sample_rate: float = 1.0, resume_frames: int = 0, *,
+                 frames: int | None = None, header: bool = True):
         self.path = Path(path)
         self.points, self.samples = int(points), int(samples)
-        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
+        self.limit = self.samples if frames is None else int(frames)
+        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate) \
+            if header else b""
         self.frame_bytes = 12 * self.points
         self.frames = 0
         if resume_frames > 0:
             f = open(self.path, "r+b")
-            if f.read(PC2_HEADER.size) != self.header:
+            if f.read(len(self.header)) != self.header:
                 f.close()
                 raise BatchError(f"{self.path}: its header does not match this job")
             self.frames = int(resume_frames)
-            f.truncate(PC2_HEADER.size + self.frames * self.frame_bytes)
+            f.truncate(len(self.header) + self.frames * self.frame_bytes)
             f.seek(0, os.SEEK_END)
         else:
             f = open(self.path, "wb")
@@ -56,8 +61,8 @@ class PC2Writer:
         self._file = f
 
     def write(self, positions: np.ndarray) -> None:
-        if self.frames >= self.samples:
-            raise BatchError(f"{self.path}: all {self.samples} frames are already written")
+        if self.frames >= self.limit:
+            raise BatchError(f"{self.path}: all {self.limit} frames are already written")
         data = np.ascontiguousarray(positions, dtype="<f4")
         if data.shape != (self.points, 3):
             raise ValueError(f"positions: expected ({self.points}, 3), got {data.shape}")

@@ -1,0 +1,181 @@
+"""Batch files: where a job's finished outputs and its unfinished parts lie in the output
+folder, the JSON written beside them, and what a part on disk is still good for.
+
+A job's frames are written as parts, one per chunk of frames (plan.py), each with a sidecar
+saying how many of its frames are on disk (flushed and fsynced first):
+
+    NAME.pc2.part      NAME.pc2.part.json         the chunk from frame 0: the PC2 header first
+    NAME.pc2.part.F    NAME.pc2.part.F.json       the chunk from frame F: its frames alone
+
+The stitcher (outputs.py) appends the later parts to the first, renames it NAME.pc2 and writes
+NAME.json, the manifest of the finished job. A job that is not cut has the first part alone:
+the files of a run before chunks. A part is written under its own lock (.NAME.lock for a job
+not cut, .NAME.F.lock for a chunk), the stitcher holds .NAME.lock.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+from .pc2 import PC2_HEADER
+from .settings import Chunk, Job
+
+__all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "lock_name", "outputs_exist", "part_bytes",
+           "part_files", "part_path",
+           "read_json", "resume_state", "sidecar_path", "stray_parts", "write_json"]
+
+# A sidecar is rewritten at least this often (seconds) while its part grows.
+SIDECAR_INTERVAL = 0.5
+
+
+def write_json(path: Path, data: dict) -> None:
+    """data as JSON in path, atomically (a .tmp file renamed over it)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True), encoding="utf-8", newline="\n")
+    os.replace(tmp, path)
+
+
+def read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def outputs_exist(manifest: dict) -> bool:
+    return all(Path(p).exists() for p in manifest.get("outputs", []))
+
+
+def part_path(job: Job, chunk: Chunk) -> Path:
+    return job.path(".pc2.part") if chunk.first == 0 else job.path(f".pc2.part.{chunk.first}")
+
+
+def sidecar_path(job: Job, chunk: Chunk) -> Path:
+    part = part_path(job, chunk)
+    return part.with_name(part.name + ".json")
+
+
+def lock_name(job: Job, chunk: Chunk | None = None) -> str:
+    """The lock file's name of a chunk's writer, or (chunk None) of the job's stitcher."""
+    return f".{job.name}.lock" if chunk is None or chunk.single else \
+        f".{job.name}.{chunk.first}.lock"
+
+
+def part_bytes(chunk: Chunk, frames: int, points: int) -> int:
+    """The size of a chunk's part holding frames of its frames."""
+    return (PC2_HEADER.size if chunk.first == 0 else 0) + frames * 12 * points
+
+
+def part_files(job: Job) -> list[Path]:
+    """The job's parts on disk (not their sidecars), whatever chunks wrote them."""
+    pattern = re.compile(re.escape(job.name) + r"\.pc2\.part(\.\d+)?")
+    folder = Path(job.out_dir)
+    try:
+        return sorted(p for p in folder.iterdir() if pattern.fullmatch(p.name))
+    except OSError:
+        return []
+
+
+def stray_parts(job: Job, chunks: list[Chunk]) -> list[Path]:
+    """Parts (and their sidecars) of chunks this plan does not have: left by a run that cut
+    the job at other frames (another --chunk-frames)."""
+    firsts = {c.first for c in chunks}
+    pattern = re.compile(re.escape(job.name) + r"\.pc2\.part\.(\d+)(\.json)?(\.tmp)?")
+    folder = Path(job.out_dir)
+    if not folder.is_dir():
+        return []
+    found = []
+    for path in folder.iterdir():
+        match = pattern.fullmatch(path.name)
+        if match and int(match.group(1)) not in firsts:
+            found.append(path)
+    return sorted(found)
+
+
+def _sidecar_problem(sidecar: Any, chunk: Chunk, fingerprint: dict, points: int) -> str | None:
+    done = sidecar.get("frames_done") if isinstance(sidecar, dict) else None
+    if not isinstance(done, int) or isinstance(done, bool) or done < 0:
+        return "it has no readable sidecar (.part.json) saying how many frames are done"
+    if sidecar.get("fingerprint") != fingerprint:
+        return "it was written for other settings, another log or mesh (its sidecar's " \
+               "fingerprint is not this run's)"
+    if sidecar.get("vertices") != points:
+        return f"its sidecar says {sidecar.get('vertices')} vertices, the mesh has {points}"
+    if sidecar.get("first", 0) != chunk.first:
+        return f"its sidecar says it starts at frame {sidecar.get('first')}, not {chunk.first}"
+    return None
+
+
+def finished_sidecar(job: Job, chunk: Chunk, fingerprint: dict, run_id: str,
+                     resume: bool) -> dict | None:
+    """The sidecar of a chunk whose part is complete (every frame on disk, said by a sidecar
+    that is this job's), where it may be kept: with resume, or when this run wrote it (a task
+    run again after its worker died). None otherwise."""
+    sidecar = read_json(sidecar_path(job, chunk))
+    if not isinstance(sidecar, dict) or not sidecar.get("complete"):
+        return None
+    if not (resume or (run_id and sidecar.get("run") == run_id)):
+        return None
+    points = sidecar.get("vertices")
+    if not isinstance(points, int) or _sidecar_problem(sidecar, chunk, fingerprint, points) \
+            or sidecar.get("frames_done") != chunk.count:
+        return None
+    part = part_path(job, chunk)
+    try:
+        size = part.stat().st_size
+    except OSError:
+        return None
+    if size < part_bytes(chunk, chunk.count, points):
+        return None
+    if chunk.first == 0:
+        with open(part, "rb") as f:
+            if f.read(PC2_HEADER.size) != bytes.fromhex(sidecar.get("header", "")):
+                return None
+    return sidecar
+
+
+def resume_state(job: Job, chunk: Chunk, fingerprint: dict, points: int, header: bytes,
+                 resume: bool, run_id: str = "") -> tuple[int, list[str]]:
+    """(frames of the chunk's part to keep, warnings). Leftover .tmp files of an interrupted
+    JSON write go first (the part's lock is held: no one else writes them; the chunk from frame
+    0 removes the job's NAME.json.tmp too). With resume, or where this run wrote the part (its
+    sidecar names run_id: a task run again after its worker died), a part is kept only if its
+    sidecar's fingerprint, vertex count and first frame, and the first part's header, are this
+    job's, and only as far as its complete frames go; otherwise (and without resume) 0: the part
+    is written again from its first frame."""
+    notes = []
+    sidecar_file = sidecar_path(job, chunk)
+    tmps = [sidecar_file.with_name(sidecar_file.name + ".tmp")]
+    if chunk.first == 0:
+        tmps.append(job.path(".json.tmp"))
+    for tmp in tmps:
+        if tmp.exists():
+            tmp.unlink()
+            notes.append(f"{tmp}: left over by an interrupted run, removed")
+    part = part_path(job, chunk)
+    if not part.exists():
+        return 0, notes
+    sidecar = read_json(sidecar_file)
+    ours = bool(run_id) and isinstance(sidecar, dict) and sidecar.get("run") == run_id
+    if not resume and not ours:
+        return 0, notes
+    stale = _sidecar_problem(sidecar, chunk, fingerprint, points)
+    if stale is None and chunk.first == 0:
+        with open(part, "rb") as f:
+            if f.read(PC2_HEADER.size) != header:
+                stale = "its PC2 header is not this job's"
+    if stale:
+        notes.append(f"{part}: {stale}; restarted from frame {chunk.first}")
+        return 0, notes
+    done = min(sidecar["frames_done"], chunk.count)
+    head = PC2_HEADER.size if chunk.first == 0 else 0
+    complete = max((part.stat().st_size - head) // (12 * points), 0)
+    if complete < done:
+        notes.append(f"{part}: holds {complete} complete frames, its sidecar says {done}; "
+                     f"resumed after the complete ones")
+        done = complete
+    return done, notes

@@ -1,0 +1,245 @@
+"""Batch outputs: a job's chunks stitched into its finished files, wherever the chunks ran.
+
+The parts (files.py) are appended to the first in frame order (the PC2 header is the first
+part's), which is renamed NAME.pc2: the bytes a job not cut writes. Then the Blender outputs
+(a .blend with the mesh and a Mesh Cache modifier playing the PC2, Alembic and USD through
+Blender's exporters), and last NAME.json, the manifest that --resume trusts: the fingerprint,
+frames, outputs, timings, warnings and the figures of batch's checks (the largest displacement
+is the largest of the chunks', at its first frame, as one pass over the frames finds it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+
+from .checks import JobFigures
+from .files import lock_name, part_bytes, part_path, sidecar_path, stray_parts, write_json
+from .lock import OutputLock
+from .mesh import BatchError, _clean, _operator
+from .plan import JobPlan
+from .run import ChunkResult, _BLENDER, describe_error, forget, prepare
+from .settings import Job, JobResult
+
+__all__ = ["StitchTask", "check_figures", "job_result", "skipped_result", "stitch_job"]
+
+
+@dataclasses.dataclass
+class StitchTask:
+    """A job whose chunks are all done: its plan and its chunks' results, in frame order."""
+
+    plan: JobPlan
+    chunks: list[ChunkResult]
+    environment: dict[str, str] | None = None
+
+
+def job_result(plan: JobPlan, chunks: list[ChunkResult]) -> JobResult:
+    """The job's result so far from its plan and its chunks' results: the frames, those kept
+    and written, the vertices, the planned bytes, the warnings and timings (summed over the
+    chunks), the figures with the largest displacement of all the chunks."""
+    job = plan.job
+    result = JobResult(name=job.name, log=job.log, ok=False, frames=plan.frames,
+                       hands=plan.hands, chunks=len(plan.chunks))
+    result.warnings += plan.warnings
+    result.timings.update(plan.timings)
+    figures = None
+    for chunk in chunks:
+        result.warnings += chunk.warnings
+        result.resumed_from += chunk.kept
+        result.frames_written += chunk.written
+        result.vertices = chunk.vertices or result.vertices
+        result.planned_bytes = chunk.planned_bytes or result.planned_bytes
+        for key, value in chunk.timings.items():
+            result.timings[key] = result.timings.get(key, 0.0) + value
+        if chunk.figures is None:
+            continue
+        if figures is None:
+            figures = dataclasses.replace(chunk.figures, largest_mm=0.0, largest_frame=-1)
+        largest = chunk.figures.largest_mm
+        if largest is not None and largest > figures.largest_mm:   # the first of equals
+            figures.largest_mm, figures.largest_frame = largest, chunk.figures.largest_frame
+    result.figures = figures
+    return result
+
+
+def stitch_job(task: StitchTask, progress=None) -> JobResult:
+    """The job's finished files from its chunks' parts, holding the job's lock; never raises
+    (the result says what went wrong)."""
+    plan = task.plan
+    job = plan.job
+    result = job_result(plan, task.chunks)
+    try:
+        if task.environment is not None:
+            from .environment import check_environment  # noqa: PLC0415
+
+            check_environment(task.environment)
+        with _BLENDER, OutputLock(job.out_dir, lock_name(job), f"{job.out_dir} (job "
+                                  f"{job.name})", wait=5.0):
+            _stitch(plan, result)
+        result.ok = True
+    except Exception as exc:  # noqa: BLE001: a job's failure is reported, the others go on
+        result.error = describe_error(exc, job.source)
+    return result
+
+
+def _stitch(plan: JobPlan, result: JobResult) -> None:
+    job, settings = plan.job, plan.job.settings
+    t0 = time.perf_counter()
+    timings = result.timings
+    n = result.vertices
+    pc2_path = job.path(".pc2")
+    first = part_path(job, plan.chunks[0])
+    for chunk in plan.chunks:
+        part = part_path(job, chunk)
+        need = part_bytes(chunk, chunk.count, n)
+        have = part.stat().st_size if part.exists() else 0
+        if have < need:
+            raise BatchError(f"{part}: holds {have} bytes, its {chunk.count} frames need "
+                             f"{need}; run the job again with --resume")
+    with open(first, "r+b") as out:
+        out.truncate(part_bytes(plan.chunks[0], plan.chunks[0].count, n))
+        out.seek(0, os.SEEK_END)
+        for chunk in plan.chunks[1:]:
+            with open(part_path(job, chunk), "rb") as f:
+                _copy(f, out, chunk.count * 12 * n)
+        out.flush()
+        os.fsync(out.fileno())
+    os.replace(first, pc2_path)
+    for chunk in plan.chunks:
+        if chunk.first:
+            part_path(job, chunk).unlink(missing_ok=True)
+        sidecar_path(job, chunk).unlink(missing_ok=True)
+    for stray in stray_parts(job, plan.chunks):
+        stray.unlink(missing_ok=True)
+    timings["stitch_s"] = time.perf_counter() - t0
+    outputs = [str(pc2_path)]
+    if "ply" in settings.formats:
+        outputs.append(str(job.path("_ply")))
+
+    # Blender outputs: the mesh with a Mesh Cache modifier playing the PC2.
+    t = time.perf_counter()
+    if any(f in settings.formats for f in ("blend", "abc", "usd")):
+        prep = prepare(job, plan.frames, plan.start, plan.end, plan.fingerprint)
+        forget()                         # the object is about to change
+        outputs += _blender_outputs(job, prep.obj, pc2_path, plan.frames)
+    timings["export_s"] = time.perf_counter() - t
+    timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
+    result.outputs = outputs
+    figures = result.figures
+    if figures is not None:
+        result.warnings += figures.problems()
+    write_json(job.path(".json"), {"complete": True, "fingerprint": plan.fingerprint,
+                                   "vertices": n, "frames": plan.frames, "outputs": outputs,
+                                   "timings": timings, "warnings": result.warnings,
+                                   "checks": figures.to_dict() if figures else None})
+    check_figures(job, result, warn=False)
+
+
+def _copy(src, dst, length: int) -> None:
+    """length bytes of src onto dst (os.copy_file_range where the system has it)."""
+    left = length
+    if hasattr(os, "copy_file_range"):
+        try:
+            while left > 0:
+                n = os.copy_file_range(src.fileno(), dst.fileno(), min(left, 1 << 30))
+                if n == 0:
+                    break
+                left -= n
+        except OSError:
+            pass                         # not across these file systems: copy by hand
+        dst.seek(0, os.SEEK_END)
+        src.seek(length - left)
+    while left > 0:
+        block = src.read(min(left, 1 << 24))
+        if not block:
+            raise BatchError(f"{src.name}: ended {left} bytes early")
+        dst.write(block)
+        left -= len(block)
+
+
+def check_figures(job: Job, result: JobResult, warn: bool = True) -> None:
+    """The empty-result checks of checks.py on a finished (or skipped) job: warnings (warn:
+    added to result.warnings here), and with job.strict a BatchError naming the job and the
+    figure. The outputs stay: they are what the settings give; NAME.json records the checks."""
+    figures = result.figures
+    problems = figures.problems() if figures is not None else []
+    if job.strict and problems:              # said once, as the error
+        result.warnings = [w for w in result.warnings if w not in problems]
+        raise BatchError(f"job {job.name} ({job.source}, mesh {job.mesh}), --strict: "
+                         f"{'; '.join(problems)}")
+    if warn:
+        result.warnings += problems
+
+
+def skipped_result(plan: JobPlan) -> JobResult:
+    """The result of a job --resume found complete (plan.done: its NAME.json)."""
+    job, manifest = plan.job, plan.done
+    result = JobResult(name=job.name, log=job.log, ok=False, frames=plan.frames,
+                       hands=plan.hands, skipped=True, outputs=list(manifest["outputs"]),
+                       vertices=int(manifest.get("vertices", 0)), chunks=len(plan.chunks),
+                       figures=JobFigures.from_dict(manifest.get("checks")))
+    result.warnings += plan.warnings
+    try:
+        check_figures(job, result)
+        result.ok = True
+    except BatchError as exc:
+        result.error = str(exc)
+    return result
+
+
+def _blender_outputs(job: Job, obj, pc2_path: Path, frames: int) -> list[str]:
+    import bpy  # noqa: PLC0415
+
+    import handsculpt.blender as hsb  # noqa: PLC0415
+
+    hsb.unbind_object(obj)               # the .blend plays the cache, not the live binding
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, max(frames, 1)
+    scene.render.fps = max(int(round(job.settings.fps)), 1)
+    scene.render.fps_base = scene.render.fps / job.settings.fps
+    mod = obj.modifiers.new("HandSculpt Cache", "MESH_CACHE")
+    mod.cache_format = "PC2"
+    mod.filepath = str(pc2_path)
+    mod.time_mode = "FRAME"
+    mod.play_mode = "SCENE"
+    mod.frame_start = 1.0                 # scene frame 1 plays the cache's first frame
+    mod.frame_scale = 1.0
+    mod.forward_axis, mod.up_axis = "POS_Y", "POS_Z"
+    outputs = []
+    fmts = job.settings.formats
+    for o in bpy.data.objects:
+        o.select_set(o == obj)
+    bpy.context.view_layer.objects.active = obj
+    if "abc" in fmts:
+        path = job.path(".abc")
+        _export(("wm", "alembic_export"), path, start=1, end=max(frames, 1), selected=True)
+        outputs.append(str(path))
+    if "usd" in fmts:
+        path = job.path(".usdc")
+        _export(("wm", "usd_export"), path, selected_objects_only=True, export_animation=True)
+        outputs.append(str(path))
+    if "blend" in fmts:
+        path = job.path(".blend")
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+        if pc2_path.parent == path.parent:
+            mod.filepath = "//" + pc2_path.name        # relative: the folder can move
+            bpy.ops.wm.save_mainfile(filepath=str(path))
+        outputs.append(str(path))
+    return outputs
+
+
+def _export(op_name: tuple[str, str], path: Path, **kwargs) -> None:
+    op = _operator(*op_name)
+    if op is None:
+        raise BatchError(f"{path}: this Blender has no {'.'.join(op_name)} exporter")
+    props = {p.identifier for p in op.get_rna_type().properties}
+    kwargs = {k: v for k, v in kwargs.items() if k in props}
+    try:
+        result = op(filepath=str(path), **kwargs)
+    except RuntimeError as exc:
+        raise BatchError(f"{path}: export failed ({_clean(exc)})") from None
+    if "FINISHED" not in result or not path.exists():
+        raise BatchError(f"{path}: export did not finish")
+

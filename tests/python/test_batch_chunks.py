@@ -1,0 +1,168 @@
+"""handsculpt batch cut into chunks of frames (--chunk-frames), on this machine: the plan, the
+chunk runner and the stitcher the cluster uses too. A job cut anywhere, run in this process or
+in two worker processes, interrupted and resumed (with the same or another cut), gives the
+bytes of a run that is not cut: the PC2, every PLY, the manifest's figures."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from handsculpt import batch  # noqa: E402
+from handsculpt.batch import files, plan  # noqa: E402
+from handsculpt.batch.pc2 import PC2Writer, pc2_header  # noqa: E402
+
+from test_batch import PYTHONPATH, sphere_in_front, write_take  # noqa: E402
+from handsculpt.plyio import write_ply  # noqa: E402
+
+SECONDS = 10.0         # 300 frames at 30 fps: past a grid block (run.GRID_CHUNK = 256)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("chunks")
+    take = write_take(root / "take.hslog", SECONDS,
+                      (("flat", 1.0), ("grasp", 3.0), ("cup", 6.0), ("fist", 9.0)))
+    other = write_take(root / "other.hslog", 2.0, (("cup", 0.2), ("fist", 1.6)))
+    vertices, faces = sphere_in_front(take, 800)
+    mesh = root / "sphere.ply"
+    write_ply(mesh, vertices, faces)
+    whole = root / "whole"
+    results = run([take, other], mesh, whole)
+    assert all(r.ok for r in results), [r.error for r in results]
+    assert [r.chunks for r in results] == [1, 1]
+    return {"root": root, "take": take, "other": other, "mesh": mesh, "whole": whole,
+            "n": len(vertices)}
+
+
+def run(logs, mesh, out, *, n_jobs=1, chunk_frames=None, resume=False, **kw):
+    settings = batch.BatchSettings(formats=kw.pop("formats", ("pc2", "ply")), **kw)
+    jobs = batch.make_jobs(logs, mesh, out, settings)
+    return batch.run_batch(jobs, n_jobs=n_jobs, resume=resume, quiet=True,
+                           chunk_frames=chunk_frames)
+
+
+def outputs(folder: Path) -> dict[str, bytes]:
+    """Every file the run left, by name: the PC2s, the PLY frames; the manifests' checks."""
+    found = {}
+    for path in sorted(folder.rglob("*")):
+        if path.is_file() and path.suffix in (".pc2", ".ply"):
+            found[str(path.relative_to(folder))] = path.read_bytes()
+        elif path.is_file() and path.suffix == ".json":
+            found[path.name] = json.dumps(json.loads(path.read_text())["checks"]).encode()
+    return found
+
+
+def assert_same_outputs(folder: Path, whole: Path) -> None:
+    got, want = outputs(folder), outputs(whole)
+    assert sorted(got) == sorted(want)
+    different = [name for name in want if got[name] != want[name]]
+    assert different == []
+    assert not list(folder.glob("*.part*")) and not list(folder.glob(".*.lock"))
+
+
+def test_chunk_ranges_cover_every_frame_once():
+    assert plan.chunk_ranges(301, None) == [batch.Chunk(0, 301, True)]
+    assert plan.chunk_ranges(301, 301) == [batch.Chunk(0, 301, True)]
+    chunks = plan.chunk_ranges(301, 100)
+    assert [(c.first, c.count, c.single) for c in chunks] == \
+        [(0, 100, False), (100, 100, False), (200, 100, False), (300, 1, False)]
+    for frames, size in ((1, 1), (7, 2), (1000, 256), (1001, 7)):
+        cut = plan.chunk_ranges(frames, size)
+        covered = np.concatenate([np.arange(c.first, c.end) for c in cut])
+        np.testing.assert_array_equal(covered, np.arange(frames))
+
+
+def test_a_chunk_part_after_the_first_has_no_header(tmp_path):
+    frame = np.arange(12, dtype=np.float32).reshape(4, 3)
+    first = PC2Writer(tmp_path / "a", 4, 5, 0.0, frames=2)
+    later = PC2Writer(tmp_path / "b", 4, 5, 0.0, frames=3, header=False)
+    for writer, count in ((first, 2), (later, 3)):
+        for _ in range(count):
+            writer.write(frame)
+        with pytest.raises(batch.BatchError, match=f"all {count} frames are already written"):
+            writer.write(frame)
+        writer.close()
+    assert (tmp_path / "a").read_bytes()[:32] == pc2_header(4, 5, 0.0)
+    assert (tmp_path / "a").stat().st_size == 32 + 2 * 48
+    assert (tmp_path / "b").read_bytes() == frame.tobytes() * 3
+
+
+@pytest.mark.parametrize("chunk_frames, n_jobs", [(100, 1), (37, 1), (64, 2)])
+def test_a_job_cut_into_chunks_gives_the_bytes_of_one_not_cut(data, tmp_path, chunk_frames,
+                                                              n_jobs):
+    results = run([data["take"], data["other"]], data["mesh"], tmp_path, n_jobs=n_jobs,
+                  chunk_frames=chunk_frames)
+    assert all(r.ok for r in results), [r.error for r in results]
+    assert [r.frames for r in results] == [300, 60]
+    assert [r.chunks for r in results] == [-(-300 // chunk_frames), -(-60 // chunk_frames)]
+    assert [r.frames_written for r in results] == [300, 60]
+    assert [r.warnings for r in results] == [[], []]
+    assert_same_outputs(tmp_path, data["whole"])
+    whole = json.loads((data["whole"] / "take.json").read_text())["checks"]
+    assert whole["largest_displacement_frame"] > 0 and whole["largest_displacement_mm"] > 1
+
+
+def cli(*args, env=None):
+    full_env = dict(os.environ, PYTHONPATH=PYTHONPATH, **(env or {}))
+    return subprocess.run([sys.executable, "-m", "handsculpt", "batch", *map(str, args)],
+                          env=full_env, cwd=Path(args[0]).parent, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_an_interrupted_chunked_run_resumes_to_the_same_bytes(data, tmp_path):
+    """Killed in the first chunk, then (resumed) in the second: the third run keeps the first
+    chunk whole from its sidecar, continues the second from its frames and writes the rest."""
+    args = [data["take"], "--mesh", data["mesh"], "--out", tmp_path, "--format", "pc2", "ply",
+            "--chunk-frames", "100"]
+    cut = cli(*args, env={batch.STOP_AFTER_ENV: "40"})
+    assert cut.returncode == batch.STOP_EXIT_CODE, cut.stderr
+    assert json.loads((tmp_path / "take.pc2.part.json").read_text())["frames_done"] == 40
+    again = cli(*args, "--resume", env={batch.STOP_AFTER_ENV: "70"})
+    assert again.returncode == batch.STOP_EXIT_CODE, again.stderr
+    first = json.loads((tmp_path / "take.pc2.part.json").read_text())
+    assert first["complete"] and first["frames_done"] == 100
+    second = json.loads((tmp_path / "take.pc2.part.100.json").read_text())
+    assert second["frames_done"] == 70 and not second.get("complete")
+    done = cli(*args, "--resume")
+    assert done.returncode == 0, done.stderr
+    assert "resumed at frame 170" in done.stderr, done.stderr     # 100 + 70 kept
+    assert "3 chunks" in done.stderr
+    whole = data["root"] / "whole-take"
+    assert run([data["take"]], data["mesh"], whole)[0].ok
+    assert_same_outputs(tmp_path, whole)
+
+
+def test_a_resume_with_another_cut_keeps_what_fits_and_removes_the_rest(data, tmp_path):
+    args = [data["take"], "--mesh", data["mesh"], "--out", tmp_path, "--chunk-frames", "50"]
+    cut = cli(*args, env={batch.STOP_AFTER_ENV: "30"})
+    assert cut.returncode == batch.STOP_EXIT_CODE, cut.stderr
+    # The part from frame 0 (30 of its 50 frames) is good for a cut at 120 too.
+    results = run([data["take"]], data["mesh"], tmp_path, chunk_frames=120, resume=True,
+                  formats=("pc2",))
+    assert results[0].ok, results[0].error
+    assert results[0].resumed_from == 30 and results[0].frames_written == 270
+    whole = data["whole"] / "take.pc2"
+    assert (tmp_path / "take.pc2").read_bytes() == whole.read_bytes()
+    assert not list(tmp_path.glob("*.part*"))
+
+
+def test_stray_parts_of_another_cut_are_found(data, tmp_path):
+    job = batch.make_jobs([data["take"]], data["mesh"], tmp_path, batch.BatchSettings())[0]
+    for name in ("take.pc2.part", "take.pc2.part.50", "take.pc2.part.50.json",
+                 "take.pc2.part.100", "take.pc2.part.120.json.tmp", "take.pc2",
+                 "other.pc2.part.50", "take.pc2.part.x"):
+        (tmp_path / name).write_bytes(b"")
+    chunks = plan.chunk_ranges(301, 100)
+    assert [p.name for p in files.stray_parts(job, chunks)] == \
+        ["take.pc2.part.120.json.tmp", "take.pc2.part.50", "take.pc2.part.50.json"]
+    assert [p.name for p in files.part_files(job)] == \
+        ["take.pc2.part", "take.pc2.part.100", "take.pc2.part.50"]
