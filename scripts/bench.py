@@ -179,10 +179,12 @@ def main() -> None:
     if args.blender_sizes:
         import bench_batch
         import bench_blender
+        import bench_cluster
 
         rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
         rows += other_blender_rows(args.blender_sizes)
         rows += bench_batch.rows(fmt=fmt_time)
+        rows += bench_cluster.rows(fmt=fmt_time)
     import bench_import
 
     rows += bench_import.rows(fmt=fmt_time)

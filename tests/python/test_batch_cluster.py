@@ -118,17 +118,22 @@ def wait_for(predicate, what: str):
         time.sleep(0.05)
 
 
-def test_a_worker_killed_in_a_chunk_gives_complete_identical_outputs(data, tmp_path):
-    """A worker pauses 20 frames into a chunk (once: the test hook's marker file names its
-    pid) and is SIGKILLed there; the scheduler sends the chunk to a worker again, which goes on
-    from the part's 20 frames: no frame is missing or written twice."""
+@pytest.mark.parametrize("victim", ["worker", "blender"])
+def test_a_worker_killed_in_a_chunk_gives_complete_identical_outputs(data, tmp_path, victim):
+    """A chunk pauses 20 frames in (once: the test hook's marker file names the pid of the
+    worker's Blender process and of the worker), and there the worker is SIGKILLed (its
+    Blender process follows it): the scheduler sends the chunk to a worker again; or the
+    Blender process alone is (a crash, the OOM killer): the worker starts another and runs the
+    chunk again. Either way it goes on from the part's 20 frames: no frame is missing or
+    written twice."""
     marker = tmp_path / "paused.pid"
     out = tmp_path / "out"
     killed = []
 
     def kill_when_paused():
         wait_for(lambda: marker.exists() and marker.read_text().endswith("\n"), "a pause")
-        pid = int(marker.read_text())
+        blender, worker = map(int, marker.read_text().split())
+        pid = worker if victim == "worker" else blender
         os.kill(pid, signal.SIGKILL)
         killed.append(pid)
 
@@ -139,7 +144,7 @@ def test_a_worker_killed_in_a_chunk_gives_complete_identical_outputs(data, tmp_p
         results = run(data["logs"], data["mesh"], out, scheduler=lc.scheduler_address,
                       chunk_frames=64)
         killer.join(timeout=DEADLINE_S)
-    assert killed, "no worker was killed"
+    assert killed, "nothing was killed"
     assert all(r.ok for r in results), [r.error for r in results]
     assert sum(r.resumed_from for r in results) >= 20      # the killed chunk's frames kept
     assert_same_outputs(out, data["local"])

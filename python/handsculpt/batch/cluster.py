@@ -26,8 +26,9 @@ import time
 import uuid
 from typing import Sequence
 
-from .environment import check_storage, check_workers, clean_bpy_path, environment
+from .environment import check_storage, check_workers, environment
 from .files import read_json, sidecar_path
+from .host import call
 from .mesh import BatchError
 from .progress import Progress
 from .schedule import make_plans, schedule
@@ -49,9 +50,9 @@ POLL_INTERVAL = 1.0
 
 
 def _in_dask(fn, task):
-    """A task on a worker: Blender's module path set right, then the chunk or the stitch."""
-    clean_bpy_path()
-    return fn(task, progress=None)
+    """A task on a worker: the chunk or the stitch, in the worker's Blender process (host.py:
+    Blender runs in a main thread only, Dask's tasks in a pool of threads)."""
+    return call(fn, task)
 
 
 class ClusterExecutor:
@@ -70,9 +71,8 @@ class ClusterExecutor:
 
     def submit(self, fn, task, priority: int = 0):
         name = task.job.name if hasattr(task, "job") else task.plan.job.name
-        first = getattr(getattr(task, "chunk", None), "first", "stitch")
         return self.client.submit(_in_dask, fn, task, pure=False, priority=priority,
-                                  key=f"handsculpt-{name}-{first}-{uuid.uuid4().hex[:8]}")
+                                  key=f"handsculpt-{fn.__name__}-{name}-{uuid.uuid4().hex[:8]}")
 
     def busy(self) -> tuple[int, int]:
         try:

@@ -20,10 +20,11 @@ from .files import lock_name, part_bytes, part_path, sidecar_path, stray_parts, 
 from .lock import OutputLock
 from .mesh import BatchError, _clean, _operator
 from .plan import JobPlan
-from .run import ChunkResult, _BLENDER, describe_error, forget, prepare
+from .run import _BLENDER, ChunkResult, ChunkTask, describe_error, forget, prepare, run_chunk
 from .settings import Job, JobResult
 
-__all__ = ["StitchTask", "check_figures", "job_result", "skipped_result", "stitch_job"]
+__all__ = ["StitchTask", "WholeTask", "check_figures", "job_result", "run_whole",
+           "skipped_result", "stitch_job"]
 
 
 @dataclasses.dataclass
@@ -33,6 +34,24 @@ class StitchTask:
     plan: JobPlan
     chunks: list[ChunkResult]
     environment: dict[str, str] | None = None
+
+
+@dataclasses.dataclass
+class WholeTask:
+    """A job that is not cut: its one chunk and then its stitch, in one task, so that the
+    stitch finds the job prepared (its exports need the bound object)."""
+
+    plan: JobPlan
+    chunk: ChunkTask
+    environment: dict[str, str] | None = None
+
+
+def run_whole(task: WholeTask, progress=None) -> tuple[ChunkResult, JobResult | None]:
+    """The chunk's result, and the job's (None where the chunk failed)."""
+    chunk = run_chunk(task.chunk, progress)
+    if not chunk.ok:
+        return chunk, None
+    return chunk, stitch_job(StitchTask(task.plan, [chunk], task.environment))
 
 
 def job_result(plan: JobPlan, chunks: list[ChunkResult]) -> JobResult:

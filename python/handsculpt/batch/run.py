@@ -48,7 +48,7 @@ STOP_EXIT_CODE = 75
 # Test hook: a chunk checkpoints after this many frames and then sleeps (holding its lock) for
 # up to PAUSE_SECONDS, so that a test can start a second run beside it or kill it. With
 # PAUSE_ONCE_ENV naming a file, only the process that creates that file pauses (it writes its
-# pid there): the task run again after the kill goes on.
+# pid and its parent's there): the task run again after the kill goes on.
 PAUSE_AFTER_ENV = "HANDSCULPT_BATCH_PAUSE_AFTER"
 PAUSE_ONCE_ENV = "HANDSCULPT_BATCH_PAUSE_ONCE"
 PAUSE_SECONDS = 120.0
@@ -375,7 +375,7 @@ def _pause(job: Job, written: int) -> None:
             fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
             return
-        os.write(fd, f"{os.getpid()}\n".encode())
+        os.write(fd, f"{os.getpid()} {os.getppid()}\n".encode())
         os.close(fd)
     print(f"{job.name}: paused after {written} frames ({PAUSE_AFTER_ENV})", file=sys.stderr,
           flush=True)

@@ -18,7 +18,7 @@ import uuid
 from concurrent.futures import Future
 from typing import Sequence
 
-from .outputs import StitchTask, job_result, skipped_result, stitch_job
+from .outputs import StitchTask, WholeTask, job_result, run_whole, skipped_result, stitch_job
 from .plan import JobPlan, plan_job
 from .progress import Progress, report
 from .run import ChunkResult, ChunkTask, describe_error, run_chunk
@@ -157,8 +157,8 @@ def schedule(plans: Sequence[JobPlan], executor, bar: Progress, *, resume: bool 
 
     def fail(plan: JobPlan, chunk: ChunkResult) -> None:
         name = plan.job.name
-        for future in [f for f, (_, t) in inflight.items()
-                       if isinstance(t, ChunkTask) and t.job.name == name]:
+        for future in [f for f, (k, t) in inflight.items()
+                       if k == "chunk" and t.job.name == name]:
             future.cancel()
             del inflight[future]
         kept = [t for t in queue if t.job.name != name]
@@ -194,6 +194,11 @@ def schedule(plans: Sequence[JobPlan], executor, bar: Progress, *, resume: bool 
                     outcome.error = error
                 finish(outcome)
                 continue
+            if kind == "whole":                  # (chunk result, job result or None)
+                stitched = None
+                if outcome is not None:
+                    outcome, stitched = outcome
+                task = task.chunk
             plan = by_name[task.job.name]
             if task.job.name in results:     # its job failed already
                 continue
@@ -205,7 +210,9 @@ def schedule(plans: Sequence[JobPlan], executor, bar: Progress, *, resume: bool 
                 bar.chunk_done(plan.job.name, task.chunk.first, outcome.kept, task.chunk.count)
             else:
                 fail(plan, outcome)
-            if outcome.ok and len(done[plan.job.name]) == len(plan.chunks):
+            if kind == "whole" and outcome.ok:
+                finish(stitched)
+            elif outcome.ok and len(done[plan.job.name]) == len(plan.chunks):
                 chunks = [done[plan.job.name][c.first] for c in plan.chunks]
                 submit("stitch", stitch_job, StitchTask(plan, chunks, environment),
                        priority=1)
@@ -214,11 +221,16 @@ def schedule(plans: Sequence[JobPlan], executor, bar: Progress, *, resume: bool 
     while queue or inflight:
         while collect():
             pass
-        while queue and sum(k == "chunk" for k, _ in inflight.values()) < executor.slots():
-            submit("chunk", run_chunk, queue.popleft())
+        while queue and sum(k != "stitch" for k, _ in inflight.values()) < executor.slots():
+            task = queue.popleft()
+            if task.chunk.single:
+                submit("whole", run_whole, WholeTask(by_name[task.job.name], task, environment))
+            else:
+                submit("chunk", run_chunk, task)
             if isinstance(executor, SerialExecutor):
                 break                        # collect it (and stitch) before the next
-        executor.poll([t for k, t in inflight.values() if k == "chunk"])
+        executor.poll([t.chunk if k == "whole" else t for k, t in inflight.values()
+                       if k != "stitch"])
         if inflight and not any(f.done() for f in inflight):
             time.sleep(0.05)
     return results
