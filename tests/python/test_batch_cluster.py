@@ -65,10 +65,20 @@ def cli(*args, env=None, **popen):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **popen)
 
 
+def workers(address: str) -> set[str]:
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        return set(client.scheduler_info()["workers"])
+
+
 def test_logs_and_a_long_log_in_chunks_give_the_bytes_of_a_local_run(data, scheduler,
                                                                       tmp_path):
+    before = workers(scheduler)
     results = run(data["logs"], data["mesh"], tmp_path, scheduler=scheduler, chunk_frames=64)
     assert all(r.ok for r in results), [r.error for r in results]
+    # No worker died on the way (the scheduler would have sent its tasks again, silently).
+    assert workers(scheduler) == before and len(before) == 2
     assert [r.chunks for r in results] == [4, 1, 1]          # 240, 30 and 45 frames
     assert [r.frames_written for r in results] == [r.frames for r in results]
     assert_same_outputs(tmp_path, data["local"])
