@@ -166,3 +166,41 @@ def test_stray_parts_of_another_cut_are_found(data, tmp_path):
         ["take.pc2.part.120.json.tmp", "take.pc2.part.50", "take.pc2.part.50.json"]
     assert [p.name for p in files.part_files(job)] == \
         ["take.pc2.part", "take.pc2.part.100", "take.pc2.part.50"]
+
+
+def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
+    """run_chunk writes a chunk's frames alone (the first part with the PC2 header), the bytes
+    of those frames in the uncut PC2; a chunk already complete is kept from its sidecar (with
+    resume, or run again by the same run); stitch_job joins the parts into that PC2."""
+    from handsculpt.batch.outputs import StitchTask, stitch_job
+    from handsculpt.batch.run import ChunkTask, run_chunk
+
+    settings = batch.BatchSettings(formats=("pc2",))
+    job = batch.make_jobs([data["take"]], data["mesh"], tmp_path, settings)[0]
+    job_plan = batch.plan_job(job, chunk_frames=128)
+    assert [(c.first, c.count) for c in job_plan.chunks] == [(0, 128), (128, 128), (256, 44)]
+    whole = (data["whole"] / "take.pc2").read_bytes()
+    frame = 12 * data["n"]
+    results = []
+    for chunk in reversed(job_plan.chunks):             # any order
+        task = ChunkTask(job=job, chunk=chunk, frames=job_plan.frames, start=job_plan.start,
+                         end=job_plan.end, fingerprint=job_plan.fingerprint, run_id="run-1")
+        result = run_chunk(task)
+        assert result.ok, result.error
+        assert (result.kept, result.written, result.vertices) == (0, chunk.count, data["n"])
+        part = files.part_path(job, chunk).read_bytes()
+        head = 32 if chunk.first == 0 else 0
+        assert part == whole[:head] + whole[32 + chunk.first * frame:32 + chunk.end * frame]
+        again = run_chunk(task)                         # the same run: kept, nothing written
+        assert again.ok and (again.kept, again.written) == (chunk.count, 0)
+        assert again.figures == result.figures and "import_s" not in again.timings
+        other = run_chunk(ChunkTask(**{**task.__dict__, "run_id": "run-2"}))
+        assert other.ok and (other.kept, other.written) == (0, chunk.count)   # no --resume
+        results.insert(0, other)
+    assert [r.first for r in results] == [0, 128, 256]
+    stitched = stitch_job(StitchTask(job_plan, results))
+    assert stitched.ok, stitched.error
+    assert (tmp_path / "take.pc2").read_bytes() == whole
+    assert not list(tmp_path.glob("take.pc2.part*"))
+    checks = json.loads((tmp_path / "take.json").read_text())["checks"]
+    assert checks == json.loads((data["whole"] / "take.json").read_text())["checks"]

@@ -99,7 +99,7 @@ class Displacement:
 @dataclasses.dataclass
 class JobFigures:
     """A job's figures for its summary and NAME.json: mapped / vertices, the largest
-    displacement (mm) and its frame, and the mesh's axis convention (batch_mesh.MeshAxes's
+    displacement (mm) and its frame, and the mesh's axis convention (mesh.MeshAxes's
     line and hint)."""
 
     vertices: int
