@@ -191,3 +191,61 @@ def _readable(path: Path) -> bool:
         return True
     except (OSError, ValueError):
         return False
+
+
+def readme_cluster_lines() -> list[str]:
+    """The commands of the README's 'Trying it on one machine' block."""
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    block = text.split("<!-- cluster-try -->", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
+    return [line for line in block.splitlines() if line.strip()]
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_readme_cluster_commands_work_as_written(data, tmp_path):
+    """The README's lines in a folder with takes/ and sphere.ply: a scheduler, two workers by
+    `handsculpt worker`, the batch: the local run's bytes. Only the ports are changed (free
+    ones) and .venv/bin/ is this environment's."""
+    lines = readme_cluster_lines()
+    assert len(lines) == 3 and lines[0].endswith("&") and lines[1].endswith("&")
+    (tmp_path / "takes").mkdir()
+    for log in data["logs"]:
+        (tmp_path / "takes" / log.name).write_bytes(log.read_bytes())
+    (tmp_path / "sphere.ply").write_bytes(data["mesh"].read_bytes())
+    port, dashboard = free_port(), free_port()
+    bin_dir = str(Path(sys.executable).parent) + "/"
+    fixed = [line.replace(".venv/bin/", bin_dir).replace("8786", str(port))
+             .replace("8787", str(dashboard)).rstrip(" &") for line in lines]
+    env = dict(os.environ, PYTHONPATH=PYTHONPATH, HANDSCULPT_NUM_THREADS="1")
+    servers = [subprocess.Popen(["bash", "-c", f"exec {line}"], cwd=tmp_path, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+               for line in fixed[:2]]
+    try:
+        from distributed import Client
+
+        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        done = subprocess.run(["bash", "-c", fixed[2]], cwd=tmp_path, env=env, text=True,
+                              capture_output=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert f"batch: cluster tcp://127.0.0.1:{port}: 2 workers" in done.stderr, done.stderr
+        assert f"batch: dashboard http://127.0.0.1:{dashboard}/status" in done.stderr
+        assert "workers busy" in done.stderr
+    finally:
+        for proc in reversed(servers):
+            proc.send_signal(signal.SIGTERM)
+        for proc in reversed(servers):
+            try:
+                proc.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+    local = {p.name: p.read_bytes() for p in data["local"].glob("*.pc2")}
+    got = {p.name: p.read_bytes() for p in (tmp_path / "caches").glob("*.pc2")}
+    assert got == local
