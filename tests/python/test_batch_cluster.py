@@ -5,6 +5,7 @@ chunk, and a run whose client is killed and then resumed. A bad log fails its ow
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import signal
@@ -215,8 +216,10 @@ def test_the_readme_cluster_commands_work_as_written(data, tmp_path):
     lines = readme_cluster_lines()
     assert len(lines) == 3 and lines[0].endswith("&") and lines[1].endswith("&")
     (tmp_path / "takes").mkdir()
-    for log in data["logs"]:
-        (tmp_path / "takes" / log.name).write_bytes(log.read_bytes())
+    for log in data["logs"]:                 # as NAME.hslog.gz, as the README's glob wants
+        raw = log.read_bytes()
+        packed = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw)
+        (tmp_path / "takes" / f"{log.name.split('.')[0]}.hslog.gz").write_bytes(packed)
     (tmp_path / "sphere.ply").write_bytes(data["mesh"].read_bytes())
     port, dashboard = free_port(), free_port()
     bin_dir = str(Path(sys.executable).parent) + "/"
@@ -248,4 +251,4 @@ def test_the_readme_cluster_commands_work_as_written(data, tmp_path):
                 proc.communicate()
     local = {p.name: p.read_bytes() for p in data["local"].glob("*.pc2")}
     got = {p.name: p.read_bytes() for p in (tmp_path / "caches").glob("*.pc2")}
-    assert got == local
+    assert sorted(got) == ["a.pc2", "b.pc2", "long.pc2"] and got == local
