@@ -6,6 +6,9 @@ Subcommands:
     camera  the camera tracker: a webcam or a video -> the hand over OSC and/or a joints log
             (handsculpt.camera.cli; needs the camera part: OpenCV and MediaPipe)
     info    what a log holds: duration, rate, takes, handedness, ranges, hand size (handsculpt.loginfo)
+    worker  Dask worker processes for `batch --scheduler` on a cluster, after checking this
+            machine's handsculpt, core, bpy and Python (handsculpt.batch.worker; needs the
+            cluster extra: distributed)
 """
 
 from __future__ import annotations
@@ -20,13 +23,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND")
     sub.required = True
     from . import batch, importing, loginfo
+    from .batch import worker             # imports distributed only when it runs
     from .camera import cli as camera     # imports OpenCV and MediaPipe only when it runs
 
     for name, module, help_ in (
             ("batch", batch, "deform a mesh from glove logs into point caches"),
             ("camera", camera, "track a hand with a webcam (or a video file)"),
             ("import", importing, "turn recordings of other tools into HandSculpt logs"),
-            ("info", loginfo, "what a log holds")):
+            ("info", loginfo, "what a log holds"),
+            ("worker", worker, "run Dask workers for batch on a cluster")):
         command = sub.add_parser(name, help=help_, description=module.__doc__.split("\n")[0])
         module.add_arguments(command)
         command.set_defaults(run=module.run_from_args)
