@@ -315,7 +315,7 @@ def test_check_storage_names_what_a_private_worker_does_not_see(tmp_path):
             seen = client.run(lambda: Path(inputs / "a.bin").read_bytes(), workers=[private])
             assert seen == {private: b"1234567"}
         finally:
-            status, out_text, err = stop(process)
+            status, _, err = stop(process)
         assert status == 0, err
     assert (inputs / "a.bin").read_bytes() == b"a" * 100
 
@@ -443,7 +443,7 @@ def test_dask_worker_with_the_preload(tmp_path):
             status, _, err = stop(process)
         assert status == 0, err
         assert "Run preload setup: handsculpt.batch.worker" in err
-        assert "handsculpt worker: handsculpt" in err and "2 kernel threads" in err
+        assert "handsculpt worker: handsculpt" in err and "kernel threads: 2" in err
 
 
 def test_dask_setup_is_a_coroutine_function():
@@ -455,3 +455,13 @@ def test_dask_setup_is_a_coroutine_function():
 
     assert inspect.iscoroutinefunction(worker.dask_setup)
     assert env_module.METADATA_KEY == "handsculpt-environment"
+
+
+def test_local_cluster_raises_when_a_worker_cannot_start():
+    """The helper's startup fails loudly and quickly: here every worker refuses at its preload
+    (a HANDSCULPT_NUM_THREADS that is not a number)."""
+    started = time.monotonic()
+    with pytest.raises(RuntimeError, match="Nanny failed to start"):
+        with local_cluster(1, HANDSCULPT_NUM_THREADS="many"):
+            pass
+    assert time.monotonic() - started < 30

@@ -12,6 +12,7 @@ bpy when they run, and the `client` they take is a distributed.Client.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -45,7 +46,10 @@ def clean_bpy_path() -> None:
                        if not os.path.isfile(os.path.join(p, "bpy", "__init__.py"))]
 
 
+@functools.lru_cache(maxsize=None)
 def _core_hash(path: str) -> str:
+    """Hashed once per process (check_environment runs at every task): the file as it was
+    when first asked, which is the loaded module even if the file is replaced later."""
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

@@ -122,7 +122,7 @@ async def dask_setup(worker) -> None:
         raise SystemExit(f"handsculpt worker refuses: {e}") from None
     import handsculpt as hs  # noqa: PLC0415
 
-    logger.info("handsculpt worker: %s, %d kernel threads", _versions(mine),
+    logger.info("handsculpt worker: %s, kernel threads: %d", _versions(mine),
                 hs.get_num_threads())
 
 
