@@ -49,23 +49,20 @@ def local_cluster(n_workers: int = 2, **env):
     LocalCluster (its .scheduler_address); closes it. Worker processes must be able to import
     the handsculpt under test (PYTHONPATH) and bpy (clean_bpy_path, see above).
 
-    Startup that fails raises (a worker whose preload raises, a port in use) and startup that
-    stalls raises TimeoutError after START_TIMEOUT s; n_workers=0 gives a scheduler alone."""
-    import dask  # noqa: PLC0415
+    Startup that fails raises (RuntimeError 'Nanny failed to start' where a worker's preload
+    refuses it) and startup that stalls raises after START_TIMEOUT s; a worker process killed
+    later is restarted by its nanny under the same name. n_workers=0: a scheduler alone."""
     from distributed import LocalCluster  # noqa: PLC0415
 
     worker_env = {"PYTHONPATH": worker_environ()["PYTHONPATH"], "HANDSCULPT_NUM_THREADS": "1"}
     worker_env.update({k: str(v) for k, v in env.items()})
-    # Startup bounded: the comm connect timeout for each worker's first contact, and the
-    # scheduler's own start; workers die rather than wait for a scheduler that went away.
-    config = {"distributed.comm.timeouts.connect": f"{START_TIMEOUT:g}s",
-              "distributed.deploy.lost-worker-timeout": "5s"}
-    with dask.config.set(config):
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0",
-            preload=["handsculpt.batch.worker"], env=worker_env, death_timeout=START_TIMEOUT,
-            memory_limit=0)
+    # death_timeout bounds each nanny's start (Dask's Server.start waits that long, then
+    # raises); memory_limit=0: no memory limit, so no nanny restarts a worker for its memory.
+    cluster = LocalCluster(
+        n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0",
+        preload=["handsculpt.batch.worker"], env=worker_env, death_timeout=START_TIMEOUT,
+        memory_limit=0)
     try:
         if n_workers:
             cluster.wait_for_workers(n_workers, timeout=START_TIMEOUT)

@@ -465,3 +465,40 @@ def test_local_cluster_raises_when_a_worker_cannot_start():
         with local_cluster(1, HANDSCULPT_NUM_THREADS="many"):
             pass
     assert time.monotonic() - started < 30
+
+
+def test_local_cluster_restarts_a_killed_worker():
+    """A worker process killed (SIGKILL) comes back under its nanny with the same name, passes
+    its start check against the environment the client published, and imports bpy and the
+    handsculpt under test again (its preload cleans sys.path again)."""
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        assert len(check_workers(client, wait=JOIN_TIMEOUT)) == 2
+        before = client.run(os.getpid)
+        names = {str(info["name"]) for info in client.scheduler_info()["workers"].values()}
+        victim = sorted(before)[0]
+        os.kill(before[victim], signal.SIGKILL)
+
+        def replaced() -> bool:
+            workers = client.scheduler_info()["workers"]
+            return (len(workers) == 2 and victim not in workers
+                    and {str(info["name"]) for info in workers.values()} == names)
+
+        assert wait_until(replaced, JOIN_TIMEOUT)
+        after = client.run(versions_task)
+        assert before[victim] not in {v["pid"] for v in after.values()}
+        for v in after.values():
+            assert v["bpy"] == bpy.app.version_string and v["handsculpt"] == hs.__file__
+        assert len(check_workers(client, wait=1.0)) == 2
+
+
+def test_worker_command_ends_when_the_scheduler_closes():
+    with local_cluster(0) as cluster, distributed.Client(cluster) as client:
+        process = start(handsculpt_command(cluster.scheduler_address, "--name", "hw"))
+        join(client, process, 1, "hw")
+    try:
+        out, err = process.communicate(timeout=STOP_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        stop(process)
+        pytest.fail(f"the worker did not end within {STOP_TIMEOUT:g} s of its scheduler")
+    assert process.returncode == 0, err
+    assert "handsculpt worker: the workers stopped (the scheduler closed them)" in err
