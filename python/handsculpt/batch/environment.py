@@ -71,8 +71,9 @@ def environment() -> dict[str, str]:
     except ImportError as e:
         raise BatchError(
             f"the compiled core of handsculpt (handsculpt._core) does not import in {python}: "
-            f"{e}. Install the handsculpt wheel built for this Python ({sys.executable} -m pip "
-            "install handsculpt) or build it here with scripts/setup") from e
+            f"{e}. Install the client's handsculpt wheel, built for this Python, into it "
+            f"({sys.executable} -m pip install handsculpt-...whl), or build it with "
+            "scripts/setup") from e
     try:
         import bpy  # noqa: PLC0415
 

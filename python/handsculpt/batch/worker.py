@@ -151,7 +151,7 @@ async def _serve(address: str, args: argparse.Namespace, kernel_threads: int) ->
               env={THREADS_VARIABLE: str(kernel_threads)},
               # The machine's memory split evenly between the worker processes (Dask's "auto"
               # would give each cores-per-worker / cores of it: 1/16 for a 1-task worker on 16
-              # cores, where one Blender export needs more).
+              # cores, where a Blender export of a large mesh may need more).
               memory_limit=1.0 / n)
         for i in range(n)]
     loop = asyncio.get_running_loop()
