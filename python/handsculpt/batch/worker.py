@@ -140,6 +140,20 @@ def _setup_threads_and_environment() -> dict:
     return environment()
 
 
+def _scheduler_closed(error: BaseException) -> bool:
+    """Whether a worker's failure to start comes from the scheduler's connection closing (the
+    scheduler shut down while the worker was registering)."""
+    from distributed.comm.core import CommClosedError  # noqa: PLC0415
+
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, CommClosedError):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
+
+
 async def _serve(address: str, args: argparse.Namespace, kernel_threads: int) -> int:
     from distributed import Nanny  # noqa: PLC0415
 
@@ -180,6 +194,8 @@ async def _serve(address: str, args: argparse.Namespace, kernel_threads: int) ->
     status = 0
     if running.done():
         error = running.exception()
+        if error is not None and _scheduler_closed(error):
+            error = None                 # it closed while a worker was still starting
         if error is not None:
             print(f"handsculpt worker: a worker process did not start: {error}",
                   file=sys.stderr, flush=True)
