@@ -7,7 +7,8 @@ one 40 s log cut into chunks of 300 frames to PC2 alone, each run three ways: lo
 processes, started by the run, one kernel thread each), and on a distributed.LocalCluster of two
 worker processes on loopback (one thread and one kernel thread each, started, and their Blender
 processes warmed by a small job, before the run, as a studio's workers are). Every run's PC2s
-are checked byte for byte against the --jobs 1 run's. rows() returns the rows for
+are checked byte for byte against the --jobs 1 run's, and each run starts after os.sync() (the
+disk, not the CPU, bounds a 100k-vertex PC2 here: 1.2 MB a frame). rows() returns the rows for
 scripts/bench.py's table.
 """
 
@@ -94,6 +95,7 @@ def rows(vertices: int = 100_000, fmt=str):
                     for way, kw in ways:
                         out = tmp / f"out-{label[:3]}-{way[:6]}".replace(" ", "")
                         jobs = batch.make_jobs(work, mesh, out, settings)
+                        os.sync()                # the last run's writes off the disk first
                         start = time.perf_counter()
                         results = batch.run_batch(jobs, quiet=True, **kw)
                         wall = time.perf_counter() - start

@@ -81,19 +81,24 @@ def test_chunk_ranges_cover_every_frame_once():
         np.testing.assert_array_equal(covered, np.arange(frames))
 
 
-def test_a_chunk_part_after_the_first_has_no_header(tmp_path):
-    frame = np.arange(12, dtype=np.float32).reshape(4, 3)
-    first = PC2Writer(tmp_path / "a", 4, 5, 0.0, frames=2)
-    later = PC2Writer(tmp_path / "b", 4, 5, 0.0, frames=3, header=False)
-    for writer, count in ((first, 2), (later, 3)):
-        for _ in range(count):
+def test_chunks_write_their_frames_at_their_places_in_one_part(tmp_path):
+    frames = [np.full((4, 3), k, dtype=np.float32) for k in range(5)]
+    path = tmp_path / "part"
+    later = PC2Writer(path, 4, 5, 0.0, first=2, frames=3)       # the later chunk first
+    first = PC2Writer(path, 4, 5, 0.0, first=0, frames=2)
+    for writer, mine in ((later, frames[2:]), (first, frames[:2])):
+        for frame in mine:
             writer.write(frame)
-        with pytest.raises(batch.BatchError, match=f"all {count} frames are already written"):
-            writer.write(frame)
+        with pytest.raises(batch.BatchError, match=f"all {len(mine)} frames are already"):
+            writer.write(frames[0])
         writer.close()
-    assert (tmp_path / "a").read_bytes()[:32] == pc2_header(4, 5, 0.0)
-    assert (tmp_path / "a").stat().st_size == 32 + 2 * 48
-    assert (tmp_path / "b").read_bytes() == frame.tobytes() * 3
+    assert path.read_bytes() == pc2_header(4, 5, 0.0) + b"".join(f.tobytes() for f in frames)
+    # A chunk resumed after 1 of its 3 frames writes from its second on, truncating nothing.
+    again = PC2Writer(path, 4, 5, 0.0, resume_frames=1, first=2, frames=3)
+    again.write(frames[3] + 10)
+    again.close()
+    want = [*frames[:3], frames[3] + 10, frames[4]]
+    assert path.read_bytes() == pc2_header(4, 5, 0.0) + b"".join(f.tobytes() for f in want)
 
 
 @pytest.mark.parametrize("chunk_frames, n_jobs", [(100, 1), (37, 1), (64, 2)])
@@ -155,23 +160,22 @@ def test_a_resume_with_another_cut_keeps_what_fits_and_removes_the_rest(data, tm
     assert not list(tmp_path.glob("*.part*"))
 
 
-def test_stray_parts_of_another_cut_are_found(data, tmp_path):
+def test_stray_sidecars_of_another_cut_are_found(data, tmp_path):
     job = batch.make_jobs([data["take"]], data["mesh"], tmp_path, batch.BatchSettings())[0]
-    for name in ("take.pc2.part", "take.pc2.part.50", "take.pc2.part.50.json",
-                 "take.pc2.part.100", "take.pc2.part.120.json.tmp", "take.pc2",
-                 "other.pc2.part.50", "take.pc2.part.x"):
+    for name in ("take.pc2.part", "take.pc2.part.json", "take.pc2.part.50.json",
+                 "take.pc2.part.100.json", "take.pc2.part.120.json.tmp", "take.pc2",
+                 "other.pc2.part.50.json", "take.pc2.part.x.json"):
         (tmp_path / name).write_bytes(b"")
-    chunks = plan.chunk_ranges(301, 100)
+    chunks = plan.chunk_ranges(300, 100)
     assert [p.name for p in files.stray_parts(job, chunks)] == \
-        ["take.pc2.part.120.json.tmp", "take.pc2.part.50", "take.pc2.part.50.json"]
-    assert [p.name for p in files.part_files(job)] == \
-        ["take.pc2.part", "take.pc2.part.100", "take.pc2.part.50"]
+        ["take.pc2.part.120.json.tmp", "take.pc2.part.50.json"]
 
 
 def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
-    """run_chunk writes a chunk's frames alone (the first part with the PC2 header), the bytes
-    of those frames in the uncut PC2; a chunk already complete is kept from its sidecar (with
-    resume, or run again by the same run); stitch_job joins the parts into that PC2."""
+    """run_chunk writes a chunk's frames at their places in the job's part (the chunk from
+    frame 0 the PC2 header too), the bytes of those frames in the uncut PC2; a chunk already
+    complete is kept from its sidecar (with resume, or run again by the same run); stitch_job
+    renames the part: that PC2."""
     from handsculpt.batch.outputs import StitchTask, stitch_job
     from handsculpt.batch.run import ChunkTask, run_chunk
 
@@ -188,9 +192,10 @@ def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
         result = run_chunk(task)
         assert result.ok, result.error
         assert (result.kept, result.written, result.vertices) == (0, chunk.count, data["n"])
-        part = files.part_path(job, chunk).read_bytes()
-        head = 32 if chunk.first == 0 else 0
-        assert part == whole[:head] + whole[32 + chunk.first * frame:32 + chunk.end * frame]
+        part = files.part_path(job).read_bytes()
+        a, b = 32 + chunk.first * frame, 32 + chunk.end * frame
+        assert part[a:b] == whole[a:b]
+        assert (part[:32] == whole[:32]) == (chunk.first == 0)
         again = run_chunk(task)                         # the same run: kept, nothing written
         assert again.ok and (again.kept, again.written) == (chunk.count, 0)
         assert again.figures == result.figures and "import_s" not in again.timings

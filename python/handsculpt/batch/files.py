@@ -1,16 +1,18 @@
-"""Batch files: where a job's finished outputs and its unfinished parts lie in the output
+"""Batch files: where a job's finished outputs and its unfinished part lie in the output
 folder, the JSON written beside them, and what a part on disk is still good for.
 
-A job's frames are written as parts, one per chunk of frames (plan.py), each with a sidecar
-saying how many of its frames are on disk (flushed and fsynced first):
+A job's frames are written into one part, NAME.pc2.part: the PC2 header, then every frame at
+its place (32 + 12 x vertices x frame bytes in). A job cut into chunks of frames (plan.py) has
+each chunk write its own frames there, at their places, and keep its own sidecar saying how
+many of them are on disk (flushed and fsynced first):
 
-    NAME.pc2.part      NAME.pc2.part.json         the chunk from frame 0: the PC2 header first
-    NAME.pc2.part.F    NAME.pc2.part.F.json       the chunk from frame F: its frames alone
+    NAME.pc2.part.json       the chunk from frame 0 (a job that is not cut: its only one)
+    NAME.pc2.part.F.json     the chunk from frame F
 
-The stitcher (outputs.py) appends the later parts to the first, renames it NAME.pc2 and writes
-NAME.json, the manifest of the finished job. A job that is not cut has the first part alone:
-the files of a run before chunks. A part is written under its own lock (.NAME.lock for a job
-not cut, .NAME.F.lock for a chunk), the stitcher holds .NAME.lock.
+When every chunk is complete the stitcher (outputs.py) renames the part NAME.pc2 (nothing is
+copied) and writes NAME.json, the manifest of the finished job. A chunk writes under its own
+lock (.NAME.lock for a job not cut, .NAME.F.lock for a chunk), the stitcher holds .NAME.lock.
+Chunks write disjoint byte ranges of the part, from as many processes or machines as run them.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from typing import Any
 from .pc2 import PC2_HEADER
 from .settings import Chunk, Job
 
-__all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "lock_name", "outputs_exist", "part_bytes",
-           "part_files", "part_path",
+__all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "frame_offset", "lock_name", "outputs_exist",
+           "part_path",
            "read_json", "resume_state", "sidecar_path", "stray_parts", "write_json"]
 
 # A sidecar is rewritten at least this often (seconds) while its part grows.
@@ -50,13 +52,14 @@ def outputs_exist(manifest: dict) -> bool:
     return all(Path(p).exists() for p in manifest.get("outputs", []))
 
 
-def part_path(job: Job, chunk: Chunk) -> Path:
-    return job.path(".pc2.part") if chunk.first == 0 else job.path(f".pc2.part.{chunk.first}")
+def part_path(job: Job, chunk: Chunk | None = None) -> Path:
+    """The job's part (one for all its chunks)."""
+    return job.path(".pc2.part")
 
 
 def sidecar_path(job: Job, chunk: Chunk) -> Path:
-    part = part_path(job, chunk)
-    return part.with_name(part.name + ".json")
+    return job.path(".pc2.part.json") if chunk.first == 0 else \
+        job.path(f".pc2.part.{chunk.first}.json")
 
 
 def lock_name(job: Job, chunk: Chunk | None = None) -> str:
@@ -65,26 +68,16 @@ def lock_name(job: Job, chunk: Chunk | None = None) -> str:
         f".{job.name}.{chunk.first}.lock"
 
 
-def part_bytes(chunk: Chunk, frames: int, points: int) -> int:
-    """The size of a chunk's part holding frames of its frames."""
-    return (PC2_HEADER.size if chunk.first == 0 else 0) + frames * 12 * points
-
-
-def part_files(job: Job) -> list[Path]:
-    """The job's parts on disk (not their sidecars), whatever chunks wrote them."""
-    pattern = re.compile(re.escape(job.name) + r"\.pc2\.part(\.\d+)?")
-    folder = Path(job.out_dir)
-    try:
-        return sorted(p for p in folder.iterdir() if pattern.fullmatch(p.name))
-    except OSError:
-        return []
+def frame_offset(frame: int, points: int) -> int:
+    """Where a frame starts in the part (and the PC2): after the header and the frames before."""
+    return PC2_HEADER.size + frame * 12 * points
 
 
 def stray_parts(job: Job, chunks: list[Chunk]) -> list[Path]:
-    """Parts (and their sidecars) of chunks this plan does not have: left by a run that cut
-    the job at other frames (another --chunk-frames)."""
+    """Sidecars of chunks this plan does not have: left by a run that cut the job at other
+    frames (another --chunk-frames)."""
     firsts = {c.first for c in chunks}
-    pattern = re.compile(re.escape(job.name) + r"\.pc2\.part\.(\d+)(\.json)?(\.tmp)?")
+    pattern = re.compile(re.escape(job.name) + r"\.pc2\.part\.(\d+)\.json(\.tmp)?")
     folder = Path(job.out_dir)
     if not folder.is_dir():
         return []
@@ -129,7 +122,7 @@ def finished_sidecar(job: Job, chunk: Chunk, fingerprint: dict, run_id: str,
         size = part.stat().st_size
     except OSError:
         return None
-    if size < part_bytes(chunk, chunk.count, points):
+    if size < frame_offset(chunk.end, points):
         return None
     if chunk.first == 0:
         with open(part, "rb") as f:
@@ -172,8 +165,8 @@ def resume_state(job: Job, chunk: Chunk, fingerprint: dict, points: int, header:
         notes.append(f"{part}: {stale}; restarted from frame {chunk.first}")
         return 0, notes
     done = min(sidecar["frames_done"], chunk.count)
-    head = PC2_HEADER.size if chunk.first == 0 else 0
-    complete = max((part.stat().st_size - head) // (12 * points), 0)
+    complete = max((part.stat().st_size - frame_offset(chunk.first, points)) // (12 * points),
+                   0)
     if complete < done:
         notes.append(f"{part}: holds {complete} complete frames, its sidecar says {done}; "
                      f"resumed after the complete ones")

@@ -1,7 +1,8 @@
 """Batch outputs: a job's chunks stitched into its finished files, wherever the chunks ran.
 
-The parts (files.py) are appended to the first in frame order (the PC2 header is the first
-part's), which is renamed NAME.pc2: the bytes a job not cut writes. Then the Blender outputs
+The chunks have written their frames at their places in the job's part (files.py): once all
+are complete the part is cut to its size and renamed NAME.pc2, the bytes a job not cut writes
+(nothing is copied). Then the Blender outputs
 (a .blend with the mesh and a Mesh Cache modifier playing the PC2, Alembic and USD through
 Blender's exporters), and last NAME.json, the manifest that --resume trusts: the fingerprint,
 frames, outputs, timings, warnings and the figures of batch's checks (the largest displacement
@@ -16,7 +17,7 @@ import time
 from pathlib import Path
 
 from .checks import JobFigures
-from .files import lock_name, part_bytes, part_path, sidecar_path, stray_parts, write_json
+from .files import frame_offset, lock_name, part_path, sidecar_path, stray_parts, write_json
 from .lock import OutputLock
 from .mesh import BatchError, _clean, _operator
 from .plan import JobPlan
@@ -109,26 +110,17 @@ def _stitch(plan: JobPlan, result: JobResult) -> None:
     timings = result.timings
     n = result.vertices
     pc2_path = job.path(".pc2")
-    first = part_path(job, plan.chunks[0])
+    part = part_path(job)
+    size = frame_offset(plan.frames, n)
+    have = part.stat().st_size if part.exists() else 0
+    if have < size:
+        raise BatchError(f"{part}: holds {have} bytes, its {plan.frames} frames need {size}; "
+                         f"run the job again with --resume")
+    with open(part, "r+b") as f:
+        f.truncate(size)                 # anything past the frames: left by an older part
+        os.fsync(f.fileno())
+    os.replace(part, pc2_path)
     for chunk in plan.chunks:
-        part = part_path(job, chunk)
-        need = part_bytes(chunk, chunk.count, n)
-        have = part.stat().st_size if part.exists() else 0
-        if have < need:
-            raise BatchError(f"{part}: holds {have} bytes, its {chunk.count} frames need "
-                             f"{need}; run the job again with --resume")
-    with open(first, "r+b") as out:
-        out.truncate(part_bytes(plan.chunks[0], plan.chunks[0].count, n))
-        out.seek(0, os.SEEK_END)
-        for chunk in plan.chunks[1:]:
-            with open(part_path(job, chunk), "rb") as f:
-                _copy(f, out, chunk.count * 12 * n)
-        out.flush()
-        os.fsync(out.fileno())
-    os.replace(first, pc2_path)
-    for chunk in plan.chunks:
-        if chunk.first:
-            part_path(job, chunk).unlink(missing_ok=True)
         sidecar_path(job, chunk).unlink(missing_ok=True)
     for stray in stray_parts(job, plan.chunks):
         stray.unlink(missing_ok=True)
@@ -154,28 +146,6 @@ def _stitch(plan: JobPlan, result: JobResult) -> None:
                                    "timings": timings, "warnings": result.warnings,
                                    "checks": figures.to_dict() if figures else None})
     check_figures(job, result, warn=False)
-
-
-def _copy(src, dst, length: int) -> None:
-    """length bytes of src onto dst (os.copy_file_range where the system has it)."""
-    left = length
-    if hasattr(os, "copy_file_range"):
-        try:
-            while left > 0:
-                n = os.copy_file_range(src.fileno(), dst.fileno(), min(left, 1 << 30))
-                if n == 0:
-                    break
-                left -= n
-        except OSError:
-            pass                         # not across these file systems: copy by hand
-        dst.seek(0, os.SEEK_END)
-        src.seek(length - left)
-    while left > 0:
-        block = src.read(min(left, 1 << 24))
-        if not block:
-            raise BatchError(f"{src.name}: ended {left} bytes early")
-        dst.write(block)
-        left -= len(block)
 
 
 def check_figures(job: Job, result: JobResult, warn: bool = True) -> None:

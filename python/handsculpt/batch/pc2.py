@@ -33,31 +33,41 @@ class PC2Writer:
     """A PC2 point cache written frame by frame: the 32-byte header (magic, version 1, points,
     start frame, sample rate, samples), then float32 x, y, z per point per frame, little-endian.
     resume_frames > 0 reopens an existing file, keeps its first resume_frames frames (the header
-    must match) and truncates what comes after. A part of a cache cut into chunks of frames
-    (batch's plan): frames is how many of the samples this file holds (default: all), and
-    header=False writes the frames alone (a chunk after the first, appended to it later)."""
+    must match) and truncates what comes after.
+
+    A chunk of a cache (batch's plan): first is its first frame, frames how many it writes. The
+    file is shared with the other chunks, each writing its frames at their places: it is opened
+    without truncating, the chunk from frame 0 writes (or, resuming, checks) the header, and the
+    frames go from frame first + resume_frames on."""
 
     def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
                  sample_rate: float = 1.0, resume_frames: int = 0, *,
-                 frames: int | None = None, header: bool = True):
+                 first: int | None = None, frames: int | None = None):
         self.path = Path(path)
         self.points, self.samples = int(points), int(samples)
         self.limit = self.samples if frames is None else int(frames)
-        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate) \
-            if header else b""
+        self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
         self.frame_bytes = 12 * self.points
-        self.frames = 0
-        if resume_frames > 0:
-            f = open(self.path, "r+b")
-            if f.read(len(self.header)) != self.header:
-                f.close()
-                raise BatchError(f"{self.path}: its header does not match this job")
-            self.frames = int(resume_frames)
-            f.truncate(len(self.header) + self.frames * self.frame_bytes)
-            f.seek(0, os.SEEK_END)
-        else:
+        self.frames = int(resume_frames) if resume_frames > 0 else 0
+        if first is None and not self.frames:
             f = open(self.path, "wb")
             f.write(self.header)
+            self._file = f
+            return
+        if first is None:
+            f = open(self.path, "r+b")
+        else:
+            f = os.fdopen(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644), "r+b")
+        if first in (None, 0):
+            if self.frames and f.read(PC2_HEADER.size) != self.header:
+                f.close()
+                raise BatchError(f"{self.path}: its header does not match this job")
+            if not self.frames:
+                f.seek(0)
+                f.write(self.header)
+        if first is None:
+            f.truncate(PC2_HEADER.size + self.frames * self.frame_bytes)
+        f.seek(PC2_HEADER.size + ((first or 0) + self.frames) * self.frame_bytes)
         self._file = f
 
     def write(self, positions: np.ndarray) -> None:

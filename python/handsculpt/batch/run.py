@@ -26,12 +26,12 @@ from typing import Any, Callable
 import numpy as np
 
 from .checks import Displacement, JobFigures
-from .files import (SIDECAR_INTERVAL, finished_sidecar, lock_name, part_bytes, part_files,
-                    part_path, resume_state, sidecar_path, write_json)
+from .files import (SIDECAR_INTERVAL, finished_sidecar, frame_offset, lock_name, part_path,
+                    resume_state, sidecar_path, write_json)
 from .hands import HandFrames, bind_hand, read_job_hands
 from .lock import OutputLock
 from .mesh import BatchError, load_mesh, mesh_axes
-from .pc2 import PC2_HEADER, PC2Writer, pc2_header
+from .pc2 import PC2Writer, pc2_header
 from .plan import check_disk, check_plan
 from .settings import BatchSettings, Chunk, Job
 
@@ -286,12 +286,12 @@ def _run_chunk(task: ChunkTask, progress, result: ChunkResult) -> None:
     stop_after = int(os.environ.get(STOP_AFTER_ENV, "0") or 0)
     pause_after = int(os.environ.get(PAUSE_AFTER_ENV, "0") or 0)
     writer = PC2Writer(part, n, task.frames, start_frame=start_frame, sample_rate=1.0,
-                       resume_frames=done, frames=chunk.count, header=chunk.first == 0)
+                       resume_frames=done, first=chunk.first, frames=chunk.count)
     out = np.empty_like(prep.rest)
     moved = Displacement(prep.rest, prep.matrix)
     if done:
         moved.show_frames(np.memmap(part, dtype="<f4", mode="r",
-                                    offset=len(writer.header), shape=(done, n, 3)),
+                                    offset=frame_offset(chunk.first, n), shape=(done, n, 3)),
                           first=chunk.first)
     t_frames = time.perf_counter()
     t_write = 0.0
@@ -357,14 +357,14 @@ def _block_times(task: ChunkTask, first: int, end: int) -> np.ndarray:
 
 
 def _kept_bytes(task: ChunkTask, points: int, done: int) -> int:
-    """Bytes of the job's PC2 already on disk, for the disk check: this chunk's kept frames
-    and the other chunks' parts as far as they go."""
-    kept = part_bytes(task.chunk, done, points) if done else 0
-    own = part_path(task.job, task.chunk)
-    for path in part_files(task.job):
-        if path != own:
-            kept += path.stat().st_size
-    return min(kept, PC2_HEADER.size + task.frames * 12 * points)
+    """Bytes of the job's PC2 already on disk, for the disk check: the part as far as it goes
+    (its chunks' frames so far), at least this chunk's kept frames."""
+    try:
+        size = part_path(task.job).stat().st_size
+    except OSError:
+        size = 0
+    kept = max(size, frame_offset(task.chunk.first + done, points) if done else 0)
+    return min(kept, frame_offset(task.frames, points))
 
 
 def _pause(job: Job, written: int) -> None:
