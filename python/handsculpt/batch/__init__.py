@@ -29,7 +29,8 @@ processes), cluster.py (the same on a Dask cluster), dispatch.py (run_batch), cl
 command line); checks.py, hands.py, lock.py, mesh.py, pc2.py, files.py below them.
 
 Chunks (--chunk-frames N): a job is cut into chunks of N frames that run in parallel, each
-writing its own part (files.py), stitched in frame order when all are done. Every frame depends
+writing its frames at their places in the job's one part (files.py), renamed NAME.pc2 when all
+are done. Every frame depends
 only on the bind and its own time, so the outputs are byte-identical to an uncut run's for any
 N, any --jobs and any kernel thread count. Locally a job is not cut unless --chunk-frames says
 so; on a cluster (--scheduler, cluster.py) the default is cluster.CHUNK_FRAMES.
