@@ -57,3 +57,29 @@ def default_sigint() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+# The session's exit status, for pytest_unconfigure (pytest_sessionfinish is told it).
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Ends the process once pytest is done, skipping the interpreter's finalization, where
+    bpy is imported: bpy as a module before 5.0 can crash there (a Blender bug in bpy_class_free
+    once Python-defined classes were registered: test_extension_zips' scripts end themselves for
+    it), and did, once in two runs of the whole suite on bpy 4.2.23, as a SIGSEGV after the
+    summary (exit status 139 with every test passed) since the suite holds Dask's clients and
+    threads too. Every output is flushed first; the exit status is pytest's."""
+    import os
+    import sys
+
+    if "bpy" not in sys.modules or not _EXIT_STATUS:
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT_STATUS[-1])
