@@ -174,10 +174,11 @@ def test_stray_sidecars_of_another_cut_are_found(data, tmp_path):
 def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
     """run_chunk writes a chunk's frames at their places in the job's part (the chunk from
     frame 0 the PC2 header too), the bytes of those frames in the uncut PC2; a chunk already
-    complete is kept from its sidecar (with resume, or run again by the same run); stitch_job
+    complete is kept from its sidecar, without loading the mesh (with resume, or run again by
+    the same run); stitch_job
     renames the part: that PC2."""
     from handsculpt.batch.outputs import StitchTask, stitch_job
-    from handsculpt.batch.run import ChunkTask, run_chunk
+    from handsculpt.batch.run import ChunkTask, forget, run_chunk
 
     settings = batch.BatchSettings(formats=("pc2",))
     job = batch.make_jobs([data["take"]], data["mesh"], tmp_path, settings)[0]
@@ -196,6 +197,7 @@ def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
         a, b = 32 + chunk.first * frame, 32 + chunk.end * frame
         assert part[a:b] == whole[a:b]
         assert (part[:32] == whole[:32]) == (chunk.first == 0)
+        forget()                                        # no job prepared in this process
         again = run_chunk(task)                         # the same run: kept, nothing written
         assert again.ok and (again.kept, again.written) == (chunk.count, 0)
         assert again.figures == result.figures and "import_s" not in again.timings
