@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from typing import Sequence
 
+from .argtypes import gigabytes, number, positive_int
 from .cluster import SCHEDULER_ENV
 from .dispatch import run_batch
 from .hands import RULES
@@ -19,36 +19,6 @@ __all__ = ["DESCRIPTION", "add_arguments", "main", "run_from_args"]
 
 DESCRIPTION = "Batch deformation: recorded glove logs -> point caches of a mesh, with no one at " \
     "a screen."
-
-
-def _number(text: str) -> float:
-    """A finite number (argparse type); ranges are BatchSettings' to check."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
-def _count_arg(text: str) -> int:
-    """A positive integer (argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _gigabytes(text: str) -> float:
-    """A positive size in GB (argparse type)."""
-    value = _number(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive size in GB, got {text!r}")
-    return value
 
 
 def _anchor(text: str) -> tuple[float, float, float, float]:
@@ -95,33 +65,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--format", nargs="+", default=["pc2"], choices=FORMATS,
                         help="outputs (default pc2; blend, abc and usd add the pc2 they play)")
-    parser.add_argument("--start", type=_number, help="first frame's log time, s (default: the "
+    parser.add_argument("--start", type=number, help="first frame's log time, s (default: the "
                         "first sample)")
-    parser.add_argument("--end", type=_number, help="last frame's log time, s (default: the last "
+    parser.add_argument("--end", type=number, help="last frame's log time, s (default: the last "
                         "sample)")
-    parser.add_argument("--bind-time", type=_number, help="log time of the bind pose, s "
+    parser.add_argument("--bind-time", type=number, help="log time of the bind pose, s "
                         "(default: --start)")
-    parser.add_argument("--fps", type=_number, default=30.0, help="frame rate (default 30)")
+    parser.add_argument("--fps", type=number, default=30.0, help="frame rate (default 30)")
     parser.add_argument("--method", choices=("ray", "earlier"), default="ray",
                         help="ray: the paper's method (default); earlier: its earlier method "
                              "(paper §2; --mode and --dc do not apply)")
-    parser.add_argument("--alpha", type=_number, default=0.5, help="earlier method: blend of the "
+    parser.add_argument("--alpha", type=number, default=0.5, help="earlier method: blend of the "
                         "surface normal (0) and the base plane's normal (1) (default 0.5)")
     parser.add_argument("--mode", choices=("central", "parallel"), default="central")
-    parser.add_argument("--dc", type=_number, default=250.0, help="d_c in mm, + in front of "
+    parser.add_argument("--dc", type=number, default=250.0, help="d_c in mm, + in front of "
                         f"the palm, - behind the hand, at least {MIN_CENTER_DISTANCE_MM:g} in "
                         "size (default 250)")
-    parser.add_argument("--border", type=_number, default=20.0, help="border ring, mm (default 20)")
+    parser.add_argument("--border", type=number, default=20.0, help="border ring, mm (default 20)")
     parser.add_argument("--ramp", choices=("linear", "smooth", "none"), default="linear")
     parser.add_argument("--no-refine", action="store_true", help="the paper's hit (no Newton)")
     parser.add_argument("--parameterization", choices=("chord", "uniform"), default="chord")
     parser.add_argument("--anchor", type=_anchor, help='"tx,ty,tz,scale": the anchor Empty '
                         "(hand mm -> scene); default: the .blend's HandSculpt anchor, else the "
                         "origin at 0.001 per mm")
-    parser.add_argument("--jobs", type=_count_arg, default=1,
+    parser.add_argument("--jobs", type=positive_int, default=1,
                         help="local worker processes (default 1: this process); the same "
                         "outputs for any number")
-    parser.add_argument("--chunk-frames", type=_count_arg, metavar="N",
+    parser.add_argument("--chunk-frames", type=positive_int, metavar="N",
                         help="cut each job into chunks of N frames that run in parallel "
                         "(default: whole logs locally, 2048 frames on a cluster); the same "
                         "outputs for any N")
@@ -131,10 +101,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "machine): its workers run `handsculpt worker` (or `dask worker "
                         "--preload handsculpt.batch.worker`) and see the logs, meshes and "
                         "--out at the same paths")
-    parser.add_argument("--max-frames", type=_count_arg, default=MAX_FRAMES,
+    parser.add_argument("--max-frames", type=positive_int, default=MAX_FRAMES,
                         help=f"refuse a job planning more frames (default {MAX_FRAMES:,}: "
                         "9 hours at 30 fps; a stray timestamp plans millions)")
-    parser.add_argument("--max-gb", type=_gigabytes, default=MAX_GB,
+    parser.add_argument("--max-gb", type=gigabytes, default=MAX_GB,
                         help=f"refuse a job whose outputs would pass this many GB (default "
                         f"{MAX_GB:g})")
     formats = "/".join(AXIS_FORMATS.values())

@@ -26,7 +26,7 @@ import time
 import uuid
 from typing import Sequence
 
-from .environment import check_storage, check_workers, environment
+from .environment import SCHEDULER_ENV, check_storage, check_workers, environment
 from .files import read_json, sidecar_path
 from .host import call
 from .mesh import BatchError
@@ -37,7 +37,6 @@ from .settings import Job, JobResult
 __all__ = ["CHUNK_FRAMES", "ClusterExecutor", "LOCK_WAIT", "SCHEDULER_ENV", "connect",
            "run_on_cluster"]
 
-SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 # Frames per chunk on a cluster unless --chunk-frames says: 68 s at 30 fps, a multiple of the
 # grid block (run.GRID_CHUNK); a 100k-vertex chunk is 2.5 GB of PC2 and a few seconds of work.
 CHUNK_FRAMES = 2048

@@ -26,6 +26,9 @@ from .mesh import BatchError
 __all__ = ["COMPARED", "METADATA_KEY", "check_environment", "check_storage", "check_workers",
            "clean_bpy_path", "differences", "environment"]
 
+# The environment variable naming the scheduler (Dask's own), for `handsculpt batch` and
+# `handsculpt worker` alike.
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 METADATA_KEY = "handsculpt-environment"       # scheduler metadata key the client publishes
 COMPARED = ("handsculpt", "core", "bpy", "python")
 # How each compared key reads in messages.

@@ -22,12 +22,12 @@ import os
 import signal
 import sys
 
-from .environment import METADATA_KEY, clean_bpy_path, differences, environment
+from .argtypes import positive_int
+from .environment import METADATA_KEY, SCHEDULER_ENV, clean_bpy_path, differences, environment
 from .mesh import BatchError
 
-__all__ = ["ADDRESS_VARIABLE", "add_arguments", "dask_setup", "run_from_args"]
+__all__ = ["add_arguments", "dask_setup", "run_from_args"]
 
-ADDRESS_VARIABLE = "DASK_SCHEDULER_ADDRESS"
 THREADS_VARIABLE = "HANDSCULPT_NUM_THREADS"
 # Seconds the nannies get to close their workers (and unregister them) on SIGINT/SIGTERM.
 CLOSE_TIMEOUT = 10.0
@@ -36,25 +36,15 @@ CLOSE_TIMEOUT = 10.0
 logger = logging.getLogger("distributed.handsculpt")
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not at least 1")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scheduler", nargs="?", metavar="SCHEDULER", default=None,
                         help=f"the Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: the "
-                             f"{ADDRESS_VARIABLE} environment variable)")
-    parser.add_argument("--nworkers", type=_positive, default=1, metavar="N",
+                             f"{SCHEDULER_ENV} environment variable)")
+    parser.add_argument("--nworkers", type=positive_int, default=1, metavar="N",
                         help="worker processes (default 1)")
-    parser.add_argument("--nthreads", type=_positive, default=1, metavar="T",
+    parser.add_argument("--nthreads", type=positive_int, default=1, metavar="T",
                         help="tasks each worker process runs at a time (default 1)")
-    parser.add_argument("--kernel-threads", type=_positive, default=None, metavar="K",
+    parser.add_argument("--kernel-threads", type=positive_int, default=None, metavar="K",
                         help=f"threads of handsculpt's kernels in each worker process "
                              f"({THREADS_VARIABLE}; default: CPU count // N = "
                              f"{_default_kernel_threads(1)} // N)")
@@ -220,10 +210,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     message where this machine's environment is broken, the scheduler cannot be reached or a
     client published a different environment there, or a worker process did not start; else
     runs the worker processes until SIGINT/SIGTERM (or the scheduler closes them): 0."""
-    address = args.scheduler or os.environ.get(ADDRESS_VARIABLE)
+    address = args.scheduler or os.environ.get(SCHEDULER_ENV)
     if not address:
         print(f"handsculpt worker: no scheduler: give its address (handsculpt worker "
-              f"tcp://HOST:8786) or set {ADDRESS_VARIABLE}", file=sys.stderr)
+              f"tcp://HOST:8786) or set {SCHEDULER_ENV}", file=sys.stderr)
         return 2
     try:
         import distributed  # noqa: F401, PLC0415
