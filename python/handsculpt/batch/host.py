@@ -49,15 +49,6 @@ class BlenderHost:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def close(self) -> None:
-        try:
-            self.conn.close()
-        finally:
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-
 
 _HOST: BlenderHost | None = None
 _LOCK = threading.Lock()

@@ -244,11 +244,6 @@ class JobPlan:
     done: dict[str, Any] | None = None   # --resume: the finished job's NAME.json
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
 
-    def times(self, first: int, end: int) -> np.ndarray:
-        """Frame times of frames first .. end - 1, each exactly as frame_times gives it."""
-        fps = self.job.settings.fps
-        return self.start + np.arange(first, end, dtype=np.float64) / fps
-
 
 def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None) -> JobPlan:
     """The job's plan, from its logs (read before Blender is touched, so that a bad log fails

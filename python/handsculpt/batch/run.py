@@ -77,10 +77,6 @@ class ChunkTask:
     lock_wait: float = 0.0
     environment: dict[str, str] | None = None
 
-    @property
-    def key(self) -> tuple[str, int]:
-        return self.job.name, self.chunk.first
-
 
 @dataclasses.dataclass
 class ChunkResult:
@@ -99,7 +95,6 @@ class ChunkResult:
     kept: int = 0                      # frames already on disk
     written: int = 0
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
-    host: str = ""
 
 
 def describe_error(exc: BaseException, source: str) -> str:
@@ -223,11 +218,8 @@ def run_chunk(task: ChunkTask,
     """Runs one chunk, holding its lock; never raises for a bad log or mesh, or a chunk another
     run holds (the result says what went wrong). progress(job name, chunk's first frame, frames
     done of the chunk, its frame count)."""
-    import socket  # noqa: PLC0415
-
     job, chunk = task.job, task.chunk
-    result = ChunkResult(name=job.name, first=chunk.first, count=chunk.count,
-                         host=socket.gethostname())
+    result = ChunkResult(name=job.name, first=chunk.first, count=chunk.count)
     what = f"{job.out_dir} (job {job.name}" + \
         ("" if chunk.single else f", frames {chunk.first}..{chunk.end - 1}") + ")"
     try:
