@@ -12,7 +12,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -27,6 +26,7 @@ from handsculpt.plyio import write_ply  # noqa: E402
 from dask_cluster import local_cluster  # noqa: E402
 from test_batch import PYTHONPATH, sphere_in_front, write_take  # noqa: E402
 from test_batch_chunks import assert_same_outputs  # noqa: E402
+from test_trackers import wait_until  # noqa: E402
 
 DEADLINE_S = 120.0
 
@@ -123,10 +123,7 @@ def test_no_scheduler_is_a_clear_error(data, tmp_path, monkeypatch):
 
 
 def wait_for(predicate, what: str):
-    deadline = time.monotonic() + DEADLINE_S
-    while not predicate():
-        assert time.monotonic() < deadline, f"never: {what}"
-        time.sleep(0.05)
+    assert wait_until(predicate, DEADLINE_S), f"never: {what}"
 
 
 @pytest.mark.parametrize("victim", ["worker", "blender"])

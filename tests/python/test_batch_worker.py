@@ -35,6 +35,7 @@ distributed = pytest.importorskip("distributed")
 
 from conftest import default_sigint  # noqa: E402
 from dask_cluster import local_cluster, source_root, worker_environ  # noqa: E402
+from test_trackers import wait_until  # noqa: E402  (polls until true or the timeout)
 
 # Seconds a worker command may take to join a scheduler (it imports bpy first) or to stop.
 JOIN_TIMEOUT = 60.0
@@ -49,15 +50,6 @@ def versions_task() -> dict:
 
     return {"bpy": worker_bpy.app.version_string, "handsculpt": worker_hs.__file__,
             "threads": worker_hs.get_num_threads(), "pid": os.getpid()}
-
-
-def wait_until(predicate, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
 
 
 def start(command: list[str], env: dict | None = None, cwd=None) -> subprocess.Popen:
