@@ -1,8 +1,9 @@
 """Mutation run: does the test suite hold every behaviour the curated mutants change?
 
-Run through scripts/mutate. Each mutant in scripts/mutations/mutants.toml replaces one exact text
-(which must occur exactly once) in one file by another: a sign, a comparison, an off-by-one, a
-dropped check. The mutants are applied one at a time in a scratch copy of this checkout (never in
+Run through scripts/mutate. Each mutant of the catalog (every scripts/mutations/*.toml, in name
+order: mutants.toml for the core and the early modules, one file per area after it) replaces one
+exact text (which must occur exactly once) in one file by another: a sign, a comparison, an
+off-by-one, a dropped check. The mutants are applied one at a time in a scratch copy of this checkout (never in
 the source tree), with the tests named for each; a mutant is killed when one of them fails (or
 runs past the time limit), and survives when they all pass. The scratch copy and its build folder
 are kept between runs (default /tmp/handsculpt-mutate-$USER), so that the C++ is rebuilt
@@ -30,7 +31,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CATALOG = ROOT / "scripts" / "mutations" / "mutants.toml"
+CATALOG = ROOT / "scripts" / "mutations"       # every *.toml in it, in name order
 VENV_PYTHON = ROOT / ".venv" / "bin" / "python"
 CPP_SUFFIXES = (".cpp", ".hpp", ".h")
 # Seconds one mutant's build and tests may take in all before it counts as killed (a hang).
@@ -70,11 +71,20 @@ class CatalogError(ValueError):
 
 
 def load_catalog(path: Path = CATALOG) -> list[Mutant]:
-    """The mutants of the catalog, checked field by field."""
+    """The mutants of the catalog (a .toml file, or a folder of them), checked field by field;
+    an id may be used once in the whole catalog."""
+    files = sorted(path.glob("*.toml")) if path.is_dir() else [path]
+    mutants: list[Mutant] = []
+    seen: set[str] = set()
+    for file in files:
+        mutants += _load_file(file, seen)
+    return mutants
+
+
+def _load_file(path: Path, seen: set[str]) -> list[Mutant]:
     with path.open("rb") as f:
         data = tomllib.load(f)
     mutants = []
-    seen = set()
     for k, entry in enumerate(data.get("mutant", [])):
         where = f"{path.name}: mutant {k + 1} ({entry.get('id', 'no id')})"
         for field in ("id", "file", "old", "new", "why"):

@@ -34,7 +34,7 @@ def test_every_active_mutant_applies_and_names_existing_tests(mutate):
         if not m.pending:
             count = path.read_text().count(m.old)
             assert count == 1, (f"{m.id}: its old text occurs {count} times in {m.file}; "
-                                f"update scripts/mutations/mutants.toml")
+                                f"update its file in scripts/mutations/")
         for args in m.pytest:
             target = args[0].split("::")[0]
             assert (ROOT / target).is_file(), f"{m.id}: no test file {target}"
