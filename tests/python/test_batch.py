@@ -58,10 +58,10 @@ def data(tmp_path_factory):
             "vertices": vertices.astype(np.float32), "faces": faces}
 
 
-def run(jobs_logs, mesh, out, quiet=True, **kw):
+def run(jobs_logs, mesh, out, quiet=True, overwrite=False, **kw):
     settings = batch.BatchSettings(**kw)
     jobs = batch.make_jobs(jobs_logs, mesh, out, settings)
-    return batch.run_batch(jobs, quiet=quiet)
+    return batch.run_batch(jobs, quiet=quiet, overwrite=overwrite)
 
 
 def cli(*args, env=None):
@@ -194,7 +194,8 @@ def test_blend_input_with_anchor(data, tmp_path):
     expected, _ = expected_frames(data["take"], data["vertices"])
     assert_same_but_grazing(frames + [0.01, 0.0, 0.0], expected)
     # --anchor overrides the file's: the hand moved with the object, local space as before.
-    results = run([data["take"]], blend, out, object_name="Ball", anchor=(0.01, 0.0, 0.0, MM))
+    results = run([data["take"]], blend, out, object_name="Ball", anchor=(0.01, 0.0, 0.0, MM),
+                  overwrite=True)
     assert results[0].ok, results[0].error
     _, frames = batch.read_pc2(out / "take.pc2")
     local = (data["vertices"] - [0.01, 0.0, 0.0]).astype(np.float32)

@@ -11,6 +11,7 @@ from .argtypes import gigabytes, number, positive_int
 from .cluster import SCHEDULER_ENV
 from .dispatch import run_batch
 from .hands import RULES
+from .manifest import OutputExists
 from .mesh import AXES, AXIS_FORMATS, BatchError, check_axes
 from .settings import (FORMATS, MAX_FRAMES, MAX_GB, MIN_CENTER_DISTANCE_MM, BatchSettings,
                        PlanLimits, make_jobs)
@@ -120,7 +121,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strict", action="store_true",
                         help="fail a job whose result is empty: under 1%% of the vertices "
                         "mapped, or a largest displacement of 0 (default: a warning)")
-    parser.add_argument("--resume", action="store_true", help="keep finished jobs and frames")
+    parser.add_argument("--resume", action="store_true", help="keep finished jobs (their outputs "
+                        "checked against their manifest NAME.json) and frames")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing files of the "
+                        "outputs' names (default: refused, exit 2)")
     parser.add_argument("--quiet", action="store_true", help="errors and warnings only")
     parser.set_defaults(_batch_parser=parser)    # run_from_args' errors name the option
 
@@ -163,7 +167,10 @@ def run_from_args(args: argparse.Namespace) -> int:
         scheduler = getattr(args, "scheduler", None) or os.environ.get(SCHEDULER_ENV) or None
         results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet,
                             chunk_frames=getattr(args, "chunk_frames", None),
-                            scheduler=scheduler)
+                            scheduler=scheduler, overwrite=getattr(args, "overwrite", False))
+    except OutputExists as exc:              # a usage error: said before any work
+        print(f"handsculpt batch: error: {exc}", file=sys.stderr)
+        return 2
     except BatchError as exc:                # the output folder is another run's
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 1

@@ -23,22 +23,23 @@ import re
 from pathlib import Path
 from typing import Any
 
+from ..atomic import TMP_MARK, atomic_open, is_temporary
 from .pc2 import PC2_HEADER
 from .settings import Chunk, Job
 
-__all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "frame_offset", "lock_name", "outputs_exist",
-           "part_path",
-           "read_json", "resume_state", "sidecar_path", "stray_parts", "write_json"]
+__all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "frame_offset", "leftover_temporaries",
+           "lock_name", "part_path", "ply_path", "read_json", "resume_state", "sidecar_path", "stray_parts",
+           "temporary_target", "write_json"]
 
 # A sidecar is rewritten at least this often (seconds) while its part grows.
 SIDECAR_INTERVAL = 0.5
 
 
 def write_json(path: Path, data: dict) -> None:
-    """data as JSON in path, atomically (a .tmp file renamed over it)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True), encoding="utf-8", newline="\n")
-    os.replace(tmp, path)
+    """data as JSON in path, atomically (handsculpt.atomic: a temporary file beside it, fsynced
+    and renamed over it; WriteError naming path)."""
+    with atomic_open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(json.dumps(data, indent=1, sort_keys=True))
 
 
 def read_json(path: Path) -> dict | None:
@@ -48,13 +49,45 @@ def read_json(path: Path) -> dict | None:
         return None
 
 
-def outputs_exist(manifest: dict) -> bool:
-    return all(Path(p).exists() for p in manifest.get("outputs", []))
+def temporary_target(path: Path) -> str | None:
+    """The name of the file a temporary of handsculpt.atomic was to become (None: path is no
+    such temporary). Blender's own temporaries of it (a trailing @ or suffix) count too."""
+    if not is_temporary(path):
+        return None
+    return path.name[1:path.name.rfind(TMP_MARK)]
+
+
+def leftover_temporaries(job: Job, chunk: Chunk) -> list[Path]:
+    """Temporary files of handsculpt.atomic left by a killed run, that the chunk owns: its
+    sidecar's, its frames' PLY files'; the chunk from frame 0 also the job's finished files'
+    (NAME.pc2, .json, .blend, .abc, .usdc), which only a stitch or a chunk of the job writes."""
+    names = {sidecar_path(job, chunk).name}
+    if chunk.first == 0:
+        names |= {job.path(s).name for s in (".pc2", ".json", ".blend", ".abc", ".usdc")}
+    ply = re.compile(re.escape(job.name) + r"_(\d+)\.ply")
+    found = []
+    for folder in (Path(job.out_dir), job.path("_ply")):
+        if not folder.is_dir():
+            continue
+        for path in folder.iterdir():
+            target = temporary_target(path)
+            if target is None:
+                continue
+            frame = ply.fullmatch(target) if folder.name.endswith("_ply") else None
+            if (frame and chunk.first <= int(frame.group(1)) < chunk.end) or \
+                    (target in names and not folder.name.endswith("_ply")):
+                found.append(path)
+    return sorted(found)
 
 
 def part_path(job: Job, chunk: Chunk | None = None) -> Path:
     """The job's part (one for all its chunks)."""
     return job.path(".pc2.part")
+
+
+def ply_path(job: Job, frame: int) -> Path:
+    """Frame frame's PLY file (--format ply)."""
+    return job.path("_ply") / f"{job.name}_{frame:05d}.ply"
 
 
 def sidecar_path(job: Job, chunk: Chunk) -> Path:
@@ -83,7 +116,7 @@ def stray_parts(job: Job, chunks: list[Chunk]) -> list[Path]:
         return []
     found = []
     for path in folder.iterdir():
-        match = pattern.fullmatch(path.name)
+        match = pattern.fullmatch(temporary_target(path) or path.name)
         if match and int(match.group(1)) not in firsts:
             found.append(path)
     return sorted(found)
@@ -142,13 +175,12 @@ def resume_state(job: Job, chunk: Chunk, fingerprint: dict, points: int, header:
     is written again from its first frame."""
     notes = []
     sidecar_file = sidecar_path(job, chunk)
-    tmps = [sidecar_file.with_name(sidecar_file.name + ".tmp")]
+    tmps = [sidecar_file.with_name(sidecar_file.name + ".tmp")]     # an older batch's names
     if chunk.first == 0:
         tmps.append(job.path(".json.tmp"))
-    for tmp in tmps:
-        if tmp.exists():
-            tmp.unlink()
-            notes.append(f"{tmp}: left over by an interrupted run, removed")
+    for tmp in [t for t in tmps if t.exists()] + leftover_temporaries(job, chunk):
+        tmp.unlink(missing_ok=True)
+        notes.append(f"{tmp}: left over by an interrupted run, removed")
     part = part_path(job, chunk)
     if not part.exists():
         return 0, notes

@@ -4,21 +4,27 @@ The chunks have written their frames at their places in the job's part (files.py
 are complete the part is cut to its size and renamed NAME.pc2, the bytes a job not cut writes
 (nothing is copied). Then the Blender outputs
 (a .blend with the mesh and a Mesh Cache modifier playing the PC2, Alembic and USD through
-Blender's exporters), and last NAME.json, the manifest that --resume trusts: the fingerprint,
-frames, outputs, timings, warnings and the figures of batch's checks (the largest displacement
-is the largest of the chunks', at its first frame, as one pass over the frames finds it).
+Blender's exporters, each written to a temporary beside it and renamed: handsculpt.atomic), and
+last NAME.json, the manifest that --resume checks the outputs against (manifest.py): the
+fingerprint, frames, every file's path relative to the folder with its size and sha256, timings,
+warnings and the figures of batch's checks (the largest displacement is the largest of the
+chunks', at its first frame, as one pass over the frames finds it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
 from pathlib import Path
+from typing import Iterator
 
+from ..atomic import WriteError, atomic_path, describe, fsync_folder
 from .checks import JobFigures
 from .files import frame_offset, lock_name, part_path, sidecar_path, stray_parts, write_json
 from .lock import OutputLock
+from .manifest import MANIFEST_VERSION, file_entries
 from .mesh import BatchError, _clean, _operator
 from .plan import JobPlan
 from .run import _BLENDER, ChunkResult, ChunkTask, describe_error, forget, prepare, run_chunk
@@ -116,10 +122,14 @@ def _stitch(plan: JobPlan, result: JobResult) -> None:
     if have < size:
         raise BatchError(f"{part}: holds {have} bytes, its {plan.frames} frames need {size}; "
                          f"run the job again with --resume")
-    with open(part, "r+b") as f:
-        f.truncate(size)                 # anything past the frames: left by an older part
-        os.fsync(f.fileno())
-    os.replace(part, pc2_path)
+    try:
+        with open(part, "r+b") as f:
+            f.truncate(size)             # anything past the frames: left by an older part
+            os.fsync(f.fileno())
+        os.replace(part, pc2_path)       # the part is the temporary of the PC2
+    except OSError as exc:
+        raise WriteError(pc2_path, describe(exc)) from None
+    fsync_folder(pc2_path.parent)
     for chunk in plan.chunks:
         sidecar_path(job, chunk).unlink(missing_ok=True)
     for stray in stray_parts(job, plan.chunks):
@@ -136,15 +146,21 @@ def _stitch(plan: JobPlan, result: JobResult) -> None:
         forget()                         # the object is about to change
         outputs += _blender_outputs(job, prep.obj, pc2_path, plan.frames)
     timings["export_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    entries = file_entries(job, plan.frames)
+    timings["checksum_s"] = time.perf_counter() - t
     timings["total_s"] = sum(v for k, v in timings.items() if k != "total_s")
     result.outputs = outputs
     figures = result.figures
     if figures is not None:
         result.warnings += figures.problems()
-    write_json(job.path(".json"), {"complete": True, "fingerprint": plan.fingerprint,
-                                   "vertices": n, "frames": plan.frames, "outputs": outputs,
-                                   "timings": timings, "warnings": result.warnings,
-                                   "checks": figures.to_dict() if figures else None})
+    folder = Path(job.out_dir)
+    write_json(job.path(".json"), {
+        "complete": True, "manifest_version": MANIFEST_VERSION, "fingerprint": plan.fingerprint,
+        "vertices": n, "frames": plan.frames,
+        "outputs": [Path(p).relative_to(folder).as_posix() for p in outputs], "files": entries,
+        "timings": timings, "warnings": result.warnings,
+        "checks": figures.to_dict() if figures else None})
     check_figures(job, result, warn=False)
 
 
@@ -166,7 +182,8 @@ def skipped_result(plan: JobPlan) -> JobResult:
     """The result of a job --resume found complete (plan.done: its NAME.json)."""
     job, manifest = plan.job, plan.done
     result = JobResult(name=job.name, log=job.log, ok=False, frames=plan.frames,
-                       hands=plan.hands, skipped=True, outputs=list(manifest["outputs"]),
+                       hands=plan.hands, skipped=True,
+                       outputs=[str(Path(job.out_dir) / p) for p in manifest["outputs"]],
                        vertices=int(manifest.get("vertices", 0)), chunks=len(plan.chunks),
                        figures=JobFigures.from_dict(manifest.get("checks")))
     result.warnings += plan.warnings
@@ -211,12 +228,28 @@ def _blender_outputs(job: Job, obj, pc2_path: Path, frames: int) -> list[str]:
         outputs.append(str(path))
     if "blend" in fmts:
         path = job.path(".blend")
-        bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
-        if pc2_path.parent == path.parent:
-            mod.filepath = "//" + pc2_path.name        # relative: the folder can move
-            bpy.ops.wm.save_mainfile(filepath=str(path))
+        mod.filepath = "//" + pc2_path.name        # relative: the folder can move
+        with _blender_temporary(path) as tmp:      # a copy: the session's file stays as it is
+            bpy.ops.wm.save_as_mainfile(filepath=str(tmp), check_existing=False, copy=True,
+                                        relative_remap=False)
         outputs.append(str(path))
     return outputs
+
+
+@contextlib.contextmanager
+def _blender_temporary(path: Path) -> Iterator[Path]:
+    """atomic_path's temporary for Blender to write, ending in path's suffix (Blender and USD
+    choose the format by it): .NAME.SUFFIX.tmp-PID-RANDOM.SUFFIX, renamed over path when
+    written (atomic.is_temporary knows the name)."""
+    with atomic_path(path) as tmp:
+        named = tmp.with_name(tmp.name + path.suffix)
+        try:
+            yield named
+            if not named.is_file():
+                raise WriteError(path, "Blender wrote nothing")
+            os.replace(named, tmp)
+        finally:
+            named.unlink(missing_ok=True)
 
 
 def _export(op_name: tuple[str, str], path: Path, **kwargs) -> None:
@@ -225,10 +258,11 @@ def _export(op_name: tuple[str, str], path: Path, **kwargs) -> None:
         raise BatchError(f"{path}: this Blender has no {'.'.join(op_name)} exporter")
     props = {p.identifier for p in op.get_rna_type().properties}
     kwargs = {k: v for k, v in kwargs.items() if k in props}
-    try:
-        result = op(filepath=str(path), **kwargs)
-    except RuntimeError as exc:
-        raise BatchError(f"{path}: export failed ({_clean(exc)})") from None
-    if "FINISHED" not in result or not path.exists():
-        raise BatchError(f"{path}: export did not finish")
+    with _blender_temporary(path) as tmp:
+        try:
+            result = op(filepath=str(tmp), **kwargs)
+        except RuntimeError as exc:
+            raise BatchError(f"{path}: export failed ({_clean(exc)})") from None
+        if "FINISHED" not in result or not tmp.exists():
+            raise BatchError(f"{path}: export did not finish")
 

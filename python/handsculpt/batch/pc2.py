@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import WriteError, describe
 from .mesh import BatchError
 
 __all__ = ["PC2_HEADER", "PC2_MAGIC", "PC2_MAX_SAMPLES", "PC2Writer", "pc2_header", "read_pc2"]
@@ -38,7 +39,10 @@ class PC2Writer:
     A chunk of a cache (batch's plan): first is its first frame, frames how many it writes. The
     file is shared with the other chunks, each writing its frames at their places: it is opened
     without truncating, the chunk from frame 0 writes (or, resuming, checks) the header, and the
-    frames go from frame first + resume_frames on."""
+    frames go from frame first + resume_frames on.
+
+    An error of the operating system (a full disk, a file-size limit, a permission) comes out
+    as handsculpt.atomic's WriteError, one line naming the file."""
 
     def __init__(self, path: str | os.PathLike, points: int, samples: int, start_frame: float,
                  sample_rate: float = 1.0, resume_frames: int = 0, *,
@@ -49,6 +53,12 @@ class PC2Writer:
         self.header = pc2_header(self.points, self.samples, start_frame, sample_rate)
         self.frame_bytes = 12 * self.points
         self.frames = int(resume_frames) if resume_frames > 0 else 0
+        try:
+            self._open(first)
+        except OSError as exc:
+            raise WriteError(self.path, describe(exc)) from None
+
+    def _open(self, first: int | None) -> None:
         if first is None and not self.frames:
             f = open(self.path, "wb")
             f.write(self.header)
@@ -76,17 +86,28 @@ class PC2Writer:
         data = np.ascontiguousarray(positions, dtype="<f4")
         if data.shape != (self.points, 3):
             raise ValueError(f"positions: expected ({self.points}, 3), got {data.shape}")
-        self._file.write(memoryview(data).cast("B"))
+        try:
+            self._file.write(memoryview(data).cast("B"))
+        except OSError as exc:
+            raise WriteError(self.path, describe(exc)) from None
         self.frames += 1
 
     def sync(self) -> None:
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        try:
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            raise WriteError(self.path, describe(exc)) from None
 
     def close(self) -> None:
         if not self._file.closed:
-            self.sync()
-            self._file.close()
+            try:
+                self.sync()
+            finally:
+                try:
+                    self._file.close()
+                except OSError:
+                    pass                 # said by sync
 
 
 def read_pc2(path: str | os.PathLike) -> tuple[dict[str, Any], np.ndarray]:

@@ -22,8 +22,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .files import outputs_exist, read_json
+from .files import read_json
 from .hands import JobHands, read_job_hands
+from .manifest import manifest_problems
 from .mesh import BatchError
 from .pc2 import PC2_HEADER, PC2_MAX_SAMPLES
 from .settings import FLOAT32_MAX, PLY_HEADER_BYTES, Chunk, Job
@@ -247,7 +248,9 @@ class JobPlan:
 
 def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None) -> JobPlan:
     """The job's plan, from its logs (read before Blender is touched, so that a bad log fails
-    fast). BatchError (or the logs' LogFormatError) naming the file for a log that cannot be
+    fast). With resume, a job whose manifest is this run's and whose outputs all match it
+    (manifest.manifest_problems) is done (plan.done); a warning names each output that does not
+    match, and the job is done again. BatchError (or the logs' LogFormatError) naming the file for a log that cannot be
     read, an empty range, a range with more frames than a float counts, or two hands with the
     earlier method."""
     t0 = time.perf_counter()
@@ -269,11 +272,16 @@ def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None)
                          f"Narrow the range with --start / --end.") from None
     found = fingerprint(job, frames, hands)
     done = None
+    timings = {"log_s": time.perf_counter() - t0}
     if resume:
+        t = time.perf_counter()
         manifest = read_json(job.path(".json"))
+        problems: list[str] = []
         if manifest and manifest.get("complete") and manifest.get("fingerprint") == found \
-                and outputs_exist(manifest):
+                and not (problems := manifest_problems(job, manifest)):
             done = manifest
+        messages = [*messages, *(f"{problem}; job {job.name} done again" for problem in problems)]
+        timings["verify_s"] = time.perf_counter() - t
     # A plan past PC2's count or --max-frames is refused where the mesh is known (check_plan,
     # whose message names the bytes too): it is not cut.
     most = min(PC2_MAX_SAMPLES, job.limits.max_frames or PC2_MAX_SAMPLES)
@@ -281,4 +289,4 @@ def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None)
         [Chunk(0, frames, single=True)]
     return JobPlan(job=job, frames=frames, start=start, end=end, fingerprint=found,
                    chunks=chunks, warnings=messages, hands=hands.label(), done=done,
-                   timings={"log_s": time.perf_counter() - t0})
+                   timings=timings)

@@ -25,9 +25,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..atomic import WriteError, atomic_path
 from .checks import Displacement, JobFigures
 from .files import (SIDECAR_INTERVAL, finished_sidecar, frame_offset, lock_name, part_path,
-                    resume_state, sidecar_path, write_json)
+                    ply_path, resume_state, sidecar_path, write_json)
 from .hands import HandFrames, bind_hand, read_job_hands
 from .lock import OutputLock
 from .mesh import BatchError, load_mesh, mesh_axes
@@ -102,7 +103,7 @@ def describe_error(exc: BaseException, source: str) -> str:
     file it names; anything else with its type and the job's source."""
     from ..logs import LogFormatError  # noqa: PLC0415
 
-    if isinstance(exc, (BatchError, LogFormatError)):
+    if isinstance(exc, (BatchError, LogFormatError, WriteError)):
         return str(exc)
     if isinstance(exc, OSError) and getattr(exc, "filename", None):
         return f"{exc.filename}: {exc.strerror or exc}"
@@ -269,7 +270,6 @@ def _run_chunk(task: ChunkTask, progress, result: ChunkResult) -> None:
     result.warnings += notes
     check_disk(job, prep.planned - _kept_bytes(task, n, done))
     Path(job.out_dir).mkdir(parents=True, exist_ok=True)
-    job.path(".json").unlink(missing_ok=True)
     result.kept = done
     ply_dir = job.path("_ply")
     if prep.faces is not None:
@@ -313,7 +313,8 @@ def _run_chunk(task: ChunkTask, progress, result: ChunkResult) -> None:
                 writer.write(out)
                 if prep.faces is not None:
                     from ..plyio import write_ply  # noqa: PLC0415
-                    write_ply(ply_dir / f"{job.name}_{frame:05d}.ply", out, prep.faces)
+                    with atomic_path(ply_path(job, frame)) as tmp:
+                        write_ply(tmp, out, prep.faces)
                 t_write += time.perf_counter() - tw
                 written += 1
                 now = time.monotonic()
