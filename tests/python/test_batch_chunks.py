@@ -211,3 +211,31 @@ def test_the_chunk_runner_and_the_stitcher_alone(data, tmp_path):
     assert not list(tmp_path.glob("take.pc2.part*"))
     checks = json.loads((tmp_path / "take.json").read_text())["checks"]
     assert checks == json.loads((data["whole"] / "take.json").read_text())["checks"]
+
+
+def test_a_part_short_inside_its_last_chunk_resumes_from_the_frames_on_disk(data, tmp_path):
+    """Every chunk's sidecar says complete, but the part ends half-way through frame 250 (a
+    disk that lost the tail): --resume keeps the first two chunks, continues the last from the
+    50 frames really on disk (not the 100 its sidecar claims) and gives the uncut run's bytes."""
+    from handsculpt.batch.run import ChunkTask, forget, run_chunk
+
+    settings = batch.BatchSettings(formats=("pc2",))
+    job = batch.make_jobs([data["take"]], data["mesh"], tmp_path, settings)[0]
+    job_plan = batch.plan_job(job, chunk_frames=100)
+    for chunk in job_plan.chunks:
+        task = ChunkTask(job=job, chunk=chunk, frames=job_plan.frames, start=job_plan.start,
+                         end=job_plan.end, fingerprint=job_plan.fingerprint, run_id="run-1")
+        assert run_chunk(task).ok
+    forget()
+    frame = 12 * data["n"]
+    os.truncate(files.part_path(job), 32 + 250 * frame + frame // 2)
+    last = json.loads((tmp_path / "take.pc2.part.200.json").read_text())
+    assert last["complete"] and last["frames_done"] == 100
+    done = cli(data["take"], "--mesh", data["mesh"], "--out", tmp_path, "--chunk-frames", "100",
+               "--resume")
+    assert done.returncode == 0, done.stderr
+    assert "holds 50 complete frames, its sidecar says 100; resumed after the complete ones" \
+        in done.stderr, done.stderr
+    assert "resumed at frame 250" in done.stderr and "3 chunks" in done.stderr
+    assert (tmp_path / "take.pc2").read_bytes() == (data["whole"] / "take.pc2").read_bytes()
+    assert not list(tmp_path.glob("*.part*"))

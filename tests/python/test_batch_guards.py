@@ -304,7 +304,8 @@ def test_runs_started_together_never_race(data, tmp_path):
     assert reference[0].ok
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=PYTHONPATH)
-    procs = [subprocess.Popen(cli_args(data["take"], "--mesh", data["mesh"], "--out", out),
+    procs = [subprocess.Popen(cli_args(data["take"], "--mesh", data["mesh"], "--out", out,
+                                       "--overwrite"),
                               env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, text=True) for _ in range(3)]
     errors = [p.communicate(timeout=DEADLINE_S)[1] for p in procs]

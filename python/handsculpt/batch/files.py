@@ -28,8 +28,8 @@ from .pc2 import PC2_HEADER
 from .settings import Chunk, Job
 
 __all__ = ["SIDECAR_INTERVAL", "finished_sidecar", "frame_offset", "leftover_temporaries",
-           "lock_name", "part_path", "ply_path", "read_json", "resume_state", "sidecar_path", "stray_parts",
-           "temporary_target", "write_json"]
+           "lock_name", "part_path", "ply_path", "read_json", "resume_state", "sidecar_path",
+           "stray_parts", "temporary_target", "write_json"]
 
 # A sidecar is rewritten at least this often (seconds) while its part grows.
 SIDECAR_INTERVAL = 0.5

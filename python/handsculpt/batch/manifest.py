@@ -164,5 +164,5 @@ def manifest_problems(job: Job, manifest: dict[str, Any]) -> list[str]:
     for path, want in sized:
         if digest(path) != want:
             problems.append(f"{path}: its bytes differ from those written (its {HASH} is not "
-                            f"the manifest's, at the same size)")
+                            f"the manifest's)")
     return problems

@@ -250,9 +250,9 @@ def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None)
     """The job's plan, from its logs (read before Blender is touched, so that a bad log fails
     fast). With resume, a job whose manifest is this run's and whose outputs all match it
     (manifest.manifest_problems) is done (plan.done); a warning names each output that does not
-    match, and the job is done again. BatchError (or the logs' LogFormatError) naming the file for a log that cannot be
-    read, an empty range, a range with more frames than a float counts, or two hands with the
-    earlier method."""
+    match, and the job is done again. BatchError (or the logs' LogFormatError) naming the file
+    for a log that cannot be read, an empty range, a range with more frames than a float counts,
+    or two hands with the earlier method."""
     t0 = time.perf_counter()
     settings = job.settings
     hands, messages = read_job_hands(job.log, job.right_log)
