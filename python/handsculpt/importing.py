@@ -171,7 +171,11 @@ def pair_hands(imported: Sequence[tuple[str, Sequence[ImportedLog]]]
 
 def import_file(fmt: str, path: str | os.PathLike, **options) -> list[ImportedLog]:
     """Imports one file: its logs and their file names. Importer errors (LogFormatError,
-    ValueError, OSError) pass through."""
+    ValueError, OSError) pass through; a FIFO, device or folder is refused before it is opened
+    (LogFormatError: reading one would block or never end)."""
+    from .logs.format import check_regular
+
+    check_regular(path)
     logs = importer(fmt)(path, **options)
     if not logs:
         raise ValueError(f"{path}: no samples to import")
@@ -184,6 +188,10 @@ _FLAGS = {"hand": "hand", "map": "map", "units": "units", "rate": "rate_hz", "ti
           "items": "items", "binary": "binary"}
 
 
+# The --units each format takes, where it takes fewer than the flag's choices.
+_UNITS_OF = {"webxr": ("mm", "m"), "openxr": ("mm", "m"), "fastrak": ("cm", "in")}
+
+
 def _options(args: argparse.Namespace) -> dict[str, Any]:
     """The importer keyword arguments the command line gave: only those given, so each importer
     sees just the options it takes; a flag its format does not take is refused by name."""
@@ -194,6 +202,10 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, flag, None)
         if value is not None:
             options[keyword] = value
+    units = _UNITS_OF.get(args.format)
+    if units and options.get("units", units[0]) not in units:
+        raise ValueError(f"--units {options['units']} does not apply to format {args.format} "
+                         f"(expected {' or '.join(units)})")
     accepted = inspect.signature(importer(args.format)).parameters
     flags = {keyword: flag for flag, keyword in _FLAGS.items()}
     for keyword in options:
@@ -261,7 +273,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the joints' chirality contradicts is warned about")
     parser.add_argument("--no-split", action="store_true",
                         help="refuse a clock that restarts instead of splitting it into takes")
-    parser.add_argument("--overwrite", action="store_true", help="replace existing logs")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace existing logs (each is replaced whole, atomically: a "
+                             "failed write keeps the old one; a symlink is replaced by the new "
+                             "file, the file it pointed to is left as it was)")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse (exit 1) a file whose hand size is outside the adult range "
+                             "(a units mistake) instead of warning")
     parser.add_argument("--both", action="store_true",
                         help="write one two-hand log per take (HSLOG version 3) from the left and "
                              "right hands of the files, instead of one log per hand")
@@ -290,16 +308,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="fastrak: ASCII records (default: detected)")
 
 
+def _check_out(out: Path) -> str | None:
+    """What is wrong with --out as a folder to write into (a file, or below one), or None."""
+    for folder in (out, *out.parents):
+        if folder.exists() or folder.is_symlink():
+            if folder.is_dir():
+                return None
+            what = "is a file, not a folder" if folder == out else f"is below {folder}, a file"
+            return f"--out {out}: {what}"
+    return None
+
+
+def _write(item: ImportedLog | ImportedHands, target: Path) -> None:
+    """Writes one output atomically (logs.write_log / write_hands, through handsculpt.atomic);
+    the old file at target, if any, is replaced only by a whole new one."""
+    from .logs import write_hands, write_log
+
+    if isinstance(item, ImportedHands):
+        write_hands(item.logs, target, overwrite=True)
+    else:
+        write_log(item.log, target, overwrite=True)
+
+
+def _print_warning(path: str, message: str) -> None:
+    text = str(message)
+    print(f"warning: {text if text.startswith(path) else f'{path}: {text}'}", file=sys.stderr)
+
+
 def run_from_args(args: argparse.Namespace) -> int:
     """Imports every file; returns 0 when all imported, 1 when any failed (the others are
-    still written)."""
-    from .logs import LogFormatError, write_hands, write_log
+    still written), 2 for a usage error (an option, --out that is a file)."""
+    from .atomic import WriteError, describe
+    from .logs import LogFormatError
+    from .plausibility import check_import
 
     out = Path(args.out)
     try:
         options = _options(args)
     except ValueError as exc:
         print(f"handsculpt import: {exc}", file=sys.stderr)
+        return 2
+    problem = _check_out(out)
+    if problem:
+        print(f"handsculpt import: {problem}", file=sys.stderr)
         return 2
     planned: dict[Path, str] = {}
     results: list[tuple[str, list[ImportedLog]]] = []
@@ -309,12 +360,13 @@ def run_from_args(args: argparse.Namespace) -> int:
             warnings.simplefilter("always")
             try:
                 imported = import_file(args.format, path, **options)
+                check_import(path, [item.log for item in imported], strict=args.strict)
             except (LogFormatError, ValueError, OSError, TypeError) as exc:
                 print(f"handsculpt import: {exc}", file=sys.stderr)
                 failed += 1
                 continue
         for w in caught:
-            print(f"warning: {w.message}", file=sys.stderr)
+            _print_warning(str(path), w.message)
         results.append((str(path), imported))
     outputs = [(path, item) for path, items in results for item in items]
     if args.both:
@@ -332,19 +384,26 @@ def run_from_args(args: argparse.Namespace) -> int:
             return 1
         planned[target] = str(path)
     if results:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f"handsculpt import: cannot make the folder {out}: {describe(exc)}",
+                  file=sys.stderr)
+            return 1
     if not args.overwrite:
-        existing = [str(t) for t in planned if t.exists()]
+        existing = [str(t) for t in planned if os.path.lexists(t)]
         if existing:
             print(f"handsculpt import: would overwrite {', '.join(existing)} "
                   "(give --overwrite)", file=sys.stderr)
             return 1
     for _, item in outputs:
         target = out / item.name
-        if isinstance(item, ImportedHands):
-            write_hands(item.logs, target, overwrite=True)
-            print(f"wrote {target}: {_describe(item.logs)}")
-        else:
-            write_log(item.log, target, overwrite=True)
-            print(f"wrote {target}: {_describe(item.log)}")
+        try:
+            _write(item, target)
+        except OSError as exc:      # WriteError: "cannot write TARGET: REASON", the old file kept
+            error = exc if isinstance(exc, WriteError) else WriteError(target, describe(exc))
+            print(f"handsculpt import: {error}", file=sys.stderr)
+            failed += 1
+            continue
+        print(f"wrote {target}: {_describe(getattr(item, 'logs', None) or item.log)}")
     return 1 if failed else 0

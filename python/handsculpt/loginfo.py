@@ -37,7 +37,7 @@ from .logs.format import TWO_HAND_VERSION, declared_hand
 from .logs.takes import take_bounds
 
 __all__ = ["ADULT_RANGE", "ADULT_SCALE", "add_arguments", "describe", "format_description",
-           "grid_flexion", "model_finger_lengths", "run_from_args"]
+           "grid_flexion", "hand_size", "model_finger_lengths", "run_from_args"]
 
 # Samples turned into grids at a time (bounds the memory for long logs: 4096 grids are 2.4 MB).
 _CHUNK = 4096
@@ -265,6 +265,16 @@ def _hand_size(lengths: np.ndarray) -> dict[str, Any]:
             "fingers": fingers, "all_in_adult_range": all(f["in_adult_range"]
                                                           for f in fingers.values()),
             "size": float(np.median(ratios))}
+
+
+def hand_size(log: GloveLog) -> dict[str, Any] | None:
+    """describe()'s "hand_size" of a joints log, alone (no range check: import checks it on
+    every log it writes); None for a log that is not joints of a known layout and units."""
+    if len(log) == 0 or log.kind != "joints" or not log.layout or log.units not in UNIT_MM:
+        return None
+    lengths = [_finger_lengths(joints_to_grid(log.joints[start:start + _CHUNK], log.layout)
+                               * UNIT_MM[log.units]) for start in range(0, len(log), _CHUNK)]
+    return _hand_size(np.concatenate(lengths))
 
 
 def _number(value: float | None, unit: str, digits: int = 4) -> str:

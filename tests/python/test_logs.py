@@ -34,6 +34,7 @@ from handsculpt.logs import (
     read_log,
     write_log,
 )
+from handsculpt.logs.writer import partial_path
 
 SENSORS = 22
 CALIBRATION = {"gain": [0.5] * SENSORS, "offset": [12] * SENSORS, "note": "vendor file"}
@@ -167,9 +168,10 @@ def test_writer_flushes_while_idle(log_path):
         for i in range(3):
             writer.write(i * 0.01, [i, i + 1])
         time.sleep(0.6)  # > 1.25 x the interval, with no writes to trigger a flush
+        assert not log_path.exists()            # only a finished log has the name
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            log = read_log(log_path)
+            log = read_log(writer.partial)
         # An open gzip stream has no trailer yet; a plain log has only whole lines.
         assert [w.category for w in caught] == ([LogTruncatedWarning]
                                                if log_path.suffix == ".gz" else [])
@@ -358,7 +360,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, name):
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        log = read_log(path)
+        # The killed recording is its partial file, a readable log; the name stays free.
+        assert not path.exists()
+        log = read_log(partial_path(path))
     assert all(issubclass(w.category, LogTruncatedWarning) for w in caught), caught
     if name.endswith(".gz"):
         assert caught, "a killed gzip writer leaves no trailer, which the reader should report"

@@ -151,6 +151,7 @@ from .format import (
     CsvRangeWarning,
     GloveLog,
     LogFormatError,
+    LogTrailingDataWarning,
     LogTruncatedWarning,
     LogWarning,
 )
@@ -173,6 +174,7 @@ __all__ = [
     "HANDS",
     "HandsReplay",
     "LogFormatError",
+    "LogTrailingDataWarning",
     "LogTruncatedWarning",
     "LogWarning",
     "LogWriter",

@@ -142,8 +142,10 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
     fields (`load_csv_columns`; or give `columns` in code). One log per take, in recorded order
     (split=False: a clock restart is a LogFormatError naming the line). Headers carry the
     importer keys: source, hand_model.handedness (hand, else right by default),
-    handedness_source, wrist, take/takes, sensors_given (the sensor names of an 18- or 22-sensor
-    glove) and range_warnings (the angles through `calibration`, else the default one)."""
+    handedness_source, wrist, take/takes, sensors_given (the sensor names of the 18- or 22-sensor
+    glove) and range_warnings (the angles through `calibration`, else the default one). A map of
+    another sensor count is refused (ValueError naming the map): replay, info and batch read
+    glove logs of 18 or 22 sensors only."""
     from ..hand import SENSOR_NAMES, SENSORS_18, Calibration
 
     if (map is None) == (columns is None):
@@ -155,18 +157,24 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
                              calibration=calibration, hand_model={"handedness": side},
                              restarts=True)
     sensors = log.raw.shape[1]
-    names = list(SENSOR_NAMES) if sensors == 22 else [SENSOR_NAMES[k] for k in SENSORS_18]
-    given = names if sensors in (18, 22) else []
+    if not len(log):
+        return finish_takes(log, path, lines, split, np.zeros((0, 22)), [])   # refuses it
+    if sensors not in (18, 22):
+        # A glove log of another count is refused by replay, `info` and batch: say so now.
+        what = f"{map}: sensors" if map is not None else "columns.sensors"
+        raise ValueError(f"{what}: the map names {sensors} sensor column"
+                         f"{'' if sensors == 1 else 's'}; a CyberGlove log has 18 or 22 "
+                         "(a map of fewer joints: import them as angles, with an angle map)")
+    given = list(SENSOR_NAMES) if sensors == 22 else [SENSOR_NAMES[k] for k in SENSORS_18]
     angles = np.zeros((len(log), 22))
-    if given:
-        try:
-            table = Calibration.from_dict(calibration) if calibration else \
-                Calibration.default(sensors)
-        except ValueError as exc:
-            raise ValueError(f"calibration: {exc}") from None
-        if table.sensors != sensors:
-            raise ValueError(f"calibration: has {table.sensors} sensors, the map {sensors}")
-        angles[:, [SENSOR_NAMES.index(name) for name in given]] = table.angles(log.raw)
+    try:
+        table = Calibration.from_dict(calibration) if calibration else \
+            Calibration.default(sensors)
+    except ValueError as exc:
+        raise ValueError(f"calibration: {exc}") from None
+    if table.sensors != sensors:
+        raise ValueError(f"calibration: has {table.sensors} sensors, the map {sensors}")
+    angles[:, [SENSOR_NAMES.index(name) for name in given]] = table.angles(log.raw)
     log.header.update(hand=side, clock="recording",
                       source={"format": "csv", "file": Path(path).name},
                       handedness_source=side_source, wrist=ANGLES_WRIST, sensors_given=given)

@@ -5,6 +5,8 @@ the format itself."""
 from __future__ import annotations
 
 import dataclasses
+import os
+import stat
 from collections.abc import Mapping
 from typing import Any
 
@@ -86,6 +88,59 @@ class LogFormatError(ValueError):
         self.reason = reason
         where = self.path if line is None else f"{self.path}, line {line}"
         super().__init__(f"{where}: {reason}")
+
+
+class LogTrailingDataWarning(LogWarning):
+    """A gzip file has bytes after its last gzip stream (gzip ignores them); they are not read."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Input files
+
+def _not_regular(mode: int) -> str | None:
+    """What a file of this st_mode is when it is not a regular file, else None."""
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (a named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+
+
+def _refuse(path: Any, what: str) -> LogFormatError:
+    return LogFormatError(path, None, f"{what}, not a regular file: only a recording saved to a "
+                          "file can be read (a pipe or device may block or never end)")
+
+
+def check_regular(path: Any) -> None:
+    """A LogFormatError naming `path` where it is not a regular file (a FIFO, a device, a
+    folder; a symlink counts as what it points to). A missing file passes: opening it says so."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, TypeError, ValueError):
+        return
+    what = _not_regular(mode)
+    if what:
+        raise _refuse(path, what)
+
+
+def open_regular(path: Any):
+    """open(path, "rb") of a regular file, refusing anything else without blocking: a FIFO is
+    opened non-blocking, so that no writer is waited for, and refused (LogFormatError)."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        what = _not_regular(os.fstat(fd).st_mode)
+        if what:
+            raise _refuse(path, what)
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 # --------------------------------------------------------------------------------------------------

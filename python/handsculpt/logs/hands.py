@@ -19,7 +19,7 @@ import numpy as np
 from .format import HANDS, SHARED_KEYS, GloveLog, LogFormatError, check_hands, declared_hand
 from .reader import read_file
 from .replay import FRAME_CHUNK, Replay, ReplayFrame
-from .writer import RESERVED_KEYS, WRITE_METHOD, LogWriter, write_log
+from .writer import RESERVED_KEYS, WRITE_METHOD, LogWriter, write_log, write_whole
 
 __all__ = ["HandsReplay", "read_hands", "write_hands"]
 
@@ -68,7 +68,8 @@ def write_hands(logs: Mapping[str, GloveLog], path: str | os.PathLike, *,
     Both hands must have the same kind, units, clock, layout and sensor or joint count (they decide
     how each line is read); header fields the two have alike are written once, the others in
     `hand_headers`, so read_hands gives back each hand's header (but for version and created).
-    Lines interleave in time order; at equal times the left hand's first."""
+    Lines interleave in time order; at equal times the left hand's first. The file is written
+    atomically (writer.write_whole), as write_log writes."""
     hands = check_hands(list(logs))
     given = {hand: _named_hand(logs[hand], hand, f"logs[{hand!r}]") for hand in hands}
     if len(hands) == 1:
@@ -88,13 +89,14 @@ def write_hands(logs: Mapping[str, GloveLog], path: str | os.PathLike, *,
                          f"{data['right'].shape[1]}; a two-hand log needs one count for both")
     options, hand_headers = _split_headers(left.header, right.header, kind)
     options.update(kind=kind, units=left.header.get("units") or "cm",
-                   clock=left.header.get("clock") or "monotonic", overwrite=overwrite)
+                   clock=left.header.get("clock") or "monotonic")
     if kind == "glove":
         options["sensors"] = data["left"].shape[1]
     elif kind == "joints":
         options.update(joints=data["left"].shape[1], layout=left.header.get("layout"))
     order = _interleave([given[hand].times for hand in HANDS])
-    with LogWriter(path, hands=HANDS, hand_headers=hand_headers, **options) as writer:
+
+    def fill(writer: LogWriter) -> None:
         append = getattr(writer, WRITE_METHOD[kind])
         for which, i in order:
             hand = HANDS[which]
@@ -104,6 +106,9 @@ def write_hands(logs: Mapping[str, GloveLog], path: str | os.PathLike, *,
                 writer.write_pose(log.times[i], *pose, hand=hand)
             else:
                 append(log.times[i], data[hand][i], *pose, hand=hand)
+
+    write_whole(path, fill, overwrite=overwrite, hands=HANDS, hand_headers=hand_headers,
+                **options)
 
 
 def _split_headers(left: dict, right: dict, kind: str) -> tuple[dict[str, Any], dict[str, dict]]:

@@ -25,8 +25,10 @@ from .format import (
     TWO_HAND_VERSION,
     GloveLog,
     LogFormatError,
+    LogTrailingDataWarning,
     LogTruncatedWarning,
     _set_pose_table,
+    open_regular,
 )
 from .header import hand_header, parse_header
 
@@ -51,6 +53,7 @@ class _Bytes:
         self.path = path
         self.on_error = on_error
         self.short: str | None = None
+        self.trailing: int | None = None    # the file offset of bytes after the gzip streams
         self.gzip = False
 
     def __iter__(self) -> Iterator[bytes]:
@@ -95,8 +98,9 @@ class _Bytes:
                     yield out
             if len(pending) < len(_GZIP_MAGIC):
                 pending += self.handle.read(_GZIP_CHUNK)
-            if not pending.startswith(_GZIP_MAGIC):
-                return  # trailing padding, as gzip itself ignores
+            if pending and not pending.startswith(_GZIP_MAGIC):
+                self.trailing = offset  # what gzip ignores as "trailing garbage"; said, not read
+                return
 
     @staticmethod
     def _up_to_damage(state: Any, data: bytes) -> Iterator[bytes]:
@@ -215,7 +219,7 @@ def read_file(path: str | os.PathLike, on_error: str, *, want: str | None | bool
     warning's, counted from here (2: the caller)."""
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error: expected 'raise' or 'skip', got {on_error!r}")
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:
         source = _Bytes(handle, path, on_error)
         pieces = iter(source)
         lines = _Lines(pieces, MAX_HEADER_BYTES, MAX_LINE_BYTES)
@@ -242,6 +246,10 @@ def read_file(path: str | os.PathLike, on_error: str, *, want: str | None | bool
                     raise LogFormatError(path, None, f"{damage.reason}; line {bad_line.line} "
                                          f"before it is malformed: {bad_line.reason}") from None
             raise
+    if source.trailing is not None:
+        warnings.warn(f"{path}: bytes after the end of the gzip data, from byte "
+                      f"{source.trailing} of the file, are not part of the log and were ignored",
+                      LogTrailingDataWarning, stacklevel=stacklevel)
     truncation = []
     if source.short:
         truncation.append(source.short)

@@ -1,11 +1,23 @@
 """Writing glove logs: LogWriter (line by line, flushed and fsynced so that a killed process
 leaves a readable file) and write_log (a GloveLog to a file). Recording live sources into a
-LogWriter is `recorder.Recorder`'s."""
+LogWriter is `recorder.Recorder`'s.
+
+Finalisation: a LogWriter records into `NAME.partial` beside its target NAME (`partial_path`)
+and renames it to NAME on close(), so NAME is only ever a finished log: a recording is never
+half-written over an existing file. The partial file is itself a readable log, lines flushed
+as they come: a killed process leaves it, and it is never removed or written over (a new
+recording to NAME is refused while it is there, naming it). Without overwrite=True an existing
+NAME is never replaced, not even one that appears while recording (the rename is a hard link
+that refuses an existing name; the recording then stays at its partial name, said in the
+error). A write that fails (a full disk) keeps the partial file and raises WriteError naming
+the target. write_log writes a whole GloveLog through `handsculpt.atomic` instead (a hidden
+temporary removed on failure, the old file kept)."""
 
 from __future__ import annotations
 
 import datetime
-import gzip
+import errno
+import gzip as _gzip
 import json
 import math
 import os
@@ -16,6 +28,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..atomic import WriteError, atomic_path, describe, fsync_folder
 from ..devices.base import GloveSample, JointsSample, TrackerSample
 from ..rotations import MAX_COORDINATE
 from .format import (
@@ -47,12 +60,20 @@ RESERVED_KEYS = ("format", "version", "kind", "device", "sensors", "joints", "la
 # The method that appends a sample to a log of each kind (named in the error for the wrong one).
 WRITE_METHOD = {"glove": "write", "joints": "write_joints", "angles": "write_angles",
                 "tracker": "write_pose"}
+# What a LogWriter records into until it is closed: NAME + this, beside NAME.
+PARTIAL_SUFFIX = ".partial"
 # Centimetres per unit, for converting tracker positions into the log's units.
 _CM_PER_UNIT = {"cm": 1.0, "mm": 0.1, "m": 100.0, "in": 2.54}
 
 
 # --------------------------------------------------------------------------------------------------
 # Writing
+
+
+def partial_path(path: str | os.PathLike) -> Path:
+    """Where a LogWriter for `path` records until it is closed: NAME.partial beside it."""
+    path = Path(path)
+    return path.with_name(path.name + PARTIAL_SUFFIX)
 
 
 def _utc_now() -> str:
@@ -120,7 +141,14 @@ class LogWriter:
     unwritten line is `flush_interval` seconds old (checked by each write and by a background
     thread that wakes four times per interval, so pauses in writing do not hold data back): data
     reaches the operating system within 1.25 x flush_interval (0.625 s by default). close() fsyncs.
-    overwrite=False refuses to replace an existing file (FileExistsError).
+
+    The lines go to `self.partial` (NAME.partial, see the module docstring) and close() renames
+    it to `path`; a `with` block left by an exception still finishes the log when it holds
+    samples (a recording stopped by Ctrl-C is kept), and removes it when it holds none.
+    overwrite=False refuses to replace an existing file (FileExistsError), at the start and at
+    the rename; a NAME.partial already there (a killed recording) is refused too. partial=False
+    writes at `path` itself, for a caller that makes the file atomic (write_log); gzip: compress
+    (default: when path ends in .gz).
     """
 
     def __init__(self, path: str | os.PathLike, *, kind: str = "glove", sensors: int = 22,
@@ -131,7 +159,8 @@ class LogWriter:
                  flush_interval: float = FLUSH_INTERVAL, compresslevel: int = 6,
                  sensors_given: Sequence[str] | None = None, station: int | None = None,
                  hand: str | None = None, hands: Sequence[str] | None = None,
-                 hand_headers: Mapping[str, Mapping[str, Any]] | None = None):
+                 hand_headers: Mapping[str, Mapping[str, Any]] | None = None,
+                 partial: bool = True, gzip: bool | None = None):
         if kind not in KINDS:
             raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
         hand, hands = writer_hands(hand, hands, hand_model, hand_headers)
@@ -180,6 +209,8 @@ class LogWriter:
         self.kind = kind
         self.units = units
         self.path = Path(path)
+        self.partial = partial_path(self.path) if partial else self.path
+        self.overwrite = bool(overwrite)
         self.flush_interval = float(flush_interval)
         self.samples_written = 0
         self._last_time = dict.fromkeys(hands, -math.inf)
@@ -188,26 +219,53 @@ class LogWriter:
         self._pending_since = math.inf    # host time of the oldest line not yet flushed
         self._lock = threading.Lock()
         self._closed = threading.Event()
+        self._failed: WriteError | None = None
 
-        # Unbuffered file: only our flushes move bytes, and only whole lines.
-        self._file = open(self.path, "wb" if overwrite else "xb", buffering=0)
+        self._file = self._open(partial)
         self._gzip = None
-        if self.path.suffix == ".gz":
-            self._gzip = gzip.GzipFile(fileobj=self._file, mode="wb", compresslevel=compresslevel)
-        self._pending.append(MAGIC + " " + json.dumps(header, separators=(",", ":"),
-                                                      allow_nan=False) + "\n")
-        with self._lock:
-            self._flush_locked()
+        try:
+            if self.path.suffix == ".gz" if gzip is None else gzip:
+                self._gzip = _gzip.GzipFile(filename=self.path.name, fileobj=self._file,
+                                            mode="wb", compresslevel=compresslevel)
+            self._pending.append(MAGIC + " " + json.dumps(header, separators=(",", ":"),
+                                                          allow_nan=False) + "\n")
+            with self._lock:
+                self._flush_locked()
+        except BaseException:
+            self._drop_file()           # not even the header: nothing to keep
+            raise
         self._flusher = threading.Thread(target=self._flush_loop, daemon=True,
                                          name=f"handsculpt-log-{self.path.name}")
         self._flusher.start()
+
+    def _open(self, partial: bool):
+        """The unbuffered file the lines go to (only our flushes move bytes, and only whole
+        lines): the partial file, created new, after checking the target."""
+        if self.path.is_dir():
+            raise WriteError(self.path, "it is a folder")
+        if not self.overwrite and os.path.lexists(self.path):
+            raise FileExistsError(errno.EEXIST, "the log exists (give overwrite=True to replace "
+                                  "it)", str(self.path))
+        if not partial:
+            return open(self.path, "wb" if self.overwrite else "xb", buffering=0)
+        try:
+            return open(self.partial, "xb", buffering=0)
+        except FileExistsError:
+            raise FileExistsError(errno.EEXIST, f"an unfinished recording of {self.path.name} is "
+                                  "there (a killed process?); it is a readable log: rename it "
+                                  "to keep it, or remove it", str(self.partial)) from None
+        except OSError as exc:
+            raise WriteError(self.path, describe(exc)) from None
 
     # --- context manager ------------------------------------------------------------------------
 
     def __enter__(self) -> "LogWriter":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and self.samples_written == 0 and self._failed is None:
+            self.discard()
+            return
         self.close()
 
     @property
@@ -346,6 +404,8 @@ class LogWriter:
                             f"got {type(sample).__name__}")
 
     def _append(self, t: float, hand: str, line: str) -> None:
+        if self._failed is not None:
+            raise self._failed
         if self.closed:
             raise ValueError(f"{self.path}: the log is closed")
         now = time.monotonic()
@@ -361,6 +421,22 @@ class LogWriter:
     # --- flushing -------------------------------------------------------------------------------
 
     def _flush_locked(self) -> None:
+        try:
+            self._write_pending()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """A write the system refused: remembered (every later write and close raise it), the
+        partial file kept as it is."""
+        if self._failed is None:
+            kept = (f"; what was recorded until then is kept in {self.partial}"
+                    if self.partial != self.path else "")
+            self._failed = WriteError(self.path, describe(exc) + kept)
+            self._pending.clear()
+        raise self._failed from exc
+
+    def _write_pending(self) -> None:
         if self._pending:
             data = "".join(self._pending).encode("utf-8")
             self._pending.clear()
@@ -381,7 +457,10 @@ class LogWriter:
                 if self._closed.is_set():
                     return
                 if time.monotonic() - self._pending_since >= self.flush_interval:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except WriteError:      # kept in _failed: the writer's caller gets it
+                        return
 
     def flush(self) -> None:
         """Writes everything pending to the operating system now."""
@@ -390,20 +469,91 @@ class LogWriter:
                 self._flush_locked()
 
     def close(self) -> None:
-        """Flushes, ends the gzip stream, fsyncs and closes. Safe to call twice."""
+        """Flushes, ends the gzip stream, fsyncs, closes and renames the partial file to the
+        target (see the module docstring). Safe to call twice. WriteError naming the target
+        where the system refused a write (the partial file is kept)."""
+        with self._lock:
+            if self.closed:
+                if self._failed is not None:
+                    raise self._failed
+                return
+            self._closed.set()
+            try:
+                if self._failed is None:
+                    try:
+                        self._write_pending()
+                        if self._gzip is not None:
+                            self._gzip.close()  # writes the trailer; leaves our file open
+                        os.fsync(self._file.fileno())
+                    except OSError as exc:
+                        self._fail(exc)
+            finally:
+                if self._failed is not None and self._gzip is not None:
+                    self._gzip.fileobj = None   # the stream stays as far as it was written
+                self._file.close()
+                self._join_flusher()
+            if self._failed is not None:
+                raise self._failed
+            if self.partial != self.path:
+                self._finish()
+
+    def _join_flusher(self) -> None:
+        if self._flusher is not threading.current_thread():
+            self._lock.release()        # the flusher may be waiting for it
+            try:
+                self._flusher.join(1.0)
+            finally:
+                self._lock.acquire()
+
+    def _finish(self) -> None:
+        """Renames the closed partial file to the target: over it with overwrite, else only
+        where no file has that name (a hard link, which refuses an existing name)."""
+        try:
+            if self.overwrite:
+                os.replace(self.partial, self.path)
+            else:
+                try:
+                    os.link(self.partial, self.path)
+                except FileExistsError:
+                    raise FileExistsError(errno.EEXIST, "a file of this name appeared while "
+                                          f"recording; the recording is kept in {self.partial}",
+                                          str(self.path)) from None
+                except OSError as exc:
+                    if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EXDEV, errno.EMLINK):
+                        raise
+                    # No hard links here (a FAT or network file system): check, then rename.
+                    if os.path.lexists(self.path):
+                        raise FileExistsError(errno.EEXIST, "a file of this name appeared while "
+                                              f"recording; the recording is kept in "
+                                              f"{self.partial}", str(self.path)) from None
+                    os.replace(self.partial, self.path)
+                else:
+                    os.unlink(self.partial)
+            fsync_folder(self.path.parent)
+        except FileExistsError:
+            raise
+        except OSError as exc:
+            raise WriteError(self.path, f"{describe(exc)}; the recording is kept in "
+                             f"{self.partial}") from exc
+
+    def discard(self) -> None:
+        """Closes without finishing: the file written so far is removed (write_log on an error,
+        a `with` block left by an exception before any sample)."""
         with self._lock:
             if self.closed:
                 return
             self._closed.set()
-            try:
-                self._flush_locked()
-                if self._gzip is not None:
-                    self._gzip.close()  # writes the trailer; leaves our file open
-                os.fsync(self._file.fileno())
-            finally:
-                self._file.close()
-        if self._flusher is not threading.current_thread():
-            self._flusher.join(1.0)
+            self._join_flusher()
+        self._drop_file()
+
+    def _drop_file(self) -> None:
+        if self._gzip is not None:
+            self._gzip.fileobj = None   # no trailer into a file being removed
+        self._file.close()
+        try:
+            os.unlink(self.partial)
+        except OSError:
+            pass
 
 
 def _sensors_given(names: Sequence[str] | None) -> list[str]:
@@ -432,16 +582,42 @@ def _unit_factor(source: str, target: str) -> float:
                          f"{sorted(_CM_PER_UNIT)}") from None
 
 
+def write_whole(path: str | os.PathLike, fill: Any, *, overwrite: bool = False,
+                **options: Any) -> None:
+    """Writes a log whole through `handsculpt.atomic`: LogWriter(**options) on a temporary file
+    beside `path`, `fill(writer)` writes the samples, and the file is renamed over `path` only
+    when all went well; on any error the temporary is removed and `path` is as it was.
+    FileExistsError where path exists without overwrite; WriteError naming path where the system
+    refused the write (a full disk, a permission)."""
+    path = Path(path)
+    if not overwrite and os.path.lexists(path):
+        raise FileExistsError(errno.EEXIST, "the log exists (give overwrite=True to replace it)",
+                              str(path))
+    with atomic_path(path) as tmp:
+        writer = LogWriter(tmp, overwrite=True, partial=False, gzip=path.suffix == ".gz",
+                           **options)
+        try:
+            fill(writer)
+            writer.close()
+        except BaseException as exc:
+            writer.discard()
+            if isinstance(exc, WriteError):
+                raise WriteError(path, exc.reason) from None
+            raise
+
+
 def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False) -> None:
-    """Writes a GloveLog of any kind (for example one an importer returned) as an HSLOG file; the
-    header keys the writer does not set itself (source, take, range_warnings, ...) go along."""
+    """Writes a GloveLog of any kind (for example one an importer returned) as an HSLOG file,
+    atomically (`write_whole`: the old file is kept whole on any error, a symlink at `path` is
+    replaced, not written through); the header keys the writer does not set itself (source,
+    take, range_warnings, ...) go along."""
     header = dict(log.header)
     own = {key: header.pop(key, None) for key in RESERVED_KEYS}
     kind = own["kind"] or "glove"
     options: dict[str, Any] = dict(
         kind=kind, device=own["device"], units=own["units"] or "cm", rate_hz=own["rate_hz"],
         clock=own["clock"] or "monotonic", calibration=own["calibration"],
-        hand_model=own["hand_model"], extra=header, overwrite=overwrite, hand=own["hand"])
+        hand_model=own["hand_model"], extra=header, hand=own["hand"])
     if kind == "glove":
         options["sensors"] = log.raw.shape[1]
     elif kind == "joints":
@@ -450,7 +626,8 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
         options["sensors_given"] = own["sensors_given"]
     elif kind == "tracker":
         options["station"] = own["station"]
-    with LogWriter(path, **options) as writer:
+
+    def fill(writer: LogWriter) -> None:
         if kind == "tracker":
             for i in range(len(log)):
                 writer.write_pose(log.times[i], log.position[i], log.orientation[i])
@@ -460,3 +637,5 @@ def write_log(log: GloveLog, path: str | os.PathLike, *, overwrite: bool = False
         for i in range(len(log)):
             pose = (log.position[i], log.orientation[i]) if log.has_pose[i] else (None, None)
             append(log.times[i], data[i], *pose)
+
+    write_whole(path, fill, overwrite=overwrite, **options)
