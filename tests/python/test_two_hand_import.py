@@ -41,7 +41,7 @@ def test_every_importer_names_the_hand_in_the_header(tmp_path):
         assert log.header["hand"] == hand == log.hand
     path = tmp_path / "glove.csv"
     names = [f"s{k}" for k in range(18)]      # a glove map gives 18 or 22 sensors
-    path.write_text(",".join(["t", *names]) + "\n0.0" + ",1" * 18 + "\n0.1" + ",2" * 18 + "\n")
+    path.write_text(",".join(["t", *names]) + "\n0.0" + ",128" * 18 + "\n0.1" + ",129" * 18 + "\n")
     (log,) = import_csv_logs(path, hand="left", columns={"time": "t", "sensors": names})
     assert log.header["hand"] == "left" and log.header["handedness_source"] == "declared"
     done = cli("import", "leap", LEAP / "grab.json.lz", "--out", tmp_path)
