@@ -56,7 +56,8 @@ def clock_problems(logs: Sequence[Any]) -> list[str]:
         whose = "tracker samples" if kind == "tracker" else f"{hand} hand's samples"
         counts = [len(take) for take in takes]
         total = sum(counts)
-        if total > 1 and all(float(take.times[-1] - take.times[0]) == 0.0 for take in takes):
+        first = takes[0].times[0] if counts[0] else None
+        if total > 1 and all((take.times == first).all() for take in takes):
             problems.append(f"all {total} {whose} have the same time "
                             f"({float(takes[0].times[0])!r} s): {len(takes)} take"
                             f"{'' if len(takes) == 1 else 's'} lasting 0 s")
