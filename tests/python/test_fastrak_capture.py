@@ -195,6 +195,30 @@ def test_a_damaged_record_is_skipped_and_keeps_its_slot(tmp_path, binary):
     np.testing.assert_allclose(log.times, expected_times)
 
 
+@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
+def test_records_merged_by_a_lost_crlf_do_not_hide_the_record_length(tmp_path, binary):
+    """A CR LF lost on the line (the first record's and a later one's) merges two records into
+    one of 2 x size - 2 bytes, and the first record starts such a merge: the record length is
+    still the most common one, the merged records are skipped and keep their two slots."""
+    data, sent = capture((2, 4, 1), binary, records=30)
+    size = len(data) // 30
+    assert data[size - 2:size] == b"\r\n"
+    merged = bytearray(data)
+    del merged[13 * size - 2:13 * size]                         # records 12 and 13 merge
+    del merged[size - 2:size]                                   # records 0 and 1 merge
+    (log,) = import_fastrak(write(tmp_path, bytes(merged)))
+    assert log.header["record_bytes"] == size
+    assert log.header["output_list"] == [2, 4, 1] and log.header["binary"] is binary
+    lost = (0, 1, 12, 13)
+    assert_matches(log, [w for k, w in enumerate(sent[1]) if k not in lost])
+    assert log.skipped == 2
+    assert [s["offset"] for s in log.header["skipped_records"]] == [0, 12 * size - 2]
+    assert {s["reason"] for s in log.header["skipped_records"]} == {
+        f"{2 * size - 2} bytes, not {size}"}
+    expected_times = np.array([k for k in range(30) if k not in lost]) / 120.0
+    np.testing.assert_allclose(log.times, expected_times)
+
+
 def test_a_truncated_last_record_is_dropped_with_a_warning(tmp_path):
     data, sent = capture((2, 11, 1), False, records=10)
     with pytest.warns(LogTruncatedWarning, match=r"ends inside a record \(byte offset 486, 20"):
