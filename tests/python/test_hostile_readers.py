@@ -353,6 +353,25 @@ def test_csv_bytes_that_are_not_utf8_name_the_line_and_column(tmp_path):
     str(info.value).encode("utf-8")     # no lone surrogates in the message
 
 
+def test_csv_cells_are_not_copied_to_check_their_text(tmp_path, monkeypatch):
+    # Issue 20: a text built for every cell of every row (the UTF-8 check's copy) is work thrown
+    # away on valid rows; only the header's names and a cell that is not ASCII need it.
+    from handsculpt.logs import csv_table
+
+    made = []
+    displayable = csv_table._displayable
+    monkeypatch.setattr(csv_table, "_displayable", lambda text: made.append(text) or
+                        displayable(text))
+    path = tmp_path / "poses.csv"
+    path.write_text("t,a,px,py,pz\n" + "".join(f"{k / 100},{k},1,2,3\n" for k in range(50)))
+    log = import_csv(path, {"time": "t", "sensors": ["a"], "position": ["px", "py", "pz"]})
+    assert len(log) == 50 and made == ["t", "a", "px", "py", "pz"]
+    made.clear()
+    path.write_bytes(b"t,a\n0.0,1\n0.1,2\n\xff0.2,3\n")
+    with pytest.raises(LogFormatError, match=r"line 4: column 't': not UTF-8 text"):
+        import_csv(path, {"time": "t", "sensors": ["a"]})
+
+
 def test_csv_field_past_the_limits(tmp_path):
     path = tmp_path / "field.csv"
     # Past the csv module's field limit (131072) but within the line limit.

@@ -216,6 +216,28 @@ def test_hostile_fields_are_clear_errors_not_crashes(tmp_path):
             import_leap(huge)
 
 
+def test_the_names_of_fields_are_made_only_for_an_error(tmp_path, monkeypatch):
+    # Issue 20: "hand 3 finger 1" built for every field of every frame is work thrown away on a
+    # valid file (the per-value message pattern of issue 10's ValidateFinite).
+    from handsculpt.logs import leap
+
+    made = []
+    where = leap._where
+    monkeypatch.setattr(leap, "_where", lambda *args: made.append(args) or where(*args))
+    assert sum(len(log) for log in import_leap(LEAP / "wave.json.lz")) == 111
+    assert made == []
+    hand, pointables = leap_hand(joints21(), np.eye(3), np.zeros(3), 7, "right")
+    broken = [dict(p) for p in pointables]
+    broken[3]["pipPosition"] = [1.0, 2.0]
+    with pytest.raises(LogFormatError, match=r"frame 1: hand 7 finger 3: 'pipPosition': expected "
+                       "3 finite numbers"):
+        import_leap(_write(tmp_path, [_frame(0, [(hand, pointables)]),
+                                      _frame(1, [(hand, broken)])]))
+    assert made == [(7, 3)]
+    with pytest.raises(LogFormatError, match=r"frame 0: hand 7: 'palmNormal': expected 3"):
+        import_leap(_write(tmp_path, [_frame(0, [({**hand, "palmNormal": None}, pointables)])]))
+
+
 def test_a_file_made_to_blow_up_is_refused_at_the_cap(tmp_path, monkeypatch):
     monkeypatch.setattr(lzstring, "MAX_LENGTH", 100_000)
     bomb = tmp_path / "bomb.json.lz"

@@ -160,6 +160,8 @@ def test_hostile_json_and_csv_are_clear_errors_not_crashes(tmp_path):
     for categories in (7, {"a": 1}):
         refused({"worldLandmarks": [world], "handedness": categories},
                 "frame 0: handedness: expected a list")
+    refused({"worldLandmarks": [world], "handedness": [[{"categoryName": "Middle"}]]},
+            "frame 0: handedness: expected 'Left' or 'Right', got 'Middle'")
     refused({"worldLandmarks": [world], "timestamp_ms": "HUGE"}, "frame 0: time inf s")
     far = [dict(p) for p in world]
     far[4]["x"] = "HUGE"

@@ -186,6 +186,16 @@ def test_gzip_trailing_bytes_are_named_with_their_offset(tmp_path):
     assert f"{path}: " in str(caught[0].message) and f"byte {size} " in str(caught[0].message)
     info = cli("info", path)
     assert info.returncode == 0 and f"from byte {size} of the file" in info.stdout
+    # Zero bytes are padding, which gzip skips without a word; garbage after them is named where
+    # it starts.
+    padded = tmp_path / "padded.hslog.gz"
+    padded.write_bytes(path.read_bytes()[:size] + b"\0" * 70000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(read_log(padded)) == 111
+    padded.write_bytes(path.read_bytes()[:size] + b"\0" * 70000 + b"junk")
+    with pytest.warns(LogTrailingDataWarning, match=f"from byte {size + 70000} of the file"):
+        assert len(read_log(padded)) == 111
     # Two gzip members are one log, as gzip reads them: no warning.
     with open(tmp_path / "two.hslog.gz", "wb") as f:
         data = gzip.decompress(path.read_bytes()[:size])

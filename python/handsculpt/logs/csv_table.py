@@ -349,7 +349,7 @@ class _Cells:
         text = row[i].strip()
         if optional and not text:
             return None
-        if text != _displayable(text):
+        if not text.isascii() and text != _displayable(text):     # no copy of ASCII cells
             raise LogFormatError(path, line, f"column {label[i]!r}: not UTF-8 text: "
                                  f"{_displayable(text)[:40]!r}")
         try:

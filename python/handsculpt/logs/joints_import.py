@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 
 import numpy as np
 
@@ -59,15 +60,19 @@ def load_json(path, text: str | None = None):
                              f"{exc.colno})") from None
 
 
-def number_list(path, frame: int, obj, name: str, count: int, what: str) -> list[float]:
+def number_list(path, frame: int, obj, name: str, count: int,
+                what: str | Callable[[], str]) -> list[float]:
     """obj[name], which must be a list of `count` finite numbers within ±MAX_COORDINATE (so that
     no arithmetic on them overflows), else a LogFormatError naming the file, the frame, `what`
-    (the object: "hand 3 finger 1") and the field."""
+    (the object: "hand 3 finger 1"; or a function making it, called only for the error, so that
+    a valid value costs no text) and the field."""
     value = obj.get(name) if isinstance(obj, dict) else None
     ok = isinstance(value, list) and len(value) == count and all(
         isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= MAX_COORDINATE
         for x in value)
     if not ok:
+        if callable(what):
+            what = what()
         raise LogFormatError(path, None, f"frame {frame}: {what}: {name!r}: expected {count} "
                              f"finite numbers within ±{MAX_COORDINATE:g}, got "
                              f"{str(value)[:60]}")

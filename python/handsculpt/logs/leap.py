@@ -83,11 +83,17 @@ def _frames(path, value) -> list:
     return frames
 
 
+def _where(hid, finger: int | None = None) -> str:
+    """The object an error names: "hand 3" or "hand 3 finger 1" (made only for an error: a
+    valid frame's 20-odd fields cost no text)."""
+    return f"hand {hid}" if finger is None else f"hand {hid} finger {finger}"
+
+
 def _hand_frame(path, k: int, hand: dict, pointables: list) -> tuple:
     """(joints (21, 3) with the wrist NaN when it is to be estimated, palm normal, direction)
     of one hand of frame k."""
-    def field(obj, name, what):
-        return number_list(path, k, obj, name, 3, what)
+    def field(obj, name, finger=None):
+        return number_list(path, k, obj, name, 3, lambda: _where(hid, finger))
 
     hid = hand.get("id")
     if not isinstance(pointables, list):
@@ -105,10 +111,10 @@ def _hand_frame(path, k: int, hand: dict, pointables: list) -> tuple:
             raise LogFormatError(path, None, f"frame {k}: hand {hid}: no finger of type {f} "
                                  "among the pointables")
         for j, name in enumerate(_JOINTS):
-            joints[1 + 4 * f + j] = field(fingers[f], name, f"hand {hid} finger {f}")
+            joints[1 + 4 * f + j] = field(fingers[f], name, f)
     if "wristPosition" in hand:
-        joints[0] = field(hand, "wristPosition", f"hand {hid}")
-    return joints, field(hand, "palmNormal", f"hand {hid}"), field(hand, "direction", f"hand {hid}")
+        joints[0] = field(hand, "wristPosition")
+    return joints, field(hand, "palmNormal"), field(hand, "direction")
 
 
 def import_leap(path: str | os.PathLike, *, hand: str | None = None, split: bool = True

@@ -57,13 +57,15 @@ _COLUMNS = [f"{axis}{k}" for k in range(_LANDMARKS) for axis in "xyz"]
 _OTHER = {"left": "right", "right": "left"}
 
 
-def _label(path, where: str, text) -> str | None:
+def _label(path, where: str, number: int, text) -> str | None:
+    """The hand a handedness label names, or None; an error names `where` and `number` ("line
+    7", "frame 3"), put together only then (not for every valid row)."""
     if text in (None, ""):
         return None
     name = str(text).strip().lower()
     if name not in HANDS:
-        raise LogFormatError(path, None, f"{where}: handedness: expected 'Left' or 'Right', got "
-                             f"{str(text)[:40]!r}")
+        raise LogFormatError(path, None, f"{where} {number}: handedness: expected 'Left' or "
+                             f"'Right', got {str(text)[:40]!r}")
     return name
 
 
@@ -100,7 +102,7 @@ def _read_csv(path, time_scale: float) -> tuple:
                     raise LogFormatError(path, reader.line_num, f"{len(row)} columns, the header "
                                          f"has {len(names)}")
                 cells.append([row[i] for i in wanted])
-                labels.append(_label(path, f"line {reader.line_num}", row[hand_i])
+                labels.append(_label(path, "line", reader.line_num, row[hand_i])
                               if hand_i is not None else None)
                 lines.append(reader.line_num)
         except csv.Error as exc:
@@ -188,7 +190,7 @@ def _read_json(path, coordinates: str | None, rate_hz: float) -> tuple:
             label = None
             if h < len(categories) and categories[h]:
                 best = categories[h][0] if isinstance(categories[h], list) else categories[h]
-                label = _label(path, f"frame {k}", _first(best, "categoryName", "category_name")
+                label = _label(path, "frame", k, _first(best, "categoryName", "category_name")
                                if isinstance(best, dict) else best)
             points.append(_hand_points(path, k, h, landmarks, what))
             times.append(stamp * scale)

@@ -98,6 +98,17 @@ class _Bytes:
                     yield out
             if len(pending) < len(_GZIP_MAGIC):
                 pending += self.handle.read(_GZIP_CHUNK)
+            # Zero bytes after a member are padding (a tape's or a block device's), which gzip
+            # skips without a word: skipped here too, up to the next member or the end.
+            while pending[:1] == b"\0":
+                rest = pending.lstrip(b"\0")
+                offset += len(pending) - len(rest)
+                pending = rest
+                if len(pending) < len(_GZIP_MAGIC):
+                    more = self.handle.read(_GZIP_CHUNK)
+                    if not more:
+                        break
+                    pending += more
             if pending and not pending.startswith(_GZIP_MAGIC):
                 self.trailing = offset  # what gzip ignores as "trailing garbage"; said, not read
                 return
