@@ -335,6 +335,25 @@ def test_raw_csv_with_a_map_file_splits_takes(tmp_path):
     assert isinstance(load_csv_columns(tmp_path / "cols.json"), CsvColumns)
 
 
+@pytest.mark.parametrize("count", [5, 17, 21, 23])
+def test_a_glove_map_of_another_count_than_18_or_22_is_refused(tmp_path, count):
+    # Issue 20: replay, info and batch read glove logs of 18 or 22 sensors only; a map naming
+    # another count made a log that nothing else accepts.
+    names = [f"s{k}" for k in range(count)]
+    (tmp_path / "raw.csv").write_text(",".join(["t", *names]) + "\n" + "".join(
+        ",".join([str(t / 100), *["100"] * count]) + "\n" for t in range(3)))
+    (tmp_path / "cols.json").write_text(json.dumps({"time": "t", "sensors": names}))
+    with pytest.raises(ValueError, match=rf"cols\.json: sensors: the map names {count} sensor "
+                       "columns; a CyberGlove log has 18 or 22"):
+        import_csv_logs(tmp_path / "raw.csv", map=tmp_path / "cols.json")
+    if count > 22:              # the same file through a map of 18 or of 22 of its columns
+        for given in (18, 22):
+            (tmp_path / "cols.json").write_text(json.dumps({"time": "t",
+                                                            "sensors": names[:given]}))
+            (log,) = import_csv_logs(tmp_path / "raw.csv", map=tmp_path / "cols.json")
+            assert log.raw.shape == (3, given)
+
+
 def test_csv_column_maps_name_the_file_and_key(tmp_path):
     (tmp_path / "cols.json").write_text(json.dumps({"time": "t", "sensor": ["a"]}))
     with pytest.raises(LogFormatError, match="cols.json: map: unknown keys \\['sensor'\\]"):

@@ -87,6 +87,13 @@ def test_overwriting_a_symlink_replaces_the_link_not_the_file_it_points_to(tmp_p
     assert done.returncode == 0, done.stderr
     assert elsewhere.read_text() == "someone else's file"
     assert not link.is_symlink() and len(read_log(link)) == 111
+    # A dangling link is a name taken too: refused without --overwrite, then replaced.
+    dangling = tmp_path / "out" / "wave.hslog.gz"
+    dangling.unlink()
+    dangling.symlink_to(tmp_path / "gone")
+    refused = cli("import", "leap", WAVE, "--out", tmp_path / "out")
+    assert refused.returncode == 1 and "give --overwrite" in refused.stderr
+    assert dangling.is_symlink() and not (tmp_path / "gone").exists()
 
 
 def test_write_log_replaces_a_symlink_and_keeps_the_old_file_on_an_error(tmp_path):

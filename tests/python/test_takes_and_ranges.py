@@ -35,6 +35,16 @@ def test_a_known_clock_restart_splits_into_takes_in_recorded_order():
     assert "take" not in log.header                         # the original is untouched
 
 
+def test_a_take_without_a_pose_has_none():
+    # Samples 0 and 2 have a pose, 1 and 3 not: the last take (sample 3 alone) has none, and its
+    # position and orientation are None, as GloveLog says of a log without a pose.
+    takes = split_takes(_log([1.0, 0.0, 2.0, 1.0]))
+    assert [len(t) for t in takes] == [1, 2, 1]
+    assert takes[3 - 1].position is None and takes[2].orientation is None
+    assert not takes[2].has_pose.any()
+    np.testing.assert_array_equal(takes[1].position[1], [6.0, 7.0, 8.0])
+
+
 def test_one_take_and_no_samples():
     assert take_bounds([0.0, 0.0, 1.0]) == [(0, 3)]
     assert take_bounds([]) == []
@@ -47,6 +57,7 @@ def test_one_take_and_no_samples():
 def test_take_names():
     assert take_name("trial", 1, 1) == "trial.hslog.gz"
     assert take_name("trial", 2, 4) == "trial.take2.hslog.gz"
+    assert take_name("trial", 1, 4) == "trial.take1.hslog.gz"     # numbered as soon as there are two
     with pytest.raises(ValueError, match="take: expected 1..4"):
         take_name("trial", 5, 4)
 

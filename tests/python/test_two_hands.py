@@ -278,6 +278,8 @@ def test_bad_inputs_are_named(scene):
     small = hs.bind(scene.vertices[:10], scene.surfaces["left"], scene.projections["left"])
     with pytest.raises(ValueError, match="vertices"):
         TwoHandBinding({"left": small, "right": scene.bindings["right"]})
+    with pytest.raises(ValueError, match="'left' has .* vertices, 'right' 10"):
+        TwoHandBinding({"left": scene.bindings["left"], "right": small})
     with pytest.raises(ValueError, match="rule"):
         hs.blend_weights(small, small, "nearest")
     off = np.zeros((4, 3), np.float32)
