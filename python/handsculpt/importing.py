@@ -278,8 +278,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "failed write keeps the old one; a symlink is replaced by the new "
                              "file, the file it pointed to is left as it was)")
     parser.add_argument("--strict", action="store_true",
-                        help="refuse (exit 1) a file whose hand size is outside the adult range "
-                             "(a units mistake) instead of warning")
+                        help="refuse (exit 1, nothing written for it) a file that import "
+                             "warns about as implausible instead of warning: a hand size outside "
+                             "the adult range (a units mistake), or a clock that stands still or "
+                             "runs backwards")
     parser.add_argument("--both", action="store_true",
                         help="write one two-hand log per take (HSLOG version 3) from the left and "
                              "right hands of the files, instead of one log per hand")
