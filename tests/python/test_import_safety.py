@@ -75,6 +75,25 @@ def test_a_full_disk_keeps_the_old_log_and_says_so_in_one_line(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wave.hslog.gz"]   # no temporary
 
 
+def test_a_two_hand_log_on_a_full_disk_keeps_the_old_one(tmp_path):
+    # --both writes through write_hands, atomically as write_log.
+    target = tmp_path / "poses.hslog.gz"
+    old = b"the previous two-hand import" * 100
+    target.write_bytes(old)
+    args = ("import", "webxr", WEBXR / "poses-left.json", WEBXR / "poses-right.json", "--both",
+            "--out", tmp_path, "--overwrite")
+    done = cli(*args, preexec_fn=file_size_limit(4096))
+    assert done.returncode == 1, done.stderr
+    no_traceback(done)
+    assert done.stderr.strip().splitlines() == [
+        f"handsculpt import: cannot write {target}: File too large"]
+    assert target.read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["poses.hslog.gz"]
+    done = cli(*args)
+    assert done.returncode == 0, done.stderr
+    assert sorted(hs.logs.read_hands(target)) == ["left", "right"]
+
+
 def test_overwriting_a_symlink_replaces_the_link_not_the_file_it_points_to(tmp_path):
     elsewhere = tmp_path / "elsewhere.txt"
     elsewhere.write_text("someone else's file")
