@@ -331,6 +331,86 @@ RECORD_FOR = 1.5
 MAY_LOSE = 1.0
 
 
+def test_a_recording_takes_its_name_only_when_it_is_finished(tmp_path, rng):
+    # Issue 20: recordings finish by rename. While recording only NAME.partial exists; an old
+    # file of the name is replaced at close (overwrite=True) and not before; without overwrite a
+    # file that took the name meanwhile is not replaced and the recording stays in NAME.partial.
+    samples = make_samples(rng, 20)
+    path = tmp_path / "take.hslog.gz"
+    path.write_bytes(b"the old take")
+    writer = LogWriter(path, sensors=SENSORS, overwrite=True)
+    for i in range(10):
+        writer.write(samples[0][i], samples[1][i])
+    writer.flush()
+    assert path.read_bytes() == b"the old take" and writer.partial == partial_path(path)
+    assert writer.partial.name == "take.hslog.gz.partial" and writer.partial.exists()
+    writer.close()
+    assert len(read_log(path)) == 10 and not writer.partial.exists()
+
+    other = tmp_path / "other.hslog"
+    writer = LogWriter(other, sensors=SENSORS)
+    writer.write(samples[0][0], samples[1][0])
+    other.write_text("someone else's file, made while recording")
+    with pytest.raises(FileExistsError, match="the recording is kept in .*other.hslog.partial"):
+        writer.close()
+    assert other.read_text() == "someone else's file, made while recording"
+    assert len(read_log(partial_path(other))) == 1
+    # A partial file left behind (a killed recording) is not overwritten by a new one.
+    other.unlink()
+    with pytest.raises(FileExistsError, match="an unfinished recording of other.hslog is there"):
+        LogWriter(other, sensors=SENSORS)
+    assert len(read_log(partial_path(other))) == 1
+    # A with block left by an exception before any sample leaves nothing behind.
+    with pytest.raises(KeyboardInterrupt):
+        with LogWriter(tmp_path / "none.hslog", sensors=SENSORS):
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "other.hslog.partial", "take.hslog.gz"]
+
+
+FULL_DISK_CHILD = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+from handsculpt.logs import LogWriter
+writer = LogWriter(sys.argv[1], sensors=22, flush_interval=3600.0)
+try:
+    for i in range(100000):
+        writer.write(i / 100.0, [i % 256] * 22)
+        writer.flush()
+except OSError as exc:
+    print(i, exc, sep="\\n")
+try:
+    writer.close()
+except OSError as exc:
+    print(exc)
+"""
+
+
+def test_a_full_disk_while_recording_keeps_what_was_recorded(tmp_path):
+    # The kernel refuses to grow the file past 20,000 bytes, as a full disk would: the error is
+    # one line naming the log (at the write and again at close), and what was flushed before it
+    # is kept in NAME.partial, a readable log.
+    path = tmp_path / "full.hslog"
+    env = dict(os.environ, PYTHONPATH=str(Path(handsculpt.__file__).resolve().parent.parent))
+    done = subprocess.run([sys.executable, "-c", FULL_DISK_CHILD, str(path)], env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    count, error, again = done.stdout.splitlines()
+    message = (f"cannot write {path}: File too large; what was recorded until then is kept in "
+               f"{partial_path(path)}")
+    assert error == again == message
+    assert not path.exists()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        log = read_log(partial_path(path))      # the line the limit cut is dropped, and said
+    assert all(issubclass(w.category, LogTruncatedWarning) for w in caught), caught
+    # Lost: only the line of the write the system refused (sample `count`, cut by the limit);
+    # every sample flushed before it is there.
+    assert len(log) == int(count) > 0 and partial_path(path).stat().st_size <= 20000
+    np.testing.assert_array_equal(log.times, np.arange(len(log)) / 100.0)
+
+
 @pytest.mark.parametrize("name", ["killed.hslog", "killed.hslog.gz"])
 def test_sigkill_loses_at_most_the_last_second(tmp_path, name):
     path = tmp_path / name
