@@ -15,10 +15,15 @@ from .mesh import AXES, AXIS_FORMATS, BatchError, check_axes
 from .settings import (FORMATS, MAX_FRAMES, MAX_GB, MIN_CENTER_DISTANCE_MM, BatchSettings,
                        PlanLimits, make_jobs)
 
-__all__ = ["DESCRIPTION", "add_arguments", "main", "run_from_args"]
+__all__ = ["DESCRIPTION", "INTERRUPTED_EXIT", "add_arguments", "main", "run_from_args"]
 
 DESCRIPTION = "Batch deformation: recorded glove logs -> point caches of a mesh, with no one at " \
     "a screen."
+
+# Ctrl-C (SIGINT): the shell's status for a command ended by SIGINT (128 + 2), and its line.
+INTERRUPTED_EXIT = 130
+INTERRUPTED = ("handsculpt batch: interrupted (Ctrl-C); the finished jobs and the frames on "
+               "disk are kept: the same command with --resume goes on from them")
 
 
 def _anchor(text: str) -> tuple[float, float, float, float]:
@@ -167,6 +172,9 @@ def run_from_args(args: argparse.Namespace) -> int:
     except BatchError as exc:                # the output folder is another run's
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:                # Ctrl-C: a line, not a traceback
+        print(INTERRUPTED, file=sys.stderr)
+        return INTERRUPTED_EXIT
     failed = [r for r in results if not r.ok]
     if failed:
         print(f"handsculpt batch: {len(failed)} of {len(results)} jobs failed", file=sys.stderr)

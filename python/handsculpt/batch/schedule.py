@@ -7,12 +7,24 @@ At most as many chunks are in flight as the executor has slots (processes, or th
 worker threads), in job order; a job's stitch goes as soon as its last chunk is done, so jobs
 finish (and their summaries print) one after another. A chunk that fails fails its job, whose
 other chunks are dropped; the other jobs go on.
+
+Local worker processes die with the process that started them (die_with_parent): on Linux the
+kernel sends them SIGKILL when it goes (prctl PR_SET_PDEATHSIG), and on every system a thread in
+each watches multiprocessing's pipe from the parent and ends the worker when it closes, so a run
+killed with SIGKILL leaves no worker writing behind it (and multiprocessing's resource tracker,
+which waits for its last user, leaves too). Their parts and sidecars stay as they were: --resume
+goes on from them. The workers ignore SIGINT: Ctrl-C reaches the whole process group, and the
+run itself stops them (KeyboardInterrupt here, the workers terminated: ProcessExecutor.abort).
 """
 
 from __future__ import annotations
 
 import collections
+import ctypes
 import os
+import signal
+import sys
+import threading
 import time
 import uuid
 from concurrent.futures import Future
@@ -24,8 +36,16 @@ from .progress import Progress, report
 from .run import ChunkResult, ChunkTask, describe_error, run_chunk
 from .settings import Job, JobResult
 
-__all__ = ["ProcessExecutor", "SerialExecutor", "make_plans", "run_job", "run_local",
-           "schedule"]
+__all__ = ["ORPHAN_EXIT_CODE", "PARENT_WATCH_ENV", "ProcessExecutor", "SerialExecutor", "die_with_parent",
+           "make_plans", "run_job", "run_local", "schedule"]
+
+# Linux's prctl option that asks the kernel for a signal when the parent goes (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
+# The exit status of a worker that ends because its parent is gone.
+ORPHAN_EXIT_CODE = 70
+# Test hook: "signal" (the kernel's signal alone) or "pipe" (the watching thread alone), so
+# that a test sees each way work on its own; unset: both.
+PARENT_WATCH_ENV = "HANDSCULPT_BATCH_PARENT_WATCH"
 
 
 class SerialExecutor:
@@ -50,12 +70,50 @@ class SerialExecutor:
     def close(self) -> None:
         pass
 
+    def abort(self) -> None:
+        pass
+
 
 _QUEUE = None
 
 
-def _worker_init(queue, threads: int) -> None:
+def _watch_parent(sentinel) -> None:
+    """Until the pipe from the parent closes (the parent is gone), then ends this process."""
+    from multiprocessing.connection import wait  # noqa: PLC0415
+
+    while not wait([sentinel]):
+        pass
+    os._exit(ORPHAN_EXIT_CODE)
+
+
+def die_with_parent(parent: int) -> None:
+    """In a local worker process (a multiprocessing 'spawn' child of the process parent): ends
+    it when parent goes, however parent goes (SIGKILL included). On Linux the kernel's parent
+    death signal (SIGKILL, prctl PR_SET_PDEATHSIG); everywhere a daemon thread that waits on
+    multiprocessing's parent sentinel (the parent's end of a pipe on POSIX, its process
+    handle on Windows) and exits with ORPHAN_EXIT_CODE when it is ready. A parent already gone
+    when this runs: the exit at once."""
+    ways = os.environ.get(PARENT_WATCH_ENV) or "signal pipe"
+    if sys.platform.startswith("linux") and "signal" in ways:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):    # no prctl: the thread below still watches
+            pass
+    if os.getppid() != parent:           # it went before the signal was asked for
+        os._exit(ORPHAN_EXIT_CODE)
+    import multiprocessing  # noqa: PLC0415
+
+    mine = multiprocessing.parent_process()
+    if mine is not None and mine.sentinel is not None and "pipe" in ways:
+        threading.Thread(target=_watch_parent, args=(mine.sentinel,), daemon=True,
+                         name="handsculpt-parent-watch").start()
+
+
+def _worker_init(queue, threads: int, parent: int) -> None:
     global _QUEUE
+    die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent stops the workers
     _QUEUE = queue
     from .environment import clean_bpy_path  # noqa: PLC0415
 
@@ -87,7 +145,8 @@ class ProcessExecutor:
         self.queue = ctx.Queue()
         threads = max(1, (os.cpu_count() or 1) // n)
         self.pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx,
-                                        initializer=_worker_init, initargs=(self.queue, threads))
+                                        initializer=_worker_init,
+                                        initargs=(self.queue, threads, os.getpid()))
         self.running = 0
 
     def slots(self) -> int:
@@ -113,6 +172,15 @@ class ProcessExecutor:
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
         self.poll([])
+        self.queue.close()
+
+    def abort(self) -> None:
+        """The run stops (Ctrl-C): the workers terminated where they are (SIGTERM; their parts
+        and sidecars as a kill leaves them, for --resume), the pool shut down."""
+        for process in list((getattr(self.pool, "_processes", None) or {}).values()):
+            if process.is_alive():
+                process.terminate()
+        self.pool.shutdown(wait=True, cancel_futures=True)
         self.queue.close()
 
 
@@ -249,8 +317,10 @@ def run_local(jobs: Sequence[Job], bar: Progress, *, n_jobs: int = 1, resume: bo
     try:
         results.update(schedule(plans, executor, bar, resume=resume, quiet=quiet,
                                 run_id=uuid.uuid4().hex))
-    finally:
-        executor.close()
+    except BaseException:                # Ctrl-C (KeyboardInterrupt) or a failure here
+        executor.abort()
+        raise
+    executor.close()
     bar.close()
     return [results[job.name] for job in jobs]
 
