@@ -7,11 +7,11 @@ import os
 import sys
 from typing import Sequence
 
-from .argtypes import gigabytes, number, positive_int
+from .argtypes import check_address, gigabytes, number, positive_int, scheduler_address
 from .cluster import SCHEDULER_ENV
 from .dispatch import run_batch
 from .hands import RULES
-from .mesh import AXES, AXIS_FORMATS, BatchError, check_axes
+from .mesh import AXES, AXIS_FORMATS, BatchError, UsageError, check_axes
 from .settings import (FORMATS, MAX_FRAMES, MAX_GB, MIN_CENTER_DISTANCE_MM, BatchSettings,
                        PlanLimits, make_jobs)
 
@@ -100,7 +100,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cut each job into chunks of N frames that run in parallel "
                         "(default: whole logs locally, 2048 frames on a cluster); the same "
                         "outputs for any N")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
+    parser.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                         help=f"run on the Dask cluster of this scheduler (tcp://HOST:PORT; "
                         f"default: the {SCHEDULER_ENV} environment variable, else this "
                         "machine): its workers run `handsculpt worker` (or `dask worker "
@@ -164,11 +164,18 @@ def run_from_args(args: argparse.Namespace) -> int:
                          strict=getattr(args, "strict", False), pair=getattr(args, "pair", False))
     except ValueError as exc:                # --pair: a log without its other hand
         return _usage_error(args, f"argument --pair: {exc}")
+    scheduler = getattr(args, "scheduler", None) or os.environ.get(SCHEDULER_ENV) or None
+    if scheduler and not getattr(args, "scheduler", None):
+        try:
+            scheduler = check_address(scheduler)
+        except ValueError as exc:
+            return _usage_error(args, f"{SCHEDULER_ENV}={scheduler}: {exc}")
     try:
-        scheduler = getattr(args, "scheduler", None) or os.environ.get(SCHEDULER_ENV) or None
         results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet,
                             chunk_frames=getattr(args, "chunk_frames", None),
                             scheduler=scheduler)
+    except UsageError as exc:                # --bind-time / --pair, shown wrong by the logs
+        return _usage_error(args, str(exc))
     except BatchError as exc:                # the output folder is another run's
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 1

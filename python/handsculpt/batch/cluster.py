@@ -22,10 +22,12 @@ it has one.
 
 from __future__ import annotations
 
+import asyncio
 import time
 import uuid
 from typing import Sequence
 
+from .argtypes import check_address
 from .environment import SCHEDULER_ENV, check_storage, check_workers, environment
 from .files import read_json, sidecar_path
 from .host import call
@@ -42,7 +44,7 @@ __all__ = ["CHUNK_FRAMES", "ClusterExecutor", "LOCK_WAIT", "SCHEDULER_ENV", "con
 CHUNK_FRAMES = 2048
 # Seconds a chunk waits for its lock (a worker given up on may still be writing the part).
 LOCK_WAIT = 60.0
-# Seconds to wait for the scheduler to answer.
+# Seconds to wait for the scheduler to answer (connect: the probe, then the client's own).
 CONNECT_TIMEOUT = 20.0
 # The client reads the sidecars of the chunks in flight this often (seconds).
 POLL_INTERVAL = 1.0
@@ -96,21 +98,62 @@ class ClusterExecutor:
         pass
 
 
+async def _identity(address: str, timeout: float) -> dict:
+    """What the server at address says it is (Dask's identity call), within timeout seconds."""
+    from distributed.comm import connect as open_comm  # noqa: PLC0415
+
+    async def ask() -> dict:
+        comm = await open_comm(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    return await asyncio.wait_for(ask(), timeout)
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
 def connect(address: str):
     """A distributed.Client of the scheduler at address; BatchError saying what to do when
-    distributed is not installed or the scheduler does not answer."""
+    distributed is not installed, the address is not one (argtypes.check_address), or no Dask
+    scheduler answers there within CONNECT_TIMEOUT seconds: nothing listens, the host does not
+    resolve, something that is not a scheduler answers (a web server, a Dask worker), or
+    nothing answers at all. The scheduler is asked who it is before the client is made, so
+    that a failure is one line within the time, never a traceback or a longer wait."""
+    try:
+        address = check_address(address)
+    except ValueError as exc:
+        raise BatchError(f"--scheduler: {exc}") from None
     try:
         from distributed import Client  # noqa: PLC0415
     except ImportError:
         raise BatchError("--scheduler needs Dask's distributed package: pip install "
                          "'handsculpt[cluster]' (or distributed) on this machine and on "
                          "every worker") from None
+    hint = (f"start one with `dask scheduler` and workers with `handsculpt worker {address}`")
+    try:
+        found = asyncio.run(_identity(address, CONNECT_TIMEOUT))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise BatchError(f"--scheduler {address}: no Dask scheduler answers there within "
+                         f"{CONNECT_TIMEOUT:g} s; {hint}") from None
+    except Exception as exc:  # noqa: BLE001: refused, unresolved, or not Dask's protocol
+        raise BatchError(f"--scheduler {address}: no Dask scheduler answers there "
+                         f"({type(exc).__name__}: {_reason(exc)}); {hint}") from None
+    kind = found.get("type") if isinstance(found, dict) else None
+    if kind != "Scheduler":
+        raise BatchError(f"--scheduler {address}: what answers there is "
+                         f"{'a Dask ' + str(kind) if kind else 'not Dask'}, not a scheduler; "
+                         f"give the scheduler's address (`dask scheduler` prints it)")
     try:
         return Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise BatchError(f"--scheduler {address}: no Dask scheduler answers there ({exc}); "
-                         f"start one with `dask scheduler` and workers with `handsculpt worker "
-                         f"{address}`") from None
+    except Exception as exc:  # noqa: BLE001: it went away between the two
+        raise BatchError(f"--scheduler {address}: no Dask scheduler answers there "
+                         f"({type(exc).__name__}: {_reason(exc)}); {hint}") from None
 
 
 def run_on_cluster(jobs: Sequence[Job], address: str, bar: Progress, *, resume: bool = False,

@@ -17,13 +17,23 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["AXES", "AXIS_FORMATS", "BatchError", "IMPORTERS", "MeshAxes", "check_axes",
-           "load_mesh", "mesh_axes"]
+__all__ = ["AXES", "AXIS_FORMATS", "BatchError", "IMPORTERS", "MeshAxes", "UsageError",
+           "check_axes", "load_mesh", "mesh_axes"]
 
 
 class BatchError(Exception):
     """A job cannot go on; the message names the file and what is wrong (handsculpt.batch
     raises it too: one class for the whole batch)."""
+
+
+class UsageError(BatchError):
+    """An option that the job's files show to be wrong (a --bind-time outside the log, a --pair
+    file that is not that hand's): the whole run is refused before anything runs, and the
+    command line exits 2 (usage) naming the option, as argparse's own refusals."""
+
+    def __init__(self, option: str, message: str):
+        super().__init__(f"argument {option}: {message}")
+        self.option, self.message = option, message
 
 
 # File suffix -> Blender import operators to try, newest first (Blender 4.2 to 5.3).

@@ -24,7 +24,7 @@ import numpy as np
 
 from .files import outputs_exist, read_json
 from .hands import JobHands, read_job_hands
-from .mesh import BatchError
+from .mesh import BatchError, UsageError
 from .pc2 import PC2_HEADER, PC2_MAX_SAMPLES
 from .settings import FLOAT32_MAX, PLY_HEADER_BYTES, Chunk, Job
 
@@ -249,13 +249,19 @@ def plan_job(job: Job, *, resume: bool = False, chunk_frames: int | None = None)
     """The job's plan, from its logs (read before Blender is touched, so that a bad log fails
     fast). BatchError (or the logs' LogFormatError) naming the file for a log that cannot be
     read, an empty range, a range with more frames than a float counts, or two hands with the
-    earlier method."""
+    earlier method; UsageError (the whole run refused) for a --bind-time outside the logs'
+    span (it would be clamped to their first or last sample) or a --pair file that is not
+    that hand's (hands.read_job_hands)."""
     t0 = time.perf_counter()
     settings = job.settings
     hands, messages = read_job_hands(job.log, job.right_log)
     if len(hands.hands) == 2 and settings.method == "earlier":
         raise BatchError(f"{hands.label()}: --method earlier binds one hand only; two hands "
                          "use the ray method (the default)")
+    if settings.bind_time is not None and not hands.start <= settings.bind_time <= hands.end:
+        raise UsageError("--bind-time", f"{settings.bind_time:g} s is outside the time range "
+                         f"of {job.source}, t = {hands.start:g} .. {hands.end:g} s; give a "
+                         "time in it (default: the start of the range)")
     start = hands.start if settings.start is None else settings.start
     end = hands.end if settings.end is None else settings.end
     if end < start:

@@ -31,6 +31,7 @@ from concurrent.futures import Future
 from typing import Sequence
 
 from .outputs import StitchTask, WholeTask, job_result, run_whole, skipped_result, stitch_job
+from .mesh import UsageError
 from .plan import JobPlan, plan_job
 from .progress import Progress, report
 from .run import ChunkResult, ChunkTask, describe_error, run_chunk
@@ -327,11 +328,15 @@ def run_local(jobs: Sequence[Job], bar: Progress, *, n_jobs: int = 1, resume: bo
 
 def make_plans(jobs: Sequence[Job], resume: bool, chunk_frames: int | None, bar: Progress,
                quiet: bool) -> tuple[list[JobPlan], dict[str, JobResult]]:
-    """The jobs' plans, and the results of the jobs that cannot be planned (reported here)."""
+    """The jobs' plans, and the results of the jobs that cannot be planned (reported here);
+    UsageError, the whole run refused before anything runs, for an option a job's files show
+    to be wrong (plan_job)."""
     plans, failed = [], {}
     for job in jobs:
         try:
             plans.append(plan_job(job, resume=resume, chunk_frames=chunk_frames))
+        except UsageError:
+            raise
         except Exception as exc:  # noqa: BLE001: a job's failure is reported, the others go on
             result = JobResult(name=job.name, log=job.log, ok=False,
                                error=describe_error(exc, job.source))

@@ -22,7 +22,7 @@ import os
 import signal
 import sys
 
-from .argtypes import positive_int
+from .argtypes import local_directory, positive_int
 from .environment import METADATA_KEY, SCHEDULER_ENV, clean_bpy_path, differences, environment
 from .mesh import BatchError
 
@@ -52,8 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the worker's name on the scheduler (NAME-0, NAME-1, ... with "
                              "--nworkers > 1; default: its address)")
     parser.add_argument("--local-directory", default=None, metavar="DIR",
-                        help="the workers' scratch folder (default: Dask's, under the "
-                             "temporary folder)")
+                        type=local_directory,
+                        help="the workers' scratch folder, a folder or a new one in a folder "
+                             "this user can write in (default: Dask's, under the temporary "
+                             "folder)")
 
 
 def _default_kernel_threads(nworkers: int) -> int:
