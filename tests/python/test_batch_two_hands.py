@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -334,14 +335,24 @@ def test_a_one_hand_job_is_unchanged_byte_for_byte(data, tmp_path):
 
 def test_bad_pairs(data, tmp_path):
     root = tmp_path
-    # Two left logs: the one named right says in its header that it is a left hand.
+    # Two left logs: the one named right says in its header that it is a left hand. The run
+    # is refused before anything runs (docs/batch-two-hands.md: exit status 2, both files named).
     write_hand(root / "dup.left.hslog", "left")
     write_hand(root / "dup.right.hslog", "left")
-    (result,) = run([root / "dup.left.hslog", root / "dup.right.hslog"], data["mesh"],
-                    root / "o1")
-    assert not result.ok
-    assert "dup.right.hslog: paired as the right hand with" in result.error
-    assert "dup.left.hslog" in result.error and "header says it is the left hand" in result.error
+    with pytest.raises(batch.UsageError) as refused:
+        run([root / "dup.left.hslog", root / "dup.right.hslog"], data["mesh"], root / "o1")
+    assert "dup.right.hslog: paired as the right hand with" in str(refused.value)
+    assert "dup.left.hslog" in str(refused.value)
+    assert "header says it is the left hand" in str(refused.value)
+    assert not (root / "o1").exists()
+    proc = cli(root / "dup.left.hslog", root / "dup.right.hslog", "--pair", "--mesh",
+               data["mesh"], "--out", root / "o1")
+    assert proc.returncode == 2, proc.stderr
+    assert "error: argument --pair: " in proc.stderr and "Traceback" not in proc.stderr
+    assert f"{root / 'dup.right.hslog'}: paired as the right hand with " \
+        f"{root / 'dup.left.hslog'} (--pair, by its name), but its header says it is the " \
+        "left hand" in proc.stderr, proc.stderr
+    assert not (root / "o1").exists()
     # Different durations are fine: the range is their union, the shorter hand holds at its end.
     write_hand(root / "short.left.hslog", "left", pushing)
     write_hand(root / "short.right.hslog", "right", pushing, seconds=0.5)
@@ -380,6 +391,79 @@ def test_bad_pairs(data, tmp_path):
     # The earlier method is one hand's.
     (result,) = run(data["squeeze"], data["mesh"], root / "o5", method="earlier")
     assert not result.ok and "--method earlier binds one hand only" in result.error
+
+
+def test_pair_sides_that_are_not_one_hand_are_refused(data, tmp_path):
+    """A --pair side must be one hand's log: a two-hand log named STEM.left is refused (its
+    right hand would be dropped), and so is a tracker log (it has no hand: named as such, not
+    as "the right hand" its header's default says); exit status 2 before anything runs."""
+    left, right = data["squeeze"]
+    both = tmp_path / "both.left.hslog"
+    write_hands({"left": read_log(left), "right": read_log(right)}, both)
+    partner = write_hand(tmp_path / "both.right.hslog", "right")
+    wrist = tmp_path / "wrist.left.hslog"
+    with LogWriter(wrist, kind="tracker", rate_hz=100.0, hand="right") as w:  # as FASTRAK's
+        for t in np.arange(0.0, 1.0, 0.01):
+            w.write_pose(float(t), (0.0, 0.0, 10.0), (1.0, 0.0, 0.0, 0.0))
+    hand_less = tmp_path / "bare.left.hslog"
+    with LogWriter(hand_less, kind="tracker", rate_hz=100.0) as w:            # no "hand"
+        for t in np.arange(0.0, 1.0, 0.01):
+            w.write_pose(float(t), (0.0, 0.0, 10.0), (1.0, 0.0, 0.0, 0.0))
+    wrist_right = shutil.copyfile(right, tmp_path / "wrist.right.hslog")
+    bare_right = shutil.copyfile(right, tmp_path / "bare.right.hslog")
+    tracked = shutil.copyfile(left, tmp_path / "tracked.left.hslog")
+    tracked_right = shutil.copyfile(hand_less, tmp_path / "tracked.right.hslog")
+    cases = [
+        ((both, partner), f"{both}: a two-hand log (hands left and right), named as the left "
+         f"hand of a pair with {partner}: one side of a pair holds one hand, and --pair would "
+         "drop its other"),
+        ((wrist, wrist_right), f"{wrist}: a tracker log (wrist poses only) has no hand, so it "
+         f"cannot be the left hand of a pair with {wrist_right}"),
+        ((hand_less, bare_right), f"{hand_less}: a tracker log (wrist poses only) has no hand"),
+        ((tracked, tracked_right), f"{tracked_right}: a tracker log (wrist poses only) has no "
+         f"hand, so it cannot be the right hand of a pair with {tracked}"),
+    ]
+    for n, (files, message) in enumerate(cases):
+        out = tmp_path / f"o{n}"
+        with pytest.raises(batch.UsageError, match="^argument --pair: ") as refused:
+            run(list(files), data["mesh"], out)
+        assert message in str(refused.value)
+        proc = cli(*files, "--pair", "--mesh", data["mesh"], "--out", out)
+        assert proc.returncode == 2, proc.stderr
+        assert f"handsculpt batch: error: argument --pair: " in proc.stderr, proc.stderr
+        assert message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert "header says" not in proc.stderr, proc.stderr
+        assert not out.exists()
+    # A two-hand log on its own, without --pair's name, is still both hands' job.
+    (result,) = run([both], data["mesh"], tmp_path / "alone", pair_logs=False)
+    assert result.ok and result.hands.startswith("hands left + right"), result
+
+
+def test_pair_given_right_before_left_joins_them_as_left_right(data, tmp_path):
+    """The order on the command line does not matter: the job's first log is the left one,
+    its label and its frames those of the pair given left first."""
+    left, right = data["squeeze"]
+    jobs = batch.make_jobs([right, left], data["mesh"], tmp_path, batch.BatchSettings(),
+                           pair=True)
+    assert [(j.name, Path(j.log).name, Path(j.right_log).name) for j in jobs] == \
+        [("squeeze", "squeeze.left.hslog", "squeeze.right.hslog")]
+    assert batch.make_jobs([left, right], data["mesh"], tmp_path, batch.BatchSettings(),
+                           pair=True) == jobs
+    (result,) = run([right, left], data["mesh"], tmp_path / "rl")
+    assert result.ok, result.error
+    assert result.hands == "hands left + right (squeeze.left.hslog, squeeze.right.hslog)"
+    (first,) = run([left, right], data["mesh"], tmp_path / "lr")
+    assert (tmp_path / "rl" / "squeeze.pc2").read_bytes() == \
+        (tmp_path / "lr" / "squeeze.pc2").read_bytes()
+    # Among other logs: the pair's job comes where its first file is; the others keep theirs.
+    other = data["left_only"][0]
+    jobs = batch.make_jobs([data["mesh"].parent / "x.hslog", right, other, left,
+                            data["left_only"][1]], data["mesh"], tmp_path,
+                           batch.BatchSettings(), pair=True)
+    assert [(j.name, Path(j.log).name, j.right_log and Path(j.right_log).name)
+            for j in jobs] == [("x", "x.hslog", None),
+                               ("squeeze", "squeeze.left.hslog", "squeeze.right.hslog"),
+                               ("leftonly", "leftonly.left.hslog", "leftonly.right.hslog")]
 
 
 def test_strict_names_the_hand_that_maps_nothing(data, tmp_path):

@@ -75,7 +75,7 @@ from .cli import add_arguments, main, run_from_args
 from .dispatch import run_batch
 from .hands import log_stem
 from .lock import LOCK_NAME, OutputLock
-from .mesh import BatchError, load_mesh
+from .mesh import BatchError, UsageError, load_mesh
 from .pc2 import PC2_HEADER, PC2_MAGIC, PC2_MAX_SAMPLES, PC2Writer, pc2_header, read_pc2
 from .plan import JobPlan, frame_count, frame_times, plan_job, planned_bytes
 from .run import PAUSE_AFTER_ENV, PAUSE_ONCE_ENV, STOP_AFTER_ENV, STOP_EXIT_CODE
@@ -89,4 +89,4 @@ __all__ = ["BatchError", "BatchSettings", "Chunk", "FORMATS", "Job", "JobFigures
            "STOP_AFTER_ENV", "STOP_EXIT_CODE", "add_arguments", "frame_count", "frame_times",
            "pc2_header", "PC2_MAX_SAMPLES",
            "load_mesh", "log_stem", "main", "make_jobs", "plan_job", "planned_bytes", "read_pc2",
-           "run_batch", "run_from_args", "run_job"]
+           "run_batch", "run_from_args", "run_job", "UsageError"]

@@ -26,7 +26,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .mesh import BatchError
+from .mesh import BatchError, UsageError
+from ..logs.format import declared_hand
 from ..two_hands import HANDS, RULES, TwoHandBinding
 
 __all__ = ["HANDS", "RULES", "HandFrames", "JobHands", "bind_hand", "log_stem", "pair_logs",
@@ -171,11 +172,34 @@ def _read_hands(path: str) -> dict:
     return read_hands(path)
 
 
+def _pair_side(found: dict, want: str, path: str, partner: str) -> dict:
+    """{want: GloveLog} of a --pair file found holding found ({hand: GloveLog}), named as the
+    want hand beside partner; UsageError naming the file (and partner where it helps) for a
+    two-hand log (one side of a pair must be one hand: --pair would drop the other), a tracker
+    log (wrist poses: no hand at all), or a log whose header names the other hand."""
+    if len(found) > 1:
+        raise UsageError("--pair", f"{path}: a two-hand log (hands {' and '.join(found)}), "
+                         f"named as the {want} hand of a pair with {partner}: one side of a "
+                         f"pair holds one hand, and --pair would drop its other; give it "
+                         f"without --pair, or its {want} hand alone in a log of its own")
+    (hand, glove_log), = found.items()
+    if glove_log.kind == "tracker":
+        raise UsageError("--pair", f"{path}: a tracker log (wrist poses only) has no hand, "
+                         f"so it cannot be the {want} hand of a pair with {partner}; pair a "
+                         f"glove, angles or joints log of that hand")
+    if hand != want and declared_hand(glove_log.header) is not None:
+        raise UsageError("--pair", f"{path}: paired as the {want} hand with {partner} "
+                         f"(--pair, by its name), but its header says it is the {hand} hand")
+    return {want: glove_log}
+
+
 def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, list[str]]:
     """The job's hands and the logs' warnings: log alone (its hand, or both hands of a two-hand
     log; a hand a two-hand log has no sample of is left out), or log the left hand's and
-    right_log the right's (--pair: each file's header must name that hand or none). BatchError
-    naming the file for a missing or empty log, or a file that is the other hand's."""
+    right_log the right's (--pair: each file one hand, whose header names that hand or none:
+    _pair_side). BatchError naming the file for a missing or empty log; UsageError (the run
+    refused, exit status 2) for a --pair file that is a two-hand or a tracker log, or the
+    other hand's."""
     given = {"left": log, "right": right_log} if right_log is not None else {None: log}
     logs, files, messages = {}, {}, []
     for want, path in given.items():
@@ -188,18 +212,8 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
             if not seen:
                 raise BatchError(f"{path}: the log has no samples")
             found = seen
-        elif want in found:
-            found = {want: found[want]}
-        elif len(found) == 1:
-            other, = found
-            declared = next(iter(found.values())).header.get("hand")
-            if declared is not None:
-                partner = right_log if want == "left" else log
-                raise BatchError(f"{path}: paired as the {want} hand with {partner} (--pair, "
-                                 f"by its name), but its header says it is the {other} hand")
-            found = {want: found[other]}
         else:
-            raise BatchError(f"{path}: holds no {want} hand")
+            found = _pair_side(found, want, path, right_log if want == "left" else log)
         for hand, glove_log in found.items():
             if len(glove_log) == 0:
                 raise BatchError(f"{path}: the log has no samples")
