@@ -105,18 +105,25 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-def paused_run(data, out: Path, jobs: int, **extra) -> subprocess.Popen:
+def paused_run(data, out: Path, jobs: int, once: Path | None = None,
+               **extra) -> subprocess.Popen:
     """batch on both logs with --jobs jobs, every chunk pausing 4 frames in (PAUSE_AFTER_ENV),
-    returned once both are paused; its own session, so that a signal to its group is a
-    terminal's Ctrl-C."""
+    returned once both are paused; with once (PAUSE_ONCE_ENV), only the first chunk to get
+    there pauses, returned once the other job is done (its worker then waits, idle). Its own
+    session, so that a signal to its group is a terminal's Ctrl-C."""
+    if once is not None:
+        extra[batch.PAUSE_ONCE_ENV] = str(once)
     proc = subprocess.Popen(
         command("batch", data["take"], data["other"], "--mesh", data["mesh"], "--out", out,
                 "--jobs", jobs),
         env=env(**{batch.PAUSE_AFTER_ENV: "4"}, **extra), stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=default_sigint)
     names = ("take", "other") if jobs > 1 else ("take",)
-    ok = wait_until(lambda: proc.poll() is not None or all(
-        sidecar_frames(out / f"{n}.pc2.part.json") == 4 for n in names), DEADLINE_S)
+    if once is None:
+        there = lambda: all(sidecar_frames(out / f"{n}.pc2.part.json") == 4 for n in names)  # noqa: E731
+    else:
+        there = lambda: once.exists() and any((out / f"{n}.pc2").exists() for n in names)  # noqa: E731
+    ok = wait_until(lambda: proc.poll() is not None or there(), DEADLINE_S)
     assert ok and proc.poll() is None, proc.stderr.read() if proc.poll() is not None else "slow"
     return proc
 
@@ -161,11 +168,13 @@ def test_a_sigkilled_run_leaves_no_worker_and_no_resource_tracker(data, tmp_path
     assert again.stderr.count("resumed at frame 4") == 2, again.stderr
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_ctrl_c_is_one_line_and_exit_130(data, tmp_path, jobs):
-    """SIGINT to the run's process group (a terminal's Ctrl-C) with its chunks in flight: exit
-    status 130, the one-line message, no traceback, and no worker left."""
-    proc = paused_run(data, tmp_path / "out", jobs)
+@pytest.mark.parametrize("jobs, idle", [(1, False), (2, False), (2, True)])
+def test_ctrl_c_is_one_line_and_exit_130(data, tmp_path, jobs, idle):
+    """SIGINT to the run's process group (a terminal's Ctrl-C) with its chunks in flight (and
+    with idle: one worker in a chunk, the other waiting for work, where a worker that took the
+    SIGINT would print its own KeyboardInterrupt traceback): exit status 130, the one-line
+    message, no traceback, and no worker left."""
+    proc = paused_run(data, tmp_path / "out", jobs, tmp_path / "once" if idle else None)
     below = children(proc.pid)
     try:
         os.killpg(proc.pid, signal.SIGINT)
@@ -180,6 +189,12 @@ def test_ctrl_c_is_one_line_and_exit_130(data, tmp_path, jobs):
     assert err.count("interrupted") == 1, err
     assert wait_until(lambda: not any(alive(p) for p in below), ORPHAN_S), \
         {p: c for p, c in below.items() if alive(p)}
+    # As the line says: the frames on disk are kept, and --resume goes on from them.
+    again = cli("batch", data["take"], data["other"], "--mesh", data["mesh"], "--out",
+                tmp_path / "out", "--jobs", jobs, "--resume")
+    assert again.returncode == 0, again.stderr
+    paused = 2 if jobs > 1 and not idle else 1
+    assert again.stderr.count("resumed at frame 4") == paused, again.stderr
 
 
 # ---------------------------------------------------------------------------------------------
