@@ -7,19 +7,24 @@ import os
 import sys
 from typing import Sequence
 
-from .argtypes import gigabytes, number, positive_int
+from .argtypes import check_address, gigabytes, number, positive_int, scheduler_address
 from .cluster import SCHEDULER_ENV
 from .dispatch import run_batch
 from .hands import RULES
 from .manifest import OutputExists
-from .mesh import AXES, AXIS_FORMATS, BatchError, check_axes
+from .mesh import AXES, AXIS_FORMATS, BatchError, UsageError, check_axes
 from .settings import (FORMATS, MAX_FRAMES, MAX_GB, MIN_CENTER_DISTANCE_MM, BatchSettings,
                        PlanLimits, make_jobs)
 
-__all__ = ["DESCRIPTION", "add_arguments", "main", "run_from_args"]
+__all__ = ["DESCRIPTION", "INTERRUPTED_EXIT", "add_arguments", "main", "run_from_args"]
 
 DESCRIPTION = "Batch deformation: recorded glove logs -> point caches of a mesh, with no one at " \
     "a screen."
+
+# Ctrl-C (SIGINT): the shell's status for a command ended by SIGINT (128 + 2), and its line.
+INTERRUPTED_EXIT = 130
+INTERRUPTED = ("handsculpt batch: interrupted (Ctrl-C); the finished jobs and the frames on "
+               "disk are kept: the same command with --resume goes on from them")
 
 
 def _anchor(text: str) -> tuple[float, float, float, float]:
@@ -96,7 +101,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cut each job into chunks of N frames that run in parallel "
                         "(default: whole logs locally, 2048 frames on a cluster); the same "
                         "outputs for any N")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
+    parser.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                         help=f"run on the Dask cluster of this scheduler (tcp://HOST:PORT; "
                         f"default: the {SCHEDULER_ENV} environment variable, else this "
                         "machine): its workers run `handsculpt worker` (or `dask worker "
@@ -163,17 +168,27 @@ def run_from_args(args: argparse.Namespace) -> int:
                          strict=getattr(args, "strict", False), pair=getattr(args, "pair", False))
     except ValueError as exc:                # --pair: a log without its other hand
         return _usage_error(args, f"argument --pair: {exc}")
+    scheduler = getattr(args, "scheduler", None) or os.environ.get(SCHEDULER_ENV) or None
+    if scheduler and not getattr(args, "scheduler", None):
+        try:
+            scheduler = check_address(scheduler)
+        except ValueError as exc:
+            return _usage_error(args, f"{SCHEDULER_ENV}={scheduler}: {exc}")
     try:
-        scheduler = getattr(args, "scheduler", None) or os.environ.get(SCHEDULER_ENV) or None
         results = run_batch(jobs, n_jobs=args.jobs, resume=args.resume, quiet=args.quiet,
                             chunk_frames=getattr(args, "chunk_frames", None),
                             scheduler=scheduler, overwrite=getattr(args, "overwrite", False))
     except OutputExists as exc:              # a usage error: said before any work
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 2
+    except UsageError as exc:                # --bind-time / --pair, shown wrong by the logs
+        return _usage_error(args, str(exc))
     except BatchError as exc:                # the output folder is another run's
         print(f"handsculpt batch: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:                # Ctrl-C: a line, not a traceback
+        print(INTERRUPTED, file=sys.stderr)
+        return INTERRUPTED_EXIT
     failed = [r for r in results if not r.ok]
     if failed:
         print(f"handsculpt batch: {len(failed)} of {len(results)} jobs failed", file=sys.stderr)
