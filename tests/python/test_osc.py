@@ -222,6 +222,7 @@ MALFORMED = {
     "short wrist": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 1.0, 0.0, 0.0),
     "zero quaternion": message("/handsculpt/wrist", 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0),
     "bundle of bad": bad_bundle(),
+    "empty bundle": b"#bundle\x00" + b"\x00" * 7 + b"\x01",
     "short status": message("/handsculpt/camera/status", 30.0, 0.9, 25.0),
     "status detection past 1": message("/handsculpt/camera/status", 30.0, 1.5, 25.0, 1.0),
     "status negative latency": message("/handsculpt/camera/status", 30.0, 0.5, -1.0, 1.0),
@@ -260,6 +261,65 @@ def test_last_error_says_what_was_wrong(hand, name, reason):
         assert arrived(hand) is not None
     assert hand.stats.corrupt_frames == 1
     assert reason in hand.stats.last_error
+
+
+def send_in_turns(hand: OscHand, dgrams: list[bytes], turn: int = 16) -> None:
+    """Sends `dgrams` over loopback a few at a time, each turn followed by a good joints message
+    that is waited for (so the socket's buffer never overflows and every datagram is read)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+        for k in range(0, len(dgrams), turn):
+            wanted = hand.stats.samples + 1
+            for dgram in dgrams[k:k + turn]:
+                raw.sendto(dgram, ("127.0.0.1", hand.port))
+            raw.sendto(good_joints(), ("127.0.0.1", hand.port))
+            assert arrived(hand, wanted) is not None, hand.stats.last_error
+
+
+def test_every_truncation_of_a_message_is_counted(hand):
+    """A joints message cut anywhere, 1 byte short to all of it, is one bad message: none gives
+    a sample (cut by 1 to 4 bytes, python-osc read the last coordinate as 0.0)."""
+    whole = message("/handsculpt/joints", "mediapipe21", *([1.5] * 63))
+    cuts = [whole[:n] for n in range(len(whole))]
+    send_in_turns(hand, cuts)
+    stats = hand.stats
+    assert stats.corrupt_frames == len(cuts), stats.last_error
+    assert stats.samples == -(-len(cuts) // 16)           # the good messages alone
+    assert "argument 63 (f) at byte 348 needs 4 bytes, 3 left: the message is cut off" \
+        in stats.last_error
+    assert np.all(hand.latest().joints == 1.0)                # the good ones' values
+
+
+@pytest.mark.parametrize("tail, reason", [
+    (b"\0\0\0\0", "4 bytes after its 64 arguments"),
+    (b"\x3f\xc0\0\0\x3f\xc0\0\0", "8 bytes after its 64 arguments"),
+])
+def test_bytes_after_the_arguments_are_counted(hand, tail, reason):
+    send_in_turns(hand, [good_joints() + tail])
+    assert hand.stats.corrupt_frames == 1 and reason in hand.stats.last_error
+
+
+def test_every_truncation_of_a_bundle_is_counted_but_at_an_elements_end(hand):
+    """A bundle (joints, then wrist) cut anywhere is refused, counted once, and gives nothing:
+    except cut exactly after its first element, which is a whole bundle of that one message."""
+    builder = osc_bundle_builder.OscBundleBuilder(osc_bundle_builder.IMMEDIATELY)
+    joints = osc_message_builder.OscMessageBuilder("/handsculpt/left/joints/mediapipe21")
+    for value in [2.5] * 63:
+        joints.add_arg(value)
+    builder.add_content(joints.build())
+    wrist = osc_message_builder.OscMessageBuilder("/handsculpt/left/wrist")
+    for value in (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0):
+        wrist.add_arg(value)
+    builder.add_content(wrist.build())
+    whole = builder.build().dgram
+    first_end = 16 + 4 + len(joints.build().dgram)
+    cuts = [whole[:n] for n in range(len(whole)) if n != first_end]
+    send_in_turns(hand, cuts)
+    assert hand.stats.corrupt_frames == len(cuts), hand.stats.last_error
+    assert "left" not in hand.hands_seen and hand.wrist.latest() is None
+    send_in_turns(hand, [whole[:first_end]])
+    assert hand.stats.corrupt_frames == len(cuts)
+    assert "left" in hand.hands_seen and hand.wrist.latest() is None
+    assert np.all(hand.latest("left").joints == 2.5)
 
 
 def test_stop_is_prompt_and_frees_the_port():

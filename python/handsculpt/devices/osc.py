@@ -45,9 +45,14 @@ of values, a non-numeric or a non-finite value, a value beyond ±`MAX_COORDINATE
 `stats.corrupt_frames` (one per bad message, or one per datagram that does not parse at all) with
 the reason in `stats.last_error`; it never stops the reader. So is a message with a type tag
 python-osc does not decode (it would skip the tag without its bytes and misread the arguments after
-it). A bundle parses only when every element's size is a non-negative multiple of 4 that fits in
-the bundle and it nests at most `osc_wire.MAX_BUNDLE_DEPTH` (8) deep; an element that is neither a
-message nor a bundle is one bad message. (The datagram and address level is `devices.osc_wire`.)
+it), and a message whose bytes do not fill its type tags exactly: an address, type tag string or
+argument cut off by the end of the message (python-osc would pad a cut float with zero bytes and
+read a wrong last coordinate), or bytes left after the last argument. A bundle parses only when
+every element's size is a non-negative multiple of 4 that fits in the bundle and it nests at most
+`osc_wire.MAX_BUNDLE_DEPTH` (8) deep; an element that is neither a message nor a bundle, and a
+bundle with no elements, is one bad message. So every datagram cut short is counted, except a
+bundle cut exactly at the end of one of its elements: that is a whole bundle of fewer elements, and
+the elements in it arrive. (The datagram and address level is `devices.osc_wire`.)
 
 Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
 are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand
@@ -74,7 +79,7 @@ from ..rotations import MAX_COORDINATE
 from .base import HANDS, JointsSample, LiveSource, TrackerSample, check_hand
 from .osc_wire import ADDRESS_CAMERA_STATUS, ADDRESS_JOINTS, ADDRESS_WRIST, Unparsable
 from .osc_wire import Malformed as _Malformed  # the name the mutation catalog's texts use
-from .osc_wire import joints_address, read_address, split_datagram, unknown_tag, wrist_address
+from .osc_wire import check_message, joints_address, read_address, split_datagram, wrist_address
 
 __all__ = [
     "ADDRESS_CAMERA_STATUS",
@@ -311,10 +316,7 @@ class OscHand(LiveSource):
             try:
                 if isinstance(part, _Malformed):
                     raise part
-                tag = unknown_tag(part)
-                if tag is not None:
-                    raise _Malformed(f"message of {len(part)} bytes: unsupported OSC type tag "
-                                     f"{tag!r}")
+                check_message(part)
                 # python-osc raises several types on garbage; all mean the message is bad.
                 try:
                     message = osc_message.OscMessage(part)

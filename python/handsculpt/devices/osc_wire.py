@@ -20,8 +20,8 @@ __all__ = [
     "Unparsable",
     "joints_address",
     "read_address",
+    "check_message",
     "split_datagram",
-    "unknown_tag",
     "wrist_address",
 ]
 
@@ -41,6 +41,9 @@ MAX_BUNDLE_DEPTH = 8
 # The OSC type tags python-osc decodes. It skips any other tag without reading its bytes, so the
 # arguments after one would be read from the wrong place: a message with one is refused.
 _KNOWN_TAGS = frozenset(b"ihfdsbrmtTFN[]")
+# The bytes each fixed-size type's argument takes (s and b say their own size; T F N [ ] none).
+_FIXED_SIZES = {ord("i"): 4, ord("f"): 4, ord("r"): 4, ord("m"): 4, ord("h"): 8, ord("d"): 8,
+                ord("t"): 8}
 
 
 class Malformed(Exception):
@@ -86,20 +89,68 @@ def split_datagram(dgram: bytes, depth: int = 0) -> list[bytes | Malformed]:
             parts.append(Malformed(f"bundle element at byte {index} ({size} bytes) is neither "
                                    "a message nor a bundle"))
         index = start + size
+    if not parts:                       # a bundle cut off after its time tag, or sent empty
+        parts.append(Malformed(f"bundle of {len(dgram)} bytes has no elements"))
     return parts
 
 
-def unknown_tag(message: bytes) -> str | None:
-    """The first type tag of an OSC message that python-osc would skip, or None."""
-    end = message.find(b"\0")
-    start = (end // 4 + 1) * 4          # the address is NUL-terminated and padded to 4 bytes
-    if end < 0 or start >= len(message) or message[start:start + 1] != b",":
-        return None                     # no type tags (or not parsable: python-osc says so)
-    stop = message.find(b"\0", start)
-    for tag in message[start + 1:stop if stop >= 0 else len(message)]:
+def _padded(end: int) -> int:
+    """Where the next OSC field starts after a string or blob ending at `end` (a multiple of 4)."""
+    return (end + 3) // 4 * 4
+
+
+def _string_end(message: bytes, start: int, what: str) -> int:
+    """The end, padding included, of the NUL-terminated string at `start`; Malformed when the
+    message ends before its NUL or its padding."""
+    nul = message.find(b"\0", start)
+    end = _padded(nul + 1)
+    if nul < 0 or end > len(message):
+        raise Malformed(f"message of {len(message)} bytes: {what} at byte {start} is cut off")
+    return end
+
+
+def check_message(message: bytes) -> None:
+    """Malformed for an OSC message python-osc would misread: a type tag it does not decode (it
+    skips the tag without its bytes, so every argument after it would be read from the wrong
+    place); an address, type tag string or argument cut off by the end of the message (python-osc
+    pads a cut float or integer with zero bytes and reads 0.0 or a wrong value); or bytes left
+    after the last argument. A message without type tags (an address alone) has no arguments."""
+    index = _string_end(message, 0, "the address")
+    if index == len(message):
+        return
+    if message[index:index + 1] != b",":
+        raise Malformed(f"message of {len(message)} bytes: its type tags at byte {index} do not "
+                        "start with ','")
+    tags_start, index = index + 1, _string_end(message, index, "the type tag string")
+    tags = message[tags_start:message.index(b"\0", tags_start)]
+    for tag in tags:
         if tag not in _KNOWN_TAGS:
-            return chr(tag)
-    return None
+            raise Malformed(f"message of {len(message)} bytes: unsupported OSC type tag "
+                            f"{chr(tag)!r}")
+    argument = 0
+    for tag in tags:
+        if tag in _FIXED_SIZES:
+            end = index + _FIXED_SIZES[tag]
+        elif tag == ord("s"):
+            end = _string_end(message, index, f"argument {argument} (s)")
+        elif tag == ord("b"):
+            size = int.from_bytes(message[index:index + 4], "big", signed=True) \
+                if index + 4 <= len(message) else 0
+            end = index + 4 + _padded(max(size, 0))
+            if size < 0:
+                raise Malformed(f"message of {len(message)} bytes: argument {argument} (b) "
+                                f"has size {size}")
+        else:                               # T F N [ ]: no bytes
+            argument += tag not in b"[]"
+            continue
+        if end > len(message):
+            raise Malformed(f"message of {len(message)} bytes: argument {argument} "
+                            f"({chr(tag)}) at byte {index} needs {end - index} bytes, "
+                            f"{len(message) - index} left: the message is cut off")
+        index, argument = end, argument + 1
+    if index != len(message):
+        raise Malformed(f"message of {len(message)} bytes: {len(message) - index} bytes after "
+                        f"its {argument} arguments")
 
 
 @dataclasses.dataclass(frozen=True)
