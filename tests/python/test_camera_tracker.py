@@ -254,6 +254,49 @@ def test_an_existing_log_is_refused_before_anything_starts(tmp_path):
     assert log.read_text() == "keep me"
 
 
+def not_a_model(path: Path) -> Path:
+    """A zip archive (as a .task is) without the models in it."""
+    import zipfile
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("readme.txt", "not a model")
+    return path
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--fov", "-5", "argument --fov: expected a number from 1 to 170, got '-5'"),
+    ("--fov", "200", "argument --fov: expected a number from 1 to 170"),
+    ("--fov", "nan", "argument --fov: expected a number from 1 to 170, got 'nan'"),
+    ("--min-cutoff", "-1", "argument --min-cutoff: expected a number above 0, got '-1'"),
+    ("--min-cutoff", "0", "argument --min-cutoff: expected a number above 0"),
+    ("--min-cutoff", "inf", "argument --min-cutoff: expected a number above 0"),
+    ("--beta", "nan", "argument --beta: expected a number from 0, got 'nan'"),
+    ("--model", "{tmp}/none.task", "argument --model: {tmp}/none.task: no such file"),
+    ("--model", "/etc/hostname", "/etc/hostname: not a hand landmarker model"),
+    ("--model", "{zip}", "{zip}: not a hand landmarker model (No file with name"),
+    ("--osc", "nohost.invalid:9400", "argument --osc: nohost.invalid:9400: unknown host "
+                                     "'nohost.invalid'"),
+    ("--osc", "999.1.1.1:9400", "unknown host '999.1.1.1'"),
+    ("--max-frames", "-5", "argument --max-frames: expected a whole number of frames, 1 or "
+                           "more, got '-5'"),
+    ("--max-frames", "0", "argument --max-frames: expected a whole number of frames"),
+])
+def test_a_bad_option_is_a_usage_error_and_leaves_no_log(clips, tmp_path, option, value,
+                                                         message):
+    """Exit 2 with one line naming the option, no traceback, and no log: so the same --record
+    then works (a bad --fov used to leave an empty log that refused it)."""
+    zipped = not_a_model(tmp_path / "other.task")
+    fill = {"tmp": tmp_path, "zip": zipped}
+    log = tmp_path / "take.hslog"
+    process = tracker("--video", clips["photos"], "--record", log, option,
+                      value.format(**fill))
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 2, err[-2000:]
+    assert message.format(**fill) in err and "Traceback" not in err, err[-2000:]
+    assert not log.exists()
+    finish(tracker("--video", clips["photos"], "--record", log, "--max-frames", 3, "--quiet"))
+    assert sum(len(r) for r in read_hands(log).values()) > 0
+
+
 def test_following_the_right_hand(clips):
     log = clips["root"] / "right.hslog"
     out = finish(tracker("--video", clips["photos"], "--record", log, "--hand", "right",

@@ -22,16 +22,21 @@ SIGTERM/SIGINT (exit 0, the log closed); prints a summary: frames, detection rat
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
+import socket
 import sys
 import threading
 import time
+import zipfile
 
 import numpy as np
 from pythonosc.udp_client import SimpleUDPClient
 
 from ..devices.osc import DEFAULT_HOST, DEFAULT_PORT, OscSender
+from .model import MODEL_NAME
+from .placement import DEFAULT_FOV_DEG, FOV_RANGE_DEG
 
 __all__ = ["ADDRESS_STATUS", "add_arguments", "run", "run_from_args"]
 
@@ -40,6 +45,7 @@ _STATUS_EVERY_S = 1.0
 
 
 def _host_port(text: str) -> tuple[str, int]:
+    """HOST:PORT, the host one this machine can resolve (a name or an address)."""
     host, _, port = text.rpartition(":")
     try:
         number = int(port)
@@ -47,7 +53,48 @@ def _host_port(text: str) -> tuple[str, int]:
             raise ValueError
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from None
+    try:
+        socket.getaddrinfo(host, number, type=socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as exc:
+        raise argparse.ArgumentTypeError(f"{text}: unknown host {host!r} ({exc})") from None
     return host, number
+
+
+def _number(low: float, high: float = math.inf, *, above: bool = False):
+    """An argparse type: a finite float from low (excluded where above) to high."""
+    def number(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if math.isfinite(value) and (value > low if above else value >= low) and value <= high:
+            return value
+        where = f"above {low:g}" if above else f"from {low:g}"
+        where += f" to {high:g}" if high < math.inf else ""
+        raise argparse.ArgumentTypeError(f"expected a number {where}, got {text!r}")
+    return number
+
+
+def _frame_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of frames, 1 or more, got "
+                                         f"{text!r}")
+    return value
+
+
+def _model(text: str) -> str:
+    """A hand landmarker .task: an existing file that is a zip archive, as MediaPipe's are."""
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"{text}: no such file (the hand landmarker model, "
+                                         f"{MODEL_NAME})")
+    if not zipfile.is_zipfile(text):
+        raise argparse.ArgumentTypeError(f"{text}: not a hand landmarker model (a {MODEL_NAME} "
+                                         "is a zip archive)")
+    return text
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,17 +116,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="the hands to follow (default both)")
     which.add_argument("--hand", choices=("left", "right"), default=None,
                        help="follow only this hand (as --hands)")
-    parser.add_argument("--max-frames", type=int, default=None, metavar="N")
-    parser.add_argument("--fov", type=float, default=None, metavar="DEG",
-                        help="the camera's horizontal field of view (default 60)")
+    parser.add_argument("--max-frames", type=_frame_count, default=None, metavar="N",
+                        help="stop after N frames (1 or more)")
+    parser.add_argument("--fov", type=_number(*FOV_RANGE_DEG), default=None, metavar="DEG",
+                        help="the camera's horizontal field of view, "
+                             f"{FOV_RANGE_DEG[0]:g}-{FOV_RANGE_DEG[1]:g} degrees (default "
+                             f"{DEFAULT_FOV_DEG:g})")
     parser.add_argument("--hand-size", type=float, default=1.0, metavar="S",
                         help="the hand's size, 1 = the average adult (sets the depth)")
     parser.add_argument("--no-smoothing", dest="smoothing", action="store_false", default=True)
-    parser.add_argument("--min-cutoff", type=float, default=1.5, metavar="HZ",
-                        help="One Euro filter cutoff at rest (default 1.5)")
-    parser.add_argument("--beta", type=float, default=0.01,
-                        help="One Euro filter speed coefficient, per mm/s (default 0.01)")
-    parser.add_argument("--model", default=None, help="the hand_landmarker.task to use")
+    parser.add_argument("--min-cutoff", type=_number(0.0, above=True), default=1.5, metavar="HZ",
+                        help="One Euro filter cutoff at rest, above 0 (default 1.5)")
+    parser.add_argument("--beta", type=_number(0.0), default=0.01,
+                        help="One Euro filter speed coefficient, per mm/s, 0 or more "
+                             "(default 0.01)")
+    parser.add_argument("--model", type=_model, default=None,
+                        help=f"the {MODEL_NAME} to use")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--exit-with-stdin", action="store_true",
                         help="stop when standard input closes: a parent that starts the tracker "
@@ -103,7 +155,6 @@ class _Sender(OscSender):
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    from .placement import DEFAULT_FOV_DEG
     from .recording import open_log
     from .smoothing import OneEuroFilter
     from .source import LAYOUT, Tracker, followed_hands
@@ -112,9 +163,17 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     fov = DEFAULT_FOV_DEG if args.fov is None else args.fov
     osc = args.osc or (None if args.record else (DEFAULT_HOST, DEFAULT_PORT))
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
-    smoothing = OneEuroFilter(args.min_cutoff, args.beta) if args.smoothing else None
     device = 0 if args.device is None and args.video is None else args.device
-    hands = followed_hands(args.hand, getattr(args, "hands", None))
+    try:
+        # Every value checked before anything is opened (argparse checked them too: run() may
+        # be given a namespace of its own).
+        smoothing = OneEuroFilter(args.min_cutoff, args.beta) if args.smoothing else None
+        hands = followed_hands(args.hand, getattr(args, "hands", None))
+        if args.max_frames is not None and args.max_frames < 1:
+            raise ValueError(f"max_frames: expected 1 or more, got {args.max_frames}")
+    except ValueError as exc:
+        print(f"handsculpt camera: {exc}", file=sys.stderr)
+        return 2
     if args.record and os.path.lexists(args.record):
         print(f"handsculpt camera: {args.record}: the log exists already", file=sys.stderr)
         return 2
@@ -126,21 +185,23 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             handlers[number] = signal.signal(number, lambda *_: stop.set())
         except ValueError:          # not the main thread (tests): the caller's stop event
             pass
-    tracker = writer = None
+    tracker = writer = sender = None
     try:
         tracker = Tracker(device=device, video=args.video, model=args.model, fov_deg=fov,
                           hands=hands, hand_size=args.hand_size, mirrored=args.mirrored,
                           smoothing=smoothing)
-        if args.record:
+        sender = _Sender(*osc) if osc else None
+        if args.record:                     # the last thing opened: nothing after it can fail
             writer = open_log(args.record, hands, video=tracker.frames.is_file,
                               mirrored=args.mirrored, fov=fov, rate_hz=tracker.frames.fps)
     except (ImportError, OSError, ValueError) as exc:
         _restore(handlers)
+        if sender is not None:
+            sender.close()
         if tracker is not None:
             tracker.close()
         print(f"handsculpt camera: {exc}", file=sys.stderr)
         return 2
-    sender = _Sender(*osc) if osc else None
     next_status = time.monotonic() + _STATUS_EVERY_S
     say(f"handsculpt camera: {tracker.frames.name} -> "
         f"{'OSC %s:%d' % osc if osc else ''}{' and ' if osc and args.record else ''}"

@@ -42,7 +42,11 @@ class Landmarker:
             running_mode=vision.RunningMode.VIDEO, num_hands=int(hands),
             min_hand_detection_confidence=min_confidence,
             min_hand_presence_confidence=min_confidence, min_tracking_confidence=min_confidence)
-        self._landmarker = vision.HandLandmarker.create_from_options(options)
+        try:
+            self._landmarker = vision.HandLandmarker.create_from_options(options)
+        except (OSError, RuntimeError, ValueError) as exc:   # not a model MediaPipe reads
+            raise ValueError(f"{path}: not a hand landmarker model "
+                             f"({' '.join(str(exc).split())})") from None
         self._last_ms = -1
 
     def detect(self, rgb: np.ndarray, time_s: float) -> list[Detection]:

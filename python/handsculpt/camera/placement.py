@@ -41,12 +41,14 @@ import numpy as np
 
 from ..hand import HandModel, gesture_angles
 
-__all__ = ["CAMERA_FRAME", "DEFAULT_FOV_DEG", "focal_length_px", "place_hand", "project",
-           "reference_length_mm", "skeleton_length"]
+__all__ = ["CAMERA_FRAME", "DEFAULT_FOV_DEG", "FOV_RANGE_DEG", "focal_length_px", "place_hand",
+           "project", "reference_length_mm", "skeleton_length"]
 
 CAMERA_FRAME = ("millimetres; origin at the camera; x right in the image, y up, z towards the "
                 "viewer (a hand in front of the camera has z < 0)")
 DEFAULT_FOV_DEG = 60.0
+# The horizontal fields of view a pinhole camera is placed with (degrees).
+FOV_RANGE_DEG = (1.0, 170.0)
 # The nearest a hand can be placed (mm): a solution closer than this is not a hand in view.
 MIN_DEPTH_MM = 50.0
 # MediaPipe's axes -> the camera frame.
@@ -58,9 +60,10 @@ _BONES = np.array([(4 * f + k, 4 * f + k + 1) for f in range(5) for k in (1, 2, 
 def focal_length_px(width: float, fov_deg: float = DEFAULT_FOV_DEG) -> float:
     """The pinhole focal length in pixels of an image `width` pixels wide seen over `fov_deg`
     degrees horizontally."""
-    if not 1.0 <= fov_deg <= 170.0:
-        raise ValueError(f"fov_deg: expected a horizontal field of view of 1-170 degrees, got "
-                         f"{fov_deg}")
+    low, high = FOV_RANGE_DEG
+    if not low <= fov_deg <= high:
+        raise ValueError(f"fov_deg: expected a horizontal field of view of {low:g}-{high:g} "
+                         f"degrees, got {fov_deg}")
     return 0.5 * width / np.tan(np.radians(fov_deg) / 2.0)
 
 

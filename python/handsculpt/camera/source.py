@@ -37,7 +37,7 @@ from ..devices.base import HANDS, JointsSample, LiveSource, check_hand
 from .frames import Frame, FrameReader
 from .hands import judge, resolve, unmirror
 from .landmarker import Landmarker
-from .placement import DEFAULT_FOV_DEG, place_hand, reference_length_mm
+from .placement import DEFAULT_FOV_DEG, focal_length_px, place_hand, reference_length_mm
 from .smoothing import OneEuroFilter
 
 __all__ = ["CameraSource", "CameraStats", "FrameResult", "Tracker", "followed_hands"]
@@ -129,6 +129,7 @@ class Tracker:
                  hand_size: float = 1.0, mirrored: bool = False,
                  smoothing: OneEuroFilter | None = None):
         self.hands = followed_hands(hand, hands)
+        focal_length_px(1.0, fov_deg)          # ValueError for a field of view out of range
         self.fov_deg = float(fov_deg)
         self.mirrored = bool(mirrored)
         self._first_seen: str | None = None
