@@ -10,12 +10,19 @@ Alembic importers take none (glTF is Y-up by its specification, USD says its up 
 stage, Alembic is Y-up: each importer converts on its own), and a .blend is opened as it is.
 load_mesh passes the axes through and mesh_axes says, in one line, which convention a mesh was
 read with, for the job's summary and for the warning of a mesh that maps to nothing.
+
+Before Blender sees a PLY, OBJ or STL file, load_mesh has `meshcheck` read it through: a vertex
+that is not finite, a face index out of range, a file cut off, or a header whose counts do not fit
+the file's size is a BatchError naming the file and the place (Blender's importers would set the
+vertex to the origin, drop or keep the face, import part of the file, or crash allocating).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+from .meshcheck import MeshFileError, check_mesh_file
 
 __all__ = ["AXES", "AXIS_FORMATS", "BatchError", "IMPORTERS", "MeshAxes", "check_axes",
            "load_mesh", "mesh_axes"]
@@ -199,6 +206,12 @@ def load_mesh(path: str | os.PathLike, object_name: str | None = None,
         hsb.clear_cache()
     else:
         op = _importer(path)
+        try:
+            check_mesh_file(path)
+        except MeshFileError as exc:
+            raise BatchError(f"{path}: {exc}") from None
+        except OSError as exc:
+            raise BatchError(f"{path}: cannot read it ({exc.strerror or exc})") from None
         options = {name: AXES[value] for name, value in
                    (("up_axis", up_axis), ("forward_axis", forward_axis)) if value is not None}
         props = {p.identifier for p in op.get_rna_type().properties}
