@@ -1,72 +1,68 @@
 """The OBJ part of batch's mesh check (`meshcheck`).
 
-An OBJ is read in chunks of lines, each cut into runs of one keyword; a run of `v` lines or of
-faces is checked in a few whole-run operations (numpy's number parser, one regular expression),
-and only a run that fails is read again line by line, to name the line. What is refused, and what
-a cut-off OBJ is taken to be: `meshcheck`'s docstring.
+An OBJ is read in blocks of 16 MiB of whole lines, each cut into runs of one keyword; a run of
+`v` lines or of faces is checked in a few whole-run operations (`meshtext`, and numpy's number
+parser), and only a run that fails is read again line by line, to name the line. What is
+refused, and what a cut-off OBJ is taken to be: `meshcheck`'s docstring.
 """
 
 from __future__ import annotations
 
-import itertools
-import re
-
 import numpy as np
 
-from .meshbase import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of, shown
+from .meshbase import FLOAT32_MAX, MeshFileError, numbers_of, shown
+from .meshtext import KEYWORDS, face_corners, line_keywords, words_per_line
 
 __all__ = ["check_obj"]
 
-# Lines read at a time.
-_LINES = CHUNK
+# Bytes read at a time (a block ends at its last newline).
+_BYTES = 1 << 24
 # How many numbers each vertex record may have: v x y z [w] or v x y z r g b [a]; vt u [v [w]];
 # vn x y z.
 _COUNTS = {b"v": (3, 4, 6, 7), b"vt": (1, 2, 3), b"vn": (3,)}
-# Faces and lines of OBJ: corners v, v/vt, v//vn or v/vt/vn, integers (negative: counted back
-# from the last defined).
-_INT = rb"[+-]?\d+"
-_CORNER = rb"%s(?:/%s(?:/%s)?|//%s)?" % (_INT, _INT, _INT, _INT)
-_FACES = re.compile(rb"(?:[ \t]*f(?:[ \t]+%s){3,}[ \t]*\r?\n)*" % _CORNER)
-_VERTEX_REFS = re.compile(rb"[ \t](%s)" % _INT)
-_UV_REFS = re.compile(rb"[ \t]%s/(%s)" % (_INT, _INT))
-_NORMAL_REFS = re.compile(rb"[ \t]%s/(?:%s)?/(%s)" % (_INT, _INT, _INT))
-
-
-def _keyword(line: bytes) -> bytes:
-    words = line.split(None, 1)
-    return words[0] if words else b""
 
 
 def check_obj(f, size: int) -> None:
     counts = {b"v": 0, b"vt": 0, b"vn": 0}
-    number = 0                                  # lines read so far
+    number, rest = 0, b""                       # lines read so far, a line not yet ended
     while True:
-        lines = list(itertools.islice(f, _LINES))
-        if not lines:
+        block = f.read(_BYTES)
+        data = rest + block
+        if not block:
+            if data:                            # the last line, which has no newline
+                _block(data, number, counts)
             return
-        runs = [(keyword, list(run)) for keyword, run in itertools.groupby(lines, key=_keyword)]
-        if not lines[-1].endswith(b"\n"):     # the file's last line: checked on its own
-            keyword, run = runs.pop()
-            if len(run) > 1:
-                runs.append((keyword, run[:-1]))
-            runs.append((keyword, run[-1:]))
-        for keyword, run in runs:
-            if keyword in _COUNTS:
-                _vertices(keyword, run, number, counts)
-            elif keyword == b"f":
-                _faces(run, number, counts)
-            number += len(run)
+        cut = data.rfind(b"\n") + 1
+        rest = data[cut:]
+        if cut:
+            number = _block(data[:cut], number, counts)
 
 
-def _vertices(keyword: bytes, run: list, number: int, counts: dict) -> None:
+def _block(data: bytes, number: int, counts: dict) -> int:
+    """Checks the whole lines of data, a run of one keyword at a time; the lines read after."""
+    starts, ends, codes = line_keywords(data)
+    edges = np.flatnonzero(np.diff(codes)) + 1
+    for first, stop in zip(np.concatenate(([0], edges)), np.concatenate((edges, [len(codes)]))):
+        keyword = KEYWORDS.get(int(codes[first]))
+        if keyword is not None:
+            text = data[starts[first]:ends[stop - 1]]
+            if keyword == b"f":
+                _faces(text, int(stop - first), number + int(first), counts)
+            else:
+                _vertices(keyword, text, int(stop - first), number + int(first), counts)
+    return number + len(codes)
+
+
+def _vertices(keyword: bytes, text: bytes, lines: int, number: int, counts: dict) -> None:
     wanted = _COUNTS[keyword]
-    width = len(run[0].split()) - 1             # each line as many numbers as the first
-    values = numbers_of(b"".join(run).replace(keyword, b" ")) if len(run) > 1 else None
-    if values is not None and width in wanted and values.size == width * len(run) and \
-            (keyword != b"v" or (np.abs(values) <= FLOAT32_MAX).all()):
-        counts[keyword] += len(run)
-        return
-    for k, line in enumerate(run):              # one at a time: to name the line
+    width = words_per_line(text, lines) - 1
+    if width.min() == width.max() and int(width[0]) in wanted and text.endswith(b"\n"):
+        values = numbers_of(text.replace(keyword, b" "))
+        if values is not None and values.size == int(width[0]) * lines and \
+                (keyword != b"v" or (np.abs(values) <= FLOAT32_MAX).all()):
+            counts[keyword] += lines
+            return
+    for k, line in enumerate(text.splitlines(keepends=True)):     # one at a time: to name it
         counts[keyword] += 1
         where = f"line {number + k + 1}"
         try:
@@ -97,22 +93,11 @@ def _cut(line: bytes) -> str:
         "file is cut off"
 
 
-def _faces(run: list, number: int, counts: dict) -> None:
-    text = b"".join(run)
-    if _FACES.fullmatch(text):
-        for pattern, kind in ((_VERTEX_REFS, b"v"), (_UV_REFS, b"vt"), (_NORMAL_REFS, b"vn")):
-            found = pattern.findall(text)
-            if not found:
-                continue
-            try:
-                refs = np.array(found).astype(np.int64)
-            except OverflowError:
-                break
-            if not _in_range(refs, counts[kind]).all():
-                break                           # the line by line pass names it
-        else:
-            return
-    for k, line in enumerate(run):
+def _faces(text: bytes, lines: int, number: int, counts: dict) -> None:
+    refs = face_corners(text, lines) if text.endswith(b"\n") else None
+    if refs is not None and all(_in_range(refs[kind], counts[kind]).all() for kind in refs):
+        return
+    for k, line in enumerate(text.splitlines(keepends=True)):
         where = f"line {number + k + 1}"
         corners = line.split()[1:]
         if len(corners) < 3:
