@@ -331,3 +331,61 @@ def test_a_million_vertex_ply_is_checked_fast(tmp_path):
     v[999_999, 2] = np.nan
     binary_ply(path, v, f)
     assert refused(path).startswith("vertex 999999 (byte")
+
+
+# ---------------------------------------------------------------------------------------------
+# The whole-run fast paths agree with the line by line reading
+
+GOOD_CORNERS = ["1", "2/1", "3//1", "1/1/1", "-1", "-2/-1/-1", "1//-1", "2/-1", "+1"]
+BAD_CORNERS = ["1/", "/1", "1///1", "1/1/1/1", "1//1/1", "1/1//1", "1-", "--1", "1.5", "1e0",
+               "0", "4", "-4", "1/2", "1//2", "1/1/2", "1f", "x"]
+
+
+@pytest.mark.parametrize("corner", GOOD_CORNERS + BAD_CORNERS)
+def test_a_face_corner_in_a_long_run(tmp_path, corner):
+    """One corner among 3000 faces: refused naming its line exactly where the line by line
+    reading refuses it, accepted otherwise."""
+    head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n"
+    faces = ["f 1/1/1 2/1/1 3/1/1\n"] * 3000
+    faces[1700] = f"f 1/1/1 2/1/1 {corner}\n"
+    path = obj(tmp_path / "run.obj", None, None, head + "".join(faces))
+    if corner in GOOD_CORNERS:
+        check_mesh_file(path)
+    else:
+        assert refused(path).startswith("line 1706: face corner"), refused(path)
+
+
+@pytest.mark.parametrize("form", ["f {a} {b} {c}", "f {a}/{a} {b}/{b} {c}/{c}",
+                                  "f {a}//{a} {b}//{b} {c}//{c}", "f {a}/{a}/{a} {b}/{b}/{b} "
+                                  "{c}/{c}/{c} {a}/{a}/{a}"])
+def test_each_corner_form_is_range_checked_over_a_run(tmp_path, form):
+    n = 1000
+    head = "".join(f"v {k} 0 0\nvt 0 {k}\nvn 0 0 1\n" for k in range(n))
+    faces = [form.format(a=k + 1, b=(k + 1) % n + 1, c=(k + 2) % n + 1) + "\n" for k in range(n)]
+    path = obj(tmp_path / "run.obj", None, None, head + "".join(faces))
+    check_mesh_file(path)
+    faces[600] = form.format(a=601, b=602, c=n + 1) + "\n"
+    path = obj(tmp_path / "run.obj", None, None, head + "".join(faces))
+    assert refused(path).startswith(f"line {3 * n + 601}: face corner '{n + 1}"), refused(path)
+    faces[600] = form.format(a=601, b=602, c=-(n + 1)) + "\n"
+    path = obj(tmp_path / "run.obj", None, None, head + "".join(faces))
+    assert refused(path).startswith(f"line {3 * n + 601}: face corner '-{n + 1}"), refused(path)
+
+
+def test_a_vertex_run_with_shifted_numbers(tmp_path):
+    """2 numbers on one line and 4 on the next add up to 3 each: still refused, naming the
+    line (in OBJ and in an ascii PLY)."""
+    lines = ["v 1 2 3\n"] * 1000
+    lines[500], lines[501] = "v 1 2\n", "v 1 2 3 4 5\n"
+    path = obj(tmp_path / "s.obj", None, None, "".join(lines) + "f 1 2 3\n")
+    assert refused(path).startswith("line 501: expected 'v X Y Z'"), refused(path)
+    v, f = cube()
+    path = ascii_ply(tmp_path / "s.ply", v, f)
+    rows = path.read_bytes().splitlines(keepends=True)
+    rows[12], rows[13] = b"0.0 1.0\n", b"0.0 1.0 1.0 1.0\n"
+    path.write_bytes(b"".join(rows))
+    assert refused(path).startswith("vertex 2 (line 13)"), refused(path)
+    rows = ascii_ply(path, v, f).read_bytes().splitlines(keepends=True)
+    rows[20], rows[21] = b"3 0 1\n", b"3 0 1 2 3\n"
+    path.write_bytes(b"".join(rows))
+    assert refused(path).startswith("face 2 (line 21)"), refused(path)

@@ -1,8 +1,8 @@
 """The records of a PLY file, for batch's mesh check (`meshcheck`, `meshply`): binary records
 read a chunk at a time with np.frombuffer, ascii ones a chunk of lines at a time with numpy's
-number parser; each chunk's vertices checked finite and its faces' indices in range in whole-array
-operations, and only an ascii chunk that fails the fast path read again line by line, to name the
-line."""
+number parser (the words of each line counted in numpy); each chunk's vertices checked finite and
+its faces' indices in range in whole-array operations, and only an ascii chunk that fails the fast
+path read again line by line, to name the line."""
 
 from __future__ import annotations
 
@@ -11,9 +11,12 @@ import dataclasses
 import numpy as np
 
 from .meshbase import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of, shown
+from .meshtext import words_per_line
 
 __all__ = ["AsciiPly", "BinaryPly", "Element"]
 
+# Bytes of an ascii PLY read at a time.
+_BYTES = 1 << 20
 _INDICES = ("vertex_indices", "vertex_index")
 _NAMES = {"vertex": "vertices", "face": "faces"}
 
@@ -157,45 +160,55 @@ class BinaryPly:
 class AsciiPly:
     def __init__(self, f, start: int, head_lines: int):
         self.f, self.line = f, head_lines          # lines read so far
+        self.rest = b""                             # read, not yet checked
 
-    def where(self, record: int, first_line: int) -> str:
-        return f"line {first_line + record}"
+    def _take(self, n: int) -> tuple[bytes, int]:
+        """The next n lines as one bytes object (fewer at the file's end) and how many."""
+        while self.rest.count(b"\n") < n:
+            more = self.f.read(_BYTES)
+            if not more:
+                text, self.rest = self.rest, b""
+                return text, text.count(b"\n") + (not text.endswith(b"\n") and bool(text))
+            self.rest += more
+        cut = int(np.flatnonzero(np.frombuffer(self.rest, np.uint8) == 10)[n - 1]) + 1
+        text, self.rest = self.rest[:cut], self.rest[cut:]
+        return text, n
 
     def element(self, element: Element, vertices: int) -> None:
         done = 0
         while done < element.count:
             n = min(CHUNK, element.count - done)
-            lines = [self.f.readline() for _ in range(n)]
-            if not lines[-1]:
-                got = lines.index(b"")
+            text, got = self._take(n)
+            if got < n:
                 raise MeshFileError(f"the file ends at line {self.line + got + 1}, before "
                                     f"{element.name} {done + got} of {element.count}: it is "
                                     "cut off")
             first_line = self.line + 1 - done
-            self._chunk(element, lines, done, vertices,
+            self._chunk(element, text, n, done, vertices,
                         lambda k, first_line=first_line: f"line {first_line + k}")
             self.line += n
             done += n
 
-    def _chunk(self, element: Element, lines: list, first: int, vertices: int, where) -> None:
+    def _chunk(self, element: Element, text: bytes, lines: int, first: int, vertices: int,
+               where) -> None:
         width = len(element.order)
+        words = words_per_line(text, lines)
         if not element.lists:
-            values = numbers_of(b" ".join(lines))
-            if values is not None and values.size == width * len(lines):
-                rows = values.reshape(len(lines), width)
+            values = numbers_of(text) if (words == width).all() else None
+            if values is not None:
+                rows = values.reshape(lines, width)
                 _finite(element, {name: rows[:, k] for k, name in enumerate(element.order)},
                         first, where)
                 return
-        elif element.order == [element.lists[0][0]]:       # faces: one list a record
-            values = numbers_of(b" ".join(lines))
+        elif element.order == [element.lists[0][0]] and (words == words[0]).all():
+            values = numbers_of(text)                       # faces: one list a record
             if values is not None and values.size:
                 k = int(values[0])
-                if k >= 0 and values.size == (k + 1) * len(lines) and \
-                        np.all(values[::k + 1] == k):
-                    rows = values.reshape(len(lines), k + 1)[:, 1:]
+                if k >= 0 and words[0] == k + 1 and np.all(values[::k + 1] == k):
+                    rows = values.reshape(lines, k + 1)[:, 1:]
                     _indices(element, element.order[0], rows, k, first, vertices, where)
                     return
-        for k, line in enumerate(lines):          # one at a time: to name the line
+        for k, line in enumerate(text.splitlines(keepends=True)):    # one at a time: to name it
             self._record(element, line, first + k, vertices, where)
 
     def _record(self, element: Element, line: bytes, record: int, vertices: int,
