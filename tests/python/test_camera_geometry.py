@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from handsculpt.camera import model as camera_model
-from handsculpt.camera.hands import hand_from_label, unmirror
-from handsculpt.camera.placement import (DEFAULT_FOV_DEG, focal_length_px, place_hand, project,
-                                         reference_length_mm, skeleton_length)
+from handsculpt.camera.hands import Call, hand_from_label, resolve, unmirror
+from handsculpt.camera.placement import (DEFAULT_FOV_DEG, MIN_DEPTH_MM, focal_length_px, place_hand,
+                                         project, reference_length_mm, skeleton_length)
 from handsculpt.camera.smoothing import OneEuroFilter
 from handsculpt.hand import HandModel, gesture_angles
 from handsculpt.rotations import quaternion_to_matrix
@@ -114,6 +114,32 @@ def test_a_hand_behind_the_camera_is_not_placed():
     assert place_hand(world, image, SIZE) is None
 
 
+def test_mediapipes_own_scale_is_replaced_by_the_hands(rng):
+    """MediaPipe's world landmarks 20 % too small: scaled so their finger bones sum to
+    skeleton_mm, the hand is placed where it is (on MediaPipe's scale alone, 20 % too near)."""
+    truth = in_view(rng, model_hand("cup"), 600.0)
+    world, image = mediapipe_view(truth)
+    placed = place_hand(world * 0.8, image, SIZE, skeleton_mm=skeleton_length(truth))
+    np.testing.assert_allclose(placed, truth, atol=1e-6 * 600.0)
+    assert skeleton_length(placed) == pytest.approx(skeleton_length(truth))
+    own = place_hand(world * 0.8, image, SIZE)
+    assert own[:, 2].mean() == pytest.approx(0.8 * truth[:, 2].mean(), rel=1e-6)
+
+
+def test_a_hand_partly_nearer_than_the_minimum_depth_is_not_placed():
+    """Every joint in front of the camera, the nearest 25 mm from it (under MIN_DEPTH_MM), the
+    farthest some 200 mm: not a hand in view; 100 mm farther it is placed."""
+    centred = model_hand() - model_hand().mean(axis=0)
+    long_axis = int(np.argmax(np.ptp(centred, axis=0)))
+    centred = centred[:, [a for a in range(3) if a != long_axis] + [long_axis]]   # length along z
+    depth = 25.0 + centred[:, 2].max()
+    truth = centred - [0.0, 0.0, depth]
+    assert -truth[:, 2].min() > 2 * MIN_DEPTH_MM > 0 < -truth[:, 2].max() < MIN_DEPTH_MM
+    assert place_hand(*mediapipe_view(truth), SIZE) is None
+    farther = truth - [0.0, 0.0, 100.0]
+    np.testing.assert_allclose(place_hand(*mediapipe_view(farther), SIZE), farther, atol=1e-6)
+
+
 def test_reference_length_is_the_model_fingers():
     from handsculpt.loginfo import model_finger_lengths
     assert reference_length_mm() == pytest.approx(sum(model_finger_lengths().values()), rel=1e-9)
@@ -179,6 +205,23 @@ def test_label_convention_and_the_geometry_check(rng, handedness):
     assert hand_from_label(other.title(), flat, mirrored=False) == (other, True)
     with pytest.raises(ValueError, match="handedness label"):
         hand_from_label("Both", seen, mirrored=False)
+
+
+def test_unmirror_flips_x_back_and_only_when_mirrored(rng):
+    seen = in_view(rng, model_hand("fist"), 600.0)
+    np.testing.assert_array_equal(unmirror(seen, True), seen * [-1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(unmirror(unmirror(seen, True), True), seen)
+    assert unmirror(seen, False) is seen
+
+
+def test_resolve_a_shape_that_decided_beats_a_label_that_agreed():
+    """Two detections named the left hand: one by its shape against its label, one by its label
+    on a flat hand. The shape is the stronger evidence, whatever MediaPipe's order."""
+    shape = Call("left", agreed=False, shape=True, index=1)
+    label = Call("left", agreed=True, shape=False, index=0)
+    for calls in ([shape, label], [label, shape]):
+        kept, dropped = resolve(calls)
+        assert kept == {"left": shape} and dropped == [label]
 
 
 # --- the model file and the packages ------------------------------------------------------------

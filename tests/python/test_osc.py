@@ -298,6 +298,26 @@ def test_bytes_after_the_arguments_are_counted(hand, tail, reason):
     assert hand.stats.corrupt_frames == 1 and reason in hand.stats.last_error
 
 
+def test_a_bundle_element_size_not_a_multiple_of_4_makes_it_unparsable(hand):
+    """OSC sizes are multiples of 4: a size of 2 more than its message (the 2 bytes there) is a
+    broken bundle, said as such (not read as a message with 2 bytes after it)."""
+    good = good_joints()
+    size = len(good) + 2
+    dgram = b"#bundle\x00" + b"\x00" * 7 + b"\x01" + size.to_bytes(4, "big") + good + b"\0\0"
+    send_in_turns(hand, [dgram])
+    assert hand.stats.corrupt_frames == 1
+    assert f"size {size} is not a multiple of 4" in hand.stats.last_error, hand.stats.last_error
+
+
+def test_an_address_whose_padding_is_cut_is_said_so(hand):
+    """'/handsculpt/joints' and its NUL are 19 bytes, padded to 20: 19 bytes are the address
+    cut off (not a message whose type tags are missing)."""
+    send_in_turns(hand, [good_joints()[:19]])
+    assert hand.stats.corrupt_frames == 1
+    assert "message of 19 bytes: the address at byte 0 is cut off" in hand.stats.last_error, \
+        hand.stats.last_error
+
+
 def test_every_truncation_of_a_bundle_is_counted_but_at_an_elements_end(hand):
     """A bundle (joints, then wrist) cut anywhere is refused, counted once, and gives nothing:
     except cut exactly after its first element, which is a whole bundle of that one message."""
