@@ -389,3 +389,36 @@ def test_a_vertex_run_with_shifted_numbers(tmp_path):
     rows[20], rows[21] = b"3 0 1\n", b"3 0 1 2 3\n"
     path.write_bytes(b"".join(rows))
     assert refused(path).startswith("face 2 (line 21)"), refused(path)
+
+
+def list_count_ply(path: Path, count: int, flags: bool) -> Path:
+    """One face whose list claims `count` items (int counts), with or without a flags property
+    after it (read record by record)."""
+    header = ply_header("binary_little_endian", 3, 1, "int").replace(
+        b"property list uchar int", b"property list int int")
+    if flags:
+        header = header.replace(b"end_header", b"property uchar flags\nend_header")
+    path.write_bytes(header + np.zeros(9, "<f4").tobytes()
+                     + np.array([count, 0, 1, 2], "<i4").tobytes() + (b"\0" if flags else b""))
+    return path
+
+
+@pytest.mark.parametrize("flags", [False, True])
+def test_a_list_count_past_the_files_end_under_a_4gib_address_space(tmp_path, flags):
+    """A face claiming 2e9 indices is refused before they are read (a read of 8 GB would
+    allocate them); the same file with its true count passes."""
+    check_mesh_file(list_count_ply(tmp_path / "ok.ply", 3, flags))
+    path = list_count_ply(tmp_path / "k.ply", 2_000_000_000, flags)
+    proc = subprocess.run([sys.executable, "-c", LIMITED, str(path)], capture_output=True,
+                          text=True, env={"PYTHONPATH": str(PYTHON)}, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stdout.startswith("refused: face 0 (byte ") and "a list of 2000000000 items " \
+        "needs 8000000000 bytes, the file has" in proc.stdout, proc.stdout
+
+
+def test_faces_with_more_properties_are_range_checked(tmp_path):
+    path = list_count_ply(tmp_path / "f.ply", 3, True)
+    data = bytearray(path.read_bytes())
+    data[-5:-1] = np.int32(3).tobytes()                     # the third index: 3 of 3 vertices
+    path.write_bytes(bytes(data))
+    assert "vertex index 3 is out of range (the file has 3 vertices)" in refused(path)

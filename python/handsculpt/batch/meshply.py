@@ -94,7 +94,7 @@ def check_ply(f, size: int) -> None:
     if order is None:
         reader = AsciiPly(f, start, head_lines=_count_lines(f, start))
     else:
-        reader = BinaryPly(f, start, order)
+        reader = BinaryPly(f, start, order, size)
     for element in elements:
         reader.element(element, vertices)
 

@@ -69,8 +69,16 @@ def _indices(element: Element, name: str, rows, counts, first: int, vertices: in
 
 
 class BinaryPly:
-    def __init__(self, f, start: int, order: str):
-        self.f, self.position, self.order = f, start, order
+    def __init__(self, f, start: int, order: str, size: int):
+        self.f, self.position, self.order, self.size = f, start, order, size
+
+    def fits(self, element: Element, record: int, at: int, k: int, item: np.dtype) -> None:
+        """A cut-off MeshFileError where a list of k items at byte `at` runs past the file's
+        end: checked before its bytes are read (a count of 2e9 would allocate them)."""
+        if at + k * item.itemsize > self.size:
+            raise MeshFileError(f"{element.name} {record} (byte {at}): a list of {k} items "
+                                f"needs {k * item.itemsize} bytes, the file has "
+                                f"{self.size - at} left: it is cut off or the count is wrong")
 
     def cut(self, element: Element, record: int, at: int):
         return MeshFileError(f"the file ends at byte {at}, inside {element.name} {record} of "
@@ -116,6 +124,7 @@ class BinaryPly:
             if k < 0:
                 raise MeshFileError(f"{element.name} {done} (byte {position}): a list of {k} "
                                     "items")
+            self.fits(element, done, position + count_type.itemsize, k, item_type)
             record = np.dtype([("n", count_type), ("items", item_type, (k,))])
             self.f.seek(position)
             buf = self.f.read(min(CHUNK, element.count - done) * record.itemsize)
@@ -148,6 +157,7 @@ class BinaryPly:
                 if len(head) < count_type.itemsize:
                     raise self.cut(element, record, self.f.tell())
                 k = int(np.frombuffer(head, count_type)[0])
+                self.fits(element, record, self.f.tell(), max(k, 0), item_type)
                 body = self.f.read(max(k, 0) * item_type.itemsize)
                 if k < 0 or len(body) < k * item_type.itemsize:
                     raise self.cut(element, record, self.f.tell())
