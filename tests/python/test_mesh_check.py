@@ -376,7 +376,7 @@ def test_a_vertex_run_with_shifted_numbers(tmp_path):
     """2 numbers on one line and 4 on the next add up to 3 each: still refused, naming the
     line (in OBJ and in an ascii PLY)."""
     lines = ["v 1 2 3\n"] * 1000
-    lines[500], lines[501] = "v 1 2\n", "v 1 2 3 4 5\n"
+    lines[500], lines[501] = "v 1 2\n", "v 1 2 3 4\n"
     path = obj(tmp_path / "s.obj", None, None, "".join(lines) + "f 1 2 3\n")
     assert refused(path).startswith("line 501: expected 'v X Y Z'"), refused(path)
     v, f = cube()
