@@ -412,8 +412,9 @@ def test_a_list_count_past_the_files_end_under_a_4gib_address_space(tmp_path, fl
     proc = subprocess.run([sys.executable, "-c", LIMITED, str(path)], capture_output=True,
                           text=True, env={"PYTHONPATH": str(PYTHON)}, timeout=120)
     assert proc.returncode == 1, proc.stderr
-    assert proc.stdout.startswith("refused: face 0 (byte ") and "a list of 2000000000 items " \
-        "needs 8000000000 bytes, the file has" in proc.stdout, proc.stdout
+    assert proc.stdout.startswith("refused: the file ends at byte ") and "inside face 0 of 1: " \
+        "it is cut off, or its list count is wrong (2000000000 items from byte " in proc.stdout \
+        and f"need 8000000000 bytes, {12 + flags} are left)" in proc.stdout, proc.stdout
 
 
 def test_faces_with_more_properties_are_range_checked(tmp_path):

@@ -76,9 +76,10 @@ class BinaryPly:
         """A cut-off MeshFileError where a list of k items at byte `at` runs past the file's
         end: checked before its bytes are read (a count of 2e9 would allocate them)."""
         if at + k * item.itemsize > self.size:
-            raise MeshFileError(f"{element.name} {record} (byte {at}): a list of {k} items "
-                                f"needs {k * item.itemsize} bytes, the file has "
-                                f"{self.size - at} left: it is cut off or the count is wrong")
+            raise MeshFileError(f"the file ends at byte {self.size}, inside {element.name} "
+                                f"{record} of {element.count}: it is cut off, or its list "
+                                f"count is wrong ({k} items from byte {at} need "
+                                f"{k * item.itemsize} bytes, {self.size - at} are left)")
 
     def cut(self, element: Element, record: int, at: int):
         return MeshFileError(f"the file ends at byte {at}, inside {element.name} {record} of "
