@@ -423,3 +423,35 @@ def test_faces_with_more_properties_are_range_checked(tmp_path):
     data[-5:-1] = np.int32(3).tobytes()                     # the third index: 3 of 3 vertices
     path.write_bytes(bytes(data))
     assert "vertex index 3 is out of range (the file has 3 vertices)" in refused(path)
+
+
+def ascii_stl(path: Path, triangles: int, bad: dict | None = None, end: bool = True) -> Path:
+    """An indented ascii STL of `triangles` facets; bad: {vertex line number: its text}."""
+    rows = ["solid test\n"]
+    for t in range(triangles):
+        rows += ["  facet normal 0 0 1\n", "    outer loop\n"]
+        rows += [f"      vertex {t}.5 {k} -1e-3\n" for k in range(3)]
+        rows += ["    endloop\n", "  endfacet\n"]
+    for line, text in (bad or {}).items():
+        assert rows[line - 1].lstrip().startswith("vertex")
+        rows[line - 1] = text
+    if end:
+        rows.append("endsolid test\n")
+    path.write_text("".join(rows))
+    return path
+
+
+@pytest.mark.parametrize("text, message", [
+    ("      vertex 1 nan 2\n", "line 5004: a corner that is not finite (vertex 1 nan 2)"),
+    ("      vertex 1 -inf 2\n", "line 5004: a corner that is not finite"),
+    ("      vertex 1 2e40 2\n", "line 5004: a corner that is not finite"),
+    ("      vertex 1 2\n", "line 5004: expected 'vertex X Y Z'"),
+    ("      vertex 1 2 3 4\n", "line 5004: expected 'vertex X Y Z'"),
+    ("      vertex 1 2 x\n", "line 5004: expected 'vertex X Y Z'"),
+])
+def test_an_ascii_stl_vertex_in_a_long_file_is_named(tmp_path, text, message):
+    path = ascii_stl(tmp_path / "a.stl", 2000)
+    check_mesh_file(path)
+    # line 5004: facet 714's third vertex (7 lines a facet after the solid line)
+    assert refused(ascii_stl(path, 2000, {5004: text})).startswith(message)
+    assert "does not end with 'endsolid'" in refused(ascii_stl(path, 2000, end=False))

@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KEYWORDS", "face_corners", "line_keywords", "words_per_line"]
+__all__ = ["END", "KEYWORDS", "SPACE", "face_corners", "line_keywords", "word_starts",
+           "words_per_line"]
 
 # Keyword codes of line_keywords: 0 is any other line (comments, groups, materials, blanks).
 KEYWORDS = {1: b"v", 2: b"vt", 3: b"vn", 4: b"f"}
-_SPACE = np.zeros(256, bool)
-_SPACE[[32, 9, 13, 10, 11, 12]] = True          # bytes.split()'s whitespace
-_END = _SPACE.copy()
-_END[0] = True                                  # a keyword ends at whitespace or the block's end
-_FACE_BYTES = _SPACE.copy()
+SPACE = np.zeros(256, bool)
+SPACE[[32, 9, 13, 10, 11, 12]] = True          # bytes.split()'s whitespace
+END = SPACE.copy()
+END[0] = True                                  # a keyword ends at whitespace or the block's end
+_FACE_BYTES = SPACE.copy()
 _FACE_BYTES[48:58] = True
 _FACE_BYTES[[45, 47, 102]] = True               # '-', '/', 'f'
 # Longest index parsed here: 18 digits fit an int64 (longer: the slow path).
@@ -34,26 +35,26 @@ def line_keywords(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     padded = np.concatenate((b, np.zeros(3, np.uint8)))
     c0, c1, c2 = (padded[starts + k] for k in range(3))
     codes = np.zeros(len(starts), np.int8)
-    codes[(c0 == ord("v")) & _END[c1]] = 1
-    codes[(c0 == ord("v")) & (c1 == ord("t")) & _END[c2]] = 2
-    codes[(c0 == ord("v")) & (c1 == ord("n")) & _END[c2]] = 3
-    codes[(c0 == ord("f")) & _END[c1]] = 4
-    indented = np.flatnonzero(_SPACE[c0] & (c0 != 10))
+    codes[(c0 == ord("v")) & END[c1]] = 1
+    codes[(c0 == ord("v")) & (c1 == ord("t")) & END[c2]] = 2
+    codes[(c0 == ord("v")) & (c1 == ord("n")) & END[c2]] = 3
+    codes[(c0 == ord("f")) & END[c1]] = 4
+    indented = np.flatnonzero(SPACE[c0] & (c0 != 10))
     for k in indented:                          # a line indented: rare, its first word
         words = data[starts[k]:ends[k]].split(None, 1)
         codes[k] = next((c for c, w in KEYWORDS.items() if words and words[0] == w), 0)
     return starts, ends, codes
 
 
-def _word_starts(b: np.ndarray) -> np.ndarray:
-    space = _SPACE[b]
+def word_starts(b: np.ndarray) -> np.ndarray:
+    space = SPACE[b]
     return ~space & np.concatenate(([True], space[:-1]))
 
 
 def words_per_line(text: bytes, lines: int) -> np.ndarray:
     """How many whitespace-separated words each of the lines of text has."""
     b = np.frombuffer(text, np.uint8)
-    line = np.searchsorted(np.flatnonzero(b == 10), np.flatnonzero(_word_starts(b)))
+    line = np.searchsorted(np.flatnonzero(b == 10), np.flatnonzero(word_starts(b)))
     return np.bincount(line, minlength=lines)[:lines]
 
 
