@@ -455,3 +455,16 @@ def test_an_ascii_stl_vertex_in_a_long_file_is_named(tmp_path, text, message):
     # line 5004: facet 714's third vertex (7 lines a facet after the solid line)
     assert refused(ascii_stl(path, 2000, {5004: text})).startswith(message)
     assert "does not end with 'endsolid'" in refused(ascii_stl(path, 2000, end=False))
+
+
+def test_an_obj_with_comments_after_its_records_passes(tmp_path):
+    """Blender's OBJ importer reads `v 0 0 0 # a` and `f 1 2 3 # tri`: so does the check (the
+    line by line reading, where the whole-run one sees a '#'), and still refuses what is bad."""
+    text = "v 0 0 0 # a\nv 1 0 0\nv 0 1 0\t#b\nf 1 2 3 # tri\nf 1 2 3#\n"
+    check_mesh_file(obj(tmp_path / "c.obj", None, None, text))
+    bad = text.replace("f 1 2 3#", "f 1 2 4 # past the end")
+    assert refused(obj(tmp_path / "c.obj", None, None, bad)).startswith(
+        "line 5: face corner '4' names vertex 4")
+    bad = text.replace("v 1 0 0", "v 1 0 # 0")
+    assert refused(obj(tmp_path / "c.obj", None, None, bad)).startswith(
+        "line 2: expected 'v X Y Z'")

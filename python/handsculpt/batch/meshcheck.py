@@ -26,7 +26,7 @@ What "cut off" means where the format does not say its own size:
   defined yet (every OBJ writer writes an element's vertices before it; a face of a cut file can
   name one that was cut off). These are refused anywhere in the file, not only on its last line.
   A cut at the end of a line, or inside the digits of a last number, leaves a valid shorter file
-  and cannot be seen.
+  and cannot be seen. A `#` comment after a record is read as Blender reads it (`f 1 2 3 # tri`).
 
 glTF, USD, Alembic and .blend files are left to their importers.
 """

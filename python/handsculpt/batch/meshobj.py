@@ -66,7 +66,7 @@ def _vertices(keyword: bytes, text: bytes, lines: int, number: int, counts: dict
         counts[keyword] += 1
         where = f"line {number + k + 1}"
         try:
-            xyz = [float(w) for w in line.split()[1:]]
+            xyz = [float(w) for w in _words(line)[1:]]
         except ValueError:
             xyz = []
         if len(xyz) not in wanted:
@@ -77,6 +77,11 @@ def _vertices(keyword: bytes, text: bytes, lines: int, number: int, counts: dict
                 if not abs(value) <= FLOAT32_MAX:
                     raise MeshFileError(f"{where}: vertex {counts[b'v']} is not finite: "
                                         f"{axis} = {shown(value)}")
+
+
+def _words(line: bytes) -> list[bytes]:
+    """The words of a line before a `#` comment (Blender's importer reads `f 1 2 3 # tri`)."""
+    return line.split(b"#", 1)[0].split()
 
 
 def _expected(keyword: bytes) -> str:
@@ -99,7 +104,7 @@ def _faces(text: bytes, lines: int, number: int, counts: dict) -> None:
         return
     for k, line in enumerate(text.splitlines(keepends=True)):
         where = f"line {number + k + 1}"
-        corners = line.split()[1:]
+        corners = _words(line)[1:]
         if len(corners) < 3:
             raise MeshFileError(f"{where}: a face needs 3 corners or more, got {_text(line)}"
                                 f"{_cut(line)}")
