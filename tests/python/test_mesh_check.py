@@ -10,7 +10,6 @@ import resource
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -316,18 +315,28 @@ def test_a_2e9_vertex_header_under_a_4gib_address_space(tmp_path, faces):
 
 
 # ---------------------------------------------------------------------------------------------
-# Fast on a big mesh
+# Block-wise on a big mesh
 
-def test_a_million_vertex_ply_is_checked_fast(tmp_path):
-    """No per-vertex Python: a 1M-vertex, 2M-face binary PLY in well under a second or two
-    (about 0.1 s on a quiet core); generous, as the machine is shared."""
+def test_a_million_vertex_ply_is_checked_without_per_vertex_python(tmp_path):
+    """No per-vertex Python: checking a 1M-vertex, 2M-face binary PLY makes a bounded number of
+    Python and C calls (blocks through numpy), far fewer than its vertices. Counted, not timed:
+    the machines are shared."""
     rng = np.random.default_rng(1)
     v = rng.random((1_000_000, 3)).astype(np.float32)
     f = rng.integers(0, len(v), (2_000_000, 3))
     path = binary_ply(tmp_path / "big.ply", v, f)
-    t = time.perf_counter()
-    check_mesh_file(path)
-    assert time.perf_counter() - t < 3.0
+    calls = [0]
+
+    def count(frame, event, arg):
+        if event in ("call", "c_call"):
+            calls[0] += 1
+
+    sys.setprofile(count)
+    try:
+        check_mesh_file(path)
+    finally:
+        sys.setprofile(None)
+    assert 0 < calls[0] < 20_000, calls[0]
     v[999_999, 2] = np.nan
     binary_ply(path, v, f)
     assert refused(path).startswith("vertex 999999 (byte")
