@@ -106,7 +106,8 @@ if(HANDSCULPT_TESTS)
     tests/cpp/deform_test.cpp
     tests/cpp/earlier_test.cpp
     tests/cpp/exact_hit_test.cpp
-    tests/cpp/blend_test.cpp)
+    tests/cpp/blend_test.cpp
+    tests/cpp/validation_cost_test.cpp)
   target_link_libraries(handsculpt_tests PRIVATE handsculpt::core GTest::gtest_main)
   include(GoogleTest)
   gtest_discover_tests(handsculpt_tests)

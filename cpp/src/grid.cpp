@@ -10,21 +10,33 @@
 
 namespace handsculpt {
 
+namespace {
+
+// The error for point k of a square grid of `count` points that ValidateFinite refused. Out of
+// line and only on failure: the check runs on every fit, each frame.
+[[noreturn]] void ThrowBadPoint(const glm::dvec3& p, std::size_t k, std::size_t count,
+                                const char* name) {
+  const std::size_t side = static_cast<std::size_t>(std::lround(std::sqrt(double(count))));
+  const std::string where = std::string(name) + ": point [" + std::to_string(k / side) + ", " +
+                            std::to_string(k % side) + "]";
+  if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) {
+    throw std::invalid_argument(where + " is not finite");
+  }
+  const double largest = std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+  throw std::invalid_argument(where + " has a coordinate of magnitude " + ShortNumber(largest) +
+                              ", beyond the 1e+30 accepted (the kernels work in float32)");
+}
+
+}  // namespace
+
 template <std::size_t N>
 void ValidateFinite(const std::array<glm::dvec3, N>& points, const char* name) {
   for (std::size_t k = 0; k < N; ++k) {
     const glm::dvec3& p = points[k];
-    const std::size_t side = static_cast<std::size_t>(std::lround(std::sqrt(double(N))));
-    const std::string where = std::string(name) + ": point [" + std::to_string(k / side) + ", " +
-                              std::to_string(k % side) + "]";
-    if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) {
-      throw std::invalid_argument(where + " is not finite");
-    }
-    const double largest = std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)});
-    if (largest > kMaxCoordinate) {
-      throw std::invalid_argument(where + " has a coordinate of magnitude " +
-                                  ShortNumber(largest) + ", beyond the 1e+30 accepted (the "
-                                  "kernels work in float32)");
+    // NaN fails every comparison and an infinity exceeds the limit: one test covers both.
+    if (!(std::abs(p.x) <= kMaxCoordinate && std::abs(p.y) <= kMaxCoordinate &&
+          std::abs(p.z) <= kMaxCoordinate)) {
+      ThrowBadPoint(p, k, N, name);
     }
   }
 }
