@@ -90,6 +90,42 @@ def test_joint_positions_beyond_the_limit_name_the_line_and_joint(tmp_path):
     assert log.skipped == 1 and len(log) == 1 and log.skipped_lines[0][0] == 3
 
 
+def angles_log(path: Path, lines: int) -> Path:
+    with LogWriter(path, kind="angles", rate_hz=100.0) as writer:
+        for i in range(lines):
+            writer.write_angles(i / 100.0, np.full(22, 10.0 + i))
+    return path
+
+
+def test_an_angle_beyond_the_limit_or_not_a_number_names_the_line_and_joint(tmp_path):
+    path = angles_log(tmp_path / "a.hslog", 3)
+    text = path.read_text().splitlines()
+    tokens = text[2].split()
+    tokens[1 + 5] = "abc"                    # angle 5 (index_pip) of the second sample
+    text[2] = " ".join(tokens)
+    tokens = text[3].split()
+    tokens[1 + 21] = "1e9"                   # the last angle of the third
+    text[3] = " ".join(tokens)
+    path.write_text("\n".join(text) + "\n")
+    error = read_error(path)
+    assert error.line == 3 and error.reason == "angle 5 (index_pip): expected a number, got 'abc'"
+    log = read_log(path, on_error="skip")
+    assert [line for line, _ in log.skipped_lines] == [3, 4]
+    assert log.skipped_lines[1][1] == ("angle 21 (wrist_yaw): 1e9 is beyond ±10000, the "
+                                       "limit for this field")
+
+
+def test_the_field_names_are_made_once_per_log_not_for_every_value(tmp_path, monkeypatch):
+    # Issue 20: a name built for every value of every line is work thrown away on valid lines.
+    from handsculpt.logs import reader
+
+    made = []
+    name = reader._sensor_name
+    monkeypatch.setattr(reader, "_sensor_name", lambda i: made.append(i) or name(i))
+    log = read_log(angles_log(tmp_path / "a.hslog", 50))
+    assert len(log) == 50 and sorted(made) == list(range(22))
+
+
 POSE_FIELD_NAMES = ["position x", "position y", "position z", "orientation w", "orientation x",
                     "orientation y", "orientation z"]
 

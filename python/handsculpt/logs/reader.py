@@ -330,6 +330,9 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
         what = "hand, " + what
     hands = tuple(header["hands"]) if tagged else (None,)
     columns = {hand: _Columns() for hand in hands}
+    # The values' names for their errors, made once per log rather than for every value read.
+    fields = [f"joint {i // 3} {'xyz'[i % 3]}" for i in range(width)] if kind == "joints" else \
+        [f"angle {_sensor_name(i)}" for i in range(width)] if kind == "angles" else []
     skipped: list[tuple[int, str]] = []
     number = 1
     for number, line in numbered:
@@ -366,11 +369,11 @@ def _read_samples(numbered: Iterator[tuple[int, bytes | None]], header: dict, pa
                 except ValueError:
                     raise _BadLine(f"sensors: not hexadecimal: {digits!r}") from None
             elif kind == "joints":
-                coords = [_number(token, f"joint {i // 3} {'xyz'[i % 3]}")
-                          for i, token in enumerate(tokens[1:1 + width])]
+                coords = [_number(token, field)
+                          for token, field in zip(tokens[1:1 + width], fields)]
             else:
-                coords = [_number(token, f"angle {_sensor_name(i)}", MAX_ANGLE)
-                          for i, token in enumerate(tokens[1:1 + width])]
+                coords = [_number(token, field, MAX_ANGLE)
+                          for token, field in zip(tokens[1:1 + width], fields)]
             pose = _parse_pose(tokens[1 + data_tokens:]) if len(tokens) > 1 + data_tokens else None
         except UnicodeDecodeError:
             reason = "not ASCII text"
