@@ -10,6 +10,10 @@ namespace {
 
 // More hands than anyone has; the bound keeps the pointer tables small and the error clear.
 constexpr std::size_t kMaxHands = 8;
+// The arrays' names for their errors, made once rather than on every (per-frame) call.
+constexpr const char* kOffsetNames[kMaxHands] = {"offsets[0]", "offsets[1]", "offsets[2]",
+                                                 "offsets[3]", "offsets[4]", "offsets[5]",
+                                                 "offsets[6]", "offsets[7]"};
 
 BlendRule AsRule(const std::string& rule) {
   if (rule == "distance") return BlendRule::kDistance;
@@ -52,10 +56,10 @@ void BindBlend(py::module_& m) {
         }
         std::vector<py::array_t<float, py::array::c_style>> arrays;
         for (std::size_t h = 0; h < hands; ++h) {
-          const std::string name = "offsets[" + std::to_string(h) + "]";
-          arrays.push_back(AsArray<float>(offsets[h], name.c_str(), {-1, 3}));
+          const char* name = kOffsetNames[h];
+          arrays.push_back(AsArray<float>(offsets[h], name, {-1, 3}));
           if (arrays[h].shape(0) != arrays[0].shape(0)) {
-            throw std::invalid_argument(name + ": has " + std::to_string(arrays[h].shape(0)) +
+            throw std::invalid_argument(std::string(name) + ": has " + std::to_string(arrays[h].shape(0)) +
                                         " rows, offsets[0] " + std::to_string(arrays[0].shape(0)));
           }
         }

@@ -44,15 +44,18 @@ std::string ShapeText(const py::array& a) {
 
 // A writable, C-contiguous float32 (n, 3) array given as `out`, never copied.
 float* OutBuffer(py::handle out, std::size_t n) {
-  const std::string expected =
-      "out: expected a writable C-contiguous float32 array of shape (" + std::to_string(n) + ", 3)";
-  if (!py::isinstance<py::array>(out)) throw std::invalid_argument(expected);
+  // Built only on failure: deform calls this every frame.
+  auto expected = [n] {
+    return "out: expected a writable C-contiguous float32 array of shape (" + std::to_string(n) +
+           ", 3)";
+  };
+  if (!py::isinstance<py::array>(out)) throw std::invalid_argument(expected());
   py::array a = py::reinterpret_borrow<py::array>(out);
   const bool ok = a.dtype().is(py::dtype::of<float>()) && a.ndim() == 2 &&
                   a.shape(0) == py::ssize_t(n) && a.shape(1) == 3 &&
                   (a.flags() & py::array::c_style) && a.writeable();
   if (!ok)
-    throw std::invalid_argument(expected + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
+    throw std::invalid_argument(expected() + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
                                 " shape " + ShapeText(a));
   return static_cast<float*>(a.mutable_data());
 }
