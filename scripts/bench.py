@@ -12,12 +12,21 @@ import sys
 import tempfile
 import os
 import platform
-import time
 from pathlib import Path
 
 import numpy as np
 
 import handsculpt as hs
+from bench_common import (
+    CoreScene,
+    best_of,
+    fmt_time,
+    median_of,
+    time_bind,
+    time_deform,
+    time_fit,
+    time_fit_python,
+)
 from handsculpt import _core, sample
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel
@@ -26,35 +35,6 @@ from handsculpt.logs import LogWriter, Replay
 PAPER_FIT_S = (5e-3, 10e-3)    # Table 1 text: 0.005 s to 0.01 s per fit (SGI Indigo2, 200 MHz)
 PAPER_BIND_S = 0.5e-3          # per vertex
 PAPER_DEFORM_S = 0.05e-3       # per vertex
-
-
-def best_of(fn, repeats: int) -> float:
-    """The fastest of `repeats` timed calls (the least disturbed by a shared machine)."""
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
-
-
-def median_of(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
-def fmt_time(seconds: float) -> str:
-    if seconds < 1e-6:
-        return f"{seconds * 1e9:.0f} ns"
-    if seconds < 1e-3:
-        return f"{seconds * 1e6:.2f} µs"
-    if seconds < 1.0:
-        return f"{seconds * 1e3:.2f} ms"
-    return f"{seconds:.2f} s"
 
 
 def other_blender_rows(sizes) -> list[tuple[str, ...]]:
@@ -84,11 +64,8 @@ def main() -> None:
                         help="mesh sizes for the comparison inside Blender (none to skip)")
     args = parser.parse_args()
 
-    bind_grid = hs.extend_grid(sample.grasp_grid(0.0), 20.0)
-    frame_grid = hs.extend_grid(sample.grasp_grid(0.6), 20.0)
-    surface = hs.HandSurface(bind_grid, *hs.chord_parameters(bind_grid))
-    proj = hs.CentralProjection.from_palm(surface, 250.0)
-    center = surface.palm_center + 60.0 * surface.palm_normal
+    scene = CoreScene.make()
+    bind_grid, surface, proj = scene.bind_grid, scene.surface, scene.projection
 
     # The live path: one glove record -> angles -> 5x5 grid -> 7x7 grid -> refit.
     model, calibration = HandModel(), Calibration.default(22)
@@ -127,9 +104,8 @@ def main() -> None:
         t_batch = best_of(batch, 3)
     surface.refit(bind_grid)
 
-    fit_cpp = _core._time_refit(surface, frame_grid, 200_000)
-    fit_py = best_of(lambda: surface.refit(frame_grid), 2000)
-    surface.refit(bind_grid)
+    fit_cpp = time_fit(scene)
+    fit_py = time_fit_python(scene)
 
     rows = [
         ("fit (9x9 control points, C++)", "—", f"{fmt_time(PAPER_FIT_S[0])}–{fmt_time(PAPER_FIT_S[1])}",
@@ -142,26 +118,16 @@ def main() -> None:
          "", fmt_time(t_batch), f"{batch_frames / t_batch:,.0f} frames/s", ""),
     ]
     for n in args.sizes:
-        vertices, _ = sample.uv_sphere(n, center, 55.0)
+        vertices = scene.mesh(n)
         n = len(vertices)
-        repeats_bind = 3 if n >= 1_000_000 else 5
-        binding = hs.bind(vertices, surface, proj)
-        t_bind = best_of(lambda: hs.bind(vertices, surface, proj), repeats_bind)
-        surface.refit(frame_grid)
-        out = np.empty_like(vertices)
-        hs.deform(binding, vertices, surface, proj, out=out)  # warm up
-        t_deform = median_of(lambda: hs.deform(binding, vertices, surface, proj, out=out),
-                             args.repeats)
-        hs.set_num_threads(1)
-        t_deform_1 = median_of(lambda: hs.deform(binding, vertices, surface, proj, out=out),
-                               max(5, args.repeats // 3))
-        hs.set_num_threads(0)
+        binding, t_bind = time_bind(scene, vertices)
+        t_deform = time_deform(scene, binding, vertices, args.repeats)
+        t_deform_1 = time_deform(scene, binding, vertices, max(5, args.repeats // 3), threads=1)
         traffic = n * (_core.DEFORM_BYTES_READ + _core.DEFORM_BYTES_WRITTEN)
         src = np.ones(traffic // 2, np.uint8)
         dst = np.empty_like(src)
         _core._parallel_copy(src, dst)
         t_copy = median_of(lambda: _core._parallel_copy(src, dst), args.repeats)
-        surface.refit(bind_grid)
 
         mapped = f"{binding.mapped_count / n:.0%} mapped"
         bind_target = "1M in ≤ 0.5 s" if n == 1_000_000 else ""

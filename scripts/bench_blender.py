@@ -11,6 +11,7 @@ its table.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -88,6 +89,73 @@ def _evaluate(bpy, obj):
     return obj.evaluated_get(depsgraph).data.vertices[0].co[0]
 
 
+def _our_frame(bpy, hsb, ours, anchor, grid5) -> None:
+    """One frame of ours after the grid: fit, deform, attribute write, depsgraph evaluation."""
+    hsb.deform_object(ours, anchor, grid5)
+    _evaluate(bpy, ours)
+
+
+@dataclasses.dataclass
+class _HandScene:
+    """A fresh scene: the anchor (scene units per hand mm: MM), the glove's poses and a UV
+    sphere of about n vertices 60 mm in front of the palm of the first."""
+
+    anchor: object
+    model: HandModel
+    calibration: Calibration
+    glove: SimulatedGlove
+    grid_of: list
+    settings: object
+    center: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @classmethod
+    def make(cls, bpy, hsb, n: int) -> _HandScene:
+        model, calibration = HandModel(), Calibration.default(22)
+        glove = SimulatedGlove(sequence=[("flat", 1.0), ("grasp", 1.0)], loop=True)
+        poses = [calibration.angles(glove.raw_at(t))
+                 for t in np.linspace(0.0, 2.0, 8, endpoint=False)]
+        grid_of = [model.grid(a) for a in poses]
+        settings = hsb.BindSettings(border_mm=20.0, center_distance_mm=250.0)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        hsb.clear_cache()
+        anchor = hsb.ensure_anchor()
+        anchor.scale = (MM, MM, MM)
+        bpy.context.view_layer.update()
+        surface = hs.HandSurface(hs.extend_grid(grid_of[0], settings.border_mm))
+        center = surface.palm_center + model.palm_sign * 60.0 * surface.palm_normal
+        vertices, faces = sample.uv_sphere(n, center * MM, 55.0 * MM)
+        return cls(anchor, model, calibration, glove, grid_of, settings, center, vertices, faces)
+
+    def bind(self, bpy, hsb, obj) -> None:
+        hsb.bind_object(obj, self.anchor, self.grid_of[0], self.settings,
+                        palm_sign=self.model.palm_sign)
+        _evaluate(bpy, obj)
+
+
+def frame_time(n: int = 100_000, rounds: int = 40) -> float:
+    """Median seconds of our frame end to end (glove record -> grid -> fit -> deform ->
+    attribute write -> depsgraph evaluation) on a UV sphere of about n vertices alone in its
+    scene, over `rounds` frames after one to warm up: the frame bench-ab compares builds by."""
+    import bpy
+
+    import handsculpt.blender as hsb
+
+    scene = _HandScene.make(bpy, hsb, n)
+    ours = _mesh_object(bpy, "ours", scene.vertices, scene.faces)
+    scene.bind(bpy, hsb, ours)
+    records = [scene.glove.raw_at(0.05 * k) for k in range(rounds + 1)]
+    times = []
+    for record in records:
+        start = time.perf_counter()
+        _our_frame(bpy, hsb, ours, scene.anchor,
+                   scene.model.grid(scene.calibration.angles(record)))
+        times.append(time.perf_counter() - start)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return float(np.median(times[1:]))
+
+
 def _ours_against_floor(bpy, hsb, ours, anchor, floor, attr, frame_grid, rounds):
     """Median frame times (ours end to end, the floor), one frame of each per round, which one
     goes first alternating, so that the machine's noise hits both alike. The floor writes a
@@ -99,8 +167,7 @@ def _ours_against_floor(bpy, hsb, ours, anchor, floor, attr, frame_grid, rounds)
     _evaluate(bpy, ours)
 
     def ours_frame(k):
-        hsb.deform_object(ours, anchor, frame_grid(k))
-        _evaluate(bpy, ours)
+        _our_frame(bpy, hsb, ours, anchor, frame_grid(k))
 
     def floor_frame(_k):
         attr.data.foreach_set("vector", offsets)
@@ -123,21 +190,13 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
 
     import handsculpt.blender as hsb
 
-    model, calibration = HandModel(), Calibration.default(22)
-    glove = SimulatedGlove(sequence=[("flat", 1.0), ("grasp", 1.0)], loop=True)
-    poses = [calibration.angles(glove.raw_at(t)) for t in np.linspace(0.0, 2.0, 8, endpoint=False)]
-    grid_of = [model.grid(a) for a in poses]
-    settings = hsb.BindSettings(border_mm=20.0, center_distance_mm=250.0)
     out = []
     for n in sizes:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        hsb.clear_cache()
-        anchor = hsb.ensure_anchor()
-        anchor.scale = (MM, MM, MM)
-        bpy.context.view_layer.update()
-        surface = hs.HandSurface(hs.extend_grid(grid_of[0], settings.border_mm))
-        center = surface.palm_center + model.palm_sign * 60.0 * surface.palm_normal
-        vertices, faces = sample.uv_sphere(n, center * MM, 55.0 * MM)
+        scene = _HandScene.make(bpy, hsb, n)
+        anchor, model, calibration, glove = scene.anchor, scene.model, scene.calibration, \
+            scene.glove
+        grid_of, center, vertices, faces = scene.grid_of, scene.center, scene.vertices, \
+            scene.faces
         n = len(vertices)
         ours = _mesh_object(bpy, "ours", vertices, faces)
         surf_obj = _mesh_object(bpy, "surface_deform", vertices, faces)
@@ -148,8 +207,7 @@ def rows(sizes=(100_000, 1_000_000), frames=20, fmt=str):
         # Bind: ours, and Surface Deform's onto a 7x7 mesh of the hand grid (scene units).
         _only_visible(objects, ours)
         start = time.perf_counter()
-        hsb.bind_object(ours, anchor, grid_of[0], settings, palm_sign=model.palm_sign)
-        _evaluate(bpy, ours)
+        scene.bind(bpy, hsb, ours)
         t_bind = time.perf_counter() - start
 
         target = _quad_object(bpy, "hand_target", hs.extend_grid(grid_of[0], 20.0).reshape(-1, 3) * MM)
@@ -232,7 +290,7 @@ if __name__ == "__main__":
     import argparse
     import json
 
-    from bench import fmt_time
+    from bench_common import fmt_time
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])

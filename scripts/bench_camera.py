@@ -144,7 +144,7 @@ def rows(fmt) -> list[tuple[str, ...]]:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT / "scripts"))
-    from bench import fmt_time
+    from bench_common import fmt_time
 
     for row in rows(fmt_time):
         print("| " + " | ".join(row) + " |")

@@ -22,7 +22,7 @@ from handsculpt import compare, sample
 from handsculpt.two_hands import HANDS, TwoHandBinding
 from handsculpt.two_palms import TwoPalms
 
-from bench import fmt_time, median_of
+from bench_common import fmt_time, median_of
 
 RADIUS_MM = 55.0
 
