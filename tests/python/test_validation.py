@@ -211,6 +211,42 @@ def test_deform_rejects_bad_out_buffers(surface, bound, make_out):
         hs.deform(b, vertices, surface, proj, out=make_out(vertices))
 
 
+# The per-frame checks of deform's `out` and of combine_offsets' arrays build their text only
+# when they fail (issue 20); the messages, word for word, are the ones they always gave.
+@pytest.mark.parametrize(
+    "make_out, message",
+    [
+        (lambda v: [[0.0] * 3] * len(v),
+         "out: expected a writable C-contiguous float32 array of shape (100, 3)"),
+        (lambda v: np.empty(v.shape, np.float64),
+         "out: expected a writable C-contiguous float32 array of shape (100, 3), got dtype "
+         "float64 shape (100, 3)"),
+        (lambda v: np.empty((len(v) + 1, 3), np.float32),
+         "out: expected a writable C-contiguous float32 array of shape (100, 3), got dtype "
+         "float32 shape (101, 3)"),
+    ],
+    ids=["list", "float64", "wrong-shape"],
+)
+def test_deform_out_buffer_messages_word_for_word(surface, bound, make_out, message):
+    b, vertices, proj = bound
+    with pytest.raises(ValueError) as exc:
+        hs.deform(b, vertices, surface, proj, out=make_out(vertices))
+    assert str(exc.value) == message
+
+
+def test_combine_offsets_messages_name_the_array_word_for_word():
+    off = np.zeros((4, 3), np.float32)
+    with pytest.raises(ValueError) as exc:
+        hs.combine_offsets([off, off, off[:3]], np.zeros((3, 4), np.float32))
+    assert str(exc.value) == "offsets[2]: has 3 rows, offsets[0] 4"
+    with pytest.raises(ValueError) as exc:
+        hs.combine_offsets([off] * 7 + [off[:, :2]], np.zeros((8, 4), np.float32))
+    assert str(exc.value) == "offsets[7]: expected shape (n, 3), got (4, 2)"
+    with pytest.raises(ValueError) as exc:
+        hs.combine_offsets([off] * 9, np.zeros((9, 4), np.float32))
+    assert str(exc.value) == "offsets: expected 1 to 8 arrays of shape (n, 3), got 9"
+
+
 def test_deform_rejects_out_overlapping_the_rest_positions(surface, bound):
     b, vertices, proj = bound
     with pytest.raises(ValueError, match="out: must not overlap vertices"):
