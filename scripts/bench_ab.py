@@ -70,7 +70,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--vertices", type=positive_int, default=100_000,
                    help="mesh size of bind, deform and the frame (default 100000)")
     p.add_argument("--fit-repeats", type=positive_int, default=200_000,
-                   help="refits one C++ fit figure averages over (default 200000)")
+                   help="refits per fit figure, timed in --fit-batches batches (default 200000)")
+    p.add_argument("--fit-batches", type=positive_int, default=200,
+                   help="the fit's refits are timed in this many batches, the fastest batch's "
+                   "mean kept (default 200: batches of 1,000 refits, about 1.5 ms, short enough "
+                   "that some run unpreempted on a busy machine; 1: the mean of all, as "
+                   "scripts/bench)")
     p.add_argument("--repeats", type=positive_int, default=30,
                    help="deforms (and Blender frames) per figure, their median kept (default 30)")
     p.add_argument("--callgrind", action="store_true",
@@ -166,7 +171,7 @@ def measure(rows: list[str], args) -> dict[str, float]:
     scene = bc.CoreScene.make()
     out = {}
     if "fit" in rows:
-        out["fit"] = bc.time_fit(scene, args.fit_repeats)
+        out["fit"] = bc.time_fit(scene, args.fit_repeats, args.fit_batches)
     if "fit-python" in rows:
         out["fit-python"] = bc.time_fit_python(scene)
     if "bind" in rows or "deform" in rows:
@@ -195,7 +200,7 @@ def worker(args) -> None:
 def worker_command(args, *more: str) -> list[str]:
     return [str(VENV_BIN / "python"), str(Path(__file__).resolve()), args.rev, "--worker",
             "--rows", ",".join(args.rows), "--vertices", str(args.vertices), "--fit-repeats",
-            str(args.fit_repeats), "--repeats", str(args.repeats), *more]
+            str(args.fit_repeats), "--fit-batches", str(args.fit_batches), "--repeats", str(args.repeats), *more]
 
 
 def run_worker(python_dir: Path, command: list[str], what: str) -> subprocess.CompletedProcess:
@@ -311,7 +316,10 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"A: {args.rev} = {commit}, built in {args.scratch / commit}")
     print(f"B: this checkout, {b_dir}")
-    print(f"{args.rounds} rounds, A B alternating, each build in a fresh process per round\n")
+    print(f"{args.rounds} rounds, A B alternating, each build in a fresh process per round; "
+          f"per process: the fit the fastest of {args.fit_batches} batches of "
+          f"{max(1, args.fit_repeats // args.fit_batches):,} refits (mean per refit), bind the "
+          f"fastest of 5, deform and the frame the median of {args.repeats}\n")
     print("\n".join(table(results, names, rows, args.vertices, fmt_time)))
     return 0
 

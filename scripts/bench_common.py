@@ -76,8 +76,17 @@ class CoreScene:
         return vertices
 
 
-def time_fit(scene: CoreScene, repeats: int = FIT_REPEATS) -> float:
-    """Seconds per refit of the 9x9 control points to the frame grid, timed inside C++."""
+def time_fit(scene: CoreScene, repeats: int = FIT_REPEATS, batches: int = 1) -> float:
+    """Seconds per refit of the 9x9 control points to the frame grid, timed inside C++: the
+    mean over `repeats` refits (scripts/bench), or with batches > 1 the fastest batch's mean of
+    `batches` batches of repeats / batches refits each (bench-ab: a batch the machine's other
+    work preempted is dropped rather than averaged in)."""
+    if batches > 1:
+        each = max(1, repeats // batches)
+        seconds = min(_core._time_refit(scene.surface, scene.frame_grid, each)
+                      for _ in range(batches))
+        scene.surface.refit(scene.bind_grid)
+        return seconds
     seconds = _core._time_refit(scene.surface, scene.frame_grid, repeats)
     scene.surface.refit(scene.bind_grid)
     return seconds
