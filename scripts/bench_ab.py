@@ -6,12 +6,13 @@ second run against the same REV builds nothing), then times the core rows of scr
 (bench_common: the C++ fit, the fit through Python, bind and deform; and the Blender frame of
 bench_blender) for A = REV and B = this checkout as it is (python/ with the core module built
 into it), each measurement in a fresh process with that build's package first on the path,
-A B A B ... for --rounds rounds. The table gives each build's median and minimum per row and
-B / A: below 1 is B faster. --callgrind adds the fit's instruction count per refit of each
+A B, B A, A B ... for --rounds rounds (neither build always first). The table gives each
+build's median and minimum per row and B / A: below 1 is B faster. --callgrind adds the fit's instruction count per refit of each
 build under valgrind (exact, whatever else the machine runs).
 
 Run it before putting a figure that moved down to the machine: one run of both builds on the
-same machine at the same time tells the code's share from the machine's.
+same machine at the same time tells the code's share from the machine's. `scripts/bench-ab
+HEAD` on a clean checkout compares the code with itself: its ratios are the run's noise.
 """
 
 from __future__ import annotations
@@ -280,6 +281,13 @@ def table(results: dict[str, dict[str, list[float]]], names: tuple[str, str], ro
     return lines
 
 
+def round_order(builds: list, k: int) -> list:
+    """The builds in the order round k runs them: A B, then B A, A B, ... (A B B A A B ...), so
+    that neither build always goes first (the first process of a pair can find the machine in
+    another state than the second)."""
+    return list(builds) if k % 2 == 0 else list(reversed(builds))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.worker:
@@ -299,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, dict[str, list[float]]] = {n: {r: [] for r in args.rows}
                                                       for n in names}
         for k in range(args.rounds):
-            for name, python_dir in builds:              # A B A B ...
+            for name, python_dir in round_order(builds, k):
                 what = f"{name}, round {k + 1}"
                 done = run_worker(python_dir, worker_command(args), what)
                 for row, seconds in worker_result(done.stdout, args.rows, what).items():
@@ -316,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"A: {args.rev} = {commit}, built in {args.scratch / commit}")
     print(f"B: this checkout, {b_dir}")
-    print(f"{args.rounds} rounds, A B alternating, each build in a fresh process per round; "
+    print(f"{args.rounds} rounds, A B B A A B ..., each build in a fresh process per round; "
           f"per process: the fit the fastest of {args.fit_batches} batches of "
           f"{max(1, args.fit_repeats // args.fit_batches):,} refits (mean per refit), bind the "
           f"fastest of 5, deform and the frame the median of {args.repeats}\n")

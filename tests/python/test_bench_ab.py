@@ -128,3 +128,10 @@ def test_callgrind_row_is_a_count(bench_ab):
     row = bench_ab.table(results, ("A", "B"), ["callgrind"], 10, fmt)[2]
     assert row == "| fit, instructions per refit (callgrind) | 1,235; 1,235 | 617; 617 " \
                   "| 0.50x; 0.50x |"
+
+
+def test_rounds_alternate_which_build_goes_first(bench_ab):
+    builds = [("A", "a"), ("B", "b")]
+    order = [name for k in range(4) for name, _ in bench_ab.round_order(builds, k)]
+    assert order == ["A", "B", "B", "A", "A", "B", "B", "A"]
+    assert builds == [("A", "a"), ("B", "b")]
