@@ -35,6 +35,7 @@ DEFAULT_SCRATCH = ROOT / "build" / "bench-ab"
 ROWS = ("fit", "fit-python", "bind", "deform", "frame")
 # What the core module is built from: B's module is stale when one of these is newer.
 CORE_SOURCES = ("cpp", "CMakeLists.txt")
+ZIG_TOOLCHAIN = "cmake/zig-toolchain.cmake"
 
 
 class BenchError(Exception):
@@ -83,6 +84,10 @@ def parser() -> argparse.ArgumentParser:
                    help="also count the fit's instructions per refit under valgrind")
     p.add_argument("--scratch", type=Path, default=DEFAULT_SCRATCH,
                    help="where REV is built, one folder per commit (default build/bench-ab)")
+    p.add_argument("--toolchain", choices=("auto", "system", "zig"), default="auto",
+                   help="how REV's core is built: the system compiler, or zig's clang as "
+                   "scripts/setup builds it; auto (the default): as B's module was, so that the "
+                   "two builds differ only by their code")
     p.add_argument("--jobs", type=positive_int, default=2,
                    help="parallel compile jobs of REV's build (default 2)")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -122,10 +127,26 @@ def current_package() -> Path:
     return python
 
 
-def built_package(commit: str, scratch: Path, jobs: int) -> Path:
-    """A: REV's python/ folder in scratch/COMMIT/src with its core built into it (reused when
-    it is there already)."""
-    folder = scratch / commit
+def module_toolchain(module: Path) -> str:
+    """How a core module was built, as far as it tells: "system" when it carries GCC's mark (a
+    plain cmake build with the system g++), else "zig" (scripts/setup's build, zig's clang
+    through cmake/zig-toolchain.cmake, leaves none)."""
+    return "system" if b"GCC: (" in module.read_bytes() else "zig"
+
+
+def has_zig_toolchain(commit: str) -> bool:
+    return subprocess.run(["git", "cat-file", "-e", f"{commit}:{ZIG_TOOLCHAIN}"], cwd=ROOT,
+                          capture_output=True).returncode == 0
+
+
+def built_package(commit: str, scratch: Path, jobs: int, toolchain: str = "system") -> Path:
+    """A: REV's python/ folder in scratch/COMMIT/src (COMMIT-zig/src for the zig toolchain)
+    with its core built into it by `toolchain` (reused when it is there already)."""
+    if toolchain == "zig" and not has_zig_toolchain(commit):
+        raise BenchError(f"{commit[:12]} has no {ZIG_TOOLCHAIN}: give --toolchain system, with "
+                         "B's module built by the system compiler too (cmake -S . -B BUILD, then "
+                         "copy its _core module into python/handsculpt/)")
+    folder = scratch / (commit if toolchain == "system" else f"{commit}-zig")
     src, build = folder / "src", folder / "build"
     package = src / "python" / "handsculpt"
     if modules(package):
@@ -147,7 +168,8 @@ def built_package(commit: str, scratch: Path, jobs: int) -> Path:
     steps = [[str(VENV_BIN / "cmake"), "-S", str(src), "-B", str(build), "-G", "Ninja",
               f"-DCMAKE_MAKE_PROGRAM={VENV_BIN / 'ninja'}", "-DCMAKE_BUILD_TYPE=Release",
               "-DHANDSCULPT_PYTHON=ON",
-              f"-DPython_EXECUTABLE={VENV_BIN / 'python'}", f"-Dpybind11_DIR={pybind11_dir}"],
+              f"-DPython_EXECUTABLE={VENV_BIN / 'python'}", f"-Dpybind11_DIR={pybind11_dir}",
+              *([f"-DCMAKE_TOOLCHAIN_FILE={src / ZIG_TOOLCHAIN}"] if toolchain == "zig" else [])],
              [str(VENV_BIN / "ninja"), "-C", str(build), "-j", str(jobs), "_core"]]
     with log.open("ab") as out:
         for step in steps:
@@ -301,7 +323,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         b_dir = current_package()
         sys.path.insert(0, str(b_dir))
-        a_dir = built_package(commit, args.scratch.resolve(), args.jobs)
+        b_toolchain = module_toolchain(modules(b_dir / "handsculpt")[0])
+        toolchain = b_toolchain if args.toolchain == "auto" else args.toolchain
+        if toolchain != b_toolchain:
+            print(f"bench-ab: note: B's module looks built by the {b_toolchain} toolchain, A's "
+                  f"is built by the {toolchain} one: the ratios mix compilers with code",
+                  file=sys.stderr)
+        a_dir = built_package(commit, args.scratch.resolve(), args.jobs, toolchain)
         names = (f"{args.rev} ({commit[:10]})", "this checkout")
         builds = list(zip(names, (a_dir, b_dir)))
         results: dict[str, dict[str, list[float]]] = {n: {r: [] for r in args.rows}
@@ -322,8 +350,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from bench_common import fmt_time  # noqa: PLC0415
 
-    print(f"A: {args.rev} = {commit}, built in {args.scratch / commit}")
-    print(f"B: this checkout, {b_dir}")
+    print(f"A: {args.rev} = {commit}, its core built in {a_dir.parent.parent} by the "
+          f"{toolchain} toolchain")
+    print(f"B: this checkout, {b_dir} (its core module: {b_toolchain} toolchain)")
     print(f"{args.rounds} rounds, A B B A A B ..., each build in a fresh process per round; "
           f"per process: the fit the fastest of {args.fit_batches} batches of "
           f"{max(1, args.fit_repeats // args.fit_batches):,} refits (mean per refit), bind the "

@@ -135,3 +135,26 @@ def test_rounds_alternate_which_build_goes_first(bench_ab):
     order = [name for k in range(4) for name, _ in bench_ab.round_order(builds, k)]
     assert order == ["A", "B", "B", "A", "A", "B", "B", "A"]
     assert builds == [("A", "a"), ("B", "b")]
+
+
+# Given B's module, A is built the way B was: a system g++ build leaves GCC's mark in the
+# module, scripts/setup's zig clang build none.
+def test_the_toolchain_is_read_from_the_module(bench_ab, tmp_path):
+    gcc = tmp_path / "gcc.so"
+    gcc.write_bytes(b"\x7fELF" + b"\0" * 64 + b"GCC: (Debian 12.2.0-14+deb12u1) 12.2.0\0")
+    zig = tmp_path / "zig.so"
+    zig.write_bytes(b"\x7fELF" + b"\0" * 64 + b"Linker: LLD 19.1.0\0")
+    assert bench_ab.module_toolchain(gcc) == "system"
+    assert bench_ab.module_toolchain(zig) == "zig"
+
+
+def test_zig_is_refused_for_a_commit_without_its_toolchain_file(bench_ab, tmp_path):
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], cwd=ROOT,
+                           capture_output=True, text=True, check=True).stdout.split()[-1]
+    assert not bench_ab.has_zig_toolchain(first)
+    assert bench_ab.has_zig_toolchain("HEAD")
+    with pytest.raises(bench_ab.BenchError) as exc:
+        bench_ab.built_package(first, tmp_path / "scratch", 1, "zig")
+    assert str(exc.value).startswith(f"{first[:12]} has no cmake/zig-toolchain.cmake: give "
+                                     "--toolchain system")
+    assert not (tmp_path / "scratch").exists()
