@@ -129,8 +129,9 @@ def current_package() -> Path:
 
 def module_toolchain(module: Path) -> str:
     """How a core module was built, as far as it tells: "system" when it carries GCC's mark (a
-    plain cmake build with the system g++), else "zig" (scripts/setup's build, zig's clang
-    through cmake/zig-toolchain.cmake, leaves none)."""
+    plain cmake build with the system g++), else "zig" (zig's clang through
+    cmake/zig-toolchain.cmake marks it "clang version ... ziglang", and scripts/setup's
+    scikit-build wheel is stripped of marks)."""
     return "system" if b"GCC: (" in module.read_bytes() else "zig"
 
 

@@ -59,8 +59,9 @@ void BindBlend(py::module_& m) {
           const char* name = kOffsetNames[h];
           arrays.push_back(AsArray<float>(offsets[h], name, {-1, 3}));
           if (arrays[h].shape(0) != arrays[0].shape(0)) {
-            throw std::invalid_argument(std::string(name) + ": has " + std::to_string(arrays[h].shape(0)) +
-                                        " rows, offsets[0] " + std::to_string(arrays[0].shape(0)));
+            throw std::invalid_argument(std::string(name) + ": has " +
+                                        std::to_string(arrays[h].shape(0)) + " rows, offsets[0] " +
+                                        std::to_string(arrays[0].shape(0)));
           }
         }
         const py::ssize_t n = arrays[0].shape(0);

@@ -55,8 +55,8 @@ float* OutBuffer(py::handle out, std::size_t n) {
                   a.shape(0) == py::ssize_t(n) && a.shape(1) == 3 &&
                   (a.flags() & py::array::c_style) && a.writeable();
   if (!ok)
-    throw std::invalid_argument(expected() + ", got dtype " + py::str(a.dtype()).cast<std::string>() +
-                                " shape " + ShapeText(a));
+    throw std::invalid_argument(expected() + ", got dtype " +
+                                py::str(a.dtype()).cast<std::string>() + " shape " + ShapeText(a));
   return static_cast<float*>(a.mutable_data());
 }
 
