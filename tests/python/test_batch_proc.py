@@ -319,3 +319,17 @@ def test_a_bind_time_outside_the_log_is_refused_naming_its_range(data, tmp_path)
         proc = cli("batch", data["take"], "--mesh", data["mesh"], "--out", tmp_path / when,
                    "--bind-time", when)
         assert proc.returncode == 0, proc.stderr
+
+
+def test_a_worker_given_what_is_not_an_address_is_refused_at_once():
+    """handsculpt worker bogus://x (or the variable): exit 2 naming the address, before any
+    connection is tried (was Dask's 30 s connect timeout, then a one-line error, exit 1)."""
+    proc = cli("worker", "bogus://x", timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "handsculpt worker: error: argument SCHEDULER: unknown address scheme 'bogus://' in " \
+        "'bogus://x'" in proc.stderr, proc.stderr
+    proc = cli("worker", extra_env={SCHEDULER_ENV: "tcp://10.0.0.5:99999"}, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert f"handsculpt worker: {SCHEDULER_ENV}=tcp://10.0.0.5:99999: bad port '99999'" \
+        in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and "scheduler" not in proc.stdout

@@ -22,7 +22,7 @@ import os
 import signal
 import sys
 
-from .argtypes import local_directory, positive_int
+from .argtypes import check_address, local_directory, positive_int, scheduler_address
 from .environment import METADATA_KEY, SCHEDULER_ENV, clean_bpy_path, differences, environment
 from .mesh import BatchError
 
@@ -38,6 +38,7 @@ logger = logging.getLogger("distributed.handsculpt")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scheduler", nargs="?", metavar="SCHEDULER", default=None,
+                        type=scheduler_address,
                         help=f"the Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: the "
                              f"{SCHEDULER_ENV} environment variable)")
     parser.add_argument("--nworkers", type=positive_int, default=1, metavar="N",
@@ -208,7 +209,8 @@ async def _serve(address: str, args: argparse.Namespace, kernel_threads: int) ->
 
 
 def run_from_args(args: argparse.Namespace) -> int:
-    """2 and a message naming DASK_SCHEDULER_ADDRESS where no scheduler is given; 1 and a
+    """2 and a message naming DASK_SCHEDULER_ADDRESS where no scheduler is given or it is not
+    an address (argtypes.check_address, as for the SCHEDULER argument); 1 and a
     message where this machine's environment is broken, the scheduler cannot be reached or a
     client published a different environment there, or a worker process did not start; else
     runs the worker processes until SIGINT/SIGTERM (or the scheduler closes them): 0."""
@@ -217,6 +219,12 @@ def run_from_args(args: argparse.Namespace) -> int:
         print(f"handsculpt worker: no scheduler: give its address (handsculpt worker "
               f"tcp://HOST:8786) or set {SCHEDULER_ENV}", file=sys.stderr)
         return 2
+    if not args.scheduler:
+        try:
+            address = check_address(address)
+        except ValueError as e:
+            print(f"handsculpt worker: {SCHEDULER_ENV}={address}: {e}", file=sys.stderr)
+            return 2
     try:
         import distributed  # noqa: F401, PLC0415
     except ImportError as e:
