@@ -1,4 +1,4 @@
-"""batch's mesh check (handsculpt.batch.meshcheck), on real files on disk: a PLY (ascii and
+"""batch's mesh check (handsculpt.meshcheck), on real files on disk: a PLY (ascii and
 binary), OBJ or STL with a vertex that is not finite, cut off, with a face index out of range, or
 with a header whose counts do not fit the file is refused naming the place, before Blender's
 importer sets the vertex to the origin, imports part of the file, or crashes allocating; and the
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handsculpt.batch.meshcheck import MeshFileError, check_mesh_file
+from handsculpt.meshcheck import MeshFileError, check_mesh_file
 
 PYTHON = Path(__file__).resolve().parents[2] / "python"
 
@@ -292,7 +292,7 @@ def test_a_count_beyond_blenders_ints_is_refused(tmp_path):
 LIMITED = textwrap.dedent("""
     import resource, sys
     resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
-    from handsculpt.batch.meshcheck import MeshFileError, check_mesh_file
+    from handsculpt.meshcheck import MeshFileError, check_mesh_file
     try:
         check_mesh_file(sys.argv[1])
     except MeshFileError as exc:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .meshcheck import MeshFileError, check_mesh_file
+from ..meshcheck import MeshFileError, check_mesh_file
 
 __all__ = ["AXES", "AXIS_FORMATS", "BatchError", "IMPORTERS", "MeshAxes", "UsageError",
            "check_axes", "load_mesh", "mesh_axes"]

@@ -10,8 +10,8 @@ import dataclasses
 
 import numpy as np
 
-from .meshbase import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of, shown
-from .meshtext import words_per_line
+from .base import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of, shown
+from .text import words_per_line
 
 __all__ = ["AsciiPly", "BinaryPly", "Element"]
 

@@ -33,15 +33,13 @@ glTF, USD, Alembic and .blend files are left to their importers.
 
 from __future__ import annotations
 
-from __future__ import annotations
-
 import os
 from pathlib import Path
 
-from .meshbase import MeshFileError
-from .meshobj import check_obj
-from .meshply import check_ply
-from .meshstl import check_stl
+from .base import MeshFileError
+from .obj import check_obj
+from .ply import check_ply
+from .stl import check_stl
 
 __all__ = ["MeshFileError", "check_mesh_file"]
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .meshbase import FLOAT32_MAX, MeshFileError, numbers_of, shown
-from .meshtext import KEYWORDS, face_corners, line_keywords, words_per_line
+from .base import FLOAT32_MAX, MeshFileError, numbers_of, shown
+from .text import KEYWORDS, face_corners, line_keywords, words_per_line
 
 __all__ = ["check_obj"]
 

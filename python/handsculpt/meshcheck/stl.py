@@ -8,8 +8,8 @@ import struct
 
 import numpy as np
 
-from .meshbase import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of
-from .meshtext import END, SPACE, word_starts
+from .base import CHUNK, FLOAT32_MAX, MeshFileError, numbers_of
+from .text import END, SPACE, word_starts
 
 __all__ = ["check_stl"]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .meshbase import MeshFileError
-from .meshplyrecords import AsciiPly, BinaryPly, Element
+from .base import MeshFileError
+from .plyrecords import AsciiPly, BinaryPly, Element
 
 __all__ = ["check_ply"]
 
