@@ -343,7 +343,7 @@ def test_a_glove_map_of_another_count_than_18_or_22_is_refused(tmp_path, count):
     (tmp_path / "raw.csv").write_text(",".join(["t", *names]) + "\n" + "".join(
         ",".join([str(t / 100), *["100"] * count]) + "\n" for t in range(3)))
     (tmp_path / "cols.json").write_text(json.dumps({"time": "t", "sensors": names}))
-    with pytest.raises(ValueError, match=rf"cols\.json: sensors: the map names {count} sensor "
+    with pytest.raises(LogFormatError, match=rf"cols\.json: sensors: the map names {count} sensor "
                        "columns; a CyberGlove log has 18 or 22"):
         import_csv_logs(tmp_path / "raw.csv", map=tmp_path / "cols.json")
     if count > 22:              # the same file through a map of 18 or of 22 of its columns

@@ -144,7 +144,8 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
     importer keys: source, hand_model.handedness (hand, else right by default),
     handedness_source, wrist, take/takes, sensors_given (the sensor names of the 18- or 22-sensor
     glove) and range_warnings (the angles through `calibration`, else the default one). A map of
-    another sensor count is refused (ValueError naming the map): replay, info and batch read
+    another sensor count is refused (LogFormatError naming the map file; ValueError for
+    columns given in code): replay, info and batch read
     glove logs of 18 or 22 sensors only."""
     from ..hand import SENSOR_NAMES, SENSORS_18, Calibration
 
@@ -161,10 +162,12 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
         return finish_takes(log, path, lines, split, np.zeros((0, 22)), [])   # refuses it
     if sensors not in (18, 22):
         # A glove log of another count is refused by replay, `info` and batch: say so now.
-        what = f"{map}: sensors" if map is not None else "columns.sensors"
-        raise ValueError(f"{what}: the map names {sensors} sensor column"
-                         f"{'' if sensors == 1 else 's'}; a CyberGlove log has 18 or 22 "
-                         "(a map of fewer joints: import them as angles, with an angle map)")
+        reason = (f"the map names {sensors} sensor column{'' if sensors == 1 else 's'}; a "
+                  "CyberGlove log has 18 or 22 (a map of fewer joints: import them as angles, "
+                  "with an angle map)")
+        if map is not None:                  # the map file is what is wrong: the file's error
+            raise LogFormatError(map, None, f"sensors: {reason}")
+        raise ValueError(f"columns.sensors: {reason}")
     given = list(SENSOR_NAMES) if sensors == 22 else [SENSOR_NAMES[k] for k in SENSORS_18]
     angles = np.zeros((len(log), 22))
     try:
