@@ -175,6 +175,12 @@ def test_an_existing_file_of_an_outputs_name_is_refused(data, tmp_path, name, fo
     assert mine.read_bytes() == b"precious"
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == \
         sorted({Path(name).parts[0]})                              # nothing else written
+    resumed = cli(*args, "--resume")             # no run wrote it: not a run to go on with
+    assert resumed.returncode == 2, resumed.stderr
+    assert resumed.stderr.strip() == f"handsculpt batch: error: would overwrite {shown}, which " \
+        "no batch run wrote (no manifest, part or sidecar of its job beside it; give " \
+        "--overwrite to replace it)"
+    assert mine.read_bytes() == b"precious"
     done = cli(*args, "--overwrite")
     assert done.returncode == 0, done.stderr
     if shown == mine:
@@ -302,3 +308,25 @@ def test_a_linked_output_whose_target_is_missing_is_refused_too(data, tmp_path):
     assert done.returncode == 0, done.stderr
     assert not (out / "take.pc2").is_symlink() and not (tmp_path / "gone.pc2").exists()
     assert (out / "take.pc2").read_bytes() == (data["reference"] / "take.pc2").read_bytes()
+
+
+def test_resume_goes_on_from_a_run_killed_as_it_stitched(data, tmp_path):
+    """Killed after the part took the PC2's name, before the manifest was complete: the
+    incomplete manifest the stitcher wrote first still claims the names, so --resume redoes the
+    job (exit 0, the uncut bytes); with no manifest at all the PC2 is nobody's and is refused."""
+    out = tmp_path / "out"
+    finished(data, out)
+    manifest = json.loads((out / "take.json").read_text())
+    pending = batch.manifest.pending_manifest(manifest["fingerprint"])
+    assert pending == {"complete": False, "manifest_version": manifest["manifest_version"],
+                       "fingerprint": manifest["fingerprint"]}
+    (out / "take.json").write_text(json.dumps(pending))
+    truncate(out / "take.pc2")
+    resumed = cli(data["take"], "--mesh", data["mesh"], "--out", out, *FORMATS, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert files_of(out) == files_of(data["reference"])
+    assert json.loads((out / "take.json").read_text())["complete"] is True
+    os.unlink(out / "take.json")
+    refused = cli(data["take"], "--mesh", data["mesh"], "--out", out, *FORMATS, "--resume")
+    assert refused.returncode == 2 and "which no batch run wrote" in refused.stderr, \
+        refused.stderr

@@ -15,7 +15,11 @@ verified and is treated the same way: its job is done again.
 
 Without --resume, the names a job's outputs take must be free: check_overwrite refuses an
 existing file (or a non-empty NAME_ply folder) with OutputExists, naming each, unless the run
-says overwrite (--overwrite): the rule `handsculpt import` follows.
+says overwrite (--overwrite): the rule `handsculpt import` follows. With --resume they must be a
+batch run's: a job's names are claimed by its part NAME.pc2.part or a chunk's sidecar (while its
+frames are written) and by its manifest NAME.json (the stitcher writes an incomplete one before
+the part takes the PC2's name, the complete one last), so that a user's file of an output's name
+with none of these beside it is refused too, never replaced by a run that was only to go on.
 """
 
 from __future__ import annotations
@@ -26,13 +30,14 @@ import stat
 from pathlib import Path, PurePosixPath
 from typing import Any, Sequence
 
-from .files import ply_path
+from .files import part_path, ply_path, read_json
 from .mesh import BatchError
 from .pc2 import PC2_HEADER, PC2_MAGIC
 from .settings import Job
 
-__all__ = ["HASH", "MANIFEST_VERSION", "OutputExists", "check_overwrite", "digest",
-           "existing_outputs", "file_entries", "manifest_problems", "output_paths"]
+__all__ = ["HASH", "MANIFEST_VERSION", "OutputExists", "check_overwrite", "claimed", "digest",
+           "existing_outputs", "file_entries", "manifest_problems", "output_paths",
+           "pending_manifest"]
 
 MANIFEST_VERSION = 2
 # The checksum of every output: hashlib's name (sha256: 0.63 GB/s here, blake2b 0.53).
@@ -68,16 +73,43 @@ def existing_outputs(job: Job) -> list[Path]:
     return found
 
 
+def pending_manifest(fingerprint: dict) -> dict[str, Any]:
+    """The manifest the stitcher writes before the part takes the PC2's name: the job's names
+    claimed by a run (claimed), its outputs not yet complete."""
+    return {"complete": False, "manifest_version": MANIFEST_VERSION, "fingerprint": fingerprint}
+
+
+def claimed(job: Job) -> bool:
+    """Whether a batch run took the job's names: its manifest (complete or pending, of any
+    version: a JSON object with a fingerprint), its part, or a chunk's sidecar is there."""
+    manifest = read_json(job.path(".json"))
+    if isinstance(manifest, dict) and "fingerprint" in manifest:
+        return True
+    part = part_path(job)
+    if os.path.lexists(part):
+        return True
+    folder = Path(job.out_dir)
+    prefix = part.name                   # NAME.pc2.part.json, NAME.pc2.part.FIRST.json
+    return folder.is_dir() and any(p.name.startswith(prefix) and p.name.endswith(".json")
+                                   for p in folder.iterdir())
+
+
 def check_overwrite(jobs: Sequence[Job], resume: bool, overwrite: bool) -> None:
-    """OutputExists naming every existing output of the jobs, unless resume (the run goes on
-    from what is there, checked) or overwrite."""
-    if resume or overwrite:
+    """OutputExists naming every existing output of the jobs, unless overwrite; with resume
+    (the run goes on from what is there, checked) only those of jobs no run has claimed."""
+    if overwrite:
         return
-    existing = [str(p) for job in jobs for p in existing_outputs(job)]
-    if existing:
-        raise OutputExists(f"would overwrite {', '.join(existing)} (give --overwrite to replace "
-                           f"{'it' if len(existing) == 1 else 'them'}, or --resume to go on "
-                           f"with a run)")
+    existing = [str(p) for job in jobs if not (resume and claimed(job))
+                for p in existing_outputs(job)]
+    if not existing:
+        return
+    them = "it" if len(existing) == 1 else "them"
+    if resume:
+        raise OutputExists(f"would overwrite {', '.join(existing)}, which no batch run wrote "
+                           f"(no manifest, part or sidecar of its job beside {them}; give "
+                           f"--overwrite to replace {them})")
+    raise OutputExists(f"would overwrite {', '.join(existing)} (give --overwrite to replace "
+                       f"{them}, or --resume to go on with a run)")
 
 
 def digest(path: Path) -> str:

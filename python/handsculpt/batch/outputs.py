@@ -24,7 +24,7 @@ from ..atomic import WriteError, atomic_path, describe, fsync_folder
 from .checks import JobFigures
 from .files import frame_offset, lock_name, part_path, sidecar_path, stray_parts, write_json
 from .lock import OutputLock
-from .manifest import MANIFEST_VERSION, file_entries
+from .manifest import MANIFEST_VERSION, file_entries, pending_manifest
 from .mesh import BatchError, _clean, _operator
 from .plan import JobPlan
 from .run import _BLENDER, ChunkResult, ChunkTask, describe_error, forget, prepare, run_chunk
@@ -122,6 +122,7 @@ def _stitch(plan: JobPlan, result: JobResult) -> None:
     if have < size:
         raise BatchError(f"{part}: holds {have} bytes, its {plan.frames} frames need {size}; "
                          f"run the job again with --resume")
+    write_json(job.path(".json"), pending_manifest(plan.fingerprint))   # the names stay claimed
     try:
         with open(part, "r+b") as f:
             f.truncate(size)             # anything past the frames: left by an older part
