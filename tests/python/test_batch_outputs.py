@@ -310,23 +310,37 @@ def test_a_linked_output_whose_target_is_missing_is_refused_too(data, tmp_path):
     assert (out / "take.pc2").read_bytes() == (data["reference"] / "take.pc2").read_bytes()
 
 
+KILLED_AFTER_RENAME = """
+import os, runpy, signal, sys
+real = os.replace
+def replace(src, dst, *a, **k):
+    real(src, dst, *a, **k)
+    if str(src).endswith(".pc2.part"):           # the part has just become NAME.pc2
+        os.kill(os.getpid(), signal.SIGKILL)
+os.replace = replace
+sys.argv = ["handsculpt", "batch", *sys.argv[1:]]
+runpy.run_module("handsculpt", run_name="__main__")
+"""
+
+
 def test_resume_goes_on_from_a_run_killed_as_it_stitched(data, tmp_path):
-    """Killed after the part took the PC2's name, before the manifest was complete: the
-    incomplete manifest the stitcher wrote first still claims the names, so --resume redoes the
-    job (exit 0, the uncut bytes); with no manifest at all the PC2 is nobody's and is refused."""
+    """SIGKILLed the moment the part took the PC2's name, before the manifest was complete:
+    the incomplete manifest the stitcher wrote first still claims the names, so --resume redoes
+    the job (exit 0, the uncut bytes); with no manifest at all the PC2 is nobody's: refused."""
     out = tmp_path / "out"
-    finished(data, out)
-    manifest = json.loads((out / "take.json").read_text())
-    pending = batch.manifest.pending_manifest(manifest["fingerprint"])
-    assert pending == {"complete": False, "manifest_version": manifest["manifest_version"],
-                       "fingerprint": manifest["fingerprint"]}
-    (out / "take.json").write_text(json.dumps(pending))
-    truncate(out / "take.pc2")
-    resumed = cli(data["take"], "--mesh", data["mesh"], "--out", out, *FORMATS, "--resume")
+    args = [data["take"], "--mesh", data["mesh"], "--out", out, *FORMATS]
+    killed = subprocess.run([sys.executable, "-c", KILLED_AFTER_RENAME, *map(str, args)],
+                            env=dict(os.environ, PYTHONPATH=PYTHONPATH), cwd=tmp_path,
+                            capture_output=True, text=True, timeout=120)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert (out / "take.pc2").exists() and not (out / "take.pc2.part").exists()
+    pending = json.loads((out / "take.json").read_text())
+    assert pending["complete"] is False and pending["fingerprint"], pending
+    resumed = cli(*args, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert files_of(out) == files_of(data["reference"])
     assert json.loads((out / "take.json").read_text())["complete"] is True
     os.unlink(out / "take.json")
-    refused = cli(data["take"], "--mesh", data["mesh"], "--out", out, *FORMATS, "--resume")
+    refused = cli(*args, "--resume")
     assert refused.returncode == 2 and "which no batch run wrote" in refused.stderr, \
         refused.stderr
