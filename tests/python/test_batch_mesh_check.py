@@ -80,3 +80,19 @@ def test_the_api_says_the_same(data, tmp_path):
     [result] = batch.run_batch(batch.make_jobs([data["take"]], mesh, tmp_path / "o", settings),
                                quiet=True)
     assert not result.ok and result.error.startswith(f"{mesh}: vertex 7 (byte"), result.error
+
+
+def test_a_fifo_or_a_device_is_refused_as_a_mesh_or_a_log(data, tmp_path):
+    """A named pipe or a device is named as what it is and never read (no writer waited for):
+    the job fails, exit 1 (was "no such mesh file" / "no such log file")."""
+    fifo_mesh, fifo_log = tmp_path / "mesh.ply", tmp_path / "take.hslog"
+    os.mkfifo(fifo_mesh)
+    os.mkfifo(fifo_log)
+    for args, named, what in (
+            ((data["take"], "--mesh", fifo_mesh), fifo_mesh, "a FIFO (a named pipe)"),
+            ((data["take"], "--mesh", "/dev/zero"), "/dev/zero", "a device"),
+            ((fifo_log, "--mesh", data["root"] / "good.ply"), fifo_log, "a FIFO (a named pipe)")):
+        proc = cli(*args, "--out", tmp_path / "out")
+        assert proc.returncode == 1, proc.stderr[-3000:]
+        assert f"{named}: {what}, not a regular file" in proc.stderr, proc.stderr[-3000:]
+        assert "Traceback" not in proc.stderr and "no such" not in proc.stderr

@@ -27,7 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .mesh import BatchError, UsageError
-from ..logs.format import declared_hand
+from ..logs.format import check_regular, declared_hand
 from ..two_hands import HANDS, RULES, TwoHandBinding
 
 __all__ = ["HANDS", "RULES", "HandFrames", "JobHands", "bind_hand", "log_stem", "pair_logs",
@@ -203,6 +203,7 @@ def read_job_hands(log: str, right_log: str | None = None) -> tuple[JobHands, li
     given = {"left": log, "right": right_log} if right_log is not None else {None: log}
     logs, files, messages = {}, {}, []
     for want, path in given.items():
+        check_regular(path)              # a FIFO or a device: refused, never read
         if not Path(path).is_file():
             raise BatchError(f"{path}: no such log file")
         found, notes = _read(_read_hands, path)

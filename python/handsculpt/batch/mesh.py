@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..logs.format import irregular
 from ..meshcheck import MeshFileError, check_mesh_file
 
 __all__ = ["AXES", "AXIS_FORMATS", "BatchError", "IMPORTERS", "MeshAxes", "UsageError",
@@ -200,7 +201,10 @@ def load_mesh(path: str | os.PathLike, object_name: str | None = None,
     path = Path(path)
     hsb.clear_cache()
     if not path.is_file():
-        raise BatchError(f"{path}: no such mesh file")
+        what = irregular(path)
+        raise BatchError(f"{path}: {what}, not a regular file: a mesh is read from a file (a "
+                         "pipe or device may block or never end)" if what else
+                         f"{path}: no such mesh file")
     suffix = path.suffix.lower()
     if (up_axis or forward_axis) and suffix not in AXIS_FORMATS:
         raise BatchError(f"{path}: {_no_axes(suffix)}")

@@ -115,14 +115,21 @@ def _refuse(path: Any, what: str) -> LogFormatError:
                           "file can be read (a pipe or device may block or never end)")
 
 
-def check_regular(path: Any) -> None:
-    """A LogFormatError naming `path` where it is not a regular file (a FIFO, a device, a
-    folder; a symlink counts as what it points to). A missing file passes: opening it says so."""
+def irregular(path: Any) -> str | None:
+    """What `path` is where it is there but not a regular file ("a FIFO (a named pipe)", "a
+    device", "a folder"; a symlink counts as what it points to), else None (a regular file, or
+    nothing there)."""
     try:
         mode = os.stat(path).st_mode
     except (OSError, TypeError, ValueError):
-        return
-    what = _not_regular(mode)
+        return None
+    return _not_regular(mode)
+
+
+def check_regular(path: Any) -> None:
+    """A LogFormatError naming `path` where it is not a regular file (a FIFO, a device, a
+    folder; a symlink counts as what it points to). A missing file passes: opening it says so."""
+    what = irregular(path)
     if what:
         raise _refuse(path, what)
 
