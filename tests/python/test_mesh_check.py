@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import handsculpt
 from handsculpt.meshcheck import MeshFileError, check_mesh_file
 
-PYTHON = Path(__file__).resolve().parents[2] / "python"
+# The package under test, as this process imports it (installed, or a tree on PYTHONPATH).
+PYTHON = Path(handsculpt.__file__).parent.parent
 
 
 def cube() -> tuple[np.ndarray, np.ndarray]:
