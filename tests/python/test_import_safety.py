@@ -195,6 +195,47 @@ def test_a_fifo_or_a_device_is_refused_not_waited_for(tmp_path, command):
     assert not (tmp_path / "out").exists()
 
 
+DIRECT_IMPORT = """
+import importlib, sys
+from handsculpt import logs
+fifo, call, csv, glove_map = sys.argv[1:5]
+module = {"leap": "leap", "webxr": "webxr", "openxr": "webxr", "mediapipe": "mediapipe",
+          "fastrak": "fastrak_capture"}
+try:
+    if call == "csv_logs":
+        logs.import_csv_logs(fifo, map=glove_map)
+    elif call == "angles_map":
+        logs.import_angles(csv, fifo)
+    elif call == "csv_map":
+        logs.import_csv_logs(csv, map=fifo)
+    else:
+        mod = importlib.import_module("handsculpt.logs." + module[call])
+        getattr(mod, "import_" + call)(fifo)
+except logs.LogFormatError as exc:
+    print(exc)
+    sys.exit(1)
+"""
+
+
+@pytest.mark.parametrize("call", ["leap", "webxr", "openxr", "mediapipe", "fastrak", "csv_logs",
+                                  "angles_map", "csv_map"])
+def test_the_importers_called_from_python_refuse_a_fifo_too(tmp_path, call):
+    """Not only the commands: each importer function (and a map given as a FIFO) refuses a
+    named pipe without waiting for a writer (a child process, so that a wait fails the test by
+    its timeout instead of hanging the suite)."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    csv, glove_map = tmp_path / "data.csv", tmp_path / "map.json"
+    csv.write_text("t,a\n0,1\n")
+    glove_map.write_text(json.dumps({"time": "t", "sensors": [f"s{k}" for k in range(18)]}))
+    done = subprocess.run([sys.executable, "-c", DIRECT_IMPORT, fifo, call, csv, glove_map],
+                          env=dict(os.environ, PYTHONPATH=str(Path(hs.__file__).parent.parent)),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1, done.stderr
+    assert done.stdout.startswith(f"{fifo}: a FIFO (a named pipe), not a regular file"), \
+        done.stdout + done.stderr
+
+
 def test_gzip_trailing_bytes_are_named_with_their_offset(tmp_path):
     from handsculpt.importing import import_file
 

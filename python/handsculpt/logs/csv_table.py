@@ -15,7 +15,7 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..rotations import MAX_COORDINATE
-from .format import _MIN_QUAT_NORM, MAX_LINE_BYTES, MAX_TIME, LogFormatError
+from .format import _MIN_QUAT_NORM, MAX_LINE_BYTES, MAX_TIME, LogFormatError, check_regular
 
 
 @dataclasses.dataclass
@@ -128,6 +128,7 @@ def columns_spec(columns: CsvColumns | Mapping[str, Any], where: str = "columns"
 def load_json_map(path: str | os.PathLike, what: str) -> dict:
     """The JSON object in a map file (UTF-8, a BOM allowed); a LogFormatError naming the file and
     the line for anything else. `what` says what the file should be ("an angle map")."""
+    check_regular(path)                  # a FIFO or a device: refused, never read
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -241,6 +242,7 @@ def read_columns(path: str | os.PathLike, spec: CsvColumns, *, delimiter: str = 
 
     # surrogateescape: bytes that are not UTF-8 survive decoding; a cell the import uses that holds
     # them is refused with its line and column, other columns may hold anything.
+    check_regular(path)                  # a FIFO or a device: refused, never read
     with open(path, newline="", encoding="utf-8-sig", errors="surrogateescape") as handle:
         reader = csv.reader(_csv_lines(handle, path), delimiter=delimiter)
         rows = _csv_rows(reader, path)

@@ -61,7 +61,8 @@ from ..devices.fastrak_records import (
     layouts_of_size,
 )
 from ..rotations import euler_zyx_to_quaternion, normalize
-from .format import FORMAT, GloveLog, LogFormatError, LogTruncatedWarning, LogWarning
+from .format import (FORMAT, GloveLog, LogFormatError, LogTruncatedWarning, LogWarning,
+                     open_regular)
 from .takes import split_takes
 
 __all__ = ["import_fastrak", "parse_items"]
@@ -226,7 +227,7 @@ def import_fastrak(path: str | os.PathLike, *, hand: str | None = None, split: b
     if size_on_disk > MAX_CAPTURE_BYTES:
         raise LogFormatError(path, None, f"{size_on_disk} bytes: larger than a capture can be "
                              f"({MAX_CAPTURE_BYTES})")
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:       # a FIFO or a device: refused, never read
         raw = handle.read()
     data = np.frombuffer(raw, dtype=np.uint8)
     starts = _record_starts(data)

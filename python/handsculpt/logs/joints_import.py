@@ -18,7 +18,8 @@ import numpy as np
 
 from ..joint_layouts import check_layout, joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .format import FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError
+from .format import (FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError,
+                     check_regular)
 from .handedness_check import check_handedness, geometry_handedness
 from .takes import split_takes
 
@@ -48,6 +49,7 @@ def load_json(path, text: str | None = None):
     LogFormatError naming the file and line. Integers of more than 18 digits become floats."""
     try:
         if text is None:
+            check_regular(path)          # a FIFO or a device: refused, never read
             with open(path, encoding="utf-8-sig") as handle:
                 text = handle.read()
         return json.loads(text, parse_int=_json_int)

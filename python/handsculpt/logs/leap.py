@@ -31,7 +31,7 @@ import os
 import numpy as np
 
 from ..hand import BONES_MM, FINGERTIP_TISSUE_MM
-from .format import GloveLog, LogFormatError
+from .format import GloveLog, LogFormatError, open_regular
 from .joints_import import HANDS, check_hand, hand_logs, load_json, number_list, order_logs
 from .lzstring import LZStringError, decompress_from_base64
 
@@ -49,7 +49,7 @@ _JOINTS = ("mcpPosition", "pipPosition", "dipPosition", "tipPosition")
 
 def read_leap_json(path) -> object:
     """The JSON value of a Leap playback file, plain or LZString base64 (by its content)."""
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:       # a FIFO or a device: refused, never read
         data = handle.read()
     try:
         text = data.decode("utf-8-sig")

@@ -45,7 +45,7 @@ import numpy as np
 
 from ..hand import BONES_MM
 from ..rotations import MAX_COORDINATE
-from .format import GloveLog, LogFormatError
+from .format import GloveLog, LogFormatError, open_regular
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["WRIST_LINE", "import_mediapipe"]
@@ -71,7 +71,7 @@ def _label(path, where: str, number: int, text) -> str | None:
 
 def _read_csv(path, time_scale: float) -> tuple:
     """(times (n,), points (n, 21, 3), labels [n], row line numbers (n,)) of a landmark CSV."""
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:       # a FIFO or a device: refused, never read
         data = handle.read()
     try:
         text = data.decode("utf-8-sig")
