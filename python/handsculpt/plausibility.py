@@ -58,7 +58,9 @@ def clock_problems(logs: Sequence[Any]) -> list[str]:
         total = sum(counts)
         first = takes[0].times[0] if counts[0] else None
         if total > 1 and all((take.times == first).all() for take in takes):
-            problems.append(f"all {total} {whose} have the same time "
+            every = f"{total} tracker samples" if kind == "tracker" else \
+                f"{total} samples of the {hand} hand"
+            problems.append(f"all {every} have the same time "
                             f"({float(takes[0].times[0])!r} s): {len(takes)} take"
                             f"{'' if len(takes) == 1 else 's'} lasting 0 s")
             continue

@@ -309,7 +309,7 @@ def test_a_clock_that_stands_still_or_runs_backwards_is_named_with_its_takes(tmp
     still = _webxr_times(tmp_path / "still.json", [1000.0] * 20)
     done = cli("import", "webxr", still, "--times", "recorded", "--out", tmp_path / "a")
     assert done.returncode == 0, done.stderr
-    assert (f"warning: {still}: all 20 left hand's samples have the same time (1.0 s): 1 take "
+    assert (f"warning: {still}: all 20 samples of the left hand have the same time (1.0 s): 1 take "
             "lasting 0 s") in done.stderr
     back = _webxr_times(tmp_path / "back.json", [1000.0 - 10 * k for k in range(30)])
     done = cli("import", "webxr", back, "--times", "recorded", "--out", tmp_path / "b")
