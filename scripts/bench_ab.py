@@ -4,8 +4,8 @@ Run through scripts/bench-ab REV. Builds REV's package in a scratch folder (its 
 archive`, its pybind11 core by cmake and ninja with the .venv's tools; kept per commit, so a
 second run against the same REV builds nothing), then times the core rows of scripts/bench.py
 (bench_common: the C++ fit, the fit through Python, bind and deform; and the Blender frame of
-bench_blender) for A = REV and B = this checkout as it is (python/ with the core module built
-into it), each measurement in a fresh process with that build's package first on the path,
+bench_blender) for A = REV and B = this checkout as it is (python/ with a core module built
+into it, else the package scripts/setup installed from it), each measurement in a fresh process with that build's package first on the path,
 A B, B A, A B ... for --rounds rounds (neither build always first). The table gives each
 build's median and minimum per row and B / A: below 1 is B faster. --callgrind adds the fit's instruction count per refit of each
 build under valgrind (exact, whatever else the machine runs).
@@ -25,6 +25,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import sysconfig
 import tarfile
 import tempfile
 from pathlib import Path
@@ -110,21 +111,26 @@ def modules(package: Path) -> list[Path]:
 
 
 def current_package() -> Path:
-    """B: this checkout's python/ folder; BenchError when its core module is missing. Warns
-    when a core source is newer than the module (then B is not quite this checkout)."""
+    """B: this checkout's package with its core module: python/ where a module was built into
+    it, else this environment's site-packages, where scripts/setup installs the package built
+    from this tree; BenchError when neither has one. Warns when a core source is newer than the
+    module (then B is not quite this checkout)."""
     python = ROOT / "python"
-    found = modules(python / "handsculpt")
-    if not found:
-        raise BenchError(f"{python / 'handsculpt'}: no built core module (_core*.so); build "
-                         "it first (scripts/setup)")
+    installed = Path(sysconfig.get_paths()["platlib"])
+    folder = next((f for f in (python, installed) if modules(f / "handsculpt")), None)
+    if folder is None:
+        raise BenchError(f"no built core module (_core*.so) in {python / 'handsculpt'} or "
+                         f"{installed / 'handsculpt'}: build it first (scripts/setup)")
+    found = modules(folder / "handsculpt")
     built = found[0].stat().st_mtime
     newer = [p for name in CORE_SOURCES for p in ([ROOT / name] if (ROOT / name).is_file()
                                                   else (ROOT / name).rglob("*"))
              if p.is_file() and p.stat().st_mtime > built]
     if newer:
-        print(f"bench-ab: note: {newer[0].relative_to(ROOT)} is newer than {found[0].name}: "
-              "B's core may not be built from this checkout's C++", file=sys.stderr)
-    return python
+        print(f"bench-ab: note: {newer[0].relative_to(ROOT)} is newer than {found[0]}: "
+              "B's core may not be built from this checkout's C++ (scripts/setup rebuilds it)",
+              file=sys.stderr)
+    return folder
 
 
 def module_toolchain(module: Path) -> str:
