@@ -44,6 +44,9 @@ class BenchError(Exception):
 
 
 def positive_int(text: str) -> int:
+    """A positive integer (argparse type). The twin of handsculpt.batch.argtypes.positive_int,
+    kept here on purpose: the workers parse these arguments too, and importing handsculpt
+    before a worker has put its build's package first on the path would time the wrong build."""
     try:
         value = int(text)
     except ValueError:
