@@ -171,11 +171,8 @@ def pair_hands(imported: Sequence[tuple[str, Sequence[ImportedLog]]]
 
 def import_file(fmt: str, path: str | os.PathLike, **options) -> list[ImportedLog]:
     """Imports one file: its logs and their file names. Importer errors (LogFormatError,
-    ValueError, OSError) pass through; a FIFO, device or folder is refused before it is opened
-    (LogFormatError: reading one would block or never end)."""
-    from .logs.format import check_regular
-
-    check_regular(path)
+    ValueError, OSError) pass through; every importer refuses a FIFO, device or folder before
+    reading it (LogFormatError: reading one would block or never end)."""
     logs = importer(fmt)(path, **options)
     if not logs:
         raise ValueError(f"{path}: no samples to import")
