@@ -30,15 +30,15 @@ import uuid
 from concurrent.futures import Future
 from typing import Sequence
 
-from .outputs import StitchTask, WholeTask, job_result, run_whole, skipped_result, stitch_job
 from .mesh import UsageError
+from .outputs import StitchTask, WholeTask, job_result, run_whole, skipped_result, stitch_job
 from .plan import JobPlan, plan_job
 from .progress import Progress, report
 from .run import ChunkResult, ChunkTask, describe_error, run_chunk
 from .settings import Job, JobResult
 
-__all__ = ["ORPHAN_EXIT_CODE", "PARENT_WATCH_ENV", "ProcessExecutor", "SerialExecutor", "die_with_parent",
-           "make_plans", "run_job", "run_local", "schedule"]
+__all__ = ["ORPHAN_EXIT_CODE", "PARENT_WATCH_ENV", "ProcessExecutor", "SerialExecutor",
+           "die_with_parent", "make_plans", "run_job", "run_local", "schedule"]
 
 # Linux's prctl option that asks the kernel for a signal when the parent goes (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
