@@ -83,8 +83,19 @@ foreach(isa IN LISTS _handsculpt_isas)
 endforeach()
 
 if(HANDSCULPT_PYTHON)
-  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+  if(HANDSCULPT_CROSS)
+    # A cross build (cmake/cross/zig-cross.cmake): the target's headers and, on Windows, its
+    # import library are given as Python_INCLUDE_DIR / Python_LIBRARY; no interpreter runs.
+    find_package(Python 3.11 REQUIRED COMPONENTS Development.Module)
+  else()
+    find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+  endif()
   find_package(pybind11 CONFIG REQUIRED)
+  if(HANDSCULPT_CROSS AND APPLE)
+    # zig 0.15.2's Mach-O linker crashes on -bundle: the module is a dylib (MH_DYLIB), which
+    # CPython loads the same way (dlopen); scripts/check_macos.py reads what it became.
+    set(CMAKE_SHARED_MODULE_CREATE_CXX_FLAGS "-shared -Wl,-headerpad_max_install_names")
+  endif()
   python_add_library(_core MODULE
     cpp/bindings/module.cpp
     cpp/bindings/bind_surface.cpp

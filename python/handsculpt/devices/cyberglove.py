@@ -28,7 +28,6 @@ from typing import Callable, Iterable
 
 import numpy as np
 import serial
-import serial.tools.list_ports
 
 from .base import GloveSample, LiveSource
 from .ports import check_port, list_ports
