@@ -129,8 +129,9 @@ PYBIND11_MODULE(_core, m) {
       "HANDSCULPT_NUM_THREADS).");
 
   m.def("kernel_isa", &KernelIsa,
-        "The instruction set the deform kernels run on: 'v4' (AVX-512), 'v3' (AVX2 + FMA) or "
-        "'baseline'; chosen at run time, capped by the environment variable HANDSCULPT_ISA.");
+        "The instruction set the deform kernels run on: on x86-64 'v4' (AVX-512), 'v3' (AVX2 + "
+        "FMA) or 'baseline' (SSE2), chosen at run time and capped by the environment variable "
+        "HANDSCULPT_ISA; on arm64 'neon', the one copy there is.");
 
   BindSurface(m);
   BindBinding(m);

@@ -137,7 +137,15 @@ std::size_t CountNonFinite(const float* __restrict p, std::size_t count) {
 #define HS_STRINGIFY2(x) #x
 #define HS_STRINGIFY(x) HS_STRINGIFY2(x)
 
-const Table kTable{HS_STRINGIFY(HS_KERNEL_NS), CentralRun, ParallelRun, CentralChunk,
+// What kernel_isa() says. On arm64 the one copy is built for the architecture's baseline, whose
+// Advanced SIMD (NEON) every ARMv8-A core has: the compiler vectorises these loops with it.
+#if defined(__aarch64__) || defined(_M_ARM64)
+#define HS_KERNEL_NAME "neon"
+#else
+#define HS_KERNEL_NAME HS_STRINGIFY(HS_KERNEL_NS)
+#endif
+
+const Table kTable{HS_KERNEL_NAME, CentralRun, ParallelRun, CentralChunk,
                    ParallelChunk, CountNonFinite};
 
 }  // namespace
