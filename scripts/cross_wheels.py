@@ -12,12 +12,12 @@ For each platform and Python (PLATFORMS):
 3. the module compiled and linked by CMake with cmake/cross/zig-cross.cmake (zig's clang, libc++
    linked statically, the x86-64 kernels dispatched by CPU as on Linux) in build/cross/<tag>/;
 4. the wheel: the pure-Python files and metadata of the project's Linux wheel for the same
-   Python (built by pip as scripts/build_extension.py builds it), with the module swapped for the
-   target's, the WHEEL tag and the RECORD rewritten.
+   Python (project_wheel: pip, as for the Linux zips; or the one given with --base), with the
+   module swapped for the target's, the WHEEL tag and the RECORD rewritten.
 
-The Linux wheel is the one pip builds (scripts/build_extension.py); this script does not make it
-again when one is given (--base). These wheels are for testing and for the Blender extension
-zips made here; releases come from native builds (.github/workflows/release.yml).
+scripts/build_extension.py makes the Blender extension zips of every platform from these wheels.
+Releases come from native builds instead (.github/workflows/release.yml): Blender asks for
+wheels as PyPI has them.
 """
 
 from __future__ import annotations
@@ -240,12 +240,23 @@ def assemble_wheel(base: Path, module: Path, platform: Platform, python: str,
     return target
 
 
-def linux_wheel(python: str) -> Path:
-    """The project's Linux wheel for `python`, built as scripts/build_extension.py builds it."""
-    import build_extension  # noqa: PLC0415  (imports extension_checks; only needed here)
+# The hand model belongs to the camera zip, not to every HandSculpt install (pyproject.toml's
+# sdist.include would otherwise put it into the wheel).
+MODEL_IN_WHEEL = ("handsculpt/data/hand_landmarker.task*",)
 
-    target = build_extension.TARGETS[python]
-    return build_extension.build_wheel(target, ROOT / "build" / "extension" / target.tag)
+
+def project_wheel(python: str, out_dir: Path) -> Path:
+    """The project's wheel for this machine (Linux) and CPython `python`, built by pip with that
+    environment's build tools (no isolation: the incremental build folder under build/ is
+    reused), without the hand model. Returns the wheel written into out_dir (emptied first)."""
+    host = venv_python(python)
+    shutil.rmtree(out_dir, ignore_errors=True)
+    out_dir.mkdir(parents=True)
+    run([host, "-m", "pip", "wheel", "-q", "--disable-pip-version-check", "--no-deps",
+         "--no-build-isolation", "-C", "wheel.exclude=" + ";".join(MODEL_IN_WHEEL),
+         "-w", out_dir, ROOT])
+    (wheel,) = out_dir.glob("handsculpt-*.whl")
+    return wheel
 
 
 def build_wheel(platform: str, python: str, out_dir: Path, base: Path | None = None) -> Path:
@@ -258,7 +269,9 @@ def build_wheel(platform: str, python: str, out_dir: Path, base: Path | None = N
                          f"not {python}")
     digits = python.replace(".", "")
     module = build_module(plat, python, ROOT / "build" / "cross" / f"cp{digits}-{plat.name}")
-    wheel = assemble_wheel(base or linux_wheel(python), module, plat, python, out_dir)
+    if base is None:
+        base = project_wheel(python, ROOT / "build" / "cross" / f"cp{digits}-linux")
+    wheel = assemble_wheel(base, module, plat, python, out_dir)
     say(f"{wheel.name} ({wheel.stat().st_size / 1e6:.1f} MB)")
     return wheel
 
