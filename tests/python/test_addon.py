@@ -310,7 +310,7 @@ def test_manifest_is_a_valid_extension_manifest():
     assert manifest["schema_version"] == "1.0.0" and manifest["id"] == "handsculpt"
     assert manifest["blender_version_min"] == "4.2.0" and manifest["type"] == "add-on"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
-    assert set(manifest["permissions"]) == {"files", "network"}
+    assert set(manifest["permissions"]) == {"files", "network", "camera"}
     assert all(0 < len(r) <= 64 for r in manifest["permissions"].values())
     assert "wheels" not in manifest    # filled in by scripts/build-extension
     # The add-on refers to its own modules only relatively (it is bl_ext.<repo>.handsculpt).
