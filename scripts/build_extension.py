@@ -1,27 +1,32 @@
-"""Builds the Blender extension zips: one per Python that Blender embeds (see TARGETS).
+"""Builds the Blender extension zips: one per platform and Python that Blender embeds (TARGETS,
+PLATFORMS).
 
-Run by scripts/build-extension, which sets up both environments first. For each target:
+Run by scripts/build-extension, which sets up both environments first. For each Python:
 
 1. the project's wheel (compiled core included) with that environment's Python and build tools
    (cmake/zig-toolchain.cmake: glibc 2.28, static libc++);
 2. `auditwheel repair` tags it manylinux_2_28 after checking what it links (nothing to graft:
    the core needs only glibc), and the check below reads the symbol versions it needs;
-3. the wheels of the pure-Python dependencies (pyserial, python-osc) at the tested versions;
-4. addon/ and the wheels staged, the manifest's `wheels`, `platforms` and version range filled
-   in, the zip built by Blender's own extension tool and validated by the validators of the
-   oldest and of the newest Blender the project is tested with (bl_pkg's blender_ext.py, which
-   the bpy module ships), or, where none can be found, by the same checks in Python
-   (extension_checks.py).
+3. the Windows x64 and macOS wheels (arm64; x86-64 for CPython 3.11 only: Intel Macs stop at
+   Blender 4.5 LTS) built from it by scripts/cross_wheels.py with zig, or, with --wheels DIR,
+   every platform's handsculpt wheel taken from DIR as it is (the release workflow downloads
+   them from PyPI: Blender wants bundled wheels as PyPI has them);
+4. the wheels of the pure-Python dependencies (pyserial, python-osc) at the tested versions;
+5. per platform, addon/ and that platform's wheels staged, the manifest's `wheels`, `platforms`
+   (that platform only) and version range filled in, the zip built by Blender's own extension
+   tool and validated by the validators of the oldest and of the newest Blender the project is
+   tested with (bl_pkg's blender_ext.py, which the bpy module ships), or, where none can be
+   found, by the same checks in Python (extension_checks.py).
 
 Zip names say what they cover: dist/handsculpt-<version>-blender<range>-<platform>.zip.
 
-The camera part is a second, optional zip per target, dist/handsculpt_camera-<version>-...zip
-(the extension addon/camera_extension): the wheels of requirements-camera.txt and mediapipe
-(resolved beside the numpy of that target's bpy, which Blender bundles and the zip leaves out),
-and the hand model with its notice from python/handsculpt/data (scripts/setup builds them). It is
-about 120 MB against HandSculpt's 1 MB, so it is kept out of the main zip, whose handsculpt wheel
-leaves the model out too. Built where the model exists and on Linux x86-64 (the wheels are
-fetched for that platform); --no-camera skips it.
+The camera part is a second, optional zip per platform and Python,
+dist/handsculpt_camera-<version>-...zip (the extension addon/camera_extension): the wheels of
+requirements-camera.txt and mediapipe for that platform as PyPI publishes them (resolved beside
+the numpy of that target's bpy, which Blender bundles and the zip leaves out), and the hand model
+with its notice from python/handsculpt/data (scripts/setup builds them). It is about 100-120 MB
+against HandSculpt's 1 MB (at most CAMERA_LIMIT), so it is kept out of the main zip, whose
+handsculpt wheel leaves the model out too. Built where the model exists; --no-camera skips it.
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
-import extension_checks  # noqa: E402  (scripts/ is not a package)
+import cross_wheels  # noqa: E402  (scripts/ is not a package)
+import extension_checks  # noqa: E402
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +65,12 @@ class Target:
     def tag(self) -> str:
         return "cp" + self.python.replace(".", "")
 
+    def on(self, platform: str) -> "Target":
+        """This target as it is on `platform`: Intel Macs stop at Blender 4.5 LTS."""
+        if platform == "macos-x64" and self.python == "3.11":
+            return dataclasses.replace(self, blender_max="5.0.0", label="blender4.2-4.5")
+        return self
+
 
 TARGETS = {
     "3.11": Target("3.11", ".venv", "4.2.0", "5.1.0", "blender4.2-5.0",
@@ -66,6 +78,11 @@ TARGETS = {
     "3.13": Target("3.13", ".venv-3.13", "5.1.0", None, "blender5.1-and-later",
                    ("5.1.2", "5.2.4", "5.3.1")),
 }
+# Blender's platforms, each with the Pythons its zips are built for: the machine's own (the wheel
+# pip builds here), then the ones scripts/cross_wheels.py builds with zig.
+HOST = "linux-x64"
+PLATFORMS = {HOST: tuple(TARGETS),
+             **{name: p.pythons for name, p in cross_wheels.PLATFORMS.items()}}
 # Linux wheels must load on glibc 2.28 (RHEL 8, Debian 10+, Ubuntu 18.10+: Blender's own floor).
 MANYLINUX = "manylinux_2_28"
 MAX_GLIBC = (2, 28)
@@ -80,9 +97,20 @@ MODEL_DIR = ROOT / "python" / "handsculpt" / "data"
 # The model and its notice (scripts/build_hand_model.py writes both).
 MODEL_FILES = ("hand_landmarker.task", "hand_landmarker.task.NOTICE")
 # Where the handsculpt wheel would pick them up as package data (pyproject's sdist.include).
-MODEL_IN_WHEEL = ("handsculpt/data/hand_landmarker.task*",)
-# The wheel platforms pip may choose for the camera's Linux wheels (oldest tags included).
-CAMERA_PLATFORMS = ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64")
+MODEL_IN_WHEEL = cross_wheels.MODEL_IN_WHEEL
+# The wheel platform tags pip may choose for the camera's wheels of each platform (pip wants the
+# tags spelled out: the oldest to the newest deployment target, universal2 too on macOS).
+_MAC = [f"{major}_0" for major in range(11, 16)]
+CAMERA_PLATFORMS = {
+    "linux-x64": ("manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"),
+    "windows-x64": ("win_amd64",),
+    "macos-arm64": tuple(f"macosx_{v}_{arch}" for v in ["10_9", *_MAC]
+                         for arch in ("arm64", "universal2")),
+    "macos-x64": tuple(f"macosx_{v}_{arch}" for v in [f"10_{m}" for m in range(9, 16)] + _MAC
+                       for arch in ("x86_64", "universal2")),
+}
+# Each camera zip's upload limit (extensions.blender.org's last stated limit per upload).
+CAMERA_LIMIT = 300_000_000
 
 
 def fail(message: str) -> None:
@@ -114,16 +142,14 @@ def python_of(target: Target) -> Path:
 
 def build_wheel(target: Target, work: Path) -> Path:
     python = python_of(target)
-    raw, repaired = work / "raw", work / "wheels"
-    for d in (raw, repaired):
-        shutil.rmtree(d, ignore_errors=True)
-        d.mkdir(parents=True)
+    repaired = work / "wheels"
+    shutil.rmtree(repaired, ignore_errors=True)
+    repaired.mkdir(parents=True)
     say(f"building the handsculpt wheel for CPython {target.python}")
-    # The hand model belongs to the camera zip, not to every HandSculpt install.
-    run(python, "-m", "pip", "wheel", "-q", "--disable-pip-version-check", "--no-deps",
-        "--no-build-isolation", "-C", "wheel.exclude=" + ";".join(MODEL_IN_WHEEL), "-w", raw,
-        ROOT)
-    (wheel,) = raw.glob("handsculpt-*.whl")
+    try:
+        wheel = cross_wheels.project_wheel(target.python, work / "raw")
+    except cross_wheels.CrossError as error:
+        fail(str(error))
     if sys.platform.startswith("linux"):
         say(f"auditwheel: {wheel.name} -> {MANYLINUX}")
         run(python, "-m", "auditwheel", "repair", "--plat", f"{MANYLINUX}_x86_64",
@@ -155,10 +181,11 @@ def fetch_dependencies(target: Target, into: Path) -> list[Path]:
     return sorted(into.glob("*.whl"))
 
 
-def fetch_camera_wheels(target: Target, into: Path) -> list[Path]:
-    """The camera's wheels for target's Python on Linux x86-64: requirements-camera.txt resolved
+def fetch_camera_wheels(target: Target, into: Path, platform: str) -> list[Path]:
+    """The camera's wheels for target's Python on `platform`: requirements-camera.txt resolved
     with that environment's numpy pinned (Blender bundles numpy: its wheel is dropped), then
-    mediapipe without its declared requirements (as scripts/setup installs it)."""
+    mediapipe without its declared requirements (as scripts/setup installs it). All as PyPI
+    publishes them."""
     python = python_of(target)
     shutil.rmtree(into, ignore_errors=True)
     into.mkdir(parents=True)
@@ -166,8 +193,9 @@ def fetch_camera_wheels(target: Target, into: Path) -> list[Path]:
                                     text=True).strip()
     common = ["-m", "pip", "download", "-q", "--disable-pip-version-check",
               "--only-binary=:all:", "--python-version", target.python,
-              *[f"--platform={p}" for p in CAMERA_PLATFORMS], "-d", into]
-    say(f"fetching the camera's wheels for CPython {target.python}, beside numpy {numpy}")
+              *[f"--platform={p}" for p in CAMERA_PLATFORMS[platform]], "-d", into]
+    say(f"fetching the camera's wheels for {platform}, CPython {target.python}, beside numpy "
+        f"{numpy}")
     run(python, *common, "-r", CAMERA_REQUIREMENTS, f"numpy=={numpy}", quiet=True)
     run(python, *common, "--no-deps", MEDIAPIPE, quiet=True)
     for wheel in into.glob("numpy-*.whl"):
@@ -189,10 +217,10 @@ def copy_sources(source: Path, stage_dir: Path, skip: tuple[Path, ...] = ()) -> 
         shutil.copy2(path, dest)
 
 
-def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str,
+def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str, platform: str,
           source: Path = ROOT / "addon") -> dict:
     """source (default addon/, without the camera extension's folder) and the wheels in
-    stage_dir, with the manifest filled in; returns the manifest."""
+    stage_dir, with the manifest filled in for `platform`; returns the manifest."""
     copy_sources(source, stage_dir, skip=(CAMERA_SOURCES,) if source != CAMERA_SOURCES else ())
     (stage_dir / "wheels").mkdir()
     for wheel in wheels:
@@ -210,9 +238,14 @@ def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str,
     if re.search(r"^(wheels|platforms|blender_version_max)\s*=", text, flags=re.M):
         fail(f"{where} sets wheels, platforms or blender_version_max: leave them to the build")
     names = sorted(w.name for w in wheels)
-    platforms = extension_checks.blender_platforms(names)
-    if not platforms:
-        fail(f"no Blender platform for the wheels {names}")
+    for name in names:
+        covers = extension_checks.blender_platforms([name])
+        if covers and platform not in covers:
+            fail(f"{name} is for {', '.join(covers)}, not {platform}")
+    if not extension_checks.blender_platforms(names):
+        fail(f"no compiled wheel for {platform} among {names}")
+    # Only this zip's platform, even where a wheel is universal2 (both Macs).
+    platforms = [platform]
     generated = ["wheels = [", *[f'  "./wheels/{n}",' for n in names], "]",
                  "platforms = [" + ", ".join(json.dumps(p) for p in platforms) + "]"]
     if target.blender_max:
@@ -281,7 +314,8 @@ def model_files() -> list[Path] | None:
     return files if all(f.is_file() for f in files) else None
 
 
-def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span: str) -> None:
+def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span: str,
+                     platform: str) -> None:
     """dist/handsculpt_camera-<version>-<range>-<platform>.zip: addon/camera_extension, the
     camera's wheels and the model with its notice."""
     model = model_files()
@@ -289,26 +323,61 @@ def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span:
         say(f"no hand model and notice in {MODEL_DIR.relative_to(ROOT)} (scripts/setup builds "
             "them with scripts/build_hand_model.py): the camera zip is skipped")
         return
-    if not sys.platform.startswith("linux"):
-        say("the camera zip is built on Linux x86-64 only (its wheels are fetched for it)")
-        return
-    wheels = fetch_camera_wheels(target, work / "camera-wheels")
+    wheels = fetch_camera_wheels(target, work / "camera-wheels", platform)
     stage_dir = work / "handsculpt_camera"
-    manifest = stage(target, wheels, stage_dir, version, source=CAMERA_SOURCES)
+    manifest = stage(target, wheels, stage_dir, version, platform, source=CAMERA_SOURCES)
     for path in model:
         shutil.copy2(path, stage_dir / path.name)
     suffix = "-".join(p.replace("-", "_") for p in manifest["platforms"])
     zip_path = dist / f"handsculpt_camera-{version}-{target.label}-{suffix}.zip"
     build_zip(stage_dir, zip_path)
-    say(f"{zip_path.relative_to(ROOT)} ({zip_path.stat().st_size / 1e6:.1f} MB): the camera "
+    if zip_path.stat().st_size >= CAMERA_LIMIT:
+        fail(f"{zip_path.name} is {zip_path.stat().st_size / 1e6:.1f} MB, over the "
+             f"{CAMERA_LIMIT / 1e6:.0f} MB an upload may be")
+    say(f"{shown(zip_path)} ({zip_path.stat().st_size / 1e6:.1f} MB): the camera "
         f"part for Blender {span}; {', '.join(p.name for p in model)}; wheels "
         f"{', '.join(w.name for w in wheels)}")
+
+
+def shown(path: Path) -> Path:
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
+def given_wheel(wheels_dir: Path, target: Target, platform: str) -> Path:
+    """The handsculpt wheel for target's Python and `platform` in wheels_dir (--wheels)."""
+    found = [w for w in sorted(wheels_dir.glob(f"handsculpt-*-{target.tag}-{target.tag}-*.whl"))
+             if platform in extension_checks.blender_platforms([w.name])]
+    if len(found) != 1:
+        fail(f"{wheels_dir}: expected one handsculpt {target.tag} wheel for {platform}, found "
+             f"{[w.name for w in found] or 'none'}")
+    return found[0]
+
+
+def platform_wheel(target: Target, platform: str, work: Path, linux: Path | None,
+                   wheels_dir: Path | None) -> Path:
+    """The handsculpt wheel of `platform`: from --wheels, else this machine's own, else built
+    by cross_wheels from the Linux wheel's Python files."""
+    if wheels_dir is not None:
+        return given_wheel(wheels_dir, target, platform)
+    if platform == HOST:
+        return linux
+    try:
+        return cross_wheels.build_wheel(platform, target.python, work / "cross", base=linux)
+    except cross_wheels.CrossError as error:
+        fail(str(error))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("pythons", nargs="*", default=list(TARGETS), choices=list(TARGETS),
                         help="the Pythons to build for (default: all)")
+    parser.add_argument("--platform", action="append", choices=list(PLATFORMS),
+                        help="a Blender platform to build zips for (repeatable; default: all)")
+    parser.add_argument("--wheels", type=Path, metavar="DIR",
+                        help="take the handsculpt wheels from DIR (e.g. downloaded from PyPI) "
+                             "instead of building them")
+    parser.add_argument("--dist", type=Path, default=ROOT / "dist", metavar="DIR",
+                        help="where the zips go (default: dist/)")
     parser.add_argument("--tested", action="store_true",
                         help="print the bpy releases the zips of these Pythons are tested on")
     parser.add_argument("--no-camera", dest="camera", action="store_false",
@@ -318,27 +387,36 @@ def main() -> None:
         for name in args.pythons:
             print("\n".join(TARGETS[name].tested))
         return
+    if args.wheels is not None and not args.wheels.is_dir():
+        parser.error(f"--wheels {args.wheels}: no such folder")
+    platforms = args.platform or list(PLATFORMS)
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
-    dist = ROOT / "dist"
-    dist.mkdir(exist_ok=True)
+    dist = args.dist.resolve()
+    dist.mkdir(parents=True, exist_ok=True)
     for name in args.pythons:
-        target = TARGETS[name]
-        work = ROOT / "build" / "extension" / target.tag
-        wheel = build_wheel(target, work)
-        deps = fetch_dependencies(target, work / "wheels")
-        wheels = sorted({wheel, *deps})
-        stage_dir = work / "handsculpt"
-        manifest = stage(target, wheels, stage_dir, version)
-        suffix = "-".join(p.replace("-", "_") for p in manifest["platforms"])
-        zip_path = dist / f"handsculpt-{version}-{target.label}-{suffix}.zip"
-        build_zip(stage_dir, zip_path)
-        span = f"{target.blender_min} to before {target.blender_max}" if target.blender_max \
-            else f"{target.blender_min} and later"
-        say(f"{zip_path.relative_to(ROOT)} ({zip_path.stat().st_size / 1e6:.1f} MB): Blender "
-            f"{span} (CPython {target.python}), {', '.join(manifest['platforms'])}; wheels "
-            f"{', '.join(w.name for w in wheels)}")
-        if args.camera:
-            build_camera_zip(target, work, dist, version, span)
+        base = TARGETS[name]
+        chosen = [p for p in platforms if name in PLATFORMS[p]]
+        if not chosen:
+            continue
+        root = ROOT / "build" / "extension" / base.tag
+        linux = None if args.wheels else build_wheel(base, root)
+        deps = fetch_dependencies(base, root / "deps")
+        for platform in chosen:
+            target = base.on(platform)
+            work = root / platform
+            wheel = platform_wheel(target, platform, root, linux, args.wheels)
+            wheels = sorted({wheel, *deps})
+            stage_dir = work / "handsculpt"
+            manifest = stage(target, wheels, stage_dir, version, platform)
+            zip_path = dist / f"handsculpt-{version}-{target.label}-{platform.replace('-', '_')}.zip"
+            build_zip(stage_dir, zip_path)
+            span = f"{target.blender_min} to before {target.blender_max}" if target.blender_max \
+                else f"{target.blender_min} and later"
+            say(f"{shown(zip_path)} ({zip_path.stat().st_size / 1e6:.1f} MB): Blender "
+                f"{span} (CPython {target.python}), {', '.join(manifest['platforms'])}; wheels "
+                f"{', '.join(w.name for w in wheels)}")
+            if args.camera:
+                build_camera_zip(target, work, dist, version, span, platform)
     say("install a zip in Blender with Edit > Preferences > Get Extensions > Install from Disk "
         "(the camera zip beside the HandSculpt one, for the Camera source)")
 

@@ -36,6 +36,8 @@ PYTHON = f"{sys.version_info.major}.{sys.version_info.minor}"
 TARGET = build_extension.TARGETS.get(PYTHON)
 pytestmark = pytest.mark.skipif(TARGET is None, reason=f"no extension target for Python {PYTHON}")
 VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+# The zips of this machine's platform (the other platforms': test_platform_zips.py).
+HOST = build_extension.HOST.replace("-", "_")
 OTHER = next((t for t in build_extension.TARGETS.values() if t.python != PYTHON), None)
 
 # What counts as an error on stderr: a traceback, an exception, an error line of Blender's.
@@ -47,18 +49,20 @@ def _sources() -> list[Path]:
             *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
             ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").glob("*"),
             ROOT / "scripts" / "build-extension", ROOT / "scripts" / "build_extension.py",
-            ROOT / "scripts" / "extension_checks.py", ROOT / "requirements-camera.txt"]
+            ROOT / "scripts" / "extension_checks.py", ROOT / "requirements-camera.txt",
+            ROOT / "scripts" / "cross_wheels.py", *(ROOT / "cmake" / "cross").glob("*")]
 
 
 def built_zip(target) -> Path:
     """target's zip in dist/, (re)built when older than the sources."""
-    found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-*.zip"))
+    found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-{HOST}.zip"))
     newest = max(p.stat().st_mtime for p in _sources())
     if len(found) != 1 or found[0].stat().st_mtime < newest:
-        done = subprocess.run([str(ROOT / "scripts" / "build-extension"), target.python],
+        done = subprocess.run([str(ROOT / "scripts" / "build-extension"), target.python,
+                               "--platform", build_extension.HOST],
                               capture_output=True, text=True, timeout=1200)
         assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-        found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-*.zip"))
+        found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-{HOST}.zip"))
     assert len(found) == 1, found
     return found[0]
 
@@ -66,7 +70,7 @@ def built_zip(target) -> Path:
 def camera_zip(target) -> Path:
     """target's camera zip, built with the main one; skips where there is no hand model."""
     built_zip(target)
-    found = sorted((ROOT / "dist").glob(f"handsculpt_camera-{VERSION}-{target.label}-*.zip"))
+    found = sorted((ROOT / "dist").glob(f"handsculpt_camera-{VERSION}-{target.label}-{HOST}.zip"))
     if not found and build_extension.model_files() is None:
         pytest.skip("no hand model in python/handsculpt/data (scripts/setup): no camera zip")
     assert len(found) == 1, found
