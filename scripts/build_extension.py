@@ -353,16 +353,20 @@ def given_wheel(wheels_dir: Path, target: Target, platform: str) -> Path:
     return found[0]
 
 
-def platform_wheel(target: Target, platform: str, work: Path, linux: Path | None,
+def platform_wheel(target: Target, platform: str, built: Path, linux: Path | None,
                    wheels_dir: Path | None) -> Path:
-    """The handsculpt wheel of `platform`: from --wheels, else this machine's own, else built
-    by cross_wheels from the Linux wheel's Python files."""
+    """The handsculpt wheel of `platform`: from --wheels, else this machine's own (copied into
+    `built`), else built into `built` by cross_wheels from the Linux wheel's Python files.
+    `built` (dist/wheels) is where the wine and structure tests find the wheels the zips hold."""
     if wheels_dir is not None:
         return given_wheel(wheels_dir, target, platform)
+    built.mkdir(parents=True, exist_ok=True)
     if platform == HOST:
-        return linux
+        for old in built.glob(f"handsculpt-*-{target.tag}-{target.tag}-manylinux*.whl"):
+            old.unlink()
+        return Path(shutil.copy2(linux, built / linux.name))
     try:
-        return cross_wheels.build_wheel(platform, target.python, work / "cross", base=linux)
+        return cross_wheels.build_wheel(platform, target.python, built, base=linux)
     except cross_wheels.CrossError as error:
         fail(str(error))
 
@@ -404,7 +408,7 @@ def main() -> None:
         for platform in chosen:
             target = base.on(platform)
             work = root / platform
-            wheel = platform_wheel(target, platform, root, linux, args.wheels)
+            wheel = platform_wheel(target, platform, dist / "wheels", linux, args.wheels)
             wheels = sorted({wheel, *deps})
             stage_dir = work / "handsculpt"
             manifest = stage(target, wheels, stage_dir, version, platform)

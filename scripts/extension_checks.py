@@ -123,8 +123,16 @@ def check_zip(zip_path: Path) -> list[str]:
     if unlisted:
         errors.append(f"wheels: in the zip but not in the manifest: {sorted(unlisted)}")
     platforms = manifest.get("platforms", [])
-    if wheels and sorted(platforms) != blender_platforms(os.path.basename(w) for w in wheels):
-        errors.append(f"platforms: {platforms} do not match the wheels' platforms")
+    names = [os.path.basename(w) for w in wheels]
+    if wheels and not set(platforms) <= set(blender_platforms(names)):
+        errors.append(f"platforms: {platforms} do not match the wheels' platforms "
+                      f"{blender_platforms(names)}")
+    # A wheel for other platforms only does not belong in the zip; a universal2 wheel (both
+    # macOS platforms) is in place in a zip of either, as Blender's --split-platforms keeps it.
+    for name in names:
+        own = blender_platforms([name])
+        if own and not set(own) & set(platforms):
+            errors.append(f"wheels: {name} is for {own}, not for this zip's {platforms}")
     # (python tag, abi tag) of each wheel; abi3 wheels (cp37-abi3: any CPython from 3.7) load
     # on every Python and name no particular one.
     tags = {tuple(os.path.basename(w)[:-4].split("-")[-3:-1]) for w in wheels}

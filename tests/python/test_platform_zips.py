@@ -183,3 +183,30 @@ def test_given_wheels_without_a_platforms_wheel_are_refused(tmp_path):
     assert done.returncode == 1
     assert f"expected one handsculpt cp{PYTHON.replace('.', '')} wheel for macos-arm64" in \
         done.stderr
+
+
+def _fake_zip(path: Path, platforms: list[str], wheels: list[str]) -> Path:
+    manifest = "\n".join([
+        'schema_version = "1.0.0"', 'id = "fake"', 'version = "1.0.0"', 'name = "Fake"',
+        'tagline = "A zip for the platform check"', 'maintainer = "Test"', 'type = "add-on"',
+        'blender_version_min = "4.2.0"', 'license = ["SPDX:GPL-3.0-or-later"]',
+        f"platforms = {platforms!r}", f"wheels = {[f'./wheels/{w}' for w in wheels]!r}", ""])
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("blender_manifest.toml", manifest)
+        zf.writestr("__init__.py", "")
+        for wheel in wheels:
+            zf.writestr(f"wheels/{wheel}", b"")
+    return path
+
+
+def test_zip_check_takes_universal2_wheels_and_refuses_other_platforms(tmp_path):
+    arm = "m-1.0-cp311-cp311-macosx_11_0_arm64.whl"
+    universal = "k-1.0-cp311-cp311-macosx_10_9_universal2.whl"
+    windows = "w-1.0-cp311-cp311-win_amd64.whl"
+    good = _fake_zip(tmp_path / "good.zip", ["macos-arm64"], [arm, universal])
+    assert [e for e in extension_checks.check_zip(good) if "platform" in e] == []
+    foreign = _fake_zip(tmp_path / "foreign.zip", ["macos-arm64"], [arm, windows])
+    assert any(f"{windows} is for ['windows-x64']" in e
+               for e in extension_checks.check_zip(foreign))
+    uncovered = _fake_zip(tmp_path / "uncovered.zip", ["macos-arm64", "linux-x64"], [arm])
+    assert any(e.startswith("platforms: ") for e in extension_checks.check_zip(uncovered))
