@@ -93,7 +93,7 @@ if(HANDSCULPT_PYTHON)
   find_package(pybind11 CONFIG REQUIRED)
   if(HANDSCULPT_CROSS AND APPLE)
     # zig 0.15.2's Mach-O linker crashes on -bundle: the module is a dylib (MH_DYLIB), which
-    # CPython loads the same way (dlopen); scripts/check_macos.py reads what it became.
+    # CPython loads the same way (dlopen); scripts/check_wheels.py reads what it became.
     set(CMAKE_SHARED_MODULE_CREATE_CXX_FLAGS "-shared -Wl,-headerpad_max_install_names")
   endif()
   python_add_library(_core MODULE
