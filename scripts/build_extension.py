@@ -106,9 +106,11 @@ CAMERA_PLATFORMS = {
     "windows-x64": ("win_amd64",),
     "macos-arm64": tuple(f"macosx_{v}_{arch}" for v in ["10_9", *_MAC]
                          for arch in ("arm64", "universal2")),
-    "macos-x64": tuple(f"macosx_{v}_{arch}" for v in [f"10_{m}" for m in range(9, 16)] + _MAC
-                       for arch in ("x86_64", "universal2")),
 }
+# Platforms without a camera zip, and why: pip finds no mediapipe 1.2.3 (the version the Camera
+# source is built and tested on) for Intel Macs; its last macOS x86-64 wheel is 0.10.21.
+NO_CAMERA = {"macos-x64": "mediapipe publishes no Intel-Mac (macOS x86-64) wheel of "
+                          f"{MEDIAPIPE} (its last one is 0.10.21)"}
 # Each camera zip's upload limit (extensions.blender.org's last stated limit per upload).
 CAMERA_LIMIT = 300_000_000
 
@@ -318,6 +320,11 @@ def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span:
                      platform: str) -> None:
     """dist/handsculpt_camera-<version>-<range>-<platform>.zip: addon/camera_extension, the
     camera's wheels and the model with its notice."""
+    if platform in NO_CAMERA:
+        say(f"no camera zip for {platform}: {NO_CAMERA[platform]}")
+        suffix = platform.replace("-", "_")
+        (dist / f"handsculpt_camera-{version}-{target.label}-{suffix}.zip").unlink(missing_ok=True)
+        return
     model = model_files()
     if model is None:
         say(f"no hand model and notice in {MODEL_DIR.relative_to(ROOT)} (scripts/setup builds "

@@ -124,6 +124,10 @@ def test_zip_passes_blenders_validator(zips, platform):
 @pytest.mark.parametrize("platform", PLATFORMS)
 def test_camera_zip_carries_its_platforms_wheels_and_the_model(zips, platform):
     path = ROOT / "dist" / zip_name(platform, camera=True)
+    if platform in build_extension.NO_CAMERA:
+        assert not path.exists()      # Intel Macs: no mediapipe wheel of the tested version
+        assert platform == "macos-x64"
+        return
     if build_extension.model_files() is None:
         pytest.skip("no hand model in python/handsculpt/data (scripts/setup): no camera zip")
     assert path.stat().st_mtime >= zips[platform].stat().st_mtime - 600, "stale camera zip"
