@@ -80,9 +80,10 @@ class Builder:
         assert done.returncode == 0, done.stderr
 
     def module(self, target: str, *, init: str = "_core", libs: tuple[str, ...] = (),
-               python_dll: str = "python311.dll") -> bytes:
+               python_dll: str = "python311.dll", rpaths: tuple[str, ...] = ()) -> bytes:
         """A module for zig's `target` whose PyInit_<init> calls PyModule_Create2 and one
-        function from each library in libs (install names on macOS, DLL names on Windows)."""
+        function from each library in libs (install names on macOS, DLL names on Windows),
+        searching rpaths (macOS)."""
         work = self.folder / f"m{next(self.count)}"
         work.mkdir()
         windows = "windows" in target
@@ -111,7 +112,9 @@ class Builder:
         inputs[0].write_text("\n".join(source) + "\n")
         out = work / "out.bin"
         self._zig(["build-lib", "-dynamic", "-OReleaseSmall", "-fno-compiler-rt", "-fno-ubsan-rt",
-                   "-fallow-shlib-undefined", "-target", target, *inputs, f"-femit-bin={out}"])
+                   "-fallow-shlib-undefined", "-target", target,
+                   *itertools.chain(*(("-rpath", r) for r in rpaths)), *inputs,
+                   f"-femit-bin={out}"])
         return out.read_bytes()
 
     def unsigned(self, target: str) -> bytes:
@@ -202,6 +205,10 @@ CASES = {
         "aarch64-macos.11.0", libs=("/opt/homebrew/lib/libomp.dylib",))}, {"repair"}, {}),
     "links-dylib-in-wheel": (MAC_ARM, lambda b: {
         MOD_MAC: b.module("aarch64-macos.11.0", libs=("@loader_path/.dylibs/libfoo.dylib",)),
+        "handsculpt/.dylibs/libfoo.dylib": b.module("aarch64-macos.11.0")}, {"system-libs"}, {}),
+    "links-rpath-dylib-in-wheel": (MAC_ARM, lambda b: {
+        MOD_MAC: b.module("aarch64-macos.11.0", libs=("@rpath/libfoo.dylib",),
+                          rpaths=("/usr/local/lib", "@loader_path/.dylibs")),
         "handsculpt/.dylibs/libfoo.dylib": b.module("aarch64-macos.11.0")}, {"system-libs"}, {}),
     "links-libpython": (MAC_ARM, lambda b: {MOD_MAC: b.module(
         "aarch64-macos.11.0", libs=("/Library/Frameworks/Python.framework/Versions/3.11/Python",))},
