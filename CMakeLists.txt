@@ -18,7 +18,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-find_package(glm CONFIG REQUIRED)
+include(cmake/glm.cmake)  # the installed GLM, else a pinned release fetched
 find_package(Threads REQUIRED)
 
 add_library(handsculpt_core STATIC
