@@ -32,6 +32,11 @@ __all__ = ["WriteError", "atomic_open", "atomic_path", "describe", "fsync_folder
 
 TMP_MARK = ".tmp-"
 
+# How the finished temporary file is opened to fsync it: Windows flushes only a handle opened
+# for writing (FlushFileBuffers needs write access; os.fsync of a read-only one is "Permission
+# denied"), POSIX any handle (read-only, so that a file its writer made read-only still works).
+_FSYNC_FLAGS = os.O_RDWR if os.name == "nt" else os.O_RDONLY
+
 
 class WriteError(OSError):
     """A file could not be written; str() is one line naming the file and the reason."""
@@ -111,7 +116,7 @@ def atomic_path(target: os.PathLike | str) -> Iterator[Path]:
         yield tmp
         if not tmp.is_file():
             raise WriteError(target, "nothing was written")
-        fd = os.open(tmp, os.O_RDONLY)
+        fd = os.open(tmp, _FSYNC_FLAGS)
         try:
             os.fsync(fd)
         finally:

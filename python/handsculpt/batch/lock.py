@@ -20,17 +20,32 @@ __all__ = ["LOCK_NAME", "OutputLock"]
 # The lock file of an output folder (OutputLock).
 LOCK_NAME = ".handsculpt-batch.lock"
 
+# How a lock file is opened: not inherited by child processes (O_CLOEXEC on POSIX; Windows has
+# none, and os.open's handles are not inheritable there anyway, PEP 446), and in binary mode on
+# Windows (O_BINARY: no newline translation of the holder's note).
+_OPEN_FLAGS = os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+
+
+# The byte msvcrt.locking locks on Windows: far past the holder's note at the file's start,
+# because a Windows lock is mandatory (a locked byte cannot be read by another process, and a
+# refused run reads the note to name the holder). Windows locks beyond the end of a file.
+_WINDOWS_LOCK_OFFSET = 1 << 30
+
 
 def _lock_exclusive(fd: int) -> bool:
     """Takes an exclusive lock on the open file fd without waiting; False when another process
-    holds it. fcntl.flock on POSIX, msvcrt.locking of its first byte on Windows: both are
-    dropped by the system when the process ends (imported here: neither exists everywhere)."""
+    holds it. fcntl.flock on POSIX, msvcrt.locking of one byte (_WINDOWS_LOCK_OFFSET) on
+    Windows: both are dropped by the system when the process ends (imported here: neither
+    exists everywhere). fd's position is 0 after it."""
     if os.name == "nt":
         import msvcrt
+        os.lseek(fd, _WINDOWS_LOCK_OFFSET, os.SEEK_SET)
         try:
             msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
         except OSError:
             return False
+        finally:
+            os.lseek(fd, 0, os.SEEK_SET)
         return True
     import fcntl
     try:
@@ -41,13 +56,13 @@ def _lock_exclusive(fd: int) -> bool:
 
 
 class OutputLock:
-    """One run at a time in an output folder: an exclusive fcntl.flock on folder/name
-    (LOCK_NAME; run_job takes one per job too, .NAME.lock, held by the process that writes, so
-    a worker left running by a killed parent still holds its job). The kernel drops a flock
-    when its process ends, however it ends (SIGKILL included), so a killed run never leaves a
-    stale lock; the file names the holder (pid, host, start time) for the error a second run
-    gives, and is removed on release (with the folder, if acquire made it and it is still
-    empty). Use as a context manager, or acquire() / release()."""
+    """One run at a time in an output folder: an exclusive fcntl.flock (msvcrt.locking on
+    Windows) on folder/name (LOCK_NAME; run_job takes one per job too, .NAME.lock, held by the
+    process that writes, so a worker left running by a killed parent still holds its job). The
+    kernel drops either when its process ends, however it ends (SIGKILL included), so a killed
+    run never leaves a stale lock; the file names the holder (pid, host, start time) for the
+    error a second run gives, and is removed on release (with the folder, if acquire made it and
+    it is still empty). Use as a context manager, or acquire() / release()."""
 
     def __init__(self, folder: str | os.PathLike, name: str = LOCK_NAME, what: str = "",
                  wait: float = 0.0):
@@ -67,7 +82,7 @@ class OutputLock:
         while True:
             try:
                 self.folder.mkdir(parents=True, exist_ok=True)
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+                fd = os.open(self.path, _OPEN_FLAGS, 0o644)
             except OSError as exc:
                 raise BatchError(f"{self.folder}: cannot be an output folder "
                                  f"({exc.strerror or exc})") from None
@@ -106,11 +121,21 @@ class OutputLock:
     def release(self) -> None:
         if self._fd is None:
             return
-        try:
-            self.path.unlink(missing_ok=True)    # while still held: no one has it open locked
-        finally:
+        if os.name == "nt":
+            # Windows refuses to remove a file that is open: close it first, then remove it
+            # unless another run has opened it meanwhile (it then locks and rewrites it).
             os.close(self._fd)
             self._fd = None
+            try:
+                self.path.unlink(missing_ok=True)
+            except PermissionError:
+                pass
+        else:
+            try:
+                self.path.unlink(missing_ok=True)    # while still held: no one has it open locked
+            finally:
+                os.close(self._fd)
+                self._fd = None
         if self._made_folder:
             try:
                 self.folder.rmdir()
