@@ -33,7 +33,8 @@ def test_every_shared_leap_recording_imports_with_one_command(tmp_path):
     files = sorted(LEAP.glob("*.json.lz"))
     done = cli("import", "leap", *files, "--out", tmp_path / "logs")
     assert done.returncode == 0, done.stderr
-    written = sorted((tmp_path / "logs").iterdir())
+    # By name as str sorts it (a Windows path sorts ignoring case).
+    written = sorted((tmp_path / "logs").iterdir(), key=lambda p: p.name)
     assert [p.name for p in written] == sorted(f.name.replace(".json.lz", ".hslog.gz")
                                                for f in files)
     for path in written:

@@ -17,7 +17,8 @@ from joint_hands import joints21, leap_hand, model_grid, rotation
 from recordings import LEAP
 
 DATA = LEAP
-FILES = sorted(DATA.glob("*.json.lz"))
+# By name as str sorts it (a Windows path sorts ignoring case).
+FILES = sorted(DATA.glob("*.json.lz"), key=lambda p: p.name)
 # Knuckle-to-tip lengths measured on the shared files (data README), thumb..little, mm.
 LENGTHS = ((92, 96), (84, 89), (88, 93), (84, 89), (66, 69))
 

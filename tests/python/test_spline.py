@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.interpolate import bisplev, make_interp_spline
 
 import handsculpt as hs
 from handsculpt import sample
@@ -12,6 +11,15 @@ from conftest import random_grid7
 
 # Double precision fits agree with scipy to rounding; the scale of the data is ~100.
 TIGHT = 1e-9
+
+
+def scipy_interpolate():
+    """scipy.interpolate, the oracle, imported by the tests that need it: the Windows runtime
+    on CPython 3.13 has no scipy (scripts/windows_python.py: its import kills the process under
+    wine 8), and the tests that need none still run there."""
+    return pytest.importorskip("scipy.interpolate",
+                               reason="scipy, the oracle, is not installed (the Windows "
+                                      "runtime under wine has none on 3.13)")
 
 
 def random_parameters(rng: np.random.Generator) -> np.ndarray:
@@ -26,7 +34,8 @@ def scipy_interp(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Control points along axis 0 with the paper's end conditions (end slope = end chord slope)."""
     first = (y[1] - y[0]) / (x[1] - x[0])
     last = (y[-1] - y[-2]) / (x[-1] - x[-2])
-    spline = make_interp_spline(x, y, k=3, bc_type=([(1, first)], [(1, last)]))
+    spline = scipy_interpolate().make_interp_spline(x, y, k=3,
+                                                    bc_type=([(1, first)], [(1, last)]))
     return spline.c
 
 
@@ -72,6 +81,7 @@ def test_interpolates_the_grid_at_the_parameters(seed):
 
 
 def test_evaluate_and_derivatives_equal_scipy_bisplev():
+    bisplev = scipy_interpolate().bisplev
     rng = np.random.default_rng(7)
     grid = rng.normal(scale=30.0, size=(7, 7, 3))
     u, v = random_parameters(rng), random_parameters(rng)
