@@ -134,15 +134,21 @@ def check_regular(path: Any) -> None:
         raise _refuse(path, what)
 
 
+# Opening a FIFO without waiting for a writer: O_NONBLOCK on POSIX. Windows has none (and no
+# FIFOs), and its os.set_blocking (CPython 3.12+) works on pipes only: "Invalid function" on a
+# file, so the flag is undone only where it was set.
+_NONBLOCK = getattr(os, "O_NONBLOCK", 0)
+
+
 def open_regular(path: Any):
     """open(path, "rb") of a regular file, refusing anything else without blocking: a FIFO is
     opened non-blocking, so that no writer is waited for, and refused (LogFormatError)."""
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    fd = os.open(path, os.O_RDONLY | _NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     try:
         what = _not_regular(os.fstat(fd).st_mode)
         if what:
             raise _refuse(path, what)
-        if hasattr(os, "set_blocking"):
+        if _NONBLOCK:
             os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:
