@@ -195,7 +195,9 @@ def test_list_ports(monkeypatch):
         def __init__(self, device, description):
             self.device, self.description = device, description
 
-    monkeypatch.setattr(cg.serial.tools.list_ports, "comports",
+    import serial.tools.list_ports  # noqa: PLC0415  (the package imports it only when asked)
+
+    monkeypatch.setattr(serial.tools.list_ports, "comports",
                         lambda: [Port("/dev/ttyUSB1", "FT232R"), Port("/dev/ttyUSB0", "PL2303")])
     assert cg.list_ports() == [("/dev/ttyUSB0", "PL2303"), ("/dev/ttyUSB1", "FT232R")]
 
