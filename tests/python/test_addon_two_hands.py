@@ -23,6 +23,7 @@ import pytest  # noqa: E402
 
 import handsculpt as hs  # noqa: E402
 from handsculpt.devices.simulated_pair import SimulatedPair  # noqa: E402
+from pair_log import write_pair_log  # noqa: E402
 from handsculpt.hand import HandModel  # noqa: E402
 from handsculpt.two_hands import HANDS, TwoHandBinding  # noqa: E402
 
@@ -516,7 +517,7 @@ def pair_logs(folder) -> list:
     two-hand log split with handsculpt.logs)."""
     from handsculpt.logs import read_hands, write_hands
 
-    both = read_hands(PAIR.write_log(folder / "pair.hslog", fps=50.0))
+    both = read_hands(write_pair_log(PAIR, folder / "pair.hslog", fps=50.0))
     paths = []
     for hand in HANDS:
         paths.append(folder / f"pair-{hand}.hslog")
@@ -554,7 +555,7 @@ def test_a_left_and_a_right_log_on_the_timeline(addon, scene, tmp_path):
 def test_load_log_of_a_two_hand_log_turns_both_hands_on(addon, scene, tmp_path):
     from handsculpt.logs import HandsReplay
 
-    both = PAIR.write_log(tmp_path / "both.hslog", fps=50.0)
+    both = write_pair_log(PAIR, tmp_path / "both.hslog", fps=50.0)
     replay = HandsReplay(both)
     assert replay.hands == HANDS
     scene.render.fps, scene.render.fps_base, scene.frame_start = 50, 1.0, 1

@@ -24,6 +24,7 @@ from handsculpt import batch, sample  # noqa: E402
 from handsculpt.devices.simulated import SimulatedGlove  # noqa: E402
 from handsculpt.hand import HandModel  # noqa: E402
 from handsculpt.devices.simulated_pair import SimulatedPair  # noqa: E402
+from pair_log import write_pair_log  # noqa: E402
 from handsculpt.logs import HandsReplay, LogWriter, Replay, read_log, write_hands  # noqa: E402
 from handsculpt.plyio import write_ply  # noqa: E402
 from handsculpt.two_hands import TwoHandBinding  # noqa: E402
@@ -196,7 +197,7 @@ def test_the_built_in_two_hand_sequence(tmp_path):
     two-hand log on disk deforms a ball between the palms: the left region holds still, the
     ball narrows between the palms at the squeeze and is whole again at the end."""
     pair = SimulatedPair.default()
-    log = pair.write_log(tmp_path / "pair.hslog", fps=20.0)
+    log = write_pair_log(pair, tmp_path / "pair.hslog", fps=20.0)
     vertices, faces = sample.uv_sphere(1500, np.zeros(3), 45.0 * MM)
     write_ply(tmp_path / "ball.ply", vertices, faces)
     (result,) = run([log], tmp_path / "ball.ply", tmp_path / "out", pair_logs=False)

@@ -23,6 +23,7 @@ from handsculpt.devices.simulated_pair import (
 from handsculpt.hand import Calibration
 from handsculpt.handedness import chirality, palm_normal
 from handsculpt.logs import HandsReplay, Replay, read_hands
+from pair_log import write_pair_log
 
 # Sampled finely enough to see every step of the push (2.5 s at 200 Hz).
 TIMES = np.linspace(0.0, 2.5, 501)
@@ -171,7 +172,7 @@ def test_grids_come_through_the_raw_bytes(pair):
 
 
 def test_write_log_reads_back_as_the_same_hands(pair, tmp_path):
-    path = pair.write_log(tmp_path / "pair.hslog", fps=24)
+    path = write_pair_log(pair, tmp_path / "pair.hslog", fps=24)
     assert path == tmp_path / "pair.hslog"
     header = json.loads(path.read_text().splitlines()[0].split(" ", 1)[1])
     assert header["hands"] == ["left", "right"] and header["units"] == "mm"
@@ -191,8 +192,8 @@ def test_write_log_reads_back_as_the_same_hands(pair, tmp_path):
     for hand, grids in replay.grids_at(times).items():
         np.testing.assert_allclose(grids, expected[hand], atol=1e-9)
     with pytest.raises(FileExistsError):
-        pair.write_log(path, fps=24)
-    gz = pair.write_log(tmp_path / "take.hslog.gz", fps=10)
+        write_pair_log(pair, path, fps=24)
+    gz = write_pair_log(pair, tmp_path / "take.hslog.gz", fps=10)
     assert {h: len(log) for h, log in read_hands(gz).items()} == {"left": 26, "right": 26}
 
 
@@ -214,7 +215,7 @@ def test_bad_hand_and_rate(pair, tmp_path):
         pair.raw_at("Left", 0.0)
     for fps in (0.0, float("inf")):
         with pytest.raises(ValueError, match="fps"):
-            pair.write_log(tmp_path / "x.hslog", fps=fps)
+            write_pair_log(pair, tmp_path / "x.hslog", fps=fps)
 
 
 def test_gloves_run_as_live_sources_of_their_hand():

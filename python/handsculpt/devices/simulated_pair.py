@@ -28,9 +28,7 @@ vectorised over times. Deterministic: a grid depends on t only.
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -207,31 +205,6 @@ class SimulatedPair:
             out[hand] = h.model.grid_from_raw(h.glove.raw_at(t), h.glove.calibration,
                                               position, orientation)
         return out
-
-    def write_log(self, path: str | os.PathLike, fps: float, *, overwrite: bool = False) -> Path:
-        """Writes one loop of the sequence (t = 0 .. duration, fps samples a second, the end
-        included) as one two-hand glove log (HSLOG version 3, handsculpt.logs): raw bytes and
-        wrist poses in mm, the left and the right sample of each time on consecutive lines, each
-        hand's hand model and calibration in its own header fields. Returns the path."""
-        from ..logs import LogWriter
-
-        if not (np.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps: expected a positive rate, got {fps}")
-        times = np.arange(round(self.duration * fps) + 1) / float(fps)
-        samples = {}
-        for hand, h in self._hands.items():
-            samples[hand] = (h.glove.raw_at(times), *self.poses_at(hand, times))
-        headers = {hand: {"hand_model": h.model.to_dict(),
-                          "calibration": h.glove.calibration.to_dict()}
-                   for hand, h in self._hands.items()}
-        with LogWriter(path, kind="glove", sensors=22, device="simulated CyberGlove pair",
-                       units="mm", rate_hz=float(fps), clock="sequence", hands=HANDS,
-                       hand_headers=headers, overwrite=overwrite) as writer:
-            for k, t in enumerate(times):
-                for hand in HANDS:
-                    raw, position, orientation = samples[hand]
-                    writer.write(float(t), raw[k], position[k], orientation[k], hand=hand)
-        return Path(path)
 
     def _hand(self, hand: str) -> _Hand:
         try:
