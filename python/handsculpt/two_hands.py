@@ -31,17 +31,11 @@ from collections.abc import Mapping
 import numpy as np
 
 from ._core import Binding, HandSurface, Projection, blend_weights, combine_offsets, deform
+from .hands import HANDS, check_hands
 
 __all__ = ["HANDS", "RULES", "TwoHandBinding"]
 
-HANDS = ("left", "right")
 RULES = ("distance", "border", "sum")
-
-
-def _check_hands(names, what: str) -> None:
-    unknown = [h for h in names if h not in HANDS]
-    if unknown:
-        raise ValueError(f"{what}: unknown hand {unknown[0]!r}, expected 'left' or 'right'")
 
 
 class TwoHandBinding:
@@ -57,12 +51,11 @@ class TwoHandBinding:
     """
 
     def __init__(self, bindings: Mapping[str, Binding], rule: str = "distance"):
-        _check_hands(bindings, "bindings")
         if not bindings:
             raise ValueError("bindings: expected a binding for 'left', 'right' or both, got none")
+        self.hands = check_hands(bindings, "bindings")
         if rule not in RULES:
             raise ValueError(f"rule: expected one of {', '.join(RULES)}, got {rule!r}")
-        self.hands = tuple(h for h in HANDS if h in bindings)
         self.bindings = {h: bindings[h] for h in self.hands}
         for h in self.hands:
             if not isinstance(self.bindings[h], Binding):

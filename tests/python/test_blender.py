@@ -1167,7 +1167,7 @@ def test_a_left_hand_alone_has_the_one_hand_layout(scene):
     np.testing.assert_array_equal(hsb.deform_object(obj, scene.anchor, {"right": FLAT}), offsets)
     preview = hsb.update_preview(scene.anchor, flat, settings, hand="left")
     assert preview.name == "HandSculpt Preview (left)" and hsb.find_preview(scene.anchor) is None
-    with pytest.raises(ValueError, match="hand: expected one of left, right"):
+    with pytest.raises(ValueError, match="hand: expected 'left' or 'right', got"):
         hsb.bind_object(obj, scene.anchor, flat, hand="both")
 
 

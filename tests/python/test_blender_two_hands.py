@@ -209,7 +209,7 @@ def test_both_hands_bind_one_object_each_with_its_own_centre(scene):
         assert loaded.mapped_count > 0.5 * len(loaded)
     with pytest.raises(ValueError, match="both hands"):
         hsb.load_binding(obj)
-    with pytest.raises(ValueError, match="hand: expected one of left, right"):
+    with pytest.raises(ValueError, match="hand: expected 'left' or 'right', got"):
         hsb.load_binding(obj, "middle")
 
 
@@ -407,7 +407,7 @@ def test_grids_and_centres_per_hand_are_checked_by_name(scene):
     bind_hands(obj, anchor)
     with pytest.raises(ValueError, match="bound to both hands; pass grid5_mm as a mapping"):
         hsb.deform_object(obj, anchor, BIND["left"])
-    with pytest.raises(ValueError, match="grid5_mm key: expected one of left, right"):
+    with pytest.raises(ValueError, match="grid5_mm key: expected 'left' or 'right', got"):
         hsb.deform_object(obj, anchor, {"middle": BIND["left"]})
     with pytest.raises(ValueError, match=r"grid5_mm\['left'\]: expected a \(5, 5, 3\)"):
         hsb.deform_object(obj, anchor, {"left": np.zeros((4, 5, 3)), "right": BIND["right"]})

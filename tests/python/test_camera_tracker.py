@@ -28,9 +28,9 @@ from handsculpt.camera.hands import Call, resolve
 from handsculpt.camera.landmarker import Landmarker
 from handsculpt.camera.placement import place_hand, project, reference_length_mm
 from handsculpt.camera.source import CameraSource, followed_hands
-from handsculpt.devices.base import HANDS
 from handsculpt.devices.osc import OscHand
 from handsculpt.handedness import chirality
+from handsculpt.hands import HANDS
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.loginfo import describe
 from handsculpt.logs import HandsReplay, read_hands, read_log

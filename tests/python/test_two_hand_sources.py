@@ -15,7 +15,7 @@ import pytest
 from handsculpt import rotations as rot
 from handsculpt import two_hands
 from handsculpt.devices import HandPair, Rig
-from handsculpt.devices.base import HANDS, GloveSample, JointsSample, TrackerSample, check_hand
+from handsculpt.devices.base import GloveSample, JointsSample, TrackerSample
 from handsculpt.devices.cyberglove import CyberGlove
 from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
 from handsculpt.devices.emulate.fastrak import FastrakEmulator
@@ -25,6 +25,7 @@ from handsculpt.devices.osc import OscHand, OscSender
 from handsculpt.devices.osc_wire import Address, Malformed, read_address
 from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
+from handsculpt.hands import HANDS, check_hand
 from handsculpt.joint_layouts import joints_to_grid
 from test_trackers import wait_until  # polls until true, 2 s (ARRIVAL) by default
 

@@ -10,7 +10,6 @@ import bpy
 import numpy as np
 
 from .. import chord_parameters, extend_grid, uniform_parameters, HandSurface
-from ..two_hands import HANDS
 
 # Point attributes of a bound mesh (all on the POINT domain).
 ATTR_UV = "hs_uv"              # FLOAT2: (u, v) on the hand surface
@@ -102,13 +101,6 @@ class BindSettings:
 
 # ---------------------------------------------------------------------------------------------
 # Hand grids and surfaces
-
-
-def check_hand(hand, name: str = "hand") -> str:
-    """hand if it is one of HANDS, else a ValueError naming `name`."""
-    if hand not in HANDS:
-        raise ValueError(f"{name}: expected one of {', '.join(HANDS)}, got {hand!r}")
-    return hand
 
 
 def check_grid5(grid5_mm, name: str = "grid5_mm") -> np.ndarray:

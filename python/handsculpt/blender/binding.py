@@ -32,9 +32,10 @@ import numpy as np
 
 from .. import CentralProjection, EarlierBinding, HandSurface, ParallelProjection, bind, \
     bind_earlier, deform_earlier, extend_grid
+from ..hands import check_hand
 from . import cache, storage
 from ._common import (ATTR_BASE, ATTR_MAPPING, ATTR_OFFSET, BINDING_FORMAT, PROP_KEY,
-                      BindingMismatch, BindSettings, check_grid5, check_hand, local_from_anchor,
+                      BindingMismatch, BindSettings, check_grid5, local_from_anchor,
                       mesh_of, parameters, point_attribute, remove_attribute, tag_mesh,
                       transform_points, world_matrix)
 from .cache import REST_REFRESH_FRAMES, Entry, HandEntry, clear_cache  # noqa: F401 (re-exported)

@@ -15,8 +15,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..two_hands import HANDS, TwoHandBinding
-from ._common import BindingMismatch, BindSettings, check_hand
+from ..hands import HANDS, check_hand
+from ..two_hands import TwoHandBinding
+from ._common import BindingMismatch, BindSettings
 from .storage import stored_method
 
 

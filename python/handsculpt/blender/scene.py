@@ -13,7 +13,8 @@ import bpy
 import numpy as np
 
 from .. import HandSurface, extend_grid
-from ._common import (HAND_KEY, ROLE_KEY, BindSettings, check_grid5, check_hand, link_like,
+from ..hands import check_hand
+from ._common import (HAND_KEY, ROLE_KEY, BindSettings, check_grid5, link_like,
                       parameters, surface_mm)
 
 ANCHOR_NAME = "HandSculpt Anchor"

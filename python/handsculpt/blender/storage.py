@@ -26,9 +26,10 @@ import dataclasses
 import numpy as np
 
 from .. import Binding, EarlierBinding
-from ..two_hands import HANDS, RULES
+from ..hands import HANDS, check_hand
+from ..two_hands import RULES
 from ._common import (ATTR_DISTANCE, ATTR_MAPPED, ATTR_UV, ATTR_WEIGHT, PROP_KEY,
-                      BindingMismatch, NotBoundError, check_hand, mesh_of, point_attribute,
+                      BindingMismatch, NotBoundError, mesh_of, point_attribute,
                       remove_attribute)
 
 # The hand of a first slot that names none (files saved before hands had names).

@@ -33,8 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..devices.base import HANDS
 from ..handedness import chirality
+from ..hands import HANDS
 from ..joint_layouts import joints_to_grid
 
 __all__ = ["OTHER", "Call", "hand_from_label", "judge", "resolve", "unmirror"]

@@ -33,7 +33,8 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ..devices.base import HANDS, JointsSample, LiveSource, check_hand
+from ..devices.base import JointsSample, LiveSource
+from ..hands import HANDS, check_hand
 from .frames import Frame, FrameReader
 from .hands import judge, resolve, unmirror
 from .landmarker import Landmarker

@@ -21,25 +21,11 @@ import numpy as np
 
 __all__ = [
     "GloveSample",
-    "HANDS",
     "JointsSample",
     "LiveSource",
     "SourceStats",
     "TrackerSample",
-    "check_hand",
 ]
-
-# The two hand ids, in the order they are listed wherever both are (handsculpt.two_hands.HANDS,
-# repeated here because the devices sit below the core and import nothing above them).
-HANDS = ("left", "right")
-
-
-def check_hand(hand, what: str = "hand", *, optional: bool = False):
-    """`hand` if it is one of HANDS (or None where `optional`); ValueError naming `what` else."""
-    if (hand is None and optional) or hand in HANDS:
-        return hand
-    expected = " or ".join(repr(h) for h in HANDS) + (" or None" if optional else "")
-    raise ValueError(f"{what}: expected {expected}, got {hand!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -74,9 +74,10 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
+from ..hands import HANDS, check_hand
 from ..joint_layouts import GRID_SHAPE, LAYOUT_JOINTS, check_layout, joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .base import HANDS, JointsSample, LiveSource, TrackerSample, check_hand
+from .base import JointsSample, LiveSource, TrackerSample
 from .osc_wire import ADDRESS_CAMERA_STATUS, ADDRESS_JOINTS, ADDRESS_WRIST, Unparsable
 from .osc_wire import Malformed as _Malformed  # the name the mutation catalog's texts use
 from .osc_wire import check_message, joints_address, read_address, split_datagram, wrist_address

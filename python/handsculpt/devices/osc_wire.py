@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .base import HANDS
+from ..hands import HANDS
 
 __all__ = [
     "ADDRESS_CAMERA_STATUS",

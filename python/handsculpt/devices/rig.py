@@ -16,7 +16,8 @@ from typing import Mapping
 import numpy as np
 
 from ..hand import Calibration, HandModel
-from .base import HANDS, GloveSample, JointsSample, LiveSource, TrackerSample, check_hand
+from ..hands import HANDS, check_hand
+from .base import GloveSample, JointsSample, LiveSource, TrackerSample
 
 __all__ = ["HandFrame", "HandPair", "Rig"]
 

@@ -16,7 +16,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..hand import SENSORS_18, Calibration, gesture_angles
-from .base import GloveSample, LiveSource, check_hand
+from ..hands import check_hand
+from .base import GloveSample, LiveSource
 
 __all__ = ["SimulatedGlove", "blend_sequence"]
 

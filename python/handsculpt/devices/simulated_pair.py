@@ -33,8 +33,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..hand import Calibration, HandModel, gesture_angles
+from ..hands import HANDS
 from ..rotations import matrix_to_quaternion
-from .base import HANDS
 from .simulated import SimulatedGlove, smooth_steps
 
 __all__ = ["GAP_MM", "HANDS", "PUSH_MM", "PairGlove", "SimulatedPair", "smooth_levels"]

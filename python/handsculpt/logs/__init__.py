@@ -131,6 +131,7 @@ only in the module that reads them, so a test patches them there.
 """
 
 # Names beyond __all__ (`X as X`) are here because the single module had them.
+from ..hands import HANDS
 from .angle_map import AngleMap, load_angle_map
 from .angles_import import import_angles
 from .csv_import import import_csv, import_csv_logs
@@ -138,7 +139,6 @@ from .csv_table import CsvColumns, load_csv_columns
 from .format import FORMAT as FORMAT
 from .format import KINDS as KINDS
 from .format import (
-    HANDS,
     MAGIC,
     MAX_ANGLE,
     MAX_HEADER_BYTES,

@@ -12,8 +12,7 @@ from typing import Any
 
 import numpy as np
 
-# The hand ids, in the order they are listed wherever both are.
-from ..two_hands import HANDS
+from ..hands import HANDS, check_hands
 
 MAGIC = "#handsculpt-log"
 FORMAT = "HSLOG"
@@ -181,20 +180,6 @@ def declared_hand(header: Any) -> str | None:
 def log_hand(header: Any) -> str:
     """The hand of a one-hand log: the one its header names (declared_hand), else "right"."""
     return declared_hand(header) or DEFAULT_HAND
-
-
-def check_hands(hands: Any) -> tuple[str, ...]:
-    """`hands` as a tuple of hand ids: one or both of HANDS, each once, put in HANDS order;
-    ValueError naming what is wrong."""
-    if isinstance(hands, str) or not hasattr(hands, "__iter__"):
-        raise ValueError(f"hands: expected a list of 'left' and/or 'right', got {hands!r:.60}")
-    given = list(hands)
-    unknown = [h for h in given if h not in HANDS]
-    if unknown or not given or len(set(given)) != len(given):
-        problem = (f"unknown hand {unknown[0]!r:.40}" if unknown else
-                   "no hand" if not given else "a hand listed twice")
-        raise ValueError(f"hands: {problem}; expected 'left' and/or 'right', each once")
-    return tuple(h for h in HANDS if h in given)
 
 
 def writer_hands(hand: str | None, hands: Any, hand_model: dict | None,

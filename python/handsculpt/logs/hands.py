@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .format import HANDS, SHARED_KEYS, GloveLog, LogFormatError, check_hands, declared_hand
+from ..hands import HANDS, check_hands
+from .format import SHARED_KEYS, GloveLog, LogFormatError, declared_hand
 from .reader import read_file
 from .replay import FRAME_CHUNK, Replay, ReplayFrame
 from .writer import RESERVED_KEYS, WRITE_METHOD, LogWriter, write_log, write_whole

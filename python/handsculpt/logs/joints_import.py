@@ -16,25 +16,16 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..hands import HANDS
+from ..hands import hand_option as check_hand  # the importers' name for it
 from ..joint_layouts import check_layout, joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .format import (FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError,
-                     check_regular)
+from .format import FORMAT, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError, check_regular
 from .handedness_check import check_handedness, geometry_handedness
 from .takes import split_takes
 
 __all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
            "order_logs"]
-
-
-def check_hand(hand: str | None) -> str | None:
-    """The `hand` option: None, "left" or "right" (case-insensitive)."""
-    if hand is None:
-        return None
-    name = str(hand).lower()
-    if name not in HANDS:
-        raise ValueError(f"hand: expected 'left', 'right' or None, got {hand!r}")
-    return name
 
 
 def _json_int(text: str) -> int | float:
