@@ -18,8 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .fastrak import (PoseSource, SentRecord, SerialEmulator, add_fault_arguments, circling_pose,
-                      pose_parts, serve_until_interrupted)
+from .poses import PoseSource, circling_pose, pose_parts
+from .serial import SentRecord, SerialEmulator, add_fault_arguments, serve_until_interrupted
 
 __all__ = ["FlockEmulator", "encode_words", "main", "quantize_words"]
 
