@@ -32,9 +32,9 @@ from typing import Iterable, Sequence
 import numpy as np
 import serial
 
-from .base import LiveSource, TrackerSample
+from .base import TrackerSample
 from .ports import check_port
-from .serial_util import PollClock, close_port
+from .serial_util import PollClock, SerialTracker
 from ..rotations import euler_zyx_to_quaternion
 from .fastrak_records import (CRLF, DEFAULT_ITEMS, ERROR_MARK, HEADER_SIZE, ITEM_ANGLES,
                               ITEM_POSITION, ITEM_QUATERNION, MAX_STATIONS, MAX_STATUS_LENGTH,
@@ -81,7 +81,7 @@ def _printable(data: bytes) -> bool:
     return all(32 <= b < 127 for b in data)
 
 
-class Fastrak(LiveSource):
+class Fastrak(SerialTracker):
     """A FASTRAK on a serial port (or any pyserial URL: socket://, rfc2217://).
 
     stations: the stations to enable and report, 1..4.
@@ -92,6 +92,9 @@ class Fastrak(LiveSource):
         1 (CR LF, the record end); 0 (space) may appear anywhere.
     select_stations: send `l<st>,<0|1>` so only `stations` report (faster updates per station).
     """
+
+    DEVICE = "FASTRAK"
+    POLL_COMMAND = CMD_POINT
 
     def __init__(self, url: str, baudrate: int = 115200, stations: Iterable[int] = (1,),
                  units: str = "cm", binary: bool = False, *, mode: str = "continuous",
@@ -177,34 +180,21 @@ class Fastrak(LiveSource):
         port.write(b"".join(commands))
         port.flush()
 
-    def _close(self) -> None:
-        port, self._serial = self._serial, None
-        # Stopping the output leaves the device quiet for its next user.
-        close_port(port, CMD_STOP_CONTINUOUS if self.mode == "continuous" else None)
+    def _polled(self) -> bool:
+        return self.mode == "polled"
 
-    def _read(self) -> list[TrackerSample]:
-        port = self._serial
-        if port is None:
-            raise serial.SerialException("FASTRAK port is not open")
-        if self.mode == "polled" and self._poll.due():
-            port.write(CMD_POINT)
-        chunk = port.read(max(1, port.in_waiting))
-        if chunk:
-            self._rx += chunk
+    def _goodbye(self) -> bytes | None:
+        return CMD_STOP_CONTINUOUS if self.mode == "continuous" else None
+
+    # --- framing ------------------------------------------------------------------------------
+
+    def _parse(self) -> list[TrackerSample]:
         samples = self._parse_binary() if self.binary else self._parse_ascii()
         if samples:
             with self._station_lock:
                 for sample in samples:
                     self._latest_by_station[sample.station] = sample
         return samples
-
-    # --- framing ------------------------------------------------------------------------------
-
-    def _junk(self) -> None:
-        """Marks skipped bytes: a run of them counts as one corrupt frame."""
-        if not self._in_junk:
-            self._in_junk = True
-            self._corrupt()
 
     def _parse_ascii(self) -> list[TrackerSample]:
         samples: list[TrackerSample] = []

@@ -23,9 +23,9 @@ import time
 import numpy as np
 import serial
 
-from .base import LiveSource, TrackerSample
+from .base import TrackerSample
 from .ports import check_port
-from .serial_util import PollClock, close_port
+from .serial_util import PollClock, SerialTracker
 from ..rotations import euler_zyx_to_quaternion
 
 __all__ = ["FlockOfBirds", "RECORD_FORMATS", "decode_words"]
@@ -69,7 +69,7 @@ def decode_words(record: bytes) -> np.ndarray:
     return np.where(words >= 32768, words - 65536, words)
 
 
-class FlockOfBirds(LiveSource):
+class FlockOfBirds(SerialTracker):
     """One bird of a Flock of Birds (stand-alone, RS-232 to the bird itself).
 
     record: "position_angles" (Y), "position" (V), "angles" (W) or "quaternion" (\\).
@@ -79,6 +79,9 @@ class FlockOfBirds(LiveSource):
     rts: the RTS line while open; the bird is held in reset while RTS is asserted (?), so the
         default is False; None leaves pyserial's default.
     """
+
+    DEVICE = "Flock of Birds"
+    POLL_COMMAND = CMD_POINT
 
     def __init__(self, url: str, baudrate: int = 115200, *, record: str = "position_angles",
                  mode: str = "stream", poll_hz: float = 60.0, full_scale: float = 36.0,
@@ -139,28 +142,13 @@ class FlockOfBirds(LiveSource):
         self._in_junk = False
         self._poll.reset()
 
-    def _close(self) -> None:
-        port, self._serial = self._serial, None
-        # Stopping the output leaves the device quiet for its next user.
-        close_port(port, CMD_POINT if self.mode == "stream" else None)
+    def _polled(self) -> bool:
+        return self.mode == "point"
 
-    def _read(self) -> list[TrackerSample]:
-        port = self._serial
-        if port is None:
-            raise serial.SerialException("Flock of Birds port is not open")
-        if self.mode == "point" and self._poll.due():
-            port.write(CMD_POINT)
-        chunk = port.read(max(1, port.in_waiting))
-        if chunk:
-            self._rx += chunk
-        return self._parse()
+    def _goodbye(self) -> bytes | None:
+        return CMD_POINT if self.mode == "stream" else None
 
     # --- framing ------------------------------------------------------------------------------
-
-    def _junk(self) -> None:
-        if not self._in_junk:
-            self._in_junk = True
-            self._corrupt()
 
     def _parse(self) -> list[TrackerSample]:
         rx, size = self._rx, self.record_size
