@@ -571,7 +571,7 @@ def test_stop_is_prompt_and_stops_the_stream(make_emulator, make_glove, mode):
     emulator = make_emulator(18)
     glove = make_glove(emulator.path, mode=mode).start()
     collect(glove, 2)
-    thread = glove._thread
+    thread = glove._reader.thread
     started = time.monotonic()
     glove.stop()
     assert time.monotonic() - started < 1.0 and not thread.is_alive()
@@ -583,7 +583,7 @@ def test_stop_is_prompt_while_waiting_for_a_restart(make_emulator, make_glove):
     emulator = make_emulator(18, restart_delay=5.0)
     glove = make_glove(emulator.path, restart=True, restart_timeout=4.0).start()
     assert wait_until(lambda: emulator.restarting, timeout=1.0)
-    thread = glove._thread
+    thread = glove._reader.thread
     started = time.monotonic()
     glove.stop()
     assert time.monotonic() - started < 1.0 and not thread.is_alive()

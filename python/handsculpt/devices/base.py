@@ -19,6 +19,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..background import Background
+
 __all__ = [
     "GloveSample",
     "JointsSample",
@@ -94,8 +96,8 @@ class LiveSource:
             raise ValueError(f"buffer_size: expected at least 1, got {buffer_size}")
         self._buffer: collections.deque = collections.deque(maxlen=buffer_size)
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._reader = Background(self._run, lambda: f"handsculpt-{self.name}")
+        self._stop = self._reader.stopping        # what the reader loops wait on
         self._reconnect = reconnect
         self._stats = SourceStats()
         self._times: collections.deque = collections.deque()
@@ -125,20 +127,12 @@ class LiveSource:
     # --- the caller side ----------------------------------------------------------------------
 
     def start(self) -> "LiveSource":
-        if self._thread is not None and self._thread.is_alive():
-            return self
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"handsculpt-{self.name}",
-                                        daemon=True)
-        self._thread.start()
+        self._reader.start()
         return self
 
     def stop(self) -> None:
         """Stops the reader and closes the device, within STOP_TIMEOUT seconds."""
-        self._stop.set()
-        thread, self._thread = self._thread, None
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(self.STOP_TIMEOUT)
+        self._reader.stop(self.STOP_TIMEOUT)
 
     def __enter__(self) -> "LiveSource":
         return self.start()
@@ -148,7 +142,7 @@ class LiveSource:
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self._reader.running
 
     def latest(self) -> Any:
         """The newest sample, or None before the first; never blocks on the device."""

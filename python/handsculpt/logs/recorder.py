@@ -3,11 +3,11 @@ into a LogWriter on a thread, one hand or two."""
 
 from __future__ import annotations
 
-import threading
 from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
+from ..background import Background
 from ..devices.base import TrackerSample
 from .format import DEFAULT_HAND
 from .writer import LogWriter
@@ -47,8 +47,7 @@ class Recorder:
         self.error: BaseException | None = None
         # Tracker samples kept for pairing, per hand (None: for any hand).
         self._recent: dict[str | None, deque] = {}
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._writer = Background(self._run, "handsculpt-recorder")
 
     def __enter__(self) -> "Recorder":
         return self.start()
@@ -58,22 +57,15 @@ class Recorder:
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self._writer.running
 
     def start(self) -> "Recorder":
-        if self.running:
-            return self
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, daemon=True, name="handsculpt-recorder")
-        self._thread.start()
+        self._writer.start()
         return self
 
     def stop(self) -> None:
         """Records what is still buffered, stops the thread; re-raises the thread's error."""
-        self._stop.set()
-        thread, self._thread = self._thread, None
-        if thread is not None:
-            thread.join()
+        self._writer.stop()
         if self.error is not None:
             error, self.error = self.error, None
             raise error
@@ -127,7 +119,7 @@ class Recorder:
 
     def _run(self) -> None:
         try:
-            while not self._stop.wait(self.poll_interval):
+            while not self._writer.stopping.wait(self.poll_interval):
                 self.record_pending()
             self.record_pending()
         except BaseException as exc:  # handed to stop(), which re-raises it on the caller's thread

@@ -37,6 +37,7 @@ from typing import Callable
 
 import numpy as np
 
+from ...background import Background
 from .pty_port import PtyPort
 
 __all__ = ["CyberGloveEmulator", "Faults", "SentRecord", "main", "wave_source"]
@@ -183,8 +184,7 @@ class CyberGloveEmulator:
         self._port = _UartPty(link)
         self._sent: collections.deque = collections.deque(maxlen=100_000)
         self._received: collections.deque = collections.deque(maxlen=100_000)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._server = Background(self._serve, "cyberglove-emulator")
         self._t0 = time.monotonic()
         self._streaming = False
         self._next_due = 0.0
@@ -198,18 +198,11 @@ class CyberGloveEmulator:
     # --- life cycle ---------------------------------------------------------------------------
 
     def start(self) -> "CyberGloveEmulator":
-        if self._thread is None or not self._thread.is_alive():
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._serve, name="cyberglove-emulator",
-                                            daemon=True)
-            self._thread.start()
+        self._server.start()
         return self
 
     def stop(self) -> None:
-        self._stop.set()
-        thread, self._thread = self._thread, None
-        if thread is not None:
-            thread.join(2.0)
+        self._server.stop(2.0)
 
     def close(self) -> None:
         self.stop()
@@ -354,7 +347,7 @@ class CyberGloveEmulator:
         self._line, self._query = None, False
 
     def _serve(self) -> None:
-        while not self._stop.is_set():
+        while not self._server.stopping.is_set():
             now = time.monotonic()
             wait = IDLE_WAIT_S
             if self._streaming:
@@ -366,7 +359,7 @@ class CyberGloveEmulator:
                 plugged = self._port.plugged
                 data = self._port.read(timeout=wait) if plugged else b""
             if not plugged:
-                self._stop.wait(wait)   # nothing to read; do not spin
+                self._server.stopping.wait(wait)   # nothing to read; do not spin
             now = time.monotonic()
             for byte in data:
                 self._on_byte(byte, now)

@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from ...background import Background
 from .pty_port import PtyPort
 
 __all__ = ["Faults", "SentRecord", "SerialEmulator", "add_fault_arguments",
@@ -69,8 +70,7 @@ class SerialEmulator:
         # One lock for the port and the device state: the test thread unplugs, injects and
         # changes poses while the serving thread reads and writes.
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._server = Background(self._serve, f"emulator-{type(self).__name__}")
         self._epoch = time.monotonic()
         self.sent: collections.deque[SentRecord] = collections.deque(maxlen=log_size)
         self.commands: collections.Counter = collections.Counter()  # command name -> count
@@ -84,19 +84,12 @@ class SerialEmulator:
         return self.port.path
 
     def start(self) -> "SerialEmulator":
-        if self._thread is None or not self._thread.is_alive():
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._serve, daemon=True,
-                                            name=f"emulator-{type(self).__name__}")
-            self._thread.start()
+        self._server.start()
         return self
 
     def close(self) -> None:
         """Stops serving and removes the port."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-            self._thread = None
+        self._server.stop(2.0)
         with self._lock:
             self.port.close()
 
@@ -173,7 +166,7 @@ class SerialEmulator:
         self._write(bytes(out))
 
     def _serve(self) -> None:
-        while not self._stop.is_set():
+        while not self._server.stopping.is_set():
             with self._lock:
                 data = self.port.read(timeout=0.0) if self.port.plugged else b""
                 if data:
@@ -182,7 +175,7 @@ class SerialEmulator:
                         del self.received[:-self.RECEIVED_KEPT]
                     self._receive(data)
                 self._tick(self.now())
-            self._stop.wait(self.POLL_INTERVAL)
+            self._server.stopping.wait(self.POLL_INTERVAL)
 
 
 def add_fault_arguments(parser: argparse.ArgumentParser) -> None:
