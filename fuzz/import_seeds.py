@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from handsculpt.logs.lzstring import decompress_from_base64
+from handsculpt.logs.importers.lzstring import decompress_from_base64
 
 from fuzz.import_targets import ANGLE_MAP, ANGLES_CSV
 from fuzz.lzcompress import compress_to_base64

@@ -4,7 +4,7 @@ and OpenXR JSON, MediaPipe CSV and JSON, angle maps and the angles CSV they read
 Each target writes the bytes to a scratch file and imports it with several option sets. Only
 LogFormatError may escape an importer (the options are fixed and valid, so their ValueError is
 never the input's fault), and only LZStringError the decoder. What the importers promise (the
-importer interface in logs/joints_import.py and angles_import.py) is checked on every result:
+importer interface in logs/importers/joints_import.py and angles_import.py) is checked on every result:
 one log per hand and take, left hands first, each of one take whose times never decrease, finite
 joints of the layout's shape, handedness left or right, finite angles within the log limit.
 `fuzz/targets.py` adds these to TARGETS.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from handsculpt import logs
 from handsculpt.joint_layouts import LAYOUT_JOINTS
-from handsculpt.logs import angles_import, leap, lzstring, mediapipe, webxr
+from handsculpt.logs.importers import angles_import, leap, lzstring, mediapipe, webxr
 from handsculpt.rotations import MAX_COORDINATE
 
 from fuzz.checks import Target, check, check_log, check_times, scratch, warnings_policy

@@ -3,7 +3,7 @@ seeds of the Leap corpus and gives the `lzstring` target an independent round tr
 this compressor -> handsculpt's decoder -> the same text).
 
 Written from the algorithm's description (pieroxy's lz-string), the encoder side of
-`handsculpt.logs.lzstring`: the text as UTF-16 code units; a dictionary of strings numbered from
+`handsculpt.logs.importers.lzstring`: the text as UTF-16 code units; a dictionary of strings numbered from
 3 (0 = an 8-bit literal follows, 1 = a 16-bit literal follows, 2 = end of stream); each longest
 known prefix is written as its number, a character seen for the first time as code 0 or 1 and
 the character itself; every number `width` bits, least significant first; the width starts at 2

@@ -22,7 +22,7 @@ fingers). With rows ordered thumb to little these are the core's S_u and S_v up 
 n = u x v has the sign of the core's S_u x S_v (`hand_normal`).
 
 Pure geometry on arrays, vectorised over frames; imports nothing of handsculpt. The warning about
-a declared hand that disagrees is in `handsculpt.logs.handedness_check`.
+a declared hand that disagrees is in `handsculpt.logs.importers.handedness_check`.
 """
 
 from __future__ import annotations

@@ -40,16 +40,18 @@ __all__ = ["FORMATS", "ImportedHands", "ImportedLog", "add_arguments", "import_f
 # FORMAT -> (module, function, help). Imported on use, so one importer's dependencies never
 # slow or break the others.
 FORMATS: dict[str, tuple[str, str, str]] = {
-    "csv": ("handsculpt.logs.csv_import", "import_csv_logs",
+    "csv": ("handsculpt.logs.importers.csv_import", "import_csv_logs",
             "CSV of raw sensor bytes (columns from --map)"),
-    "angles": ("handsculpt.logs.angles_import", "import_angles",
+    "angles": ("handsculpt.logs.importers.angles_import", "import_angles",
                "CSV of joint angles in deg/rad/raw (an angle map: --map)"),
-    "leap": ("handsculpt.logs.leap", "import_leap", "Leap Motion playback (.json, .json.lz)"),
-    "webxr": ("handsculpt.logs.webxr", "import_webxr", "WebXR hand joints (25 per hand, JSON)"),
-    "openxr": ("handsculpt.logs.webxr", "import_openxr", "OpenXR hand joints (26, JSON)"),
-    "mediapipe": ("handsculpt.logs.mediapipe", "import_mediapipe",
+    "leap": ("handsculpt.logs.importers.leap", "import_leap",
+             "Leap Motion playback (.json, .json.lz)"),
+    "webxr": ("handsculpt.logs.importers.webxr", "import_webxr",
+              "WebXR hand joints (25 per hand, JSON)"),
+    "openxr": ("handsculpt.logs.importers.webxr", "import_openxr", "OpenXR hand joints (26, JSON)"),
+    "mediapipe": ("handsculpt.logs.importers.mediapipe", "import_mediapipe",
                   "MediaPipe hand landmarks (21, CSV or JSON)"),
-    "fastrak": ("handsculpt.logs.fastrak_capture", "import_fastrak",
+    "fastrak": ("handsculpt.logs.importers.fastrak_capture", "import_fastrak",
                 "a raw FASTRAK serial capture (wrist poses)"),
 }
 # Suffixes dropped from an input's name to make the stem of its logs.

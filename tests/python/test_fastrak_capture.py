@@ -1,4 +1,4 @@
-"""FASTRAK capture files (logs.fastrak_capture.import_fastrak): saved serial streams made by the
+"""FASTRAK capture files (logs.importers.fastrak_capture.import_fastrak): saved serial streams made by the
 emulator's record encoder and by hand from the protocol facts, decoded against the values that
 went onto the wire; output-list detection, the errors that list what a record length fits, and
 the live driver decoding the same bytes as a cross-check."""
@@ -20,7 +20,7 @@ from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record, e
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.fastrak_records import RecordLayout
 from handsculpt.logs import LogFormatError, LogTruncatedWarning, LogWarning
-from handsculpt.logs.fastrak_capture import import_fastrak, parse_items
+from handsculpt.logs.importers.fastrak_capture import import_fastrak, parse_items
 
 C45 = math.sqrt(0.5)
 # The example record of the project's device notes (shared/reference/devices.md, "cm, list 2

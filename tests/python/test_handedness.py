@@ -11,7 +11,7 @@ from handsculpt.hand import HandModel
 from handsculpt.handedness import (MIN_CURL, chirality, finger_curl, hand_normal,
                                    palm_normal)
 from handsculpt.logs import LogWarning
-from handsculpt.logs.handedness_check import (HandednessWarning, check_handedness,
+from handsculpt.logs.importers.handedness_check import (HandednessWarning, check_handedness,
                                               geometry_handedness)
 from joint_hands import model_grid, rotation
 

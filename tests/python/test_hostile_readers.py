@@ -392,7 +392,7 @@ def test_csv_bytes_that_are_not_utf8_name_the_line_and_column(tmp_path):
 def test_csv_cells_are_not_copied_to_check_their_text(tmp_path, monkeypatch):
     # Issue 20: a text built for every cell of every row (the UTF-8 check's copy) is work thrown
     # away on valid rows; only the header's names and a cell that is not ASCII need it.
-    from handsculpt.logs import csv_table
+    from handsculpt.logs.importers import csv_table
 
     made = []
     displayable = csv_table._displayable

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from handsculpt.handedness import palm_normal
 from handsculpt.joint_layouts import joints_to_grid
-from handsculpt.logs import LogFormatError, lzstring, read_log, write_log
-from handsculpt.logs.handedness_check import HandednessWarning
-from handsculpt.logs.leap import import_leap, read_leap_json
-from handsculpt.logs.lzstring import LZStringError, decompress_from_base64
+from handsculpt.logs import LogFormatError, read_log, write_log
+from handsculpt.logs.importers import lzstring
+from handsculpt.logs.importers.handedness_check import HandednessWarning
+from handsculpt.logs.importers.leap import import_leap, read_leap_json
+from handsculpt.logs.importers.lzstring import LZStringError, decompress_from_base64
 from joint_hands import joints21, leap_hand, model_grid, rotation
 from recordings import LEAP
 
@@ -220,7 +221,7 @@ def test_hostile_fields_are_clear_errors_not_crashes(tmp_path):
 def test_the_names_of_fields_are_made_only_for_an_error(tmp_path, monkeypatch):
     # Issue 20: "hand 3 finger 1" built for every field of every frame is work thrown away on a
     # valid file (the per-value message pattern of issue 10's ValidateFinite).
-    from handsculpt.logs import leap
+    from handsculpt.logs.importers import leap
 
     made = []
     where = leap._where

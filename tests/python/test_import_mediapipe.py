@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError
-from handsculpt.logs.handedness_check import HandednessWarning
-from handsculpt.logs.mediapipe import import_mediapipe
+from handsculpt.logs.importers.handedness_check import HandednessWarning
+from handsculpt.logs.importers.mediapipe import import_mediapipe
 from joint_hands import joints21, model_grid, rotation
 
 COLUMNS = [f"{a}{k}" for k in range(21) for a in "xyz"]

@@ -209,7 +209,7 @@ try:
     elif call == "csv_map":
         logs.import_csv_logs(csv, map=fifo)
     else:
-        mod = importlib.import_module("handsculpt.logs." + module[call])
+        mod = importlib.import_module("handsculpt.logs.importers." + module[call])
         getattr(mod, "import_" + call)(fifo)
 except logs.LogFormatError as exc:
     print(exc)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from handsculpt.joint_layouts import joints_to_grid
 from handsculpt.logs import LogFormatError
-from handsculpt.logs.handedness_check import HandednessWarning
-from handsculpt.logs.webxr import POSE_RATE_HZ, import_openxr, import_webxr, webxr_to_openxr
+from handsculpt.logs.importers.handedness_check import HandednessWarning
+from handsculpt.logs.importers.webxr import POSE_RATE_HZ, import_openxr, import_webxr, webxr_to_openxr
 from joint_hands import joints21, model_grid, rotation, webxr25
 from recordings import WEBXR
 

@@ -16,8 +16,8 @@ import numpy as np
 
 import handsculpt as hs
 from handsculpt.logs import HANDS, HandsReplay, read_hands, read_log
-from handsculpt.logs.csv_import import import_csv_logs
-from handsculpt.logs.webxr import import_webxr
+from handsculpt.logs.importers.csv_import import import_csv_logs
+from handsculpt.logs.importers.webxr import import_webxr
 from recordings import LEAP, WEBXR
 
 PYTHONPATH = str(Path(hs.__file__).parent.parent)

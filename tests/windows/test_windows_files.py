@@ -31,10 +31,10 @@ from handsculpt.logs import (  # noqa: E402
     read_log,
     write_hands,
 )
-from handsculpt.logs.leap import import_leap  # noqa: E402
-from handsculpt.logs.lzstring import decompress_from_base64  # noqa: E402
-from handsculpt.logs.mediapipe import import_mediapipe  # noqa: E402
-from handsculpt.logs.webxr import import_webxr  # noqa: E402
+from handsculpt.logs.importers.leap import import_leap  # noqa: E402
+from handsculpt.logs.importers.lzstring import decompress_from_base64  # noqa: E402
+from handsculpt.logs.importers.mediapipe import import_mediapipe  # noqa: E402
+from handsculpt.logs.importers.webxr import import_webxr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDINGS = ROOT / "tests" / "data" / "recordings"

@@ -4,7 +4,7 @@ The convention: a hand is named as the person would name it. MediaPipe Tasks' la
 "Right") names the hand as it appears in the image it is given; checked on the eight shared photos
 (as taken, not mirrored): the label matched the chirality of the world landmarks' geometry
 (`handsculpt.handedness.chirality`, finger curl) on all eight. (The legacy solution API labelled
-as if every image were mirrored, which is why the two APIs disagreed; `logs.mediapipe` reads
+as if every image were mirrored, which is why the two APIs disagreed; `logs.importers.mediapipe` reads
 files from either and keeps its own `mirrored` option.)
 
 `mirrored`: whether the frames are mirror images of the scene (a camera or driver set to flip its

@@ -2,7 +2,7 @@
 which output lists a record of a given length could come from.
 
 The live driver (`devices.fastrak`) decodes one record at a time as it arrives; the capture
-importer (`logs.fastrak_capture`) decodes a whole saved stream in arrays. Both use the same
+importer (`logs.importers.fastrak_capture`) decodes a whole saved stream in arrays. Both use the same
 `RecordLayout.decode`, so a record means the same thing to each, and both name the output lists
 a record fits (`layouts_of_size`, `fits_text`) when it does not fit the one expected.
 

@@ -131,10 +131,6 @@ only in the module that reads them, so a test patches them there.
 """
 
 # Names beyond __all__ (`X as X`) are here because the single module had them.
-from .angle_map import AngleMap, load_angle_map
-from .angles_import import import_angles
-from .csv_import import import_csv, import_csv_logs
-from .csv_table import CsvColumns, load_csv_columns
 from .format import FORMAT as FORMAT
 from .format import KINDS as KINDS
 from .format import (
@@ -158,6 +154,10 @@ from .format import (
 from .format import POSE_FIELDS as POSE_FIELDS
 from .format import POSE_VALUES as POSE_VALUES
 from .hands import HandsReplay, read_hands, write_hands
+from .importers.angle_map import AngleMap, load_angle_map
+from .importers.angles_import import import_angles
+from .importers.csv_import import import_csv, import_csv_logs
+from .importers.csv_table import CsvColumns, load_csv_columns
 from .reader import read_log
 from .recorder import Recorder
 from .replay import Replay, ReplayFrame

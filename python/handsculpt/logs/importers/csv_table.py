@@ -14,8 +14,8 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ..rotations import MAX_COORDINATE
-from .format import _MIN_QUAT_NORM, MAX_LINE_BYTES, MAX_TIME, LogFormatError, check_regular
+from ...rotations import MAX_COORDINATE
+from ..format import _MIN_QUAT_NORM, MAX_LINE_BYTES, MAX_TIME, LogFormatError, check_regular
 
 
 @dataclasses.dataclass

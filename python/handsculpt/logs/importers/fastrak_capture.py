@@ -46,7 +46,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..devices.fastrak_records import (
+from ...devices.fastrak_records import (
     CRLF,
     ERROR_MARK,
     ITEM_ANGLES,
@@ -60,10 +60,10 @@ from ..devices.fastrak_records import (
     fits_text,
     layouts_of_size,
 )
-from ..rotations import euler_zyx_to_quaternion, normalize
-from .format import (FORMAT, GloveLog, LogFormatError, LogTruncatedWarning, LogWarning,
-                     open_regular)
-from .takes import split_takes
+from ...rotations import euler_zyx_to_quaternion, normalize
+from ..format import (FORMAT, GloveLog, LogFormatError, LogTruncatedWarning, LogWarning,
+                      open_regular)
+from ..takes import split_takes
 
 __all__ = ["import_fastrak", "parse_items"]
 

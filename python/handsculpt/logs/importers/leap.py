@@ -30,8 +30,8 @@ import os
 
 import numpy as np
 
-from ..hand import BONES_MM, FINGERTIP_TISSUE_MM
-from .format import GloveLog, LogFormatError, open_regular
+from ...hand import BONES_MM, FINGERTIP_TISSUE_MM
+from ..format import GloveLog, LogFormatError, open_regular
 from .joints_import import HANDS, check_hand, hand_logs, load_json, number_list, order_logs
 from .lzstring import LZStringError, decompress_from_base64
 

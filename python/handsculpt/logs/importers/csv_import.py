@@ -15,6 +15,15 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..format import (
+    FORMAT,
+    CsvRangeWarning,
+    GloveLog,
+    LogFormatError,
+    LogWarning,
+    _set_pose_table,
+)
+from ..takes import split_takes, take_bounds
 from .csv_table import (
     CsvColumns,
     check_columns,
@@ -24,15 +33,6 @@ from .csv_table import (
     per_sensor,
     read_columns,
 )
-from .format import (
-    FORMAT,
-    CsvRangeWarning,
-    GloveLog,
-    LogFormatError,
-    LogWarning,
-    _set_pose_table,
-)
-from .takes import split_takes, take_bounds
 
 # What the importers say about the wrist (header "wrist") for a source of joint angles: the hand
 # model's forward kinematics places everything, so it is the same for every glove recording.
@@ -109,7 +109,7 @@ def finish_takes(log: GloveLog, path: Any, lines: np.ndarray, split: bool, angle
     joints among `given` that leave their range in `angles` (n, 22) degrees, also warned as a
     LogWarning, one line per joint, and "rate_hz" measured over the take alone. A file without
     a data row is a LogFormatError: no take to give."""
-    from ..joint_ranges import check_ranges
+    from ...joint_ranges import check_ranges
 
     if not len(log):
         raise LogFormatError(path, None, "no data rows to import (a header and comments only)")
@@ -147,7 +147,7 @@ def import_csv_logs(path: str | os.PathLike, *, hand: str | None = None, split: 
     another sensor count is refused (LogFormatError naming the map file; ValueError for
     columns given in code): replay, info and batch read
     glove logs of 18 or 22 sensors only."""
-    from ..hand import SENSOR_NAMES, SENSORS_18, Calibration
+    from ...hand import SENSOR_NAMES, SENSORS_18, Calibration
 
     if (map is None) == (columns is None):
         raise ValueError("import_csv_logs: give the column map as map= (a JSON file) or "

@@ -42,9 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from ..hand import NEUTRAL_ANGLES, SENSOR_NAMES, SENSORS_18, Calibration
+from ...hand import NEUTRAL_ANGLES, SENSOR_NAMES, SENSORS_18, Calibration
+from ..format import LogFormatError
 from .csv_table import CsvColumns, check_pose_columns, load_json_map
-from .format import LogFormatError
 
 __all__ = ["ANGLE_UNITS", "AngleMap", "SensorMap", "load_angle_map", "parse_angle_map"]
 

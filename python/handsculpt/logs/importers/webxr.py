@@ -35,8 +35,8 @@ import os
 
 import numpy as np
 
-from ..rotations import MAX_COORDINATE
-from .format import MAX_TIME, GloveLog, LogFormatError
+from ...rotations import MAX_COORDINATE
+from ..format import MAX_TIME, GloveLog, LogFormatError
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["POSE_RATE_HZ", "SNAPSHOT_GAP_S", "WRIST_LINE", "import_openxr", "import_webxr",

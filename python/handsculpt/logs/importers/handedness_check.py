@@ -14,8 +14,8 @@ import warnings
 
 import numpy as np
 
-from ..handedness import chirality
-from .format import LogWarning
+from ...handedness import chirality
+from ..format import LogWarning
 
 __all__ = ["HandednessWarning", "check_handedness", "geometry_handedness"]
 

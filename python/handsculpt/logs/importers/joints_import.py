@@ -16,12 +16,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..joint_layouts import check_layout, joints_to_grid
-from ..rotations import MAX_COORDINATE
-from .format import (FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError,
-                     check_regular)
+from ...joint_layouts import check_layout, joints_to_grid
+from ...rotations import MAX_COORDINATE
+from ..format import (FORMAT, HANDS, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError,
+                      check_regular)
+from ..takes import split_takes
 from .handedness_check import check_handedness, geometry_handedness
-from .takes import split_takes
 
 __all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
            "order_logs"]

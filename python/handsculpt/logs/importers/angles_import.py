@@ -14,11 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..hand import SENSOR_NAMES
-from .angle_map import AngleMap, load_angle_map
-from .csv_import import ANGLES_WRIST, finish_takes, handedness
-from .csv_table import median_rate, read_columns
-from .format import (
+from ...hand import SENSOR_NAMES
+from ..format import (
     ANGLES,
     FORMAT,
     MAX_ANGLE,
@@ -27,6 +24,9 @@ from .format import (
     LogFormatError,
     _set_pose_table,
 )
+from .angle_map import AngleMap, load_angle_map
+from .csv_import import ANGLES_WRIST, finish_takes, handedness
+from .csv_table import median_rate, read_columns
 
 __all__ = ["import_angles"]
 

@@ -43,9 +43,9 @@ import os
 
 import numpy as np
 
-from ..hand import BONES_MM
-from ..rotations import MAX_COORDINATE
-from .format import GloveLog, LogFormatError, open_regular
+from ...hand import BONES_MM
+from ...rotations import MAX_COORDINATE
+from ..format import GloveLog, LogFormatError, open_regular
 from .joints_import import HANDS, check_hand, hand_logs, label_groups, load_json, order_logs
 
 __all__ = ["WRIST_LINE", "import_mediapipe"]
