@@ -2,9 +2,10 @@
 
 `handsculpt import FORMAT FILE... --out DIR` writes HSLOG files (gzip) and prints what it wrote.
 
-Every format has an importer in `handsculpt.logs` that reads one file into logs in memory
-(`import_FORMAT(path, *, hand=None, split=True, **options) -> list[GloveLog]`); this module only
-chooses the importer, names the files and writes them. Names: the input's stem, then
+Every format has an importer in `handsculpt.logs.importers` that reads one file into logs in
+memory (`import_FORMAT(path, *, hand=None, split=True, **options) -> list[GloveLog]`), named in
+that package's registry (`FORMATS`); this module only chooses the importer, names the files and
+writes them. Names: the input's stem, then
 ``.left``/``.right`` (or ``.station2``) when one file holds several hands (stations), then
 ``.takeK`` when its clock restarts (`logs.takes.take_name`), then ``.hslog.gz``.
 
@@ -26,34 +27,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import os
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FORMATS", "ImportedHands", "ImportedLog", "add_arguments", "import_file",
-           "output_names", "pair_hands", "run_from_args"]
+from .logs.importers import FORMATS, importer
 
-# FORMAT -> (module, function, help). Imported on use, so one importer's dependencies never
-# slow or break the others.
-FORMATS: dict[str, tuple[str, str, str]] = {
-    "csv": ("handsculpt.logs.importers.csv_import", "import_csv_logs",
-            "CSV of raw sensor bytes (columns from --map)"),
-    "angles": ("handsculpt.logs.importers.angles_import", "import_angles",
-               "CSV of joint angles in deg/rad/raw (an angle map: --map)"),
-    "leap": ("handsculpt.logs.importers.leap", "import_leap",
-             "Leap Motion playback (.json, .json.lz)"),
-    "webxr": ("handsculpt.logs.importers.webxr", "import_webxr",
-              "WebXR hand joints (25 per hand, JSON)"),
-    "openxr": ("handsculpt.logs.importers.webxr", "import_openxr", "OpenXR hand joints (26, JSON)"),
-    "mediapipe": ("handsculpt.logs.importers.mediapipe", "import_mediapipe",
-                  "MediaPipe hand landmarks (21, CSV or JSON)"),
-    "fastrak": ("handsculpt.logs.importers.fastrak_capture", "import_fastrak",
-                "a raw FASTRAK serial capture (wrist poses)"),
-}
+__all__ = ["ImportedHands", "ImportedLog", "add_arguments", "import_file", "output_names",
+           "pair_hands", "run_from_args"]
+
 # Suffixes dropped from an input's name to make the stem of its logs.
 _INPUT_SUFFIXES = (".gz", ".lz", ".json", ".csv", ".txt", ".raw", ".bin", ".dat", ".hslog")
 
@@ -74,15 +59,6 @@ class ImportedHands:
     logs: dict        # {hand: GloveLog}, left first
     name: str
     sources: tuple = ()
-
-
-def importer(fmt: str) -> Callable[..., list]:
-    """The import function of a format."""
-    try:
-        module, function, _ = FORMATS[fmt]
-    except KeyError:
-        raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}") from None
-    return getattr(importlib.import_module(module), function)
 
 
 def _stem(path: str | os.PathLike) -> str:

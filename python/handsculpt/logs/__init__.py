@@ -117,17 +117,15 @@ Modules, one per job, each importing only those above it in this list: `format` 
 limits, warnings, LogFormatError, GloveLog, the hand ids), `bones` (joints between two samples with
 their bone lengths kept, for replay), `writer` (LogWriter, write_log), `recorder` (Recorder),
 `header` (the header line), `reader` (read_log), `replay` (Replay, ReplayFrame), `hands`
-(read_hands, write_hands, HandsReplay: two hands), `takes` (split_takes: a clock that restarts),
-`csv_table` (CsvColumns, read_columns, load_csv_columns: CSV tables), `csv_import` (import_csv,
-import_csv_logs), `angle_map`
-(AngleMap, load_angle_map: the JSON angle map), `angles_import` (import_angles); the joint
-recordings' importers: `lzstring` (the LZString base64 decoder), `handedness_check`
-(HandednessWarning), `joints_import` (what they share: handedness, header, takes), `leap`
-(import_leap), `webxr` (import_webxr, import_openxr), `mediapipe` (import_mediapipe); and
-`fastrak_capture` (import_fastrak: a saved FASTRAK serial stream). The importers are imported
-on use (`handsculpt.importing` holds their registry), the other names are also here, as
-`handsculpt.logs.X`; a module's private constants (`reader._GZIP_CHUNK`) are
-only in the module that reads them, so a test patches them there.
+(read_hands, write_hands, HandsReplay: two hands), `takes` (split_takes: a clock that restarts);
+and below them the subpackage `importers`, the importers of other tools' recordings, with their
+registry (`importers.FORMATS`): `csv_table` (CsvColumns, read_columns, load_csv_columns: CSV
+tables), `csv_import` (import_csv, import_csv_logs), `angle_map` (AngleMap, load_angle_map: the
+JSON angle map), `angles_import` (import_angles), and the joint recordings' importers `leap`,
+`webxr`, `mediapipe` and `fastrak_capture` with what they share. The CSV importers' names are
+also here, as `handsculpt.logs.X`, like the format's; the others are imported on use, from
+`handsculpt.logs.importers.X`. A module's private constants (`reader._GZIP_CHUNK`) are only in
+the module that reads them, so a test patches them there.
 """
 
 # Names beyond __all__ (`X as X`) are here because the single module had them.
