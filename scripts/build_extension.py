@@ -21,7 +21,7 @@ Run by scripts/build-extension, which sets up both environments first. For each 
 Zip names say what they cover: dist/handsculpt-<version>-blender<range>-<platform>.zip.
 
 The camera part is a second, optional zip per platform and Python,
-dist/handsculpt_camera-<version>-...zip (the extension addon/camera_extension): the wheels of
+dist/handsculpt_camera-<version>-...zip (the extension addon_camera/, beside addon/): the wheels of
 requirements-camera.txt and mediapipe for that platform as PyPI publishes them (resolved beside
 the numpy of that target's bpy, which Blender bundles and the zip leaves out), and the hand model
 with its notice from python/handsculpt/data (scripts/setup builds them). It is about 100-120 MB
@@ -90,7 +90,7 @@ MAX_GLIBCXX = (3, 4, 25)
 DEPENDENCIES = ("pyserial", "python-osc")
 MARKER = "# BUILD-EXTENSION: wheels and platforms"
 # The camera zip: its sources, its requirements, the model files it carries.
-CAMERA_SOURCES = ROOT / "addon" / "camera_extension"
+CAMERA_SOURCES = ROOT / "addon_camera"
 CAMERA_REQUIREMENTS = ROOT / "requirements-camera.txt"
 MEDIAPIPE = "mediapipe==1.2.3"
 MODEL_DIR = ROOT / "python" / "handsculpt" / "data"
@@ -205,14 +205,13 @@ def fetch_camera_wheels(target: Target, into: Path, platform: str) -> list[Path]
     return sorted(into.glob("*.whl"))
 
 
-def copy_sources(source: Path, stage_dir: Path, skip: tuple[Path, ...] = ()) -> None:
-    """source's files into stage_dir, without caches, hidden files and the folders in skip."""
+def copy_sources(source: Path, stage_dir: Path) -> None:
+    """source's files into stage_dir, without caches and hidden files."""
     shutil.rmtree(stage_dir, ignore_errors=True)
     for path in sorted(source.rglob("*")):
         rel = path.relative_to(source)
         if path.is_dir() or "__pycache__" in rel.parts or path.suffix == ".pyc" or \
-                any(p.startswith(".") for p in rel.parts) or \
-                any(path.is_relative_to(s) for s in skip):
+                any(p.startswith(".") for p in rel.parts):
             continue
         dest = stage_dir / rel
         dest.parent.mkdir(parents=True, exist_ok=True)
@@ -221,9 +220,9 @@ def copy_sources(source: Path, stage_dir: Path, skip: tuple[Path, ...] = ()) -> 
 
 def stage(target: Target, wheels: list[Path], stage_dir: Path, version: str, platform: str,
           source: Path = ROOT / "addon") -> dict:
-    """source (default addon/, without the camera extension's folder) and the wheels in
-    stage_dir, with the manifest filled in for `platform`; returns the manifest."""
-    copy_sources(source, stage_dir, skip=(CAMERA_SOURCES,) if source != CAMERA_SOURCES else ())
+    """source (default addon/; the camera zip's: addon_camera/) and the wheels in stage_dir,
+    with the manifest filled in for `platform`; returns the manifest."""
+    copy_sources(source, stage_dir)
     (stage_dir / "wheels").mkdir()
     for wheel in wheels:
         shutil.copy2(wheel, stage_dir / "wheels" / wheel.name)
@@ -318,7 +317,7 @@ def model_files() -> list[Path] | None:
 
 def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span: str,
                      platform: str) -> None:
-    """dist/handsculpt_camera-<version>-<range>-<platform>.zip: addon/camera_extension, the
+    """dist/handsculpt_camera-<version>-<range>-<platform>.zip: addon_camera/, the
     camera's wheels and the model with its notice."""
     if platform in NO_CAMERA:
         say(f"no camera zip for {platform}: {NO_CAMERA[platform]}")

@@ -46,6 +46,7 @@ ERROR_LINE = re.compile(r"Traceback|Error|Exception|No module named|error:", re.
 
 def _sources() -> list[Path]:
     return [*(ROOT / "addon").rglob("*.py"), ROOT / "addon" / "blender_manifest.toml",
+            *(ROOT / "addon_camera").glob("*"),
             *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
             ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").glob("*"),
             ROOT / "scripts" / "build-extension", ROOT / "scripts" / "build_extension.py",
@@ -190,7 +191,8 @@ def test_zip_holds_only_its_own_pythons_wheels_and_claims_its_range():
     assert all(w.endswith("-none-any.whl") for w in wheels if w not in ours)
     with zipfile.ZipFile(zip_path) as zf, zipfile.ZipFile(zf.open(ours[0])) as wheel:
         # The camera part (its extension's sources, the model) is the camera zip's alone.
-        assert not [n for n in zf.namelist() if n.startswith("camera_extension/")]
+        camera = {"addon_camera", "camera_extension"}
+        assert not [n for n in zf.namelist() if n.split("/")[0] in camera]
         assert not [n for n in wheel.namelist() if "hand_landmarker" in n]
     assert manifest["blender_version_min"] == TARGET.blender_min
     assert manifest.get("blender_version_max") == TARGET.blender_max

@@ -41,6 +41,7 @@ WHEEL_TAG = {"linux-x64": "manylinux_2_28_x86_64", "windows-x64": "win_amd64",
 
 def _sources() -> list[Path]:
     return [*(ROOT / "addon").rglob("*.py"), *(ROOT / "addon").rglob("*.toml"),
+            *(ROOT / "addon_camera").glob("*"),
             *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
             ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").rglob("*.*"),
             *(ROOT / "scripts").glob("*.py"), ROOT / "scripts" / "build-extension",
