@@ -18,9 +18,10 @@ import argparse
 import numpy as np
 
 import handsculpt as hs
-from handsculpt import compare, sample
+from handsculpt import sample
+from handsculpt.paper import compare
+from handsculpt.paper.two_palms import TwoPalms
 from handsculpt.two_hands import HANDS, TwoHandBinding
-from handsculpt.two_palms import TwoPalms
 
 from bench_common import fmt_time, median_of
 

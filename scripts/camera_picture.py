@@ -120,7 +120,7 @@ def render(deformed, binding, faces, grid_photo, hand, size, out_png: Path) -> N
     import bpy
 
     import handsculpt as hs
-    from handsculpt.demo import look_at
+    from handsculpt.demo.scene import look_at
     from handsculpt.hand import HandModel
 
     bpy.ops.wm.read_homefile(use_empty=True)

@@ -10,7 +10,7 @@ import re
 import numpy as np
 import pytest
 
-from handsculpt import compare
+from handsculpt.paper import compare
 
 
 QUICK_FRAMES = 4                                   # compare.run's frames in quick mode

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import handsculpt as hs
-from handsculpt import compare, two_palms
-from handsculpt import compare_hands as ch
 from handsculpt.hand import HandModel, gesture_angles
+from handsculpt.paper import compare, two_palms
+from handsculpt.paper import compare_hands as ch
 from handsculpt.two_hands import HANDS, RULES, TwoHandBinding
 
 QUICK_FRAMES = 4                                  # compare_hands.run's frames in quick mode

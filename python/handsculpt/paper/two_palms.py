@@ -16,9 +16,9 @@ import dataclasses
 import numpy as np
 
 import handsculpt as hs
-from handsculpt import compare
 from handsculpt.devices.simulated import blend_sequence
 from handsculpt.hand import HandModel, gesture_angles
+from handsculpt.paper import compare
 from handsculpt.two_hands import HANDS
 
 __all__ = ["CENTER_MM", "MOTIONS", "Placement", "TwoPalms", "facing_palms", "motion_poses",

@@ -51,9 +51,9 @@ from pathlib import Path
 import numpy as np
 
 import handsculpt as hs
-from handsculpt import compare, quality
-from handsculpt.two_hands import HANDS, RULES
-from handsculpt.two_palms import (
+from handsculpt import quality
+from handsculpt.paper import compare
+from handsculpt.paper.two_palms import (
     CARRY_FRACTION,
     CENTER_MM,
     MOTIONS,
@@ -62,6 +62,7 @@ from handsculpt.two_palms import (
     TwoPalms,
     width_between,
 )
+from handsculpt.two_hands import HANDS, RULES
 
 # Not a core rule: gamma_h proportional to w_h / d_h^2 (the core's "distance" has the exponent 1),
 # computed here to show what the exponent buys and costs: between parallel palms it follows the

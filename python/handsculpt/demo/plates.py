@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .demo_scene import FPS, HAND_STEPS, Config, colour_preview, mapping_material
+from .scene import FPS, HAND_STEPS, Config, colour_preview, mapping_material
 
-REPO_ADDON = Path(__file__).resolve().parents[2] / "addon"
+REPO_ADDON = Path(__file__).resolve().parents[3] / "addon"
 
 
 @dataclasses.dataclass

@@ -37,11 +37,11 @@ import time
 
 import numpy as np
 
-from .demo_plates import (STATE_NAMES, bake_schedule, finish_plate, plate_settings, plate_timings,
-                          show_with_materials, vertex_positions, write_settings)
-from .demo_scene import (HAND_STEPS, Config, ball_arrays, colour_preview, mesh_from_arrays,
-                         srgb_to_linear, write_colours)
-from .two_hands import HANDS
+from ..two_hands import HANDS
+from .plates import (STATE_NAMES, bake_schedule, finish_plate, plate_settings, plate_timings,
+                     show_with_materials, vertex_positions, write_settings)
+from .scene import (HAND_STEPS, Config, ball_arrays, colour_preview, mesh_from_arrays,
+                    srgb_to_linear, write_colours)
 
 
 @dataclasses.dataclass

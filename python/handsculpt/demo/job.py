@@ -54,14 +54,14 @@ import json
 import time
 from pathlib import Path
 
-from .demo_plates import (APPLE, FACE, REPO_ADDON, STATE_NAMES, Plate, build_plate, place_apple,
-                          place_face_hand, plate_notes, register_settings, render_states,
-                          unregister_settings)
-from .demo_scene import (FPS, FULL, HAND_STEPS, QUICK, Config, apple_arrays, colour_preview,
-                         contact_sheet, framing, hand_points, look_at, mapping_material,
-                         mesh_from_arrays, read_png, setup_render, suzanne_mesh, write_png)
-from .demo_two_hands import HANDS_PLATE, build_two_hand_plate
-from .demo_two_hands import plate_notes as two_hand_notes
+from .hands_plate import HANDS_PLATE, build_two_hand_plate
+from .hands_plate import plate_notes as two_hand_notes
+from .plates import (APPLE, FACE, REPO_ADDON, STATE_NAMES, Plate, build_plate, place_apple,
+                     place_face_hand, plate_notes, register_settings, render_states,
+                     unregister_settings)
+from .scene import (FPS, FULL, HAND_STEPS, QUICK, Config, apple_arrays, colour_preview,
+                    contact_sheet, framing, hand_points, look_at, mapping_material,
+                    mesh_from_arrays, read_png, setup_render, suzanne_mesh, write_png)
 
 # The names tests and scripts use from here: the plates, the configs, the add-on settings, and
 # the scene helpers that lived here before the split (scripts/camera_picture.py uses look_at).

@@ -43,7 +43,7 @@ from handsculpt import quality, sample
 from handsculpt.devices.simulated import blend_sequence
 from handsculpt.hand import HandModel, gesture_angles
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 BORDER_MM = 30.0
 RAMP = "linear"
 GAP_MM = 8.0                                   # between the palm and the object at bind

@@ -1,0 +1,5 @@
+"""`python -m handsculpt.demo`: the demo's command line (job.main)."""
+
+from .job import main
+
+main()
