@@ -1,5 +1,5 @@
 """Two hands against one on the same 1M-vertex mesh, same machine, one run: a sphere held between
-a left and a right palm (handsculpt.two_palms), both hands at the last frame of the squeeze.
+a left and a right palm (handsculpt.paper.two_palms), both hands at the last frame of the squeeze.
 
 Timed (median of `repeats` calls each, after a warm-up): one hand's `hs.deform` (positions, as a
 one-hand frame writes them), one hand's `hs.deform(offsets=True)` (what each hand does inside a

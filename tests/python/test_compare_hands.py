@@ -1,9 +1,9 @@
-"""The two-hand comparison (handsculpt.compare_hands) in quick mode: files, rows, and the figures
-the geometry fixes (a squeeze narrows under "distance", w/|d|, by the parallel-palms closed form,
+"""The two-hand comparison (handsculpt.paper.compare_hands) in quick mode: files, rows, and the
+figures the geometry fixes (a squeeze narrows under "distance", w/|d|, by the parallel-palms closed form,
 more under the candidate w/d^2 and not under "border"; a carry moves the fully shared vertices
 once under "distance", twice under "sum"), the candidate's weights against numpy, the mapping
-edge on a strip, plus its scene (handsculpt.two_palms: the placement, the width measure) against
-closed forms."""
+edge on a strip, plus its scene (handsculpt.paper.two_palms: the placement, the width measure)
+against closed forms."""
 
 from __future__ import annotations
 

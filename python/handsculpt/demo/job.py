@@ -10,19 +10,19 @@ front of a face (Suzanne, Catmull-Clark subdivided), palm towards it, with P_c b
 (d_c < 0): the enlarged region. Plate 3: a clay ball held between two palms, the left hand
 holding still, the right pushing in and back (devices.simulated_pair.SimulatedPair.default()),
 bound to both hands with the "distance" rule, so that the push squeezes the ball
-(demo_two_hands.py). Each plate is a scene of its own with its own hand anchor (plate 3: one
+(hands_plate.py). Each plate is a scene of its own with its own hand anchor (plate 3: one
 anchor, a centre and a preview per hand), so that each scene's HandSculpt settings (scene.handsculpt: anchor, d_c, border, ramp,
 mapping view, gesture) are those of its plate, as the extension's panel shows them.
 
-The modules: demo_scene.py (sizes, meshes, materials, camera, pictures), demo_plates.py (the
-one-hand plates and the bake and render steps every plate shares), demo_two_hands.py (plate 3),
-this file (the run, its report and the command line).
+The modules of handsculpt.demo: scene.py (sizes, meshes, materials, camera, pictures), plates.py
+(the one-hand plates and the bake and render steps every plate shares), hands_plate.py (plate 3),
+this file (the run, its report and the command line; __main__.py calls its main).
 
 Plates 1 and 2 go through the code paths the add-on uses (handsculpt.blender): the glove's raw
 sensor bytes -> Calibration -> HandModel grid (as the add-on's simulated source),
 ensure_anchor, place_center, update_preview, bind_object (which adds the HandSculpt modifier),
 write_mapping_view, and deform_object every frame; plate 3 through the same functions with a
-hand named (hand="left" / "right") and a grid per hand (see demo_two_hands.py).
+hand named (hand="left" / "right") and a grid per hand (see hands_plate.py).
 
 The animation in out/demo.blend: the deformation of every frame the glove plays is baked into
 shape keys of the object and of the hand preview, with keyframed values (each key rises
@@ -189,7 +189,7 @@ def report(summary: dict, out: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.demo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--quick", action="store_true",

@@ -2,7 +2,7 @@
 each a scene of its own with its hand anchor, played by the simulated glove through the code
 paths the add-on uses (handsculpt.blender), baked into keyed shape keys and rendered. The add-on's
 scene settings (scene.handsculpt) are registered from the source tree's addon/ so that each
-scene's panel shows its plate. See demo.py for the whole run."""
+scene's panel shows its plate. See job.py for the whole run."""
 
 from __future__ import annotations
 

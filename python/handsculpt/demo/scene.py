@@ -1,7 +1,7 @@
 """The demo's scenes: its sizes (Config), meshes (the apple, Suzanne, the clay ball), materials
 (the mapping view's colours), cameras and lights, and the pictures (PNG in and out, the contact
-sheet). Nothing here knows a plate: python -m handsculpt.demo (demo.py) builds the plates from
-these parts (demo_plates.py, demo_two_hands.py).
+sheet). Nothing here knows a plate: python -m handsculpt.demo (job.py) builds the plates from
+these parts (plates.py, hands_plate.py).
 
 Everything that touches Blender imports bpy inside the function, so that the module imports
 without Blender (the Config and the mesh arrays are plain numpy)."""

@@ -1,6 +1,6 @@
 """The paper's comparisons, measured: the earlier method (paper §2) against the new one.
 
-    python -m handsculpt.compare --out out/compare [--quick]
+    python -m handsculpt.paper.compare --out out/compare [--quick]
 
 For every mesh x motion x projection region, every frame of the simulated glove's motion is
 deformed by
@@ -664,8 +664,8 @@ def run(out: Path, quick: bool = False, frames: int | None = None, docs: Path | 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.compare", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.paper.compare",
+                                     description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("out/compare"))
     parser.add_argument("--quick", action="store_true",
                         help="small meshes, 4 frames, one region per motion (for tests)")

@@ -1,9 +1,9 @@
 """Two hands on the paper's meshes: the blend rules of `handsculpt.two_hands` compared.
 
-    python -m handsculpt.compare_hands --out out/compare-hands [--quick] [--frames N]
+    python -m handsculpt.paper.compare_hands --out out/compare-hands [--quick] [--frames N]
 
-Each mesh of `handsculpt.compare` (button, teapots, apple, face) is held between a left and a
-right hand whose palms face each other (`handsculpt.two_palms`: facing_palms, TwoPalms), each
+Each mesh of `handsculpt.paper.compare` (button, teapots, apple, face) is held between a left and a
+right hand whose palms face each other (`handsculpt.paper.two_palms`: facing_palms, TwoPalms), each
 hand with its own projection centre P_c in front of its palm, past the object (so past the other
 palm too). Both hands are bound at the flat pose, then four motions are played, every frame
 deformed under every rule of `two_hands.RULES` (each hand's `hs.deform` offsets combined by
@@ -452,7 +452,7 @@ def run(out: Path, quick: bool = False, frames: int | None = None, stream=sys.st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.compare_hands",
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.paper.compare_hands",
                                      description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("out/compare-hands"))

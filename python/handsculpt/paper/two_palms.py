@@ -6,7 +6,8 @@ joint angles and translations over a motion; `TwoPalms` holds the bind pose (eac
 surface, palm centre and P_c, the latter fixed in the hand's frame: it moves with the hand's
 translation, as a centre Empty parented to the hand would), binds a mesh to both hands and plays
 a motion as per-frame surfaces and projections. `width_between` measures an object's width
-along the line joining the palms. Used by `handsculpt.compare_hands` and scripts/bench_two_hands.
+along the line joining the palms. Used by `handsculpt.paper.compare_hands` and
+scripts/bench_two_hands.
 """
 
 from __future__ import annotations
