@@ -16,13 +16,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..hands import HANDS
-from ..hands import hand_option as check_hand  # the importers' name for it
-from ..joint_layouts import check_layout, joints_to_grid
-from ..rotations import MAX_COORDINATE
-from .format import FORMAT, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError, check_regular
+from ...hands import HANDS
+from ...hands import hand_option as check_hand  # the importers' name for it
+from ...joint_layouts import check_layout, joints_to_grid
+from ...rotations import MAX_COORDINATE
+from ..format import FORMAT, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatError, check_regular
+from ..takes import split_takes
 from .handedness_check import check_handedness, geometry_handedness
-from .takes import split_takes
 
 __all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
            "order_logs"]

@@ -2,7 +2,7 @@
 each a scene of its own with its hand anchor, played by the simulated glove through the code
 paths the add-on uses (handsculpt.blender), baked into keyed shape keys and rendered. The add-on's
 scene settings (scene.handsculpt) are registered from the source tree's addon/ so that each
-scene's panel shows its plate. See demo.py for the whole run."""
+scene's panel shows its plate. See job.py for the whole run."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .demo_scene import FPS, HAND_STEPS, Config, colour_preview, mapping_material
+from .scene import FPS, HAND_STEPS, Config, colour_preview, mapping_material
 
-REPO_ADDON = Path(__file__).resolve().parents[2] / "addon"
+REPO_ADDON = Path(__file__).resolve().parents[3] / "addon"
 
 
 @dataclasses.dataclass
