@@ -18,14 +18,13 @@ import time
 
 import bpy
 
-from . import grids, pair_sources, recording, sculpt, sources, status
-from .grids import (ensure_anchor, load_hands_replay, load_replay, log_hands,  # noqa: F401
-                    source_label)
 import handsculpt.blender as hsb
+
+from . import events, grids, pair_sources, recording, sculpt, sources, status
+from .grids import ensure_anchor, load_hands_replay, source_label
 
 from .hand_settings import bind_settings, enabled_hands, hand_props, scene_hand, two_hands
 from .properties import LIVE_SOURCES, resolve_port
-from .sculpt import problems  # noqa: F401 - the panel's and the tests' view of it
 
 # Seconds between status line updates: the status is for people, and every property write
 # is a scene update.
@@ -93,18 +92,19 @@ def connected(scene=None) -> bool:
     return _session is not None and (scene is None or _session.scene_name == scene.name)
 
 
-def _scene_session(scene) -> Session | None:
+def scene_session(scene) -> Session | None:
+    """The session if it drives `scene`, else None (what sculpt.bind and engage take)."""
     return _session if connected(scene) else None
 
 
-def current_grids(scene, frame: float | None = None, depsgraph=None) -> dict:
+def _current_grids(scene, frame: float | None = None, depsgraph=None) -> dict:
     """{hand: grid} of the enabled hands now (grids.current_grids with this scene's session)."""
-    return grids.current_grids(scene, _scene_session(scene), frame, depsgraph)
+    return grids.current_grids(scene, scene_session(scene), frame, depsgraph)
 
 
 def hand_status(scene, hand: str) -> str:
     """The panel's line for one hand: connected and how old its last sample is, or not seen."""
-    session_ = _scene_session(scene)
+    session_ = scene_session(scene)
     settings = scene.handsculpt
     if session_ is None:
         if settings.source == "LOG" and two_hands(settings):
@@ -157,26 +157,10 @@ def pair_config(settings) -> pair_sources.PairConfig:
                                    gloves=gloves, sequence_time=sequence)
 
 
-# --- the clutch and bind, with this scene's session ----------------------------------------
-
-def bind(scene, objects):
-    return sculpt.bind(scene, objects, _scene_session(scene))
-
-
-def engage(scene, hand: str | None = None) -> int:
-    return sculpt.engage(scene, _scene_session(scene), hand)
-
-
-def release(scene, hand: str | None = None) -> None:
-    sculpt.release(scene, hand)
-
-
-def unbind(scene, objects, hand: str | None = None) -> int:
-    return sculpt.unbind(scene, objects, hand)
-
+# --- settings changes (published by the properties' update callbacks) ----------------------
 
 def settings_changed(scene, what: str) -> None:
-    """Property update callbacks: apply what changed to the bound objects at once."""
+    """events.SETTINGS_CHANGED: apply what changed to the bound objects at once."""
     if scene is None:
         return
     settings = scene.handsculpt
@@ -203,7 +187,7 @@ def settings_changed(scene, what: str) -> None:
             if settings.source in ("SIMULATED", "LOG") and \
                     any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
                 try:
-                    grids_ = current_grids(scene)
+                    grids_ = _current_grids(scene)
                 except ValueError:
                     return                    # no log chosen yet
                 sculpt.apply_grids(scene, grids_)   # no loop running: the slider sculpts
@@ -214,7 +198,7 @@ def settings_changed(scene, what: str) -> None:
         objects = sculpt.bound_objects(scene, anchor)
         if what == "center":
             try:
-                grids_ = current_grids(scene)
+                grids_ = _current_grids(scene)
             except ValueError:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
@@ -372,7 +356,7 @@ def _write_status(session_: Session, settings) -> None:
     settings.status_frame_ms = session_.frame_ms
     if any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
         settings.status_mapped = session_.mapped
-    if session_.message and not problems:
+    if session_.message and not sculpt.problems:
         settings.status_message = session_.message
     status.redraw()
 
@@ -388,7 +372,7 @@ def on_frame_change(scene, depsgraph=None) -> None:
         return
     try:
         start = time.perf_counter()
-        grids_ = current_grids(scene, depsgraph=depsgraph)
+        grids_ = _current_grids(scene, depsgraph=depsgraph)
         mapped = sculpt.apply_grids(scene, grids_)
         now = time.monotonic()
         _frame_changes.append(now)
@@ -437,8 +421,9 @@ def stop_all() -> None:
 
 
 def register():
-    pass
+    events.subscribe(events.SETTINGS_CHANGED, settings_changed)
 
 
 def unregister():
+    events.unsubscribe(events.SETTINGS_CHANGED, settings_changed)
     stop_all()

@@ -1,5 +1,5 @@
-"""The add-on's operators: one per action, each reading the scene's settings and calling live.py
-(which calls the handsculpt package). Failures are reported with self.report, never raised."""
+"""The add-on's operators: one per action, each reading the scene's settings and calling sculpt.py
+(the bound objects), grids.py (logs) or live.py (the session), which call the handsculpt package. Failures are reported with self.report, never raised."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import handsculpt.blender as hsb
 from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import live
+from . import grids, live, sculpt
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand
 from .properties import LIVE_SOURCES, apply_defaults, preferences
 
@@ -72,7 +72,7 @@ class HANDSCULPT_OT_bind(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         return context.scene is not None and context.mode == 'OBJECT' and (
-            bool(_editable_meshes(context)) or bool(live.problems))
+            bool(_editable_meshes(context)) or bool(sculpt.problems))
 
     def execute(self, context):
         if self.object_name:
@@ -87,7 +87,8 @@ class HANDSCULPT_OT_bind(bpy.types.Operator):
             self.report({'ERROR'}, "Select one or more mesh objects to bind")
             return {'CANCELLED'}
         try:
-            count, mapped, hands = live.bind(context.scene, objects)
+            count, mapped, hands = sculpt.bind(context.scene, objects,
+                                              live.scene_session(context.scene))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         total = sum(len(obj.data.vertices) for obj in objects)
@@ -113,7 +114,7 @@ class HANDSCULPT_OT_unbind(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            count = live.unbind(context.scene, _selected_bound(context), _hand(self))
+            count = sculpt.unbind(context.scene, _selected_bound(context), _hand(self))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         self.report({'INFO'}, f"Unbound {count} object{'s' * (count != 1)}")
@@ -138,7 +139,8 @@ class HANDSCULPT_OT_engage(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            count = live.engage(context.scene, _hand(self))
+            count = sculpt.engage(context.scene, live.scene_session(context.scene),
+                                 _hand(self))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         self.report({'INFO'}, f"Engaged: {count} object{'s follow' if count != 1 else ' follows'} "
@@ -161,7 +163,7 @@ class HANDSCULPT_OT_release(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            live.release(context.scene, _hand(self))
+            sculpt.release(context.scene, _hand(self))
         except USER_ERRORS as exc:
             return _fail(self, exc)
         return {'FINISHED'}
@@ -212,7 +214,7 @@ class HANDSCULPT_OT_connect(bpy.types.Operator):
             session = live.connect(context.scene)
         except USER_ERRORS as exc:
             return _fail(self, exc)
-        self.report({'INFO'}, f"Connected: {live.source_label(session.kind)} at "
+        self.report({'INFO'}, f"Connected: {grids.source_label(session.kind)} at "
                               f"{1.0 / session.interval:.0f} Hz")
         return {'FINISHED'}
 
@@ -304,8 +306,8 @@ class HANDSCULPT_OT_load_log(bpy.types.Operator, ImportHelper):
         scene = context.scene
         settings = scene.handsculpt
         try:
-            hands = live.log_hands(self.filepath)
-            replay = live.load_replay(self.filepath, hand=settings.handedness)
+            hands = grids.log_hands(self.filepath)
+            replay = grids.load_replay(self.filepath, hand=settings.handedness)
         except USER_ERRORS as exc:
             return _fail(self, exc)
         if live.connected(scene):
@@ -316,7 +318,7 @@ class HANDSCULPT_OT_load_log(bpy.types.Operator, ImportHelper):
             other = hand_props(settings, other_hand(settings.handedness))
             other.log_path = ""
             other.enabled = True
-            replay = live.load_hands_replay(settings)
+            replay = grids.load_hands_replay(settings)
         fps = scene.render.fps / scene.render.fps_base
         if self.set_frame_range:
             scene.frame_end = scene.frame_start + max(1, round(replay.duration * fps))

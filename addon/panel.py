@@ -9,7 +9,7 @@ import handsculpt.blender as hsb
 from . import camera, live
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand, scene_hand, two_hands
 from .properties import CUSTOM_PORT, LIVE_SOURCES
-from .sculpt import library_hand, object_hands
+from .sculpt import library_hand, object_hands, problems
 
 
 def _status_line(settings) -> str:
@@ -60,7 +60,7 @@ class VIEW3D_PT_handsculpt(bpy.types.Panel):
         box.label(text=_status_line(settings), icon='INFO')
         if settings.status_message:
             box.label(text=settings.status_message)
-        for name, message in sorted(live.problems.items()):
+        for name, message in sorted(problems.items()):
             warn = layout.box()
             warn.alert = True
             warn.label(text=message, icon='ERROR')

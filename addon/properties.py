@@ -27,6 +27,8 @@ from bpy.props import (
 )
 from handsculpt.devices.ports import default_port, example_port, list_ports
 
+from . import events
+
 # --- the choices -----------------------------------------------------------------------------
 
 SOURCES = (
@@ -161,36 +163,26 @@ def resolve_port(choice: str, text: str) -> str:
     return text.strip()
 
 
-# --- update callbacks: thin, the work is in live.py ------------------------------------------
+# --- update callbacks: thin, they publish what changed (live.py subscribes) ----------------
 
 def _on_center(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "center")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "center")
 
 
 def _on_strength(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "strength")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "strength")
 
 
 def _on_mapping_view(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "mapping_view")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "mapping_view")
 
 
 def _on_source(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "source")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "source")
 
 
 def _on_hands(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "hands")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "hands")
 
 
 def _on_enabled(self, context):
@@ -204,15 +196,11 @@ def _on_enabled(self, context):
 
 
 def _on_pose(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "pose")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "pose")
 
 
 def _on_preview(self, context):
-    from . import live
-
-    live.settings_changed(context.scene, "preview")
+    events.publish(events.SETTINGS_CHANGED, context.scene, "preview")
 
 
 def _poll_armature(self, obj):

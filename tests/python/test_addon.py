@@ -62,6 +62,14 @@ class Addon:
     def live(self):
         return sys.modules[self.name + ".live"]
 
+    @property
+    def sculpt(self):
+        return sys.modules[self.name + ".sculpt"]
+
+    @property
+    def grids(self):
+        return sys.modules[self.name + ".grids"]
+
     def enable(self):
         module = addon_utils.enable(self.name, default_set=True)
         assert module is not None, f"{self.name} did not enable"
@@ -205,6 +213,9 @@ def _leftovers(addon) -> list[str]:
     live = sys.modules.get(addon.name + ".live")
     if live is not None and bpy.app.timers.is_registered(live.tick):
         found.append("timer")
+    events = sys.modules.get(addon.name + ".events")
+    if events is not None and any(events._handlers.values()):
+        found.append("event handlers")
     for part in ("properties", "operators", "panel"):
         for cls in sys.modules[f"{addon.name}.{part}"].classes:
             if cls.is_registered:
@@ -232,6 +243,29 @@ def test_register_unregister_three_times_leaves_nothing(addon, scene):
         assert len(_ours(bpy.app.handlers.frame_change_post, addon)) == 1
         assert len(_ours(bpy.app.handlers.load_post, addon)) == 1
         scene = bpy.context.scene
+
+
+def test_settings_changes_reach_the_live_loop_through_events(addon, scene):
+    """properties.py publishes; live.py subscribes at register (properties imports no live)."""
+    events = sys.modules[addon.name + ".events"]
+    assert events._handlers[events.SETTINGS_CHANGED] == [addon.live.settings_changed]
+    heard = []
+
+    def hear(scene_, what):
+        heard.append((scene_.name, what))
+
+    events.subscribe(events.SETTINGS_CHANGED, hear)
+    events.subscribe(events.SETTINGS_CHANGED, hear)       # once per handler
+    try:
+        scene.handsculpt.strength = 0.5
+        scene.handsculpt.blend = 0.25
+    finally:
+        events.unsubscribe(events.SETTINGS_CHANGED, hear)
+    assert heard == [(scene.name, "strength"), (scene.name, "pose")]
+    scene.handsculpt.strength = 0.75
+    assert len(heard) == 2
+    properties = (Path(addon.module.__file__).parent / "properties.py").read_text()
+    assert "import live" not in properties and "from .live" not in properties
 
 
 def test_register_functions_mirror(addon, scene):
@@ -428,13 +462,13 @@ def test_preferences_units_and_default_ports(addon, scene):
     prefs = bpy.context.preferences.addons[addon.name].preferences
     try:
         prefs.units = 'CENTIMETERS'
-        anchor = addon.live.ensure_anchor(scene)
+        anchor = addon.grids.ensure_anchor(scene)
         assert np.allclose(anchor.scale, 0.1)
         bpy.ops.wm.read_homefile(use_empty=True)
         scene = bpy.context.scene
         scene.unit_settings.scale_length = 0.01
         prefs.units = 'SCENE'
-        assert np.allclose(addon.live.ensure_anchor(scene).scale, 0.1)
+        assert np.allclose(addon.grids.ensure_anchor(scene).scale, 0.1)
         prefs.glove_port, prefs.osc_port = "socket://localhost:7777", 9555
         assert bpy.ops.handsculpt.connect() == {'FINISHED'}
         settings = scene.handsculpt
@@ -660,14 +694,14 @@ def test_vertex_count_change_reports_and_offers_rebind(addon, scene):
     settings.blend = 0.25                      # in edit mode: skipped, nothing breaks
     bpy.ops.object.mode_set(mode='OBJECT')
     settings.blend = 0.5
-    live = addon.live
-    assert obj.name in live.problems
-    message = live.problems[obj.name]
+    problems = addon.sculpt.problems
+    assert obj.name in problems
+    message = problems[obj.name]
     assert str(before) in message and str(len(obj.data.vertices)) in message
     assert "re-bind" in message.lower() and obj.name in settings.status_message
     # The panel's re-bind button.
     assert bpy.ops.handsculpt.bind(object_name=obj.name) == {'FINISHED'}
-    assert obj.name not in live.problems
+    assert obj.name not in problems
     rest = rest_positions(obj)
     oracle = Oracle(obj, settings.anchor, simulated_grid(0.5), rest)
     settings.blend = 0.9375
@@ -744,7 +778,7 @@ def test_live_simulated_loop_and_disruptions(addon, scene):
     bpy.data.objects.remove(obj)
     for _ in range(3):
         assert live.tick() is not None
-    assert live.problems == {}
+    assert addon.sculpt.problems == {}
 
     # Loading another file stops the source.
     bpy.ops.wm.read_homefile(use_empty=True)

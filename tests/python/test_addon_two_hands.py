@@ -410,15 +410,15 @@ def test_an_old_left_hand_file_with_two_hands_waits_for_a_re_bind(addon, scene):
     bpy.ops.wm.open_mainfile(filepath=str(DATA / "one-hand-left.blend"))
     settings = bpy.context.scene.handsculpt
     obj = bpy.data.objects["Sphere"]
-    live = addon.live
+    problems = addon.sculpt.problems
     shown = evaluated_positions(obj)
     settings.right.enabled = True
     settings.blend = 0.625
-    assert obj.name in live.problems and "re-bind" in live.problems[obj.name]
-    assert "left hand before two hands" in live.problems[obj.name]
+    assert obj.name in problems and "re-bind" in problems[obj.name]
+    assert "left hand before two hands" in problems[obj.name]
     np.testing.assert_array_equal(evaluated_positions(obj), shown)
     assert bpy.ops.handsculpt.bind(object_name=obj.name) == {'FINISHED'}
-    assert obj.name not in live.problems and bound_hands(obj) == HANDS
+    assert obj.name not in problems and bound_hands(obj) == HANDS
 
 
 def calibrated_angles(blend: float) -> np.ndarray:
