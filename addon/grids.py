@@ -12,6 +12,7 @@ returned mapping: holding it is the caller's job.
 from __future__ import annotations
 
 import os
+import time
 
 import bpy
 import numpy as np
@@ -196,11 +197,13 @@ def current_grid(scene, session=None, frame: float | None = None, depsgraph=None
                                      offset=log_offset(scene, replay))
     if kind == "ARMATURE":
         return armature_grid(scene, depsgraph)
-    if session is not None and session.hand is not None:
-        frame_ = session.hand.poll(drain=False)
-        if frame_ is not None:
-            return frame_.grid
-        raise ValueError(f"{session.hand.glove.name}: no hand data received yet")
+    if session is not None:
+        grids = session.feed.grids(time.monotonic(), drain=False)
+        if grids:
+            return next(iter(grids.values()))
+        live = session.feed.live
+        name = source_label(kind) if live is None else live.glove.name
+        raise ValueError(f"{name}: no hand data received yet")
     raise ValueError(f"{source_label(kind)}: connect it first")
 
 
@@ -219,7 +222,7 @@ def current_grids(scene, session=None, frame: float | None = None,
     if len(hands) == 1:
         return {hands[0]: current_grid(scene, session, frame, depsgraph)}
     kind = settings.source
-    if kind == "SIMULATED" and (session is None or session.pair is None):
+    if kind == "SIMULATED" and (session is None or not session.pair_hands):
         pair = simulated_pair()
         grids = pair.grids_at(float(settings.blend) * pair.duration)
     elif kind == "LOG":
@@ -230,8 +233,8 @@ def current_grids(scene, session=None, frame: float | None = None,
             raise ValueError(f"{os.path.basename(settings.log_path)}: holds neither enabled hand")
     elif kind == "ARMATURE":
         raise ValueError("Armature source: one hand only (turn the second hand off)")
-    elif session is not None and session.pair is not None:
-        grids = session.pair.grids(drain=False)
+    elif session is not None and session.pair_hands:
+        grids = session.feed.grids(time.monotonic(), drain=False)
         if not grids:
             raise ValueError(f"{source_label(kind)}: no hand data received yet")
     else:

@@ -1,8 +1,8 @@
 """The live loop and the timeline drivers: hand grids in, offsets out, on the main thread only.
 
-One session at a time: a connected source (its device threads belong to the library), the scene
-it drives, and a `bpy.app.timers` callback at the source's rate. Each tick drains the source,
-takes the newest sample of each enabled hand (one, or two: pair_sources) and hands the grids to
+One session at a time: a connected feed (feeds.py; its device threads belong to the library), the
+scene it drives, and a `bpy.app.timers` callback at the feed's rate. Each tick asks the feed for
+the newest grid of each hand it has seen ({hand: grid}, one hand or two) and hands them to
 sculpt.apply_grids, which deforms every object bound to the scene's anchor (the fit and deform
 run in C++ with the GIL released); no thread ever touches bpy data. Log replay and armatures also
 follow the timeline (`on_frame_change`), so scrubbing and rendering work without a session.
@@ -20,10 +20,10 @@ import bpy
 
 import handsculpt.blender as hsb
 
-from . import events, grids, pair_sources, recording, sculpt, sources, status
+from . import events, feeds, grids, pair_sources, recording, sculpt, sources, status
 from .grids import ensure_anchor, load_hands_replay, source_label
 
-from .hand_settings import bind_settings, enabled_hands, hand_props, scene_hand, two_hands
+from .hand_settings import bind_settings, enabled_hands, hand_props, two_hands
 from .properties import LIVE_SOURCES, resolve_port
 
 # Seconds between status line updates: the status is for people, and every property write
@@ -37,18 +37,13 @@ MAX_FAILED_TICKS = 50
 
 
 class Session:
-    """A connected source driving one scene: one hand (`hand`, a LiveHand; None for the
-    armature, read on the main thread) or two (`pair`, a pair_sources.HandsSource, whose
-    `live` is the LiveHand underneath where there is one)."""
+    """A connected feed (feeds.py) driving one scene."""
 
-    def __init__(self, scene_name: str, kind: str, hand: sources.LiveHand | None,
-                 rate_hz: float, pair: pair_sources.HandsSource | None = None):
+    def __init__(self, scene_name: str, feed: feeds.Feed):
         self.scene_name = scene_name
-        self.kind = kind
-        self.hand = hand
-        self.pair = pair
-        self.hands: tuple[str, ...] = pair.hands if pair is not None else ()
-        self.interval = 1.0 / rate_hz
+        self.feed = feed
+        self.kind = feed.kind
+        self.interval = 1.0 / feed.rate_hz
         self.last_key = None                  # what the last applied frame was made of
         self.failed_ticks = 0
         self.ticks: collections.deque = collections.deque(maxlen=240)
@@ -64,19 +59,17 @@ class Session:
     def recording(self) -> bool:
         return self.recorder is not None
 
+    @property
+    def pair_hands(self) -> tuple[str, ...]:
+        """The hands of a two-hand feed; () for one hand."""
+        return self.feed.hands if len(self.feed.hands) > 1 else ()
+
     def rate_hz(self) -> float:
-        if self.hand is not None:
-            return self.hand.stats().rate_hz
+        measured = self.feed.measured_rate_hz()
+        if measured is not None:
+            return measured
         now = time.monotonic()
         return float(sum(1 for t in self.ticks if t > now - 1.0))
-
-    def source_status(self) -> str | None:
-        source = self.pair or self.hand
-        return None if source is None else source.status()
-
-    def source_error(self) -> str | None:
-        source = self.pair or self.hand
-        return None if source is None else source.error()
 
 
 _session: Session | None = None
@@ -113,9 +106,9 @@ def hand_status(scene, hand: str) -> str:
                 return "no log loaded"
             return "on the timeline" if hand in replay.hands else "not in the log"
         return "on the timeline" if settings.source in ("LOG", "ARMATURE") else "not connected"
-    if session_.pair is None:
+    if not session_.pair_hands:
         return "connected"
-    seen = session_.pair.seen(hand)
+    seen = session_.feed.seen(hand)
     if seen is None:
         return "connected · not seen"
     return f"connected · last sample {max(0.0, time.monotonic() - seen):.1f} s ago"
@@ -140,21 +133,21 @@ def source_config(settings) -> sources.SourceConfig:
             if settings.camera_input == "VIDEO" else ""))
 
 
-def _sequence_time(settings) -> float | None:
-    """The simulated pair's held point (the Blend slider over its sequence), None to play."""
-    return None if settings.animate else float(settings.blend) * grids.simulated_pair().duration
-
-
-def pair_config(settings) -> pair_sources.PairConfig:
+def feed_config(scene) -> feeds.FeedConfig:
+    """The scene's settings as a feed needs them: read here once, on connect and on a change."""
+    settings = scene.handsculpt
+    hands = enabled_hands(settings)
     gloves = {}
-    for hand in enabled_hands(settings):
+    for hand in hands:
         props = hand_props(settings, hand)
         gloves[hand] = pair_sources.GloveChannel(
             url=resolve_port(props.glove_port, props.glove_port_text), baud=props.glove_baud,
             station=props.tracker_station)
-    sequence = _sequence_time(settings) if settings.source == "SIMULATED" else None
-    return pair_sources.PairConfig(base=source_config(settings), hands=enabled_hands(settings),
-                                   gloves=gloves, sequence_time=sequence)
+    name = scene.name
+    return feeds.FeedConfig(
+        base=source_config(settings), hands=hands, gloves=gloves,
+        sequence_point=None if settings.animate else float(settings.blend),
+        read_armature=lambda: grids.armature_grid(bpy.data.scenes[name]))
 
 
 # --- settings changes (published by the properties' update callbacks) ----------------------
@@ -168,21 +161,18 @@ def settings_changed(scene, what: str) -> None:
         if what == "source" and connected(scene) and _session.kind != settings.source:
             disconnect()                      # the panel now offers the new source's controls
         if what == "hands":
-            if connected(scene) and _session.hands != (enabled_hands(settings)
-                                                       if two_hands(settings) else ()):
+            if connected(scene) and _session.pair_hands != (enabled_hands(settings)
+                                                            if two_hands(settings) else ()):
                 disconnect()                  # connected for other hands: connect again
+            elif connected(scene):
+                _session.feed.follow(feed_config(scene))    # the one hand's name
             sculpt.show_previews(scene)
             sculpt.recheck()
             sculpt.invalidate()
             return
         if what in ("pose", "source"):
             if connected(scene):
-                if _session.kind == "SIMULATED" and settings.source == "SIMULATED":
-                    if _session.pair is not None:
-                        _session.pair.sequence_time = _sequence_time(settings)
-                    else:
-                        _session.hand.glove.set_pose(settings.gesture, settings.blend,
-                                                     settings.animate)
+                _session.feed.follow(feed_config(scene))    # the simulated glove's pose
                 return                        # the timer applies it
             if settings.source in ("SIMULATED", "LOG") and \
                     any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
@@ -231,15 +221,7 @@ def connect(scene) -> Session:
         raise ValueError("Log replay follows the timeline: load a log and play or scrub")
     disconnect()
     ensure_anchor(scene)                      # where the live hand is shown
-    if two_hands(settings):
-        pair = pair_sources.open_pair(pair_config(settings))
-        _session = Session(scene.name, settings.source, pair.live, pair.rate_hz, pair)
-    elif settings.source == "ARMATURE":
-        grids.armature_grid(scene)            # checks the armature now
-        _session = Session(scene.name, "ARMATURE", None, sources.DEFAULT_RATE_HZ)
-    else:
-        hand = sources.open_source(source_config(settings))
-        _session = Session(scene.name, settings.source, hand, hand.rate_hz)
+    _session = Session(scene.name, feeds.open_feed(feed_config(scene)))
     settings.status_message = f"{source_label(_session.kind)}: connected"
     bpy.app.timers.register(tick, first_interval=0.0)
     return _session
@@ -258,9 +240,7 @@ def disconnect() -> None:
         _stop_recorder(session_)
     except Exception as exc:  # noqa: BLE001 - reported, then the source still stops
         errors.append(exc)
-    source = session_.pair or session_.hand
-    if source is not None:
-        source.stop()
+    session_.feed.stop()
     scene = bpy.data.scenes.get(session_.scene_name)
     if scene is not None:
         scene.handsculpt.status_rate_hz = 0.0
@@ -297,25 +277,14 @@ def tick():
     return session_.interval
 
 
-def _poll(session_: Session, scene) -> dict | None:
-    """{hand: grid} of the session's newest samples, or None before the first."""
-    drain = not session_.recording
-    if session_.pair is not None:
-        return session_.pair.grids(drain=drain) or None
-    if session_.hand is None:
-        return {scene_hand(scene.handsculpt): grids.armature_grid(scene)}
-    frame = session_.hand.poll(drain=drain)
-    return None if frame is None else {scene_hand(scene.handsculpt): frame.grid}
-
-
 def _tick(session_: Session, scene) -> None:
     settings = scene.handsculpt
     start = time.perf_counter()
     session_.ticks.append(time.monotonic())
-    grids_ = _poll(session_, scene)
-    if grids_ is None:
-        session_.message = session_.source_error() or _with_status(
-            "Waiting for the first sample", session_.source_status())
+    grids_ = session_.feed.grids(time.monotonic(), drain=not session_.recording)
+    if not grids_:
+        session_.message = session_.feed.error() or _with_status(
+            "Waiting for the first sample", session_.feed.status())
         _write_status(session_, settings)
         return
     anchor = settings.anchor
@@ -337,7 +306,7 @@ def _tick(session_: Session, scene) -> None:
         session_.message = "Recording" if session_.recording else (
             "Live" if all(engaged) else "Released: the shape is frozen" if not any(engaged)
             else "Live: " + ", ".join(h for h, e in zip(hands, engaged) if e) + " engaged")
-    session_.message = _with_status(session_.message, session_.source_status())
+    session_.message = _with_status(session_.message, session_.feed.status())
     _write_status(session_, settings)
 
 

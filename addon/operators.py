@@ -252,7 +252,8 @@ class HANDSCULPT_OT_record(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         session = live.session()
-        return session is not None and session.hand is not None and not session.recording
+        return session is not None and session.feed.live is not None and \
+            not session.recording
 
     def execute(self, context):
         path = bpy.path.abspath(self.filepath) if self.filepath else None

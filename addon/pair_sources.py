@@ -20,8 +20,7 @@ import numpy as np
 
 from . import sources
 
-__all__ = ["GloveChannel", "HandsSource", "OscHands", "PairConfig", "RigHands", "SimulatedHands",
-           "open_pair"]
+__all__ = ["GloveChannel", "HandsSource", "OscHands", "RigHands", "SimulatedHands", "glove_pair"]
 
 
 @dataclasses.dataclass
@@ -31,16 +30,6 @@ class GloveChannel:
     url: str = ""
     baud: int = 115200
     station: int = 1
-
-
-@dataclasses.dataclass
-class PairConfig:
-    """What a two-hand source needs beyond the scene's one-hand settings."""
-
-    base: sources.SourceConfig
-    hands: tuple[str, ...] = ("left", "right")
-    gloves: dict[str, GloveChannel] = dataclasses.field(default_factory=dict)
-    sequence_time: float | None = None      # simulated pair: hold at this time (None: play)
 
 
 class HandsSource:
@@ -183,7 +172,9 @@ class RigHands(HandsSource):
         return None
 
 
-def _glove_pair(config: PairConfig) -> RigHands:
+def glove_pair(config) -> RigHands:
+    """Two CyberGloves (not started) sharing the config's tracker (feeds.FeedConfig: base,
+    hands, gloves)."""
     from handsculpt.devices.cyberglove import CyberGlove
     from handsculpt.devices.ports import check_port
     from handsculpt.devices.rig import HandPair, Rig
@@ -204,20 +195,3 @@ def _glove_pair(config: PairConfig) -> RigHands:
                          calibration=base.calibration(),
                          station=int(channel.station) if tracker is not None else None)
     return RigHands(config.hands, HandPair(rigs), rate)
-
-
-def open_pair(config: PairConfig) -> HandsSource:
-    """Builds and starts a two-hand source of the config's kind. Raises ValueError for settings
-    that cannot work (as sources.open_source does)."""
-    kind = config.base.kind
-    if kind == "SIMULATED":
-        source: HandsSource = SimulatedHands(config.hands, config.sequence_time)
-    elif kind in ("OSC", "CAMERA"):
-        base = dataclasses.replace(config.base, camera=dataclasses.replace(
-            config.base.camera, hand="both"))
-        return OscHands(config.hands, sources.open_source(base))   # open_source starts it
-    elif kind == "GLOVE":
-        source = _glove_pair(config)
-    else:
-        raise ValueError(f"{kind.lower()}: one hand only (turn the second hand off)")
-    return source.start()

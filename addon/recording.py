@@ -34,30 +34,31 @@ def start(scene, session_, path: str | None = None) -> str:
     from handsculpt.devices.base import JointsSample
     from handsculpt.logs import LogWriter, Recorder
 
-    if session_ is None or session_.hand is None:
+    if session_ is None or session_.feed.live is None:
         raise ValueError("connect a glove, OSC, camera or simulated source to record")
-    if session_.pair is not None and session_.kind not in ("OSC", "CAMERA"):
+    feed = session_.feed
+    if session_.pair_hands and not feed.records_two_hands:
         raise ValueError(f"{source_label(session_.kind)}: recording two hands is not supported "
                          "yet: record with one hand on")
     if session_.recording:
         raise ValueError(f"already recording to {session_.record_path}")
     path = path or record_path(scene)
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    rig = session_.hand.rig
+    rig = feed.live.rig
     tracker = rig.tracker
     units = getattr(tracker, "units", "cm") if tracker is not None else "cm"
-    options = dict(device=rig.glove.name, units=units, rate_hz=session_.hand.rate_hz,
+    options = dict(device=rig.glove.name, units=units, rate_hz=feed.live.rate_hz,
                    hand_model=rig.model.to_dict())
-    if session_.pair is None:                 # a one-hand log names its hand
+    if not session_.pair_hands:               # a one-hand log names its hand
         options["hand"] = rig.model.handedness
     else:                                     # one two-hand log, each sample as its hand's
         size = scene.handsculpt.hand_size
         options.pop("hand_model")
-        options.update(hands=session_.hands, hand_headers={
+        options.update(hands=session_.pair_hands, hand_headers={
             hand: {"hand_model": HandModel(handedness=hand, size=size).to_dict()}
-            for hand in session_.hands})
+            for hand in session_.pair_hands})
     latest = rig.glove.latest()
-    if isinstance(latest, JointsSample) or session_.kind in ("OSC", "CAMERA"):
+    if isinstance(latest, JointsSample) or feed.records_joints:
         if latest is None:
             raise ValueError("no hand received yet: start the sender (or show the camera "
                              "your hand), then record")

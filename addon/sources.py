@@ -9,7 +9,6 @@ through the same calibration and hand model as a real CyberGlove.
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from typing import Any
 
@@ -28,7 +27,6 @@ __all__ = [
     "PanelGlove",
     "SourceConfig",
     "blend_angles",
-    "open_source",
     "simulated_grid",
     "tracker_source",
 ]
@@ -230,51 +228,6 @@ class CameraHand(LiveHand):
         if age > self.STATUS_STALE_S:
             return f"camera: no status for {age:.0f} s"
         return report.summary()
-
-
-def open_source(config: SourceConfig) -> LiveHand:
-    """Builds and starts the source the config names. Raises ValueError for bad settings; device
-    errors (a port that does not open) arrive later as status, since the readers reconnect."""
-    model = config.model()
-    calibration = config.calibration()
-    if config.kind == "SIMULATED":
-        glove = PanelGlove(config.gesture, config.blend, config.animate, calibration=calibration)
-        hand = LiveHand(config.kind, Rig(glove, model=model, calibration=glove.calibration),
-                        SIMULATED_RATE_HZ)
-    elif config.kind == "GLOVE":
-        from handsculpt.devices.cyberglove import CyberGlove
-
-        if not config.glove_url.strip():
-            raise ValueError("Glove port: choose a serial port or type a URL")
-        # A port name of another system (COM3 on Linux, /dev/ttyUSB0 on Windows) fails here, with
-        # what the names look like on this one, instead of as a port that never opens.
-        glove = CyberGlove(check_port(config.glove_url, what="Glove port"),
-                           int(config.glove_baud))
-        tracker = tracker_source(config)
-        hand = LiveHand(config.kind, Rig(glove, tracker, model=model, calibration=calibration),
-                        glove.rate)
-    elif config.kind == "OSC":
-        from handsculpt.devices.osc import OscHand
-
-        # Messages that name no hand (senders older than two hands) are the scene's hand.
-        osc = OscHand(config.osc_host, int(config.osc_port), hand=config.handedness)
-        hand = LiveHand(config.kind, Rig(osc, model=model), None)
-    elif config.kind == "CAMERA":
-        from handsculpt.devices.osc import OscHand
-
-        if camera.TRACKER_PREFIX is None:
-            missing = camera.missing_parts()
-            if missing:
-                raise ValueError("Camera: the camera part is not installed (missing "
-                                 f"{', '.join(missing)}); see docs/camera-blender.md")
-        if config.camera.video and not os.path.isfile(config.camera.video):
-            raise ValueError(f"Camera: no video file {config.camera.video}")
-        # Port 0: a free loopback port, passed to the tracker with --osc.
-        hand = CameraHand(OscHand("127.0.0.1", 0, name="camera", hand=config.handedness),
-                          config.camera, model)
-    else:
-        raise ValueError(f"source: {config.kind!r} is not a live device")
-    return hand.start()
 
 
 def tracker_source(config: SourceConfig, stations: tuple[int, ...] | None = None) -> Any:

@@ -859,7 +859,7 @@ def test_osc_source(addon, scene):
     settings = scene.handsculpt
     settings.source, settings.osc_port = 'OSC', 0     # any free port
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
-    glove = addon.live.session().hand.glove
+    glove = addon.live.session().feed.live.glove
     assert glove.wait_listening(2.0)
     grid0 = simulated_grid(0.0)
     with OscSender("127.0.0.1", glove.port) as sender:
@@ -886,7 +886,7 @@ def test_cyberglove_source_through_the_emulator(addon, scene, tmp_path):
         settings.glove_port = 'CUSTOM'
         settings.glove_port_text = emulator.path
         assert bpy.ops.handsculpt.connect() == {'FINISHED'}
-        hand = addon.live.session().hand
+        hand = addon.live.session().feed.live
         assert hand.glove.wait_for_sample(3.0, after=0) is not None
         obj = add_sphere()
         rest = rest_positions(obj)

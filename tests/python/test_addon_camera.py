@@ -146,7 +146,7 @@ def test_camera_source_drives_a_mesh_shows_the_status_and_disconnect_reaps(addon
     settings = scene.handsculpt
     path = video(tmp_path)
     connect_camera(scene, path)
-    hand = addon.live.session().hand
+    hand = addon.live.session().feed.live
     pid, osc = hand.process.pid, hand.rig.glove
     assert hand.process.alive()
     # Its command line: this Python, the video, the add-on's own free loopback port, no mirror.
@@ -195,7 +195,7 @@ def test_recording_the_camera_gives_a_joints_log_of_the_hand_shown(addon, scene,
 
     scene.handsculpt.handedness = 'left'
     connect_camera(scene, video(tmp_path))
-    osc = addon.live.session().hand.rig.glove
+    osc = addon.live.session().feed.live.rig.glove
     assert tick_until(addon, lambda: osc.latest() is not None)
     path = tmp_path / "camera.hslog"
     assert bpy.ops.handsculpt.record(filepath=str(path)) == {'FINISHED'}
@@ -210,13 +210,13 @@ def test_recording_the_camera_gives_a_joints_log_of_the_hand_shown(addon, scene,
 def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, camera):
     path = video(tmp_path)
     connect_camera(scene, path, mirror=True)
-    pid = addon.live.session().hand.process.pid
-    assert "--mirror" in addon.live.session().hand.process.argv
+    pid = addon.live.session().feed.live.process.pid
+    assert "--mirror" in addon.live.session().feed.live.process.argv
     bpy.ops.wm.read_homefile(use_empty=True)          # load_pre stops the session
     assert gone(pid) and camera._running == set()
 
     connect_camera(bpy.context.scene, path)
-    pid = addon.live.session().hand.process.pid
+    pid = addon.live.session().feed.live.process.pid
     addon.disable()
     try:
         assert gone(pid)
@@ -228,7 +228,7 @@ def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, cam
 def test_a_tracker_that_dies_is_an_error_with_its_last_line(addon, scene, tmp_path):
     settings = scene.handsculpt
     connect_camera(scene, video(tmp_path, "die.npy"))
-    pid = addon.live.session().hand.process.pid
+    pid = addon.live.session().feed.live.process.pid
     message = "camera tracker exited with code 3: error: cannot open the camera"
     assert tick_until(addon, lambda: settings.status_message == message), \
         settings.status_message
@@ -319,7 +319,7 @@ def test_the_real_tracker_drives_the_camera_source(addon, scene, real_tracker, t
     the status shows its figures, and Disconnect leaves no process."""
     settings = scene.handsculpt
     connect_camera(scene, photo_clip(tmp_path / "photos.avi"))
-    hand = addon.live.session().hand
+    hand = addon.live.session().feed.live
     pid, osc = hand.process.pid, hand.rig.glove
     # Loading MediaPipe and its model takes a few seconds.
     assert tick_until(addon, lambda: osc.latest() is not None, timeout=60.0), \
@@ -353,10 +353,10 @@ def test_the_real_tracker_says_no_hand_and_a_file_load_stops_it(addon, scene, re
     writer.release()
     settings = scene.handsculpt
     connect_camera(scene, clip)
-    pid = addon.live.session().hand.process.pid
+    pid = addon.live.session().feed.live.process.pid
     assert tick_until(addon, lambda: settings.status_message.endswith(" · no hand"),
                       timeout=60.0), settings.status_message
     assert settings.status_message.startswith("Waiting for the first sample · camera ")
-    assert addon.live.session().hand.rig.glove.latest() is None     # no joints were sent
+    assert addon.live.session().feed.live.rig.glove.latest() is None     # no joints were sent
     bpy.ops.wm.read_homefile(use_empty=True)
     assert gone(pid) and real_tracker._running == set()

@@ -9,6 +9,7 @@ pushing towards it), with a sphere between the palms; or the same grids sent ove
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 from test_addon import (ATOL, BORDER_MM, MM, Oracle, add_sphere, bind_selected,  # noqa: I001
@@ -209,7 +210,7 @@ def connect_osc(addon, scene):
     settings = both_hands(scene, 'OSC')
     settings.osc_port = 0
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
-    osc = addon.live.session().hand.glove
+    osc = addon.live.session().feed.live.glove
     assert osc.wait_listening(2.0)
     return settings, OscSender("127.0.0.1", osc.port)
 
@@ -222,7 +223,7 @@ def test_osc_moving_only_the_left_moves_only_the_left_region(addon, scene):
         assert live.hand_status(scene, "left") == "connected · not seen"
         for hand in HANDS:
             sender.send_grid(grids0[hand], hand=hand)
-        assert tick_until(addon, lambda: set(live.session().pair.grids(drain=False)) == set(HANDS))
+        assert tick_until(addon, lambda: set(live.session().feed.grids(time.monotonic(), drain=False)) == set(HANDS))
         assert "last sample" in live.hand_status(scene, "left")
         obj, rest = bind_between(grids0)
         assert bound_hands(obj) == HANDS
@@ -273,13 +274,13 @@ def test_bind_with_a_hand_not_seen_yet_binds_the_hand_seen(addon, scene):
         with pytest.raises(RuntimeError, match="no hand data received yet"):
             bind_selected()                   # no hand at all yet
         sender.send_grid(grids0["right"], hand="right")
-        assert tick_until(addon, lambda: list(live.session().pair.grids(drain=False)) ==
+        assert tick_until(addon, lambda: list(live.session().feed.grids(time.monotonic(), drain=False)) ==
                           ["right"])
         bind_selected()
         assert bound_hands(obj) == ("right",) and settings.engaged
         assert live.hand_status(scene, "left") == "connected · not seen"
         sender.send_grid(grids0["left"], hand="left")
-        assert tick_until(addon, lambda: len(live.session().pair.grids(drain=False)) == 2)
+        assert tick_until(addon, lambda: len(live.session().feed.grids(time.monotonic(), drain=False)) == 2)
         bind_selected()                       # both seen now: bound to both
         assert bound_hands(obj) == HANDS and settings.left.engaged
 
@@ -442,7 +443,7 @@ def test_the_simulated_pair_live(addon, scene):
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
     session = live.session()
-    assert session.pair is not None and session.hands == HANDS
+    assert session.pair_hands == HANDS
     settings.blend = 0.3                      # held at that point of the sequence
     expected = oracle.positions(pair_grids(0.3))
     assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
@@ -479,7 +480,7 @@ def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, studio):
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
     try:
-        pair = live.session().pair
+        pair = live.session().feed.source
         assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=5.0)
         assert tick_until(addon, lambda: all(f.tracker is not None
                                              for f in pair.pair.latest().values()))
@@ -603,7 +604,7 @@ def test_recording_both_hands_from_osc_makes_a_two_hand_log(addon, scene, tmp_pa
     with sender:
         for hand in HANDS:
             sender.send_grid(grids0[hand], hand=hand)
-        assert tick_until(addon, lambda: len(live.session().pair.grids(drain=False)) == 2)
+        assert tick_until(addon, lambda: len(live.session().feed.grids(time.monotonic(), drain=False)) == 2)
         assert bpy.ops.handsculpt.record(filepath=str(path)) == {'FINISHED'}
         for _ in range(3):
             for hand in HANDS:
@@ -654,7 +655,7 @@ def test_the_camera_sends_both_hands(addon, scene, tmp_path, monkeypatch):
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
     try:
-        pair = live.session().pair
+        pair = live.session().feed.source
         assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=10.0)
         argv = (tmp_path / "two.npy.argv").read_text().split()
         assert argv[argv.index("--hands") + 1] == "both" and "--hand" not in argv

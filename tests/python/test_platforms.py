@@ -161,30 +161,35 @@ def test_drivers_refuse_a_windows_name_here(driver):
     assert driver(" socket://localhost:7777 ").url == "socket://localhost:7777"
 
 
-def _load_addon_sources(monkeypatch):
-    """addon/sources.py (and addon/camera.py, which it imports) hold no bpy: load them from a
-    package standing in for the add-on's, without the add-on's __init__ (which needs bpy)."""
+def _load_addon_feeds(monkeypatch):
+    """addon/feeds.py (and sources.py, pair_sources.py, camera.py, which it imports) hold no
+    bpy: load them from a package standing in for the add-on's, without the add-on's __init__
+    (which needs bpy)."""
     package = types.ModuleType("_hs_addon")
     package.__path__ = [str(ROOT / "addon")]
     monkeypatch.setitem(sys.modules, "_hs_addon", package)
-    for name in ("_hs_addon.sources", "_hs_addon.camera"):
-        monkeypatch.delitem(sys.modules, name, raising=False)
-    module = importlib.import_module("_hs_addon.sources")
-    monkeypatch.setitem(sys.modules, "_hs_addon.sources", module)
-    monkeypatch.setitem(sys.modules, "_hs_addon.camera", module.camera)
+    parts = ("feeds", "sources", "pair_sources", "camera")
+    for name in parts:
+        monkeypatch.delitem(sys.modules, f"_hs_addon.{name}", raising=False)
+    module = importlib.import_module("_hs_addon.feeds")
+    for name in parts:
+        monkeypatch.setitem(sys.modules, f"_hs_addon.{name}", sys.modules[f"_hs_addon.{name}"])
     return module
 
 
 @pytest.mark.skipif(ON_WINDOWS, reason="checks a Windows name on another system")
 def test_addon_source_names_the_setting_of_a_bad_port(monkeypatch):
-    sources = _load_addon_sources(monkeypatch)
+    feeds = _load_addon_feeds(monkeypatch)
+
+    def open_glove(**settings):
+        feeds.open_feed(feeds.FeedConfig(feeds.sources.SourceConfig(kind="GLOVE", **settings)))
+
     with pytest.raises(ValueError, match="^Glove port: 'COM3' is a Windows port name"):
-        sources.open_source(sources.SourceConfig(kind="GLOVE", glove_url="COM3"))
+        open_glove(glove_url="COM3")
     with pytest.raises(ValueError, match="^Tracker port: 'COM4' is a Windows port name"):
-        sources.open_source(sources.SourceConfig(kind="GLOVE", glove_url="loop://",
-                                                 tracker="FASTRAK", tracker_url="COM4"))
+        open_glove(glove_url="loop://", tracker="FASTRAK", tracker_url="COM4")
     with pytest.raises(ValueError, match="^Glove port: choose a serial port"):
-        sources.open_source(sources.SourceConfig(kind="GLOVE", glove_url="   "))
+        open_glove(glove_url="   ")
 
 
 # --- line endings: CRLF in, LF out ------------------------------------------------------------
