@@ -21,8 +21,8 @@ from handsculpt.devices.rig import Rig
 
 from . import camera, pair_sources, sources
 
-__all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "Feed", "FeedConfig", "GloveFeed", "GlovePairFeed",
-           "HAND_FEEDS", "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed",
+__all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "Feed", "FeedConfig", "GloveFeed",
+           "GlovePairFeed", "HAND_FEEDS", "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed",
            "SimulatedPairFeed", "open_feed"]
 
 

@@ -1,5 +1,6 @@
 """The add-on's operators: one per action, each reading the scene's settings and calling sculpt.py
-(the bound objects), grids.py (logs) or live.py (the session), which call the handsculpt package. Failures are reported with self.report, never raised."""
+(the bound objects), grids.py (logs) or live.py (the session), which call the handsculpt
+package. Failures are reported with self.report, never raised."""
 
 from __future__ import annotations
 
