@@ -11,6 +11,7 @@ entry in HAND_FEEDS (or PAIR_FEEDS), plus its menu entry in properties.SOURCES.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from typing import Callable
 
@@ -22,8 +23,15 @@ from handsculpt.devices.rig import Rig
 from . import camera, pair_sources, sources
 
 __all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "Feed", "FeedConfig", "GloveFeed",
-           "GlovePairFeed", "HAND_FEEDS", "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed",
-           "SimulatedPairFeed", "open_feed"]
+           "GlovePairFeed", "HAND_FEEDS", "HeldSimulatedFeed", "HeldSimulatedPairFeed",
+           "LogFeed", "NothingToShow", "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed",
+           "SimulatedPairFeed", "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "feed_class",
+           "open_feed", "simulated_pair"]
+
+
+class NothingToShow(ValueError):
+    """A timeline feed with nothing chosen yet (no log loaded): the timeline shows nothing,
+    and a bind or a connect says what to choose."""
 
 
 @dataclasses.dataclass
@@ -37,6 +45,12 @@ class FeedConfig:
     # The simulated pair: hold at this fraction of its sequence (the Blend slider); None: play.
     sequence_point: float | None = None
     read_armature: Callable[[], np.ndarray] | None = None   # the armature's grid now
+    # Log replay: the loaded log (a Replay for one hand, a HandsReplay for two; raises
+    # ValueError or OSError where there is none), its name for messages, and the log time at
+    # timeline time 0 less the log's start (the settings' offset less the start frame's time).
+    open_log: Callable[[], object] | None = None
+    log_name: str = ""
+    timeline_offset_s: float = 0.0
 
     @property
     def kind(self) -> str:
@@ -48,6 +62,12 @@ class Feed:
     one (its glove is what a recording records); None where nothing can be recorded."""
 
     kind = ""
+    # A timeline feed that answers for the scene even while a session is connected (the
+    # panel's pose, the log, the rig); else the connected feed answers.
+    overrides_session = False
+    # A timeline feed that the scene's frame changes drive (scrubbing, playback, a render),
+    # unless a session is connected; else only the settings' changes show it.
+    follows_timeline = False
     # What a recording of this feed holds: joints (OSC, camera) rather than glove sensors.
     records_joints = False
     # Whether a two-hand recording of this feed can be made (one log holding both hands).
@@ -68,7 +88,8 @@ class Feed:
 
     def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
         """{hand: grid} of the newest sample of each hand seen, in HANDS order; never blocks.
-        now: time.monotonic(). drain: discard the buffered samples in between (a recorder
+        now: time.monotonic() for a connected feed, the timeline's time (seconds: frame / fps)
+        for a timeline feed. drain: discard the buffered samples in between (a recorder
         drains them itself, so while recording the loop only peeks)."""
         raise NotImplementedError
 
@@ -200,9 +221,12 @@ class CameraFeed(_LiveHandFeed):
 
 
 class ArmatureFeed(Feed):
-    """A hand rig in the scene, read on the main thread each tick."""
+    """A hand rig in the scene, read on the main thread each tick (connected) or at each frame
+    (the timeline)."""
 
     kind = "ARMATURE"
+    overrides_session = True
+    follows_timeline = True
 
     def __init__(self, hands: tuple[str, ...], read: Callable[[], np.ndarray]):
         super().__init__(hands, sources.DEFAULT_RATE_HZ)
@@ -292,23 +316,125 @@ class GlovePairFeed(_PairFeed):
         return cls(pair_sources.glove_pair(config).start())
 
 
+# --- the timeline: what the scene's settings show without a connection -------------------------
+
+class HeldSimulatedFeed(Feed):
+    """The simulated glove's grid at the panel's pose, computed at once (no glove running):
+    what the Blend slider sculpts, connected or not."""
+
+    kind = "SIMULATED"
+    overrides_session = True
+
+    def __init__(self, hands: tuple[str, ...], grid: np.ndarray):
+        super().__init__(hands, None)
+        self.grid = grid
+
+    @classmethod
+    def open(cls, config: FeedConfig) -> "HeldSimulatedFeed":
+        base = config.base
+        return cls(config.hands, sources.simulated_grid(base.gesture, base.blend, base.model(),
+                                                        base.calibration()))
+
+    def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
+        return {self.hands[0]: self.grid}
+
+
+@functools.lru_cache(maxsize=1)
+def simulated_pair():
+    """The simulated pair's sequence (built once: it does not depend on the scene)."""
+    from handsculpt.devices.simulated_pair import SimulatedPair
+
+    return SimulatedPair.default()
+
+
+class HeldSimulatedPairFeed(Feed):
+    """The simulated pair held at the Blend slider's point of its sequence; a connected pair
+    (SimulatedPairFeed) plays instead."""
+
+    kind = "SIMULATED"
+
+    def __init__(self, hands: tuple[str, ...], point: float):
+        super().__init__(hands, None)
+        self.point = point
+
+    @classmethod
+    def open(cls, config: FeedConfig) -> "HeldSimulatedPairFeed":
+        return cls(config.hands, float(config.base.blend))
+
+    def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
+        pair = simulated_pair()
+        grids = pair.grids_at(self.point * pair.duration)
+        return {hand: np.asarray(grids[hand], dtype=np.float64) for hand in self.hands
+                if hand in grids}
+
+
+class LogFeed(Feed):
+    """A recorded log played by the timeline: `now` is the timeline's time, which the log's
+    start and the settings' offset turn into log time. One hand: the scene hand's Replay; two:
+    a HandsReplay (one two-hand log, or a log per hand)."""
+
+    kind = "LOG"
+    overrides_session = True
+    follows_timeline = True
+
+    def __init__(self, hands: tuple[str, ...], replay, offset_s: float, name: str = ""):
+        super().__init__(hands, None)
+        self.replay = replay
+        self.offset_s = offset_s
+        self.name = name
+
+    @classmethod
+    def open(cls, config: FeedConfig) -> "LogFeed":
+        return cls(config.hands, config.open_log(), config.timeline_offset_s, config.log_name)
+
+    def log_time(self, now: float) -> float:
+        return self.replay.start + self.offset_s + float(now)
+
+    def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
+        t = np.array([self.log_time(now)])
+        if len(self.hands) == 1:
+            return {self.hands[0]: self.replay.grids_at(t)[0]}
+        grids = {hand: g[0] for hand, g in self.replay.grids_at(t).items()}
+        if not any(hand in grids for hand in self.hands):
+            raise ValueError(f"{self.name}: holds neither enabled hand")
+        return {hand: np.asarray(grids[hand], dtype=np.float64) for hand in self.hands
+                if hand in grids}
+
+
 # The feed of each live source kind: one hand, and two.
 HAND_FEEDS: dict[str, type[Feed]] = {
     feed.kind: feed for feed in (SimulatedFeed, GloveFeed, OscFeed, CameraFeed, ArmatureFeed)}
 PAIR_FEEDS: dict[str, type[Feed]] = {
     feed.kind: feed for feed in (SimulatedPairFeed, GlovePairFeed, OscPairFeed, CameraPairFeed)}
+# The feed of each kind the scene's settings show without a connection (the timeline, the
+# panel's sliders): one hand, and two. A kind missing here shows only while connected.
+TIMELINE_HAND_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (HeldSimulatedFeed, LogFeed, ArmatureFeed)}
+TIMELINE_PAIR_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (HeldSimulatedPairFeed, LogFeed)}
 
 
-def open_feed(config: FeedConfig) -> Feed:
+def open_feed(config: FeedConfig, timeline: bool = False) -> Feed | None:
     """Builds and starts the feed of the config's kind and hands. Raises ValueError for settings
-    that cannot work."""
+    that cannot work. timeline: the feed the scene's settings show without a connection
+    (nothing started; `grids` takes the timeline's time), or None for a kind that shows only
+    while connected."""
+    feed = feed_class(config, timeline)
+    return None if feed is None else feed.open(config)
+
+
+def feed_class(config: FeedConfig, timeline: bool = False) -> type[Feed] | None:
+    """The class open_feed would build for the config (None: none on the timeline); raises as
+    open_feed does for a kind and hand count that has none."""
     kind = config.kind
+    hand_feeds, pair_feeds = ((TIMELINE_HAND_FEEDS, TIMELINE_PAIR_FEEDS) if timeline
+                              else (HAND_FEEDS, PAIR_FEEDS))
     if len(config.hands) > 1:
-        feed = PAIR_FEEDS.get(kind)
-        if feed is None:
+        feed = pair_feeds.get(kind)
+        if feed is None and (kind in hand_feeds or not timeline):
             raise ValueError(f"{kind.lower()}: one hand only (turn the second hand off)")
     else:
-        feed = HAND_FEEDS.get(kind)
-        if feed is None:
+        feed = hand_feeds.get(kind)
+        if feed is None and not timeline:
             raise ValueError(f"source: {kind!r} is not a live device")
-    return feed.open(config)
+    return feed

@@ -1,12 +1,11 @@
-"""The hand now: each enabled hand's (5, 5, 3) mm grid from the scene's source, and the anchor
-it is shown under.
+"""The hand now: each enabled hand's (5, 5, 3) mm grid from the scene's feed, the anchor it is
+shown under, and the scene's settings read once into a feeds.FeedConfig.
 
-One hand (the scene's): the simulated glove at the panel's pose, the log at the scene frame, the
-armature's finger chains or the connected source's newest frame, exactly as before two hands. Two
-hands: the simulated pair (held at the Blend slider's point of its sequence, or playing while
-connected), a two-hand log or a left and a right log (logs.HandsReplay) at the scene frame, or the
-connected source's newest grid of each hand (pair_sources). A hand not seen yet is left out of the
-returned mapping: holding it is the caller's job.
+`current_grids` asks the scene's timeline feed (feeds.open_feed(config, timeline=True): the
+simulated glove or pair at the panel's pose, the log at the scene frame, the armature's finger
+chains) or, for a kind shown only while connected, the session's feed. One hand is a mapping with
+one key. A hand not seen yet is left out of the returned mapping: holding it is the caller's job.
+The logs are loaded and cached here (bpy.path resolves their paths).
 """
 
 from __future__ import annotations
@@ -19,9 +18,9 @@ import numpy as np
 
 from handsculpt import blender as hsb
 
-from . import sources
+from . import feeds, pair_sources, sources
 from .hand_settings import enabled_hands, hand_model, hand_props, other_hand, scene_hand
-from .properties import SOURCES, mm_to_scene_units, preferences
+from .properties import SOURCES, mm_to_scene_units, preferences, resolve_port
 
 # Loaded logs: a key naming the files and their modification times -> the replay.
 _replays: dict[tuple, object] = {}
@@ -58,7 +57,7 @@ def _cached(key: tuple, make):
 def _log_file(path: str) -> tuple[str, float]:
     full = bpy.path.abspath(path) if path else ""
     if not full:
-        raise ValueError("no glove log chosen (Load Log)")
+        raise feeds.NothingToShow("no glove log chosen (Load Log)")
     return full, os.path.getmtime(full)
 
 
@@ -139,13 +138,6 @@ def load_hands_replay(settings, required: bool = True):
         return None
 
 
-def log_offset(scene, replay) -> float:
-    """The log time at scene frame 0, so that the scene's start frame plays the log's first
-    sample plus the settings' offset."""
-    fps = scene.render.fps / scene.render.fps_base
-    return replay.start + scene.handsculpt.log_offset_s - scene.frame_start / fps
-
-
 def palm_sign(scene, hand: str | None = None) -> float:
     """Which side of `hand`'s surface is its palm: the log's hand model when replaying, else the
     hand model of that hand."""
@@ -177,69 +169,84 @@ def _frame(scene, frame: float | None) -> float:
     return scene.frame_current + scene.frame_subframe if frame is None else frame
 
 
-def current_grid(scene, session=None, frame: float | None = None, depsgraph=None) -> np.ndarray:
-    """The (5, 5, 3) mm grid of the scene's hand now (one-hand mode). `session`: the connected
-    live session of this scene, if any. Raises ValueError with a message for the user where
-    there is none yet (a device not connected or silent)."""
-    settings = scene.handsculpt
-    kind = settings.source
-    if kind == "SIMULATED":
-        calibration = None
-        if settings.calibration_path:
-            from handsculpt.hand import Calibration
-
-            calibration = Calibration.load(bpy.path.abspath(settings.calibration_path))
-        return sources.simulated_grid(settings.gesture, settings.blend, hand_model(settings),
-                                      calibration)
-    if kind == "LOG":
-        replay = load_replay(settings.log_path, hand=scene_hand(settings))
-        return hsb.log_grid_at_frame(replay, scene, _frame(scene, frame),
-                                     offset=log_offset(scene, replay))
-    if kind == "ARMATURE":
-        return armature_grid(scene, depsgraph)
-    if session is not None:
-        grids = session.feed.grids(time.monotonic(), drain=False)
-        if grids:
-            return next(iter(grids.values()))
-        live = session.feed.live
-        name = source_label(kind) if live is None else live.glove.name
-        raise ValueError(f"{name}: no hand data received yet")
-    raise ValueError(f"{source_label(kind)}: connect it first")
+def timeline_time(scene, frame: float | None = None) -> float:
+    """The timeline's time (seconds) at `frame` (default: the scene's frame and subframe): what
+    a timeline feed's `grids` takes."""
+    return hsb.log_time(scene, _frame(scene, frame))
 
 
-def simulated_pair():
-    from handsculpt.devices.simulated_pair import SimulatedPair
+# --- settings to library objects -------------------------------------------------------------
 
-    return _cached(("pair",), SimulatedPair.default)
+def source_config(settings) -> sources.SourceConfig:
+    return sources.SourceConfig(
+        kind=settings.source, handedness=settings.handedness, hand_size=settings.hand_size,
+        calibration_path=bpy.path.abspath(settings.calibration_path),
+        gesture=settings.gesture, blend=settings.blend, animate=settings.animate,
+        glove_url=resolve_port(settings.glove_port, settings.glove_port_text),
+        glove_baud=settings.glove_baud, tracker=settings.tracker,
+        tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
+        tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
+        osc_port=settings.osc_port,
+        camera=sources.camera.CameraConfig(
+            device=settings.camera_device, mirror=settings.camera_mirror,
+            hand=settings.handedness,
+            video=bpy.path.abspath(settings.camera_video)
+            if settings.camera_input == "VIDEO" else ""))
 
 
-def current_grids(scene, session=None, frame: float | None = None,
-                  depsgraph=None) -> dict[str, np.ndarray]:
-    """{hand: (5, 5, 3) mm grid} of the enabled hands seen now, in HANDS order. One enabled
-    hand: {the scene's hand: current_grid(...)}. Raises ValueError where no hand is there yet."""
+def feed_config(scene, depsgraph=None) -> feeds.FeedConfig:
+    """The scene's settings as a feed needs them: read here once, on connect, on a change and
+    at each frame. depsgraph: the evaluated rig to read (a render's frame)."""
     settings = scene.handsculpt
     hands = enabled_hands(settings)
+    gloves = {}
+    for hand in hands:
+        props = hand_props(settings, hand)
+        gloves[hand] = pair_sources.GloveChannel(
+            url=resolve_port(props.glove_port, props.glove_port_text), baud=props.glove_baud,
+            station=props.tracker_station)
+    name = scene.name
+    fps = scene.render.fps / scene.render.fps_base
     if len(hands) == 1:
-        return {hands[0]: current_grid(scene, session, frame, depsgraph)}
-    kind = settings.source
-    if kind == "SIMULATED" and (session is None or not session.pair_hands):
-        pair = simulated_pair()
-        grids = pair.grids_at(float(settings.blend) * pair.duration)
-    elif kind == "LOG":
-        replay = load_hands_replay(settings)
-        t = hsb.log_time(scene, _frame(scene, frame), offset=log_offset(scene, replay))
-        grids = {hand: g[0] for hand, g in replay.grids_at(np.array([t])).items()}
-        if not any(hand in grids for hand in hands):
-            raise ValueError(f"{os.path.basename(settings.log_path)}: holds neither enabled hand")
-    elif kind == "ARMATURE":
-        raise ValueError("Armature source: one hand only (turn the second hand off)")
-    elif session is not None and session.pair_hands:
+        path, hand = settings.log_path, hands[0]
+
+        def open_log():
+            return load_replay(path, hand=hand)
+    else:
+        def open_log():
+            return load_hands_replay(settings)
+    return feeds.FeedConfig(
+        base=source_config(settings), hands=hands, gloves=gloves,
+        sequence_point=None if settings.animate else float(settings.blend),
+        read_armature=lambda: armature_grid(bpy.data.scenes[name], depsgraph),
+        open_log=open_log, log_name=os.path.basename(settings.log_path),
+        timeline_offset_s=settings.log_offset_s - scene.frame_start / fps)
+
+
+def current_grids(scene, session=None, frame: float | None = None, depsgraph=None,
+                  config: feeds.FeedConfig | None = None) -> dict[str, np.ndarray]:
+    """{hand: (5, 5, 3) mm grid} of the enabled hands seen now, in HANDS order (one hand: a
+    mapping with one key): the scene's timeline feed at `frame`, else the connected `session`'s
+    feed. config: the settings already read (feed_config). Raises ValueError where no hand is
+    there yet."""
+    config = config or feed_config(scene, depsgraph)
+    hands = config.hands
+    feed = feeds.open_feed(config, timeline=True)
+    if feed is not None and (session is None or feed.overrides_session
+                             or len(session.feed.hands) != len(hands)):
+        grids = feed.grids(timeline_time(scene, frame), drain=False)
+    elif session is not None:
         grids = session.feed.grids(time.monotonic(), drain=False)
         if not grids:
-            raise ValueError(f"{source_label(kind)}: no hand data received yet")
+            live = session.feed.live
+            name = source_label(config.kind) if live is None or len(hands) > 1 \
+                else live.glove.name
+            raise ValueError(f"{name}: no hand data received yet")
     else:
-        raise ValueError(f"{source_label(kind)}: connect it first")
-    return {hand: np.asarray(grids[hand], dtype=np.float64) for hand in hands if hand in grids}
+        raise ValueError(f"{source_label(config.kind)}: connect it first")
+    if len(hands) == 1:
+        return {hands[0]: next(iter(grids.values()))}
+    return {hand: grids[hand] for hand in hands if hand in grids}
 
 
 def forget() -> None:

@@ -20,11 +20,11 @@ import bpy
 
 import handsculpt.blender as hsb
 
-from . import events, feeds, grids, pair_sources, recording, sculpt, sources, status
+from . import events, feeds, grids, recording, sculpt, status
 from .grids import ensure_anchor, load_hands_replay, source_label
 
 from .hand_settings import bind_settings, enabled_hands, hand_props, two_hands
-from .properties import LIVE_SOURCES, resolve_port
+from .properties import LIVE_SOURCES
 
 # Seconds between status line updates: the status is for people, and every property write
 # is a scene update.
@@ -90,9 +90,9 @@ def scene_session(scene) -> Session | None:
     return _session if connected(scene) else None
 
 
-def _current_grids(scene, frame: float | None = None, depsgraph=None) -> dict:
+def _current_grids(scene, config: feeds.FeedConfig | None = None, depsgraph=None) -> dict:
     """{hand: grid} of the enabled hands now (grids.current_grids with this scene's session)."""
-    return grids.current_grids(scene, scene_session(scene), frame, depsgraph)
+    return grids.current_grids(scene, scene_session(scene), depsgraph=depsgraph, config=config)
 
 
 def hand_status(scene, hand: str) -> str:
@@ -114,42 +114,6 @@ def hand_status(scene, hand: str) -> str:
     return f"connected · last sample {max(0.0, time.monotonic() - seen):.1f} s ago"
 
 
-# --- settings to library objects -------------------------------------------------------------
-
-def source_config(settings) -> sources.SourceConfig:
-    return sources.SourceConfig(
-        kind=settings.source, handedness=settings.handedness, hand_size=settings.hand_size,
-        calibration_path=bpy.path.abspath(settings.calibration_path),
-        gesture=settings.gesture, blend=settings.blend, animate=settings.animate,
-        glove_url=resolve_port(settings.glove_port, settings.glove_port_text),
-        glove_baud=settings.glove_baud, tracker=settings.tracker,
-        tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
-        tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
-        osc_port=settings.osc_port,
-        camera=sources.camera.CameraConfig(
-            device=settings.camera_device, mirror=settings.camera_mirror,
-            hand=settings.handedness,
-            video=bpy.path.abspath(settings.camera_video)
-            if settings.camera_input == "VIDEO" else ""))
-
-
-def feed_config(scene) -> feeds.FeedConfig:
-    """The scene's settings as a feed needs them: read here once, on connect and on a change."""
-    settings = scene.handsculpt
-    hands = enabled_hands(settings)
-    gloves = {}
-    for hand in hands:
-        props = hand_props(settings, hand)
-        gloves[hand] = pair_sources.GloveChannel(
-            url=resolve_port(props.glove_port, props.glove_port_text), baud=props.glove_baud,
-            station=props.tracker_station)
-    name = scene.name
-    return feeds.FeedConfig(
-        base=source_config(settings), hands=hands, gloves=gloves,
-        sequence_point=None if settings.animate else float(settings.blend),
-        read_armature=lambda: grids.armature_grid(bpy.data.scenes[name]))
-
-
 # --- settings changes (published by the properties' update callbacks) ----------------------
 
 def settings_changed(scene, what: str) -> None:
@@ -158,6 +122,7 @@ def settings_changed(scene, what: str) -> None:
         return
     settings = scene.handsculpt
     try:
+        config = grids.feed_config(scene)     # the one read of the settings for this change
         if what == "source" and connected(scene) and _session.kind != settings.source:
             disconnect()                      # the panel now offers the new source's controls
         if what == "hands":
@@ -165,19 +130,19 @@ def settings_changed(scene, what: str) -> None:
                                                             if two_hands(settings) else ()):
                 disconnect()                  # connected for other hands: connect again
             elif connected(scene):
-                _session.feed.follow(feed_config(scene))    # the one hand's name
+                _session.feed.follow(config)    # the one hand's name
             sculpt.show_previews(scene)
             sculpt.recheck()
             sculpt.invalidate()
             return
         if what in ("pose", "source"):
             if connected(scene):
-                _session.feed.follow(feed_config(scene))    # the simulated glove's pose
+                _session.feed.follow(config)    # the simulated glove's pose
                 return                        # the timer applies it
             if settings.source in ("SIMULATED", "LOG") and \
                     any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
                 try:
-                    grids_ = _current_grids(scene)
+                    grids_ = _current_grids(scene, config)
                 except ValueError:
                     return                    # no log chosen yet
                 sculpt.apply_grids(scene, grids_)   # no loop running: the slider sculpts
@@ -188,7 +153,7 @@ def settings_changed(scene, what: str) -> None:
         objects = sculpt.bound_objects(scene, anchor)
         if what == "center":
             try:
-                grids_ = _current_grids(scene)
+                grids_ = _current_grids(scene, config)
             except ValueError:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
@@ -221,7 +186,7 @@ def connect(scene) -> Session:
         raise ValueError("Log replay follows the timeline: load a log and play or scrub")
     disconnect()
     ensure_anchor(scene)                      # where the live hand is shown
-    _session = Session(scene.name, feeds.open_feed(feed_config(scene)))
+    _session = Session(scene.name, feeds.open_feed(grids.feed_config(scene)))
     settings.status_message = f"{source_label(_session.kind)}: connected"
     bpy.app.timers.register(tick, first_interval=0.0)
     return _session
@@ -331,23 +296,27 @@ def _write_status(session_: Session, settings) -> None:
 
 
 def on_frame_change(scene, depsgraph=None) -> None:
-    """Timeline-driven sources: log replay (scene frame -> log time) and armatures."""
-    settings = getattr(scene, "handsculpt", None)
-    if settings is None or settings.source not in ("LOG", "ARMATURE"):
-        return
-    if settings.source == "ARMATURE" and connected(scene):
-        return                                # the timer already follows the rig
-    if settings.source == "LOG" and not settings.log_path:
-        return
+    """Timeline-driven feeds (log replay: scene frame -> log time; armatures), unless a session
+    drives the scene."""
+    if getattr(scene, "handsculpt", None) is None or connected(scene):
+        return                                # a connected feed: the timer follows it
     try:
         start = time.perf_counter()
-        grids_ = _current_grids(scene, depsgraph=depsgraph)
+        config = grids.feed_config(scene, depsgraph)
+        feed = feeds.feed_class(config, timeline=True)
+        if feed is None or not feed.follows_timeline:
+            return
+        try:
+            grids_ = grids.current_grids(scene, config=config)
+        except feeds.NothingToShow:
+            return                            # no log chosen yet
         mapped = sculpt.apply_grids(scene, grids_)
+        settings = scene.handsculpt
         now = time.monotonic()
         _frame_changes.append(now)
         settings.status_rate_hz = float(sum(1 for t in _frame_changes if t > now - 1.0))
         settings.status_frame_ms = (time.perf_counter() - start) * 1000.0
-        if any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
+        if any(hand_props(settings, h).engaged for h in config.hands):
             settings.status_mapped = mapped
     except Exception as exc:  # a handler must never break playback or a render
         status.report(scene, str(exc) or type(exc).__name__, exc)
