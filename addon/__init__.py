@@ -22,11 +22,12 @@ except ImportError as exc:
                       "by scripts/build-extension, or, from a source checkout, put the "
                       f"repository's python/ folder on PYTHONPATH ({exc})") from exc
 
-from . import camera, handlers, live, operators, panel, properties  # noqa: E402
+from . import handlers, live, operators, panel, properties  # noqa: E402
+from .feeds import tracker_process  # noqa: E402
 
-# Registered in this order, unregistered in the reverse one (live stops the source, then camera
-# stops any tracker process left).
-_modules = (camera, properties, operators, panel, handlers, live)
+# Registered in this order, unregistered in the reverse one (live stops the source, then
+# tracker_process stops any tracker process left).
+_modules = (tracker_process, properties, operators, panel, handlers, live)
 
 
 def register():

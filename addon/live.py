@@ -1,14 +1,14 @@
 """The live loop and the timeline drivers: hand grids in, offsets out, on the main thread only.
 
-One session at a time: a connected feed (feeds.py; its device threads belong to the library), the
+One session at a time: a connected feed (feeds/; its device threads belong to the library), the
 scene it drives, and a `bpy.app.timers` callback at the feed's rate. Each tick asks the feed for
 the newest grid of each hand it has seen ({hand: grid}, one hand or two) and hands them to
 sculpt.apply_grids, which deforms every object bound to the scene's anchor (the fit and deform
 run in C++ with the GIL released); no thread ever touches bpy data. Log replay and armatures also
 follow the timeline (`on_frame_change`), so scrubbing and rendering work without a session.
 
-The hand now (grids.py), the bound objects and the clutch (sculpt.py) and the hands' settings
-(hand_settings.py) are in their own modules; this one runs the loop.
+The hand now (feeds/scene_hands.py), the bound objects and the clutch (sculpt.py) and the
+hands' settings (hand_settings.py) are in their own modules; this one runs the loop.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ import bpy
 
 import handsculpt.blender as hsb
 
-from . import events, feeds, grids, recording, sculpt, status
-from .grids import ensure_anchor, load_hands_replay, source_label
+from . import events, feeds, recording, sculpt, status
+from .feeds import scene_hands
+from .feeds.scene_hands import ensure_anchor, load_hands_replay, source_label
 
 from .hand_settings import bind_settings, enabled_hands, hand_props, two_hands
 from .properties import LIVE_SOURCES
@@ -37,7 +38,7 @@ MAX_FAILED_TICKS = 50
 
 
 class Session:
-    """A connected feed (feeds.py) driving one scene."""
+    """A connected feed (feeds/) driving one scene."""
 
     def __init__(self, scene_name: str, feed: feeds.Feed):
         self.scene_name = scene_name
@@ -91,8 +92,10 @@ def scene_session(scene) -> Session | None:
 
 
 def _current_grids(scene, config: feeds.FeedConfig | None = None, depsgraph=None) -> dict:
-    """{hand: grid} of the enabled hands now (grids.current_grids with this scene's session)."""
-    return grids.current_grids(scene, scene_session(scene), depsgraph=depsgraph, config=config)
+    """{hand: grid} of the enabled hands now (scene_hands.current_grids with this scene's
+    session)."""
+    return scene_hands.current_grids(scene, scene_session(scene), depsgraph=depsgraph,
+                                     config=config)
 
 
 def hand_status(scene, hand: str) -> str:
@@ -122,7 +125,7 @@ def settings_changed(scene, what: str) -> None:
         return
     settings = scene.handsculpt
     try:
-        config = grids.feed_config(scene)     # the one read of the settings for this change
+        config = scene_hands.feed_config(scene)  # the one read of the settings for this change
         if what == "source" and connected(scene) and _session.kind != settings.source:
             disconnect()                      # the panel now offers the new source's controls
         if what == "hands":
@@ -158,7 +161,7 @@ def settings_changed(scene, what: str) -> None:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
                 hsb.place_center(anchor, grid, bind_settings(settings, hand),
-                                 palm_sign=grids.palm_sign(scene, hand),
+                                 palm_sign=scene_hands.palm_sign(scene, hand),
                                  hand=sculpt.library_hand(scene, hand))
             sculpt.invalidate()
             if not connected(scene):
@@ -186,7 +189,7 @@ def connect(scene) -> Session:
         raise ValueError("Log replay follows the timeline: load a log and play or scrub")
     disconnect()
     ensure_anchor(scene)                      # where the live hand is shown
-    _session = Session(scene.name, feeds.open_feed(grids.feed_config(scene)))
+    _session = Session(scene.name, feeds.open_feed(scene_hands.feed_config(scene)))
     settings.status_message = f"{source_label(_session.kind)}: connected"
     bpy.app.timers.register(tick, first_interval=0.0)
     return _session
@@ -302,12 +305,12 @@ def on_frame_change(scene, depsgraph=None) -> None:
         return                                # a connected feed: the timer follows it
     try:
         start = time.perf_counter()
-        config = grids.feed_config(scene, depsgraph)
+        config = scene_hands.feed_config(scene, depsgraph)
         feed = feeds.feed_class(config, timeline=True)
         if feed is None or not feed.follows_timeline:
             return
         try:
-            grids_ = grids.current_grids(scene, config=config)
+            grids_ = scene_hands.current_grids(scene, config=config)
         except feeds.NothingToShow:
             return                            # no log chosen yet
         mapped = sculpt.apply_grids(scene, grids_)
@@ -354,7 +357,7 @@ def stop_all() -> None:
     try:
         disconnect()
     finally:
-        grids.forget()
+        scene_hands.forget()
         forget_data()
 
 

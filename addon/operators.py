@@ -1,5 +1,5 @@
 """The add-on's operators: one per action, each reading the scene's settings and calling sculpt.py
-(the bound objects), grids.py (logs) or live.py (the session), which call the handsculpt
+(the bound objects), feeds/scene_hands.py (logs) or live.py (the session), which call the handsculpt
 package. Failures are reported with self.report, never raised."""
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import handsculpt.blender as hsb
 from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import grids, live, sculpt
+from . import live, sculpt
+from .feeds import scene_hands
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand
 from .properties import LIVE_SOURCES, apply_defaults, preferences
 
@@ -215,7 +216,7 @@ class HANDSCULPT_OT_connect(bpy.types.Operator):
             session = live.connect(context.scene)
         except USER_ERRORS as exc:
             return _fail(self, exc)
-        self.report({'INFO'}, f"Connected: {grids.source_label(session.kind)} at "
+        self.report({'INFO'}, f"Connected: {scene_hands.source_label(session.kind)} at "
                               f"{1.0 / session.interval:.0f} Hz")
         return {'FINISHED'}
 
@@ -308,8 +309,8 @@ class HANDSCULPT_OT_load_log(bpy.types.Operator, ImportHelper):
         scene = context.scene
         settings = scene.handsculpt
         try:
-            hands = grids.log_hands(self.filepath)
-            replay = grids.load_replay(self.filepath, hand=settings.handedness)
+            hands = scene_hands.log_hands(self.filepath)
+            replay = scene_hands.load_replay(self.filepath, hand=settings.handedness)
         except USER_ERRORS as exc:
             return _fail(self, exc)
         if live.connected(scene):
@@ -320,7 +321,7 @@ class HANDSCULPT_OT_load_log(bpy.types.Operator, ImportHelper):
             other = hand_props(settings, other_hand(settings.handedness))
             other.log_path = ""
             other.enabled = True
-            replay = grids.load_hands_replay(settings)
+            replay = scene_hands.load_hands_replay(settings)
         fps = scene.render.fps / scene.render.fps_base
         if self.set_frame_range:
             scene.frame_end = scene.frame_start + max(1, round(replay.duration * fps))

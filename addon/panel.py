@@ -6,7 +6,8 @@ import bpy
 
 import handsculpt.blender as hsb
 
-from . import camera, live
+from . import live
+from .feeds import tracker_process
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand, scene_hand, two_hands
 from .properties import CUSTOM_PORT, LIVE_SOURCES
 from .sculpt import library_hand, object_hands, problems
@@ -206,7 +207,7 @@ def _draw_camera(layout, col, settings) -> None:
     else:
         col.prop(settings, "camera_device")
     col.prop(settings, "camera_mirror")
-    missing = camera.missing_parts() if camera.TRACKER_PREFIX is None else []
+    missing = tracker_process.missing_parts() if tracker_process.TRACKER_PREFIX is None else []
     if missing:
         warn = layout.box()
         warn.alert = True

@@ -9,8 +9,8 @@ import os
 import bpy
 from handsculpt.hand import HandModel
 
-from . import sources
-from .grids import source_label
+from .feeds.scene_hands import source_label
+from .feeds.simulated import SIMULATED_SENSORS
 from .properties import preferences
 
 
@@ -47,7 +47,7 @@ def start(scene, session_, path: str | None = None) -> str:
     rig = feed.live.rig
     tracker = rig.tracker
     units = getattr(tracker, "units", "cm") if tracker is not None else "cm"
-    options = dict(device=rig.glove.name, units=units, rate_hz=feed.live.rate_hz,
+    options = dict(device=rig.glove.name, units=units, rate_hz=feed.rate_hz,
                    hand_model=rig.model.to_dict())
     if not session_.pair_hands:               # a one-hand log names its hand
         options["hand"] = rig.model.handedness
@@ -65,7 +65,7 @@ def start(scene, session_, path: str | None = None) -> str:
         writer = LogWriter(path, kind="joints", layout=latest.layout, **options)
         tracker = getattr(rig.glove, "wrist", None)
     else:
-        sensors = len(latest.raw) if latest is not None else sources.SIMULATED_SENSORS
+        sensors = len(latest.raw) if latest is not None else SIMULATED_SENSORS
         calibration = rig.calibration.to_dict() if rig.calibration is not None and \
             rig.calibration.sensors == sensors else None
         writer = LogWriter(path, kind="glove", sensors=sensors, calibration=calibration, **options)

@@ -18,7 +18,7 @@ import numpy as np
 from handsculpt import blender as hsb
 
 from . import status
-from .grids import current_grids, ensure_anchor, palm_sign
+from .feeds.scene_hands import current_grids, ensure_anchor, palm_sign
 from .hand_settings import (HANDS, bind_settings, enabled_hands, engaged_hands, hand_props,
                             other_hand, scene_hand, two_hands)
 

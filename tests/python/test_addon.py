@@ -67,8 +67,8 @@ class Addon:
         return sys.modules[self.name + ".sculpt"]
 
     @property
-    def grids(self):
-        return sys.modules[self.name + ".grids"]
+    def scene_hands(self):
+        return sys.modules[self.name + ".feeds.scene_hands"]
 
     def enable(self):
         module = addon_utils.enable(self.name, default_set=True)
@@ -462,13 +462,13 @@ def test_preferences_units_and_default_ports(addon, scene):
     prefs = bpy.context.preferences.addons[addon.name].preferences
     try:
         prefs.units = 'CENTIMETERS'
-        anchor = addon.grids.ensure_anchor(scene)
+        anchor = addon.scene_hands.ensure_anchor(scene)
         assert np.allclose(anchor.scale, 0.1)
         bpy.ops.wm.read_homefile(use_empty=True)
         scene = bpy.context.scene
         scene.unit_settings.scale_length = 0.01
         prefs.units = 'SCENE'
-        assert np.allclose(addon.grids.ensure_anchor(scene).scale, 0.1)
+        assert np.allclose(addon.scene_hands.ensure_anchor(scene).scale, 0.1)
         prefs.glove_port, prefs.osc_port = "socket://localhost:7777", 9555
         assert bpy.ops.handsculpt.connect() == {'FINISHED'}
         settings = scene.handsculpt

@@ -105,7 +105,7 @@ def camera(addon, tmp_path, monkeypatch):
     """The add-on's camera module, its tracker the stand-in."""
     script = tmp_path / "standin_tracker.py"
     script.write_text(STANDIN)
-    module = sys.modules[addon.name + ".camera"]
+    module = sys.modules[addon.name + ".feeds.tracker_process"]
     monkeypatch.setattr(module, "TRACKER_PREFIX", [sys.executable, str(script)])
     return module
 
@@ -222,7 +222,7 @@ def test_a_file_load_and_unregister_stop_the_tracker(addon, scene, tmp_path, cam
         assert gone(pid)
     finally:
         addon.enable()
-    assert sys.modules[addon.name + ".camera"]._running == set()
+    assert sys.modules[addon.name + ".feeds.tracker_process"]._running == set()
 
 
 def test_a_tracker_that_dies_is_an_error_with_its_last_line(addon, scene, tmp_path):

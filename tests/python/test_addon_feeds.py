@@ -1,4 +1,4 @@
-"""addon/feeds.py without Blender: open_feed picks one class per source kind and hand count, a
+"""addon/feeds/ without Blender: open_feed picks one class per source kind and hand count, a
 feed gives {hand: grid} (one hand is a mapping with one key), and a new kind plugs in as one
 class in the table."""
 
@@ -22,7 +22,7 @@ def feeds(monkeypatch):
 
 
 def _config(feeds, kind="SIMULATED", hands=("right",), **settings):
-    return feeds.FeedConfig(feeds.sources.SourceConfig(kind=kind, **settings), hands=hands)
+    return feeds.FeedConfig(feeds.SourceConfig(kind=kind, **settings), hands=hands)
 
 
 def _first_grids(feed):
@@ -41,12 +41,12 @@ def test_one_simulated_hand_is_a_mapping_with_one_key_that_follows_the_pose(feed
         assert type(feed) is feeds.SimulatedFeed and feed.hands == ("left",)
         grids = _first_grids(feed)
         assert list(grids) == ["left"]
-        np.testing.assert_allclose(grids["left"], feeds.sources.simulated_grid(
-            "fist", 0.5, feeds.sources.SourceConfig("SIMULATED").model()), atol=1e-6)
+        np.testing.assert_allclose(grids["left"], feeds.simulated_grid(
+            "fist", 0.5, feeds.SourceConfig("SIMULATED").model()), atol=1e-6)
         feed.follow(_config(feeds, hands=("left",), gesture="fist", blend=1.0))
         time.sleep(0.1)
-        np.testing.assert_allclose(_first_grids(feed)["left"], feeds.sources.simulated_grid(
-            "fist", 1.0, feeds.sources.SourceConfig("SIMULATED").model()), atol=1e-6)
+        np.testing.assert_allclose(_first_grids(feed)["left"], feeds.simulated_grid(
+            "fist", 1.0, feeds.SourceConfig("SIMULATED").model()), atol=1e-6)
     finally:
         feed.stop()
 
@@ -90,6 +90,6 @@ def test_a_new_kind_is_one_feed_class_in_the_table(feeds, monkeypatch):
 
     monkeypatch.setitem(feeds.HAND_FEEDS, Still.kind, Still)
     feed = feeds.open_feed(_config(feeds, kind="STILL"))
-    assert type(feed) is Still and feed.rate_hz == feeds.sources.DEFAULT_RATE_HZ
+    assert type(feed) is Still and feed.rate_hz == feeds.DEFAULT_RATE_HZ
     assert feed.grids(0.0) == {"right": grid} and feed.status() is None and feed.error() is None
     feed.stop()

@@ -480,8 +480,8 @@ def test_two_cybergloves_and_a_fastrak_with_two_stations(addon, scene, studio):
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
     try:
-        pair = live.session().feed.source
-        assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=5.0)
+        pair = live.session().feed
+        assert tick_until(addon, lambda: len(pair.grids(0.0, drain=False)) == 2, timeout=5.0)
         assert tick_until(addon, lambda: all(f.tracker is not None
                                              for f in pair.pair.latest().values()))
         frames = pair.pair.latest()
@@ -645,7 +645,7 @@ while True:
 def test_the_camera_sends_both_hands(addon, scene, tmp_path, monkeypatch):
     script = tmp_path / "standin.py"
     script.write_text(CAMERA_STANDIN)
-    camera = sys.modules[addon.name + ".camera"]
+    camera = sys.modules[addon.name + ".feeds.tracker_process"]
     monkeypatch.setattr(camera, "TRACKER_PREFIX", [sys.executable, str(script)])
     grids0 = pair_grids(0.0)
     clip = tmp_path / "two.npy"
@@ -655,12 +655,12 @@ def test_the_camera_sends_both_hands(addon, scene, tmp_path, monkeypatch):
     assert bpy.ops.handsculpt.connect() == {'FINISHED'}
     live = addon.live
     try:
-        pair = live.session().feed.source
-        assert tick_until(addon, lambda: len(pair.grids(drain=False)) == 2, timeout=10.0)
+        pair = live.session().feed
+        assert tick_until(addon, lambda: len(pair.grids(0.0, drain=False)) == 2, timeout=10.0)
         argv = (tmp_path / "two.npy.argv").read_text().split()
         assert argv[argv.index("--hands") + 1] == "both" and "--hand" not in argv
         for hand in HANDS:
-            np.testing.assert_allclose(pair.grids(drain=False)[hand], grids0[hand], atol=1e-3)
+            np.testing.assert_allclose(pair.grids(0.0, drain=False)[hand], grids0[hand], atol=1e-3)
         obj = sphere_between(grids0)
         bind_selected()
         assert bound_hands(obj) == HANDS

@@ -162,18 +162,17 @@ def test_drivers_refuse_a_windows_name_here(driver):
 
 
 def _load_addon_feeds(monkeypatch):
-    """addon/feeds.py (and sources.py, pair_sources.py, camera.py, which it imports) hold no
-    bpy: load them from a package standing in for the add-on's, without the add-on's __init__
-    (which needs bpy)."""
+    """addon/feeds/ (all but scene_hands.py) holds no bpy: load it from a package standing in for
+    the add-on's, without the add-on's __init__ (which needs bpy)."""
     package = types.ModuleType("_hs_addon")
     package.__path__ = [str(ROOT / "addon")]
     monkeypatch.setitem(sys.modules, "_hs_addon", package)
-    parts = ("feeds", "sources", "pair_sources", "camera")
-    for name in parts:
-        monkeypatch.delitem(sys.modules, f"_hs_addon.{name}", raising=False)
+    for name in [n for n in sys.modules if n.startswith("_hs_addon.")]:
+        monkeypatch.delitem(sys.modules, name)
     module = importlib.import_module("_hs_addon.feeds")
-    for name in parts:
-        monkeypatch.setitem(sys.modules, f"_hs_addon.{name}", sys.modules[f"_hs_addon.{name}"])
+    for name in [n for n in sys.modules if n.startswith("_hs_addon.")]:
+        # Set while absent, so that the test's end removes it again.
+        monkeypatch.setitem(sys.modules, name, sys.modules.pop(name))
     return module
 
 
@@ -182,7 +181,7 @@ def test_addon_source_names_the_setting_of_a_bad_port(monkeypatch):
     feeds = _load_addon_feeds(monkeypatch)
 
     def open_glove(**settings):
-        feeds.open_feed(feeds.FeedConfig(feeds.sources.SourceConfig(kind="GLOVE", **settings)))
+        feeds.open_feed(feeds.FeedConfig(feeds.SourceConfig(kind="GLOVE", **settings)))
 
     with pytest.raises(ValueError, match="^Glove port: 'COM3' is a Windows port name"):
         open_glove(glove_url="COM3")

@@ -18,9 +18,9 @@ import numpy as np
 
 from handsculpt import blender as hsb
 
-from . import feeds, pair_sources, sources
-from .hand_settings import enabled_hands, hand_model, hand_props, other_hand, scene_hand
-from .properties import SOURCES, mm_to_scene_units, preferences, resolve_port
+from .. import feeds
+from ..hand_settings import enabled_hands, hand_model, hand_props, other_hand, scene_hand
+from ..properties import SOURCES, mm_to_scene_units, preferences, resolve_port
 
 # Loaded logs: a key naming the files and their modification times -> the replay.
 _replays: dict[tuple, object] = {}
@@ -177,8 +177,8 @@ def timeline_time(scene, frame: float | None = None) -> float:
 
 # --- settings to library objects -------------------------------------------------------------
 
-def source_config(settings) -> sources.SourceConfig:
-    return sources.SourceConfig(
+def source_config(settings) -> feeds.SourceConfig:
+    return feeds.SourceConfig(
         kind=settings.source, handedness=settings.handedness, hand_size=settings.hand_size,
         calibration_path=bpy.path.abspath(settings.calibration_path),
         gesture=settings.gesture, blend=settings.blend, animate=settings.animate,
@@ -187,7 +187,7 @@ def source_config(settings) -> sources.SourceConfig:
         tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
         tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
         osc_port=settings.osc_port,
-        camera=sources.camera.CameraConfig(
+        camera=feeds.tracker_process.CameraConfig(
             device=settings.camera_device, mirror=settings.camera_mirror,
             hand=settings.handedness,
             video=bpy.path.abspath(settings.camera_video)
@@ -202,7 +202,7 @@ def feed_config(scene, depsgraph=None) -> feeds.FeedConfig:
     gloves = {}
     for hand in hands:
         props = hand_props(settings, hand)
-        gloves[hand] = pair_sources.GloveChannel(
+        gloves[hand] = feeds.GloveChannel(
             url=resolve_port(props.glove_port, props.glove_port_text), baud=props.glove_baud,
             station=props.tracker_station)
     name = scene.name

@@ -1,0 +1,70 @@
+"""Hand feeds: what the live loop and the timeline ask of a source of hands, one class per
+source kind, and `open_feed`, the one place that turns a source kind into a feed. No bpy in the
+package's modules but scene_hands.py (which reads a scene's settings into a FeedConfig and asks
+its feed for the hands now; import it as `feeds.scene_hands`).
+
+A feed gives `{hand: (5, 5, 3) mm grid}` of the hands it has seen (`grids`); one hand is the case
+of a mapping with one key. One module per job: base.py (the settings, the Feed interface, the
+rate's bounds), simulated.py, glove.py, osc.py, camera.py (with tracker_process.py, the camera's
+tracker process) and timeline.py (log replay, the armature). Adding a source kind is one Feed
+class and an entry in these tables, plus its menu entry in properties.SOURCES.
+"""
+
+from __future__ import annotations
+
+from . import base, camera, glove, osc, simulated, timeline, tracker_process
+from .base import DEFAULT_RATE_HZ, Feed, FeedConfig, GloveChannel, LiveHand, NothingToShow, \
+    SourceConfig
+from .camera import CameraFeed, CameraPairFeed
+from .glove import GloveFeed, GlovePairFeed
+from .osc import OscFeed, OscPairFeed
+from .simulated import HeldSimulatedFeed, HeldSimulatedPairFeed, SimulatedFeed, \
+    SimulatedPairFeed, simulated_grid
+from .timeline import ArmatureFeed, LogFeed
+
+__all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "DEFAULT_RATE_HZ", "Feed",
+           "FeedConfig", "GloveChannel", "GloveFeed", "GlovePairFeed", "HAND_FEEDS",
+           "HeldSimulatedFeed", "HeldSimulatedPairFeed", "LiveHand", "LogFeed", "NothingToShow",
+           "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed", "SimulatedPairFeed",
+           "SourceConfig", "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "base", "camera",
+           "feed_class", "glove", "open_feed", "osc", "simulated", "simulated_grid", "timeline",
+           "tracker_process"]
+
+
+# The feed of each live source kind: one hand, and two.
+HAND_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (SimulatedFeed, GloveFeed, OscFeed, CameraFeed, ArmatureFeed)}
+PAIR_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (SimulatedPairFeed, GlovePairFeed, OscPairFeed, CameraPairFeed)}
+# The feed of each kind the scene's settings show without a connection (the timeline, the
+# panel's sliders): one hand, and two. A kind missing here shows only while connected.
+TIMELINE_HAND_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (HeldSimulatedFeed, LogFeed, ArmatureFeed)}
+TIMELINE_PAIR_FEEDS: dict[str, type[Feed]] = {
+    feed.kind: feed for feed in (HeldSimulatedPairFeed, LogFeed)}
+
+
+def open_feed(config: FeedConfig, timeline: bool = False) -> Feed | None:
+    """Builds and starts the feed of the config's kind and hands. Raises ValueError for settings
+    that cannot work. timeline: the feed the scene's settings show without a connection
+    (nothing started; `grids` takes the timeline's time), or None for a kind that shows only
+    while connected."""
+    feed = feed_class(config, timeline)
+    return None if feed is None else feed.open(config)
+
+
+def feed_class(config: FeedConfig, timeline: bool = False) -> type[Feed] | None:
+    """The class open_feed would build for the config (None: none on the timeline); raises as
+    open_feed does for a kind and hand count that has none."""
+    kind = config.kind
+    hand_feeds, pair_feeds = ((TIMELINE_HAND_FEEDS, TIMELINE_PAIR_FEEDS) if timeline
+                              else (HAND_FEEDS, PAIR_FEEDS))
+    if len(config.hands) > 1:
+        feed = pair_feeds.get(kind)
+        if feed is None and (kind in hand_feeds or not timeline):
+            raise ValueError(f"{kind.lower()}: one hand only (turn the second hand off)")
+    else:
+        feed = hand_feeds.get(kind)
+        if feed is None and not timeline:
+            raise ValueError(f"source: {kind!r} is not a live device")
+    return feed
