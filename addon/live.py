@@ -22,10 +22,9 @@ import handsculpt.blender as hsb
 
 from . import events, feeds, recording, sculpt, status
 from .feeds import scene_hands
-from .feeds.scene_hands import ensure_anchor, load_hands_replay, source_label
+from .feeds.scene_hands import ensure_anchor, source_label
 
 from .hand_settings import bind_settings, enabled_hands, hand_props, two_hands
-from .properties import LIVE_SOURCES
 
 # Seconds between status line updates: the status is for people, and every property write
 # is a scene update.
@@ -101,14 +100,9 @@ def _current_grids(scene, config: feeds.FeedConfig | None = None, depsgraph=None
 def hand_status(scene, hand: str) -> str:
     """The panel's line for one hand: connected and how old its last sample is, or not seen."""
     session_ = scene_session(scene)
-    settings = scene.handsculpt
     if session_ is None:
-        if settings.source == "LOG" and two_hands(settings):
-            replay = load_hands_replay(settings, required=False)
-            if replay is None:
-                return "no log loaded"
-            return "on the timeline" if hand in replay.hands else "not in the log"
-        return "on the timeline" if settings.source in ("LOG", "ARMATURE") else "not connected"
+        config = scene_hands.feed_config(scene)
+        return feeds.kind_feed(config.kind).idle_status(config, hand)
     if not session_.pair_hands:
         return "connected"
     seen = session_.feed.seen(hand)
@@ -142,8 +136,8 @@ def settings_changed(scene, what: str) -> None:
             if connected(scene):
                 _session.feed.follow(config)    # the simulated glove's pose
                 return                        # the timer applies it
-            if settings.source in ("SIMULATED", "LOG") and \
-                    any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
+            if feeds.kind_feed(config.kind).sculpts_on_settings and \
+                    any(hand_props(settings, h).engaged for h in config.hands):
                 try:
                     grids_ = _current_grids(scene, config)
                 except ValueError:
@@ -185,7 +179,7 @@ def connect(scene) -> Session:
     """Starts the scene's source and the timer. Raises ValueError for settings that cannot work."""
     global _session
     settings = scene.handsculpt
-    if settings.source not in LIVE_SOURCES:
+    if not feeds.connects(settings.source):
         raise ValueError("Log replay follows the timeline: load a log and play or scrub")
     disconnect()
     ensure_anchor(scene)                      # where the live hand is shown

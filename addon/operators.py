@@ -11,10 +11,10 @@ import handsculpt.blender as hsb
 from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import live, sculpt
+from . import feeds, live, sculpt
 from .feeds import scene_hands
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand
-from .properties import LIVE_SOURCES, apply_defaults, preferences
+from .properties import apply_defaults, preferences
 
 # What an operator reports when the library or a device refuses: the errors a user can act on.
 USER_ERRORS = (ValueError, OSError, RuntimeError, LookupError)
@@ -207,7 +207,7 @@ class HANDSCULPT_OT_connect(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         scene = context.scene
-        return scene is not None and scene.handsculpt.source in LIVE_SOURCES and \
+        return scene is not None and feeds.connects(scene.handsculpt.source) and \
             not live.connected(scene)
 
     def execute(self, context):

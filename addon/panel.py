@@ -6,10 +6,10 @@ import bpy
 
 import handsculpt.blender as hsb
 
-from . import live
+from . import feeds, live
 from .feeds import tracker_process
 from .hand_settings import HANDS, enabled_hands, hand_props, other_hand, scene_hand, two_hands
-from .properties import CUSTOM_PORT, LIVE_SOURCES
+from .properties import CUSTOM_PORT
 from .sculpt import library_hand, object_hands, problems
 
 
@@ -39,7 +39,7 @@ class VIEW3D_PT_handsculpt(bpy.types.Panel):
         layout.prop(settings, "source")
 
         row = layout.row(align=True)
-        if settings.source in LIVE_SOURCES:
+        if feeds.connects(settings.source):
             if live.connected(context.scene):
                 row.operator("handsculpt.disconnect", icon='CANCEL')
             else:
@@ -116,19 +116,33 @@ def _draw_hands_choice(col, settings) -> None:
     col.prop(other, "enabled", text=f"{other_hand(own).capitalize()} Hand Too")
     if not other.enabled:
         return
-    if settings.source == 'GLOVE':
-        for hand in HANDS:
-            props = hand_props(settings, hand)
-            col.label(text=f"{hand.capitalize()} glove")
-            if props is not settings:
-                col.prop(props, "glove_port")
-                if props.glove_port == CUSTOM_PORT:
-                    col.prop(props, "glove_port_text")
-                col.prop(props, "glove_baud")
-            if settings.tracker != 'NONE':
-                col.prop(props, "tracker_station")
-    elif settings.source == 'LOG':
-        col.prop(other, "log_path", text=f"{other_hand(own).capitalize()} Log")
+    for section in feeds.kind_feed(settings.source).hand_sections:
+        HAND_SECTIONS[section](col, settings)
+
+
+def _draw_hand_gloves(col, settings) -> None:
+    """Each hand's glove: the other hand's port and speed, and each one's tracker station."""
+    for hand in HANDS:
+        props = hand_props(settings, hand)
+        col.label(text=f"{hand.capitalize()} glove")
+        if props is not settings:
+            col.prop(props, "glove_port")
+            if props.glove_port == CUSTOM_PORT:
+                col.prop(props, "glove_port_text")
+            col.prop(props, "glove_baud")
+        if settings.tracker != 'NONE':
+            col.prop(props, "tracker_station")
+
+
+def _draw_hand_log(col, settings) -> None:
+    """The other hand's own log (else both come from the scene's two-hand log)."""
+    other = other_hand(scene_hand(settings))
+    props = hand_props(settings, other)
+    col.prop(props, "log_path", text=f"{other.capitalize()} Log")
+
+
+# What the second hand adds, by the name a feed class lists in its hand_sections.
+HAND_SECTIONS = {"gloves": _draw_hand_gloves, "log": _draw_hand_log}
 
 
 class _SubPanel:
@@ -153,43 +167,18 @@ class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         settings = context.scene.handsculpt
-        source = settings.source
+        kind = feeds.kind_feed(settings.source)
         col = layout.column()
-        if source == 'SIMULATED':
-            col.prop(settings, "gesture")
-            col.prop(settings, "blend", slider=True)
-            col.prop(settings, "animate")
-        elif source == 'GLOVE':
-            col.prop(settings, "glove_port")
-            if settings.glove_port == CUSTOM_PORT:
-                col.prop(settings, "glove_port_text")
-            col.prop(settings, "glove_baud")
-            col.prop(settings, "calibration_path")
-            col.separator()
-            col.prop(settings, "tracker")
-            if settings.tracker != 'NONE':
-                col.prop(settings, "tracker_port")
-                if settings.tracker_port == CUSTOM_PORT:
-                    col.prop(settings, "tracker_port_text")
-                col.prop(settings, "tracker_baud")
-        elif source == 'OSC':
-            col.prop(settings, "osc_host")
-            col.prop(settings, "osc_port")
-        elif source == 'CAMERA':
-            _draw_camera(layout, col, settings)
-        elif source == 'LOG':
-            col.prop(settings, "log_path")
-            col.prop(settings, "log_offset_s")
-        elif source == 'ARMATURE':
-            col.prop(settings, "armature")
-        if source in {'SIMULATED', 'GLOVE', 'OSC', 'CAMERA', 'LOG'}:
+        for section in kind.panel_sections:
+            SECTIONS[section](layout, col, settings)
+        if kind.offers_two_hands:
             _draw_hands_choice(col, settings)
-        elif source == 'ARMATURE':
+        else:
             col.prop(settings, "handedness")
-        if source in {'SIMULATED', 'GLOVE'}:
+        if kind.draws_hand_size:
             col.prop(settings, "hand_size")
 
-        if source in {'SIMULATED', 'GLOVE', 'OSC', 'CAMERA'}:
+        if kind.records:
             session = live.session()
             row = layout.row(align=True)
             if session is not None and session.recording:
@@ -197,6 +186,41 @@ class VIEW3D_PT_handsculpt_source(_SubPanel, bpy.types.Panel):
             else:
                 row.operator("handsculpt.record", icon='REC')
             layout.prop(settings, "record_directory")
+
+
+def _draw_pose(layout, col, settings) -> None:
+    col.prop(settings, "gesture")
+    col.prop(settings, "blend", slider=True)
+    col.prop(settings, "animate")
+
+
+def _draw_glove(layout, col, settings) -> None:
+    col.prop(settings, "glove_port")
+    if settings.glove_port == CUSTOM_PORT:
+        col.prop(settings, "glove_port_text")
+    col.prop(settings, "glove_baud")
+    col.prop(settings, "calibration_path")
+    col.separator()
+    col.prop(settings, "tracker")
+    if settings.tracker != 'NONE':
+        col.prop(settings, "tracker_port")
+        if settings.tracker_port == CUSTOM_PORT:
+            col.prop(settings, "tracker_port_text")
+        col.prop(settings, "tracker_baud")
+
+
+def _draw_osc(layout, col, settings) -> None:
+    col.prop(settings, "osc_host")
+    col.prop(settings, "osc_port")
+
+
+def _draw_log(layout, col, settings) -> None:
+    col.prop(settings, "log_path")
+    col.prop(settings, "log_offset_s")
+
+
+def _draw_armature(layout, col, settings) -> None:
+    col.prop(settings, "armature")
 
 
 def _draw_camera(layout, col, settings) -> None:
@@ -214,6 +238,11 @@ def _draw_camera(layout, col, settings) -> None:
         warn.label(text="The camera part is not installed", icon='ERROR')
         warn.label(text="Install and enable the HandSculpt Camera extension")
         warn.label(text=f"(missing {', '.join(missing)})")
+
+
+# The Source panel's sections, by the name a feed class lists in its panel_sections.
+SECTIONS = {"pose": _draw_pose, "glove": _draw_glove, "osc": _draw_osc, "camera": _draw_camera,
+            "log": _draw_log, "armature": _draw_armature}
 
 
 class VIEW3D_PT_handsculpt_binding(_SubPanel, bpy.types.Panel):

@@ -44,8 +44,6 @@ SOURCES = (
     ("CAMERA", "Camera", "A webcam or a video file, tracked by a separate process (MediaPipe "
      "hand landmarker) that sends the hand over OSC", "OUTLINER_OB_CAMERA", 5),
 )
-# Sources that stream by themselves and need Connect; the others follow the timeline.
-LIVE_SOURCES = {"SIMULATED", "GLOVE", "OSC", "ARMATURE", "CAMERA"}
 
 CAMERA_INPUTS = (
     ("DEVICE", "Camera", "A camera by its index (0: the first one)"),

@@ -22,12 +22,12 @@ from .simulated import HeldSimulatedFeed, HeldSimulatedPairFeed, SimulatedFeed, 
     SimulatedPairFeed, simulated_grid
 from .timeline import ArmatureFeed, LogFeed
 
-__all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "DEFAULT_RATE_HZ", "Feed",
-           "FeedConfig", "GloveChannel", "GloveFeed", "GlovePairFeed", "HAND_FEEDS",
-           "HeldSimulatedFeed", "HeldSimulatedPairFeed", "LiveHand", "LogFeed", "NothingToShow",
-           "OscFeed", "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed", "SimulatedPairFeed",
-           "SourceConfig", "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "base", "camera",
-           "feed_class", "glove", "open_feed", "osc", "simulated", "simulated_grid", "timeline",
+__all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "DEFAULT_RATE_HZ", "Feed", "FeedConfig",
+           "GloveChannel", "GloveFeed", "GlovePairFeed", "HAND_FEEDS", "HeldSimulatedFeed",
+           "HeldSimulatedPairFeed", "KIND_FEEDS", "LiveHand", "LogFeed", "NothingToShow", "OscFeed",
+           "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed", "SimulatedPairFeed", "SourceConfig",
+           "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "base", "camera", "connects", "feed_class",
+           "glove", "kind_feed", "open_feed", "osc", "simulated", "simulated_grid", "timeline",
            "tracker_process"]
 
 
@@ -50,7 +50,9 @@ def open_feed(config: FeedConfig, timeline: bool = False) -> Feed | None:
     (nothing started; `grids` takes the timeline's time), or None for a kind that shows only
     while connected."""
     feed = feed_class(config, timeline)
-    return None if feed is None else feed.open(config)
+    if feed is None:
+        return None
+    return feed.on_timeline(config) if timeline else feed.open(config)
 
 
 def feed_class(config: FeedConfig, timeline: bool = False) -> type[Feed] | None:
@@ -68,3 +70,19 @@ def feed_class(config: FeedConfig, timeline: bool = False) -> type[Feed] | None:
         if feed is None and not timeline:
             raise ValueError(f"source: {kind!r} is not a live device")
     return feed
+
+
+# The class that speaks for each kind in the panel and the status (Feed.panel_sections, ...):
+# its one-hand connected feed, else its one-hand timeline feed.
+KIND_FEEDS: dict[str, type[Feed]] = {**TIMELINE_HAND_FEEDS, **HAND_FEEDS}
+
+
+def kind_feed(kind: str) -> type[Feed]:
+    """The class that describes `kind` (KIND_FEEDS); the plain Feed, which draws and connects
+    nothing, for a kind no class has."""
+    return KIND_FEEDS.get(kind, Feed)
+
+
+def connects(kind: str) -> bool:
+    """Whether `kind` streams by itself and needs Connect (else the timeline drives it)."""
+    return kind in HAND_FEEDS

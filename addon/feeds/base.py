@@ -112,6 +112,23 @@ class Feed:
     records_joints = False
     # Whether a two-hand recording of this feed can be made (one log holding both hands).
     records_two_hands = False
+    # Its samples carry their own hand model, whose palm side binds (a log's header).
+    carries_hand_model = False
+
+    # What the kind's one-hand class (feeds.kind_feed) says for the whole kind, so that nothing
+    # outside open_feed names a kind. The Source panel's sections (panel.SECTIONS) in order, and
+    # the second hand's (panel.HAND_SECTIONS) when both hands are on:
+    panel_sections: tuple[str, ...] = ()
+    hand_sections: tuple[str, ...] = ()
+    # The panel offers the second hand; else only the Hand setting.
+    offers_two_hands = True
+    # The panel shows the hand size (the kind builds the hand from joint angles).
+    draws_hand_size = False
+    # The panel offers Record (the kind's connected feed has a LiveHand to record).
+    records = False
+    # A change of the panel's settings sculpts at once when not connected (the pose, the log's
+    # offset), through the timeline feed.
+    sculpts_on_settings = False
 
     def __init__(self, hands: tuple[str, ...], rate_hz: float | None,
                  live: "LiveHand | None" = None):
@@ -124,6 +141,22 @@ class Feed:
         """Builds and starts the feed. Raises ValueError for settings that cannot work; device
         errors (a port that does not open) arrive later as status, since the readers reconnect."""
         raise NotImplementedError
+
+    @classmethod
+    def on_timeline(cls, config: FeedConfig) -> "Feed":
+        """Builds the feed for one look at the timeline (a frame, a settings change): open,
+        without the checks a connect makes."""
+        return cls.open(config)
+
+    @classmethod
+    def idle_status(cls, config: FeedConfig, hand: str) -> str:
+        """The panel's line for `hand` while no session is connected."""
+        return "on the timeline" if cls.follows_timeline else "not connected"
+
+    def palm_sign(self, hand: str) -> float | None:
+        """The palm side of `hand`'s samples (carries_hand_model), or None: the scene's hand
+        model's."""
+        return None
 
     def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
         """{hand: grid} of the newest sample of each hand seen, in HANDS order; never blocks.

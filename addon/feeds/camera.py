@@ -101,6 +101,8 @@ class CameraFeed(LiveHandFeed):
 
     kind = "CAMERA"
     records_joints = True
+    panel_sections = ("camera",)
+    records = True
 
     @classmethod
     def open(cls, config: FeedConfig) -> "CameraFeed":

@@ -45,6 +45,10 @@ class GloveFeed(LiveHandFeed):
     """A CyberGlove, with a wrist tracker or without."""
 
     kind = "GLOVE"
+    panel_sections = ("glove",)
+    hand_sections = ("gloves",)
+    draws_hand_size = True
+    records = True
 
     @classmethod
     def open(cls, config: FeedConfig) -> "GloveFeed":

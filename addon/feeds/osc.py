@@ -25,6 +25,8 @@ class OscFeed(LiveHandFeed):
 
     kind = "OSC"
     records_joints = True
+    panel_sections = ("osc",)
+    records = True
 
     @classmethod
     def open(cls, config: FeedConfig) -> "OscFeed":

@@ -139,19 +139,19 @@ def load_hands_replay(settings, required: bool = True):
 
 
 def palm_sign(scene, hand: str | None = None) -> float:
-    """Which side of `hand`'s surface is its palm: the log's hand model when replaying, else the
-    hand model of that hand."""
+    """Which side of `hand`'s surface is its palm: the hand model of the feed's samples where
+    they carry one (a log's), else the hand model of that hand."""
     settings = scene.handsculpt
     hand = hand or scene_hand(settings)
-    if settings.source == "LOG":
-        if len(enabled_hands(settings)) == 1:
-            replay = load_replay(settings.log_path, required=False, hand=hand)
-            if replay is not None:
-                return replay.hand()[0].palm_sign
-        else:
-            replay = load_hands_replay(settings, required=False)
-            if replay is not None and hand in replay.hands:
-                return replay.hand_model(hand)[0].palm_sign
+    config = feed_config(scene)
+    try:
+        feed = feeds.feed_class(config, timeline=True)
+        if feed is not None and feed.carries_hand_model:
+            sign = feed.on_timeline(config).palm_sign(hand)
+            if sign is not None:
+                return sign
+    except (OSError, ValueError):
+        pass                                  # no log (yet): the hand model's
     return hand_model(settings, hand).palm_sign
 
 

@@ -80,6 +80,10 @@ class SimulatedFeed(LiveHandFeed):
     """The simulated glove at the panel's pose (held, or looping with Animate)."""
 
     kind = "SIMULATED"
+    panel_sections = ("pose",)
+    draws_hand_size = True
+    records = True
+    sculpts_on_settings = True
 
     @classmethod
     def open(cls, config: FeedConfig) -> "SimulatedFeed":

@@ -22,6 +22,10 @@ class LogFeed(Feed):
     kind = "LOG"
     overrides_session = True
     follows_timeline = True
+    carries_hand_model = True
+    panel_sections = ("log",)
+    hand_sections = ("log",)
+    sculpts_on_settings = True
 
     def __init__(self, hands: tuple[str, ...], replay, offset_s: float, name: str = ""):
         super().__init__(hands, None)
@@ -32,6 +36,21 @@ class LogFeed(Feed):
     @classmethod
     def open(cls, config: FeedConfig) -> "LogFeed":
         return cls(config.hands, config.open_log(), config.timeline_offset_s, config.log_name)
+
+    @classmethod
+    def idle_status(cls, config: FeedConfig, hand: str) -> str:
+        if len(config.hands) == 1:
+            return "on the timeline"
+        try:
+            replay = config.open_log()
+        except (OSError, ValueError):
+            return "no log loaded"
+        return "on the timeline" if hand in replay.hands else "not in the log"
+
+    def palm_sign(self, hand: str) -> float | None:
+        if len(self.hands) == 1:
+            return self.replay.hand()[0].palm_sign if hand == self.hands[0] else None
+        return self.replay.hand_model(hand)[0].palm_sign if hand in self.replay.hands else None
 
     def log_time(self, now: float) -> float:
         return self.replay.start + self.offset_s + float(now)
@@ -54,6 +73,8 @@ class ArmatureFeed(Feed):
     kind = "ARMATURE"
     overrides_session = True
     follows_timeline = True
+    panel_sections = ("armature",)
+    offers_two_hands = False
 
     def __init__(self, hands: tuple[str, ...], read: Callable[[], np.ndarray]):
         super().__init__(hands, clamp_rate(None))
@@ -63,6 +84,10 @@ class ArmatureFeed(Feed):
     def open(cls, config: FeedConfig) -> "ArmatureFeed":
         config.read_armature()                # checks the armature now
         return cls(config.hands, config.read_armature)
+
+    @classmethod
+    def on_timeline(cls, config: FeedConfig) -> "ArmatureFeed":
+        return cls(config.hands, config.read_armature)     # read once, by grids
 
     def grids(self, now: float, drain: bool = True) -> dict[str, np.ndarray]:
         return {self.hands[0]: self.read()}
