@@ -1147,6 +1147,73 @@ def point_values(obj, name: str, prop: str, dtype, width: int = 1) -> np.ndarray
     return out if width == 1 else out.reshape(-1, width)
 
 
+# --- a new source kind: one feed class and one menu entry ---------------------------------------
+
+@contextlib.contextmanager
+def menu_entry(addon, scene, entry: tuple):
+    """properties.SOURCES with `entry` added, for as long as the block runs: the source
+    property defined again on the registered settings class, then restored."""
+    properties = sys.modules[addon.name + ".properties"]
+    settings_type = type(scene.handsculpt)
+
+    def define(items):
+        settings_type.source = bpy.props.EnumProperty(
+            name="Source", description="Where the hand comes from", items=items,
+            default="SIMULATED", update=properties._on_source)
+
+    define(properties.SOURCES + (entry,))
+    try:
+        yield
+    finally:
+        scene.handsculpt.source = 'SIMULATED'
+        define(properties.SOURCES)
+
+
+def test_a_new_kind_is_one_feed_class_and_one_menu_entry(addon, scene, monkeypatch):
+    """A feed class the test writes, put in the feed tables, with its menu entry: Connect opens
+    it, Bind binds to its grid, and the mesh follows the grid it gives, as the core deforms."""
+    feeds = sys.modules[addon.name + ".feeds"]
+
+    class HeldHand(feeds.Feed):
+        """One hand at the grid the test sets."""
+
+        kind = "TEST_HELD"
+        panel_sections = ("pose",)
+        grid = simulated_grid(0.0)
+
+        @classmethod
+        def open(cls, config):
+            return cls(config.hands, None)
+
+        def grids(self, now, drain=True):
+            return {self.hands[0]: type(self).grid}
+
+    for table in (feeds.HAND_FEEDS, feeds.KIND_FEEDS):
+        monkeypatch.setitem(table, HeldHand.kind, HeldHand)
+    with menu_entry(addon, scene, (HeldHand.kind, "Held", "A hand the test holds", "HAND", 99)):
+        settings = scene.handsculpt
+        settings.source = HeldHand.kind
+        assert settings.source == HeldHand.kind
+        obj = add_sphere()
+        rest = rest_positions(obj)
+        assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+        session = addon.live.session()
+        assert type(session.feed) is HeldHand and session.interval == pytest.approx(1 / 60)
+        bind_selected()
+        assert addon.live.tick() is not None
+        assert moved(evaluated_positions(obj), rest) < ATOL         # at the bind pose
+        oracle = Oracle(obj, settings.anchor, HeldHand.grid, rest)
+
+        HeldHand.grid = simulated_grid(0.8)
+        assert addon.live.tick() is not None
+        expected = oracle.positions(HeldHand.grid)
+        assert moved(expected, rest) > 0.002
+        np.testing.assert_allclose(evaluated_positions(obj), expected, atol=ATOL)
+        assert addon.live.hand_status(scene, settings.handedness) == "connected"
+        assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+    assert addon.live.hand_status(scene, scene.handsculpt.handedness) == "not connected"
+
+
 @pytest.mark.parametrize("mode", ["central", "parallel"])
 def test_a_translated_hand_translates_the_mesh_by_the_weight(addon, scene, mode):
     """A closed form, not the core's answer: when the hand (and, centrally, P_c with it) moves
