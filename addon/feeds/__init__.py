@@ -24,7 +24,7 @@ from .timeline import ArmatureFeed, LogFeed
 
 __all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "DEFAULT_RATE_HZ", "Feed", "FeedConfig",
            "GloveChannel", "GloveFeed", "GlovePairFeed", "HAND_FEEDS", "HeldSimulatedFeed",
-           "HeldSimulatedPairFeed", "KIND_FEEDS", "LiveHand", "LogFeed", "NothingToShow", "OscFeed",
+           "HeldSimulatedPairFeed", "LiveHand", "LogFeed", "NothingToShow", "OscFeed",
            "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed", "SimulatedPairFeed", "SourceConfig",
            "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "base", "camera", "connects", "feed_class",
            "glove", "kind_feed", "open_feed", "osc", "simulated", "simulated_grid", "timeline",
@@ -72,15 +72,11 @@ def feed_class(config: FeedConfig, timeline: bool = False) -> type[Feed] | None:
     return feed
 
 
-# The class that speaks for each kind in the panel and the status (Feed.panel_sections, ...):
-# its one-hand connected feed, else its one-hand timeline feed.
-KIND_FEEDS: dict[str, type[Feed]] = {**TIMELINE_HAND_FEEDS, **HAND_FEEDS}
-
-
 def kind_feed(kind: str) -> type[Feed]:
-    """The class that describes `kind` (KIND_FEEDS); the plain Feed, which draws and connects
-    nothing, for a kind no class has."""
-    return KIND_FEEDS.get(kind, Feed)
+    """The class that speaks for `kind` in the panel and the status (Feed.panel_sections, ...):
+    its one-hand connected feed, else its one-hand timeline feed; the plain Feed, which draws
+    and connects nothing, for a kind no class has."""
+    return HAND_FEEDS.get(kind) or TIMELINE_HAND_FEEDS.get(kind) or Feed
 
 
 def connects(kind: str) -> bool:

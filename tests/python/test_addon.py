@@ -1188,8 +1188,7 @@ def test_a_new_kind_is_one_feed_class_and_one_menu_entry(addon, scene, monkeypat
         def grids(self, now, drain=True):
             return {self.hands[0]: type(self).grid}
 
-    for table in (feeds.HAND_FEEDS, feeds.KIND_FEEDS):
-        monkeypatch.setitem(table, HeldHand.kind, HeldHand)
+    monkeypatch.setitem(feeds.HAND_FEEDS, HeldHand.kind, HeldHand)
     with menu_entry(addon, scene, (HeldHand.kind, "Held", "A hand the test holds", "HAND", 99)):
         settings = scene.handsculpt
         settings.source = HeldHand.kind
