@@ -155,7 +155,7 @@ def settings_changed(scene, what: str) -> None:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
                 hsb.place_center(anchor, grid, bind_settings(settings, hand),
-                                 palm_sign=scene_hands.palm_sign(scene, hand),
+                                 palm_sign=scene_hands.palm_sign(scene, hand, config),
                                  hand=sculpt.library_hand(scene, hand))
             sculpt.invalidate()
             if not connected(scene):

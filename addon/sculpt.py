@@ -18,7 +18,7 @@ import numpy as np
 from handsculpt import blender as hsb
 
 from . import status
-from .feeds.scene_hands import current_grids, ensure_anchor, palm_sign
+from .feeds.scene_hands import current_grids, ensure_anchor, feed_config, palm_sign
 from .hand_settings import (HANDS, bind_settings, enabled_hands, engaged_hands, hand_props,
                             other_hand, scene_hand, two_hands)
 
@@ -168,7 +168,8 @@ def _bind_all(scene, objects, grids: dict, *, commit: bool) -> int:
     anchor = ensure_anchor(scene)
     lib = {hand: library_hand(scene, hand) for hand in grids}
     configs = {hand: bind_settings(settings, hand) for hand in grids}
-    signs = {hand: palm_sign(scene, hand) for hand in grids}
+    feed_settings = feed_config(scene)     # read once for every hand
+    signs = {hand: palm_sign(scene, hand, feed_settings) for hand in grids}
     for hand, grid in grids.items():
         hsb.place_center(anchor, grid, configs[hand], palm_sign=signs[hand], hand=lib[hand])
     rule = settings.blend_rule if two_hands(settings) else None   # None: the stored one

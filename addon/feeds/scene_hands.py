@@ -138,12 +138,13 @@ def load_hands_replay(settings, required: bool = True):
         return None
 
 
-def palm_sign(scene, hand: str | None = None) -> float:
+def palm_sign(scene, hand: str | None = None, config: feeds.FeedConfig | None = None) -> float:
     """Which side of `hand`'s surface is its palm: the hand model of the feed's samples where
-    they carry one (a log's), else the hand model of that hand."""
+    they carry one (a log's), else the hand model of that hand. config: the settings already
+    read (feed_config)."""
     settings = scene.handsculpt
     hand = hand or scene_hand(settings)
-    config = feed_config(scene)
+    config = config or feed_config(scene)
     try:
         feed = feeds.feed_class(config, timeline=True)
         if feed is not None and feed.carries_hand_model:
