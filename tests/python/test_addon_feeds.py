@@ -93,3 +93,42 @@ def test_a_new_kind_is_one_feed_class_in_the_table(feeds, monkeypatch):
     assert type(feed) is Still and feed.rate_hz == feeds.DEFAULT_RATE_HZ
     assert feed.grids(0.0) == {"right": grid} and feed.status() is None and feed.error() is None
     feed.stop()
+
+
+# --- the timeline ----------------------------------------------------------------------------
+
+class _Replay:
+    """Stands in for a logs.Replay: its grid is the log time it was asked for, everywhere."""
+
+    start = 100.0
+
+    def grids_at(self, t):
+        return np.full((len(t), 5, 5, 3), t[:, None, None, None])
+
+
+def test_the_timeline_feed_of_each_kind(feeds):
+    assert feeds.open_feed(_config(feeds, kind="GLOVE"), timeline=True) is None   # connect it
+    assert feeds.open_feed(_config(feeds, kind="OSC", hands=("left", "right")),
+                           timeline=True) is None
+    with pytest.raises(ValueError, match=r"^armature: one hand only"):
+        feeds.open_feed(_config(feeds, kind="ARMATURE", hands=("left", "right")), timeline=True)
+    held = feeds.open_feed(_config(feeds, gesture="fist", blend=0.5), timeline=True)
+    assert type(held) is feeds.HeldSimulatedFeed and held.overrides_session
+    np.testing.assert_allclose(held.grids(3.0)["right"], feeds.simulated_grid(
+        "fist", 0.5, feeds.SourceConfig("SIMULATED").model()))
+    pair = feeds.open_feed(_config(feeds, hands=("left", "right"), blend=0.25), timeline=True)
+    assert type(pair) is feeds.HeldSimulatedPairFeed and not pair.overrides_session
+    expected = SimulatedPair.default().grids_at(0.25 * SimulatedPair.default().duration)
+    np.testing.assert_allclose(pair.grids(0.0)["left"], expected["left"])
+
+
+def test_log_replay_takes_the_timelines_time(feeds):
+    config = _config(feeds, kind="LOG")
+    config.open_log, config.timeline_offset_s = _Replay, -0.5
+    feed = feeds.open_feed(config, timeline=True)
+    assert type(feed) is feeds.LogFeed and feed.follows_timeline
+    # The log's start, plus the offset, plus the timeline's time.
+    np.testing.assert_allclose(feed.grids(2.0)["right"], 101.5)
+    np.testing.assert_allclose(feed.grids(3.0)["right"], 102.5)
+    assert not feeds.connects("LOG") and feeds.connects("ARMATURE")
+    assert feeds.kind_feed("LOG") is feeds.LogFeed and feeds.kind_feed("nothing") is feeds.Feed
