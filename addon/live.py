@@ -1,14 +1,14 @@
 """The live loop and the timeline drivers: hand grids in, offsets out, on the main thread only.
 
-One session at a time: a connected source (its device threads belong to the library), the scene
-it drives, and a `bpy.app.timers` callback at the source's rate. Each tick drains the source,
-takes the newest sample of each enabled hand (one, or two: pair_sources) and hands the grids to
+One session at a time: a connected feed (feeds/; its device threads belong to the library), the
+scene it drives, and a `bpy.app.timers` callback at the feed's rate. Each tick asks the feed for
+the newest grid of each hand it has seen ({hand: grid}, one hand or two) and hands them to
 sculpt.apply_grids, which deforms every object bound to the scene's anchor (the fit and deform
 run in C++ with the GIL released); no thread ever touches bpy data. Log replay and armatures also
 follow the timeline (`on_frame_change`), so scrubbing and rendering work without a session.
 
-The hand now (grids.py), the bound objects and the clutch (sculpt.py) and the hands' settings
-(hand_settings.py) are in their own modules; this one runs the loop.
+The hand now (feeds/scene_hands.py), the bound objects and the clutch (sculpt.py) and the
+hands' settings (hand_settings.py) are in their own modules; this one runs the loop.
 """
 
 from __future__ import annotations
@@ -18,14 +18,13 @@ import time
 
 import bpy
 
-from . import grids, pair_sources, recording, sculpt, sources, status
-from .grids import (ensure_anchor, load_hands_replay, load_replay, log_hands,  # noqa: F401
-                    source_label)
 import handsculpt.blender as hsb
 
-from .hand_settings import bind_settings, enabled_hands, hand_props, scene_hand, two_hands
-from .properties import LIVE_SOURCES, resolve_port
-from .sculpt import problems  # noqa: F401 - the panel's and the tests' view of it
+from . import events, feeds, recording, sculpt, status
+from .feeds import scene_hands
+from .feeds.scene_hands import ensure_anchor, source_label
+
+from .hand_settings import bind_settings, enabled_hands, hand_props, two_hands
 
 # Seconds between status line updates: the status is for people, and every property write
 # is a scene update.
@@ -38,18 +37,13 @@ MAX_FAILED_TICKS = 50
 
 
 class Session:
-    """A connected source driving one scene: one hand (`hand`, a LiveHand; None for the
-    armature, read on the main thread) or two (`pair`, a pair_sources.HandsSource, whose
-    `live` is the LiveHand underneath where there is one)."""
+    """A connected feed (feeds/) driving one scene."""
 
-    def __init__(self, scene_name: str, kind: str, hand: sources.LiveHand | None,
-                 rate_hz: float, pair: pair_sources.HandsSource | None = None):
+    def __init__(self, scene_name: str, feed: feeds.Feed):
         self.scene_name = scene_name
-        self.kind = kind
-        self.hand = hand
-        self.pair = pair
-        self.hands: tuple[str, ...] = pair.hands if pair is not None else ()
-        self.interval = 1.0 / rate_hz
+        self.feed = feed
+        self.kind = feed.kind
+        self.interval = 1.0 / feed.rate_hz
         self.last_key = None                  # what the last applied frame was made of
         self.failed_ticks = 0
         self.ticks: collections.deque = collections.deque(maxlen=240)
@@ -65,19 +59,17 @@ class Session:
     def recording(self) -> bool:
         return self.recorder is not None
 
+    @property
+    def pair_hands(self) -> tuple[str, ...]:
+        """The hands of a two-hand feed; () for one hand."""
+        return self.feed.hands if len(self.feed.hands) > 1 else ()
+
     def rate_hz(self) -> float:
-        if self.hand is not None:
-            return self.hand.stats().rate_hz
+        measured = self.feed.measured_rate_hz()
+        if measured is not None:
+            return measured
         now = time.monotonic()
         return float(sum(1 for t in self.ticks if t > now - 1.0))
-
-    def source_status(self) -> str | None:
-        source = self.pair or self.hand
-        return None if source is None else source.status()
-
-    def source_error(self) -> str | None:
-        source = self.pair or self.hand
-        return None if source is None else source.error()
 
 
 _session: Session | None = None
@@ -93,117 +85,61 @@ def connected(scene=None) -> bool:
     return _session is not None and (scene is None or _session.scene_name == scene.name)
 
 
-def _scene_session(scene) -> Session | None:
+def scene_session(scene) -> Session | None:
+    """The session if it drives `scene`, else None (what sculpt.bind and engage take)."""
     return _session if connected(scene) else None
 
 
-def current_grids(scene, frame: float | None = None, depsgraph=None) -> dict:
-    """{hand: grid} of the enabled hands now (grids.current_grids with this scene's session)."""
-    return grids.current_grids(scene, _scene_session(scene), frame, depsgraph)
+def _current_grids(scene, config: feeds.FeedConfig | None = None, depsgraph=None) -> dict:
+    """{hand: grid} of the enabled hands now (scene_hands.current_grids with this scene's
+    session)."""
+    return scene_hands.current_grids(scene, scene_session(scene), depsgraph=depsgraph,
+                                     config=config)
 
 
 def hand_status(scene, hand: str) -> str:
     """The panel's line for one hand: connected and how old its last sample is, or not seen."""
-    session_ = _scene_session(scene)
-    settings = scene.handsculpt
+    session_ = scene_session(scene)
     if session_ is None:
-        if settings.source == "LOG" and two_hands(settings):
-            replay = load_hands_replay(settings, required=False)
-            if replay is None:
-                return "no log loaded"
-            return "on the timeline" if hand in replay.hands else "not in the log"
-        return "on the timeline" if settings.source in ("LOG", "ARMATURE") else "not connected"
-    if session_.pair is None:
+        config = scene_hands.feed_config(scene)
+        return feeds.kind_feed(config.kind).idle_status(config, hand)
+    if not session_.pair_hands:
         return "connected"
-    seen = session_.pair.seen(hand)
+    seen = session_.feed.seen(hand)
     if seen is None:
         return "connected · not seen"
     return f"connected · last sample {max(0.0, time.monotonic() - seen):.1f} s ago"
 
 
-# --- settings to library objects -------------------------------------------------------------
-
-def source_config(settings) -> sources.SourceConfig:
-    return sources.SourceConfig(
-        kind=settings.source, handedness=settings.handedness, hand_size=settings.hand_size,
-        calibration_path=bpy.path.abspath(settings.calibration_path),
-        gesture=settings.gesture, blend=settings.blend, animate=settings.animate,
-        glove_url=resolve_port(settings.glove_port, settings.glove_port_text),
-        glove_baud=settings.glove_baud, tracker=settings.tracker,
-        tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
-        tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
-        osc_port=settings.osc_port,
-        camera=sources.camera.CameraConfig(
-            device=settings.camera_device, mirror=settings.camera_mirror,
-            hand=settings.handedness,
-            video=bpy.path.abspath(settings.camera_video)
-            if settings.camera_input == "VIDEO" else ""))
-
-
-def _sequence_time(settings) -> float | None:
-    """The simulated pair's held point (the Blend slider over its sequence), None to play."""
-    return None if settings.animate else float(settings.blend) * grids.simulated_pair().duration
-
-
-def pair_config(settings) -> pair_sources.PairConfig:
-    gloves = {}
-    for hand in enabled_hands(settings):
-        props = hand_props(settings, hand)
-        gloves[hand] = pair_sources.GloveChannel(
-            url=resolve_port(props.glove_port, props.glove_port_text), baud=props.glove_baud,
-            station=props.tracker_station)
-    sequence = _sequence_time(settings) if settings.source == "SIMULATED" else None
-    return pair_sources.PairConfig(base=source_config(settings), hands=enabled_hands(settings),
-                                   gloves=gloves, sequence_time=sequence)
-
-
-# --- the clutch and bind, with this scene's session ----------------------------------------
-
-def bind(scene, objects):
-    return sculpt.bind(scene, objects, _scene_session(scene))
-
-
-def engage(scene, hand: str | None = None) -> int:
-    return sculpt.engage(scene, _scene_session(scene), hand)
-
-
-def release(scene, hand: str | None = None) -> None:
-    sculpt.release(scene, hand)
-
-
-def unbind(scene, objects, hand: str | None = None) -> int:
-    return sculpt.unbind(scene, objects, hand)
-
+# --- settings changes (published by the properties' update callbacks) ----------------------
 
 def settings_changed(scene, what: str) -> None:
-    """Property update callbacks: apply what changed to the bound objects at once."""
+    """events.SETTINGS_CHANGED: apply what changed to the bound objects at once."""
     if scene is None:
         return
     settings = scene.handsculpt
     try:
+        config = scene_hands.feed_config(scene)  # the one read of the settings for this change
         if what == "source" and connected(scene) and _session.kind != settings.source:
             disconnect()                      # the panel now offers the new source's controls
         if what == "hands":
-            if connected(scene) and _session.hands != (enabled_hands(settings)
-                                                       if two_hands(settings) else ()):
+            if connected(scene) and _session.pair_hands != (enabled_hands(settings)
+                                                            if two_hands(settings) else ()):
                 disconnect()                  # connected for other hands: connect again
+            elif connected(scene):
+                _session.feed.follow(config)    # the one hand's name
             sculpt.show_previews(scene)
             sculpt.recheck()
             sculpt.invalidate()
             return
         if what in ("pose", "source"):
             if connected(scene):
-                if _session.kind == "SIMULATED" and settings.source == "SIMULATED":
-                    if _session.pair is not None:
-                        _session.pair.sequence_time = _sequence_time(settings)
-                    else:
-                        _session.hand.glove.set_pose(settings.gesture, settings.blend,
-                                                     settings.animate)
+                _session.feed.follow(config)    # the simulated glove's pose
                 return                        # the timer applies it
-            if settings.source in ("SIMULATED", "LOG") and \
-                    any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
+            if feeds.kind_feed(config.kind).sculpts_on_settings and \
+                    any(hand_props(settings, h).engaged for h in config.hands):
                 try:
-                    grids_ = current_grids(scene)
+                    grids_ = _current_grids(scene, config)
                 except ValueError:
                     return                    # no log chosen yet
                 sculpt.apply_grids(scene, grids_)   # no loop running: the slider sculpts
@@ -214,12 +150,12 @@ def settings_changed(scene, what: str) -> None:
         objects = sculpt.bound_objects(scene, anchor)
         if what == "center":
             try:
-                grids_ = current_grids(scene)
+                grids_ = _current_grids(scene, config)
             except ValueError:
                 return                        # no hand yet: placed at the next bind
             for hand, grid in grids_.items():
                 hsb.place_center(anchor, grid, bind_settings(settings, hand),
-                                 palm_sign=grids.palm_sign(scene, hand),
+                                 palm_sign=scene_hands.palm_sign(scene, hand, config),
                                  hand=sculpt.library_hand(scene, hand))
             sculpt.invalidate()
             if not connected(scene):
@@ -243,19 +179,11 @@ def connect(scene) -> Session:
     """Starts the scene's source and the timer. Raises ValueError for settings that cannot work."""
     global _session
     settings = scene.handsculpt
-    if settings.source not in LIVE_SOURCES:
+    if not feeds.connects(settings.source):
         raise ValueError("Log replay follows the timeline: load a log and play or scrub")
     disconnect()
     ensure_anchor(scene)                      # where the live hand is shown
-    if two_hands(settings):
-        pair = pair_sources.open_pair(pair_config(settings))
-        _session = Session(scene.name, settings.source, pair.live, pair.rate_hz, pair)
-    elif settings.source == "ARMATURE":
-        grids.armature_grid(scene)            # checks the armature now
-        _session = Session(scene.name, "ARMATURE", None, sources.DEFAULT_RATE_HZ)
-    else:
-        hand = sources.open_source(source_config(settings))
-        _session = Session(scene.name, settings.source, hand, hand.rate_hz)
+    _session = Session(scene.name, feeds.open_feed(scene_hands.feed_config(scene)))
     settings.status_message = f"{source_label(_session.kind)}: connected"
     bpy.app.timers.register(tick, first_interval=0.0)
     return _session
@@ -274,9 +202,7 @@ def disconnect() -> None:
         _stop_recorder(session_)
     except Exception as exc:  # noqa: BLE001 - reported, then the source still stops
         errors.append(exc)
-    source = session_.pair or session_.hand
-    if source is not None:
-        source.stop()
+    session_.feed.stop()
     scene = bpy.data.scenes.get(session_.scene_name)
     if scene is not None:
         scene.handsculpt.status_rate_hz = 0.0
@@ -313,25 +239,14 @@ def tick():
     return session_.interval
 
 
-def _poll(session_: Session, scene) -> dict | None:
-    """{hand: grid} of the session's newest samples, or None before the first."""
-    drain = not session_.recording
-    if session_.pair is not None:
-        return session_.pair.grids(drain=drain) or None
-    if session_.hand is None:
-        return {scene_hand(scene.handsculpt): grids.armature_grid(scene)}
-    frame = session_.hand.poll(drain=drain)
-    return None if frame is None else {scene_hand(scene.handsculpt): frame.grid}
-
-
 def _tick(session_: Session, scene) -> None:
     settings = scene.handsculpt
     start = time.perf_counter()
     session_.ticks.append(time.monotonic())
-    grids_ = _poll(session_, scene)
-    if grids_ is None:
-        session_.message = session_.source_error() or _with_status(
-            "Waiting for the first sample", session_.source_status())
+    grids_ = session_.feed.grids(time.monotonic(), drain=not session_.recording)
+    if not grids_:
+        session_.message = session_.feed.error() or _with_status(
+            "Waiting for the first sample", session_.feed.status())
         _write_status(session_, settings)
         return
     anchor = settings.anchor
@@ -353,7 +268,7 @@ def _tick(session_: Session, scene) -> None:
         session_.message = "Recording" if session_.recording else (
             "Live" if all(engaged) else "Released: the shape is frozen" if not any(engaged)
             else "Live: " + ", ".join(h for h, e in zip(hands, engaged) if e) + " engaged")
-    session_.message = _with_status(session_.message, session_.source_status())
+    session_.message = _with_status(session_.message, session_.feed.status())
     _write_status(session_, settings)
 
 
@@ -372,29 +287,33 @@ def _write_status(session_: Session, settings) -> None:
     settings.status_frame_ms = session_.frame_ms
     if any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
         settings.status_mapped = session_.mapped
-    if session_.message and not problems:
+    if session_.message and not sculpt.problems:
         settings.status_message = session_.message
     status.redraw()
 
 
 def on_frame_change(scene, depsgraph=None) -> None:
-    """Timeline-driven sources: log replay (scene frame -> log time) and armatures."""
-    settings = getattr(scene, "handsculpt", None)
-    if settings is None or settings.source not in ("LOG", "ARMATURE"):
-        return
-    if settings.source == "ARMATURE" and connected(scene):
-        return                                # the timer already follows the rig
-    if settings.source == "LOG" and not settings.log_path:
-        return
+    """Timeline-driven feeds (log replay: scene frame -> log time; armatures), unless a session
+    drives the scene."""
+    if getattr(scene, "handsculpt", None) is None or connected(scene):
+        return                                # a connected feed: the timer follows it
     try:
         start = time.perf_counter()
-        grids_ = current_grids(scene, depsgraph=depsgraph)
+        config = scene_hands.feed_config(scene, depsgraph)
+        feed = feeds.feed_class(config, timeline=True)
+        if feed is None or not feed.follows_timeline:
+            return
+        try:
+            grids_ = scene_hands.current_grids(scene, config=config)
+        except feeds.NothingToShow:
+            return                            # no log chosen yet
         mapped = sculpt.apply_grids(scene, grids_)
+        settings = scene.handsculpt
         now = time.monotonic()
         _frame_changes.append(now)
         settings.status_rate_hz = float(sum(1 for t in _frame_changes if t > now - 1.0))
         settings.status_frame_ms = (time.perf_counter() - start) * 1000.0
-        if any(hand_props(settings, h).engaged for h in enabled_hands(settings)):
+        if any(hand_props(settings, h).engaged for h in config.hands):
             settings.status_mapped = mapped
     except Exception as exc:  # a handler must never break playback or a render
         status.report(scene, str(exc) or type(exc).__name__, exc)
@@ -432,13 +351,14 @@ def stop_all() -> None:
     try:
         disconnect()
     finally:
-        grids.forget()
+        scene_hands.forget()
         forget_data()
 
 
 def register():
-    pass
+    events.subscribe(events.SETTINGS_CHANGED, settings_changed)
 
 
 def unregister():
+    events.unsubscribe(events.SETTINGS_CHANGED, settings_changed)
     stop_all()
