@@ -40,7 +40,7 @@ TRACKER_PREFIX: list[str] | None = None
 # The modules the real tracker imports (find_spec only: importing them costs seconds).
 CAMERA_MODULES = ("mediapipe", "cv2", "handsculpt.camera")
 MODEL_ENV = "HANDSCULPT_HAND_MODEL"           # as handsculpt.camera.MODEL_ENV
-# The optional extension that carries the camera's wheels and the model (addon/camera_extension).
+# The optional extension that carries the camera's wheels and the model (addon_camera/).
 CAMERA_EXTENSION = "handsculpt_camera"
 # Seconds the answer of missing_parts is reused (the panel asks on every redraw).
 PARTS_TTL_S = 5.0
