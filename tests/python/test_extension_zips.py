@@ -267,7 +267,8 @@ CAMERA_SCRIPT = SCRIPT_HEAD + textwrap.dedent("""
     from mediapipe.tasks.python import vision  # noqa: F401 - what the tracker imports
     print("CV2", cv2.__file__)
     print("MEDIAPIPE", mediapipe.__file__)
-    camera = sys.modules["bl_ext." + repo.module + ".handsculpt.camera"]
+    import importlib
+    camera = importlib.import_module("bl_ext." + repo.module + ".handsculpt.feeds.tracker_process")
     print("MODEL", camera.find_model())
     print("MISSING", " ".join(camera.missing_parts()) or "-")
 """) + SCRIPT_TAIL
