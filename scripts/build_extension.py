@@ -345,6 +345,17 @@ def build_camera_zip(target: Target, work: Path, dist: Path, version: str, span:
         f"{', '.join(w.name for w in wheels)}")
 
 
+def sources() -> list[Path]:
+    """The files the zips are built from: a zip older than the newest of them is stale (the
+    tests rebuild it then)."""
+    return [*(ROOT / "addon").rglob("*.py"), *(ROOT / "addon").rglob("*.toml"),
+            *(ROOT / "addon_camera").glob("*"),
+            *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
+            ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").rglob("*.*"),
+            *(ROOT / "scripts").glob("*.py"), ROOT / "scripts" / "build-extension",
+            ROOT / "requirements-camera.txt"]
+
+
 def shown(path: Path) -> Path:
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 

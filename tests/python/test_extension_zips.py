@@ -44,20 +44,11 @@ OTHER = next((t for t in build_extension.TARGETS.values() if t.python != PYTHON)
 ERROR_LINE = re.compile(r"Traceback|Error|Exception|No module named|error:", re.IGNORECASE)
 
 
-def _sources() -> list[Path]:
-    return [*(ROOT / "addon").rglob("*.py"), ROOT / "addon" / "blender_manifest.toml",
-            *(ROOT / "addon_camera").glob("*"),
-            *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
-            ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").glob("*"),
-            ROOT / "scripts" / "build-extension", ROOT / "scripts" / "build_extension.py",
-            ROOT / "scripts" / "extension_checks.py", ROOT / "requirements-camera.txt",
-            ROOT / "scripts" / "cross_wheels.py", *(ROOT / "cmake" / "cross").glob("*")]
-
 
 def built_zip(target) -> Path:
     """target's zip in dist/, (re)built when older than the sources."""
     found = sorted((ROOT / "dist").glob(f"handsculpt-{VERSION}-{target.label}-{HOST}.zip"))
-    newest = max(p.stat().st_mtime for p in _sources())
+    newest = max(p.stat().st_mtime for p in build_extension.sources())
     if len(found) != 1 or found[0].stat().st_mtime < newest:
         done = subprocess.run([str(ROOT / "scripts" / "build-extension"), target.python,
                                "--platform", build_extension.HOST],

@@ -39,14 +39,6 @@ WHEEL_TAG = {"linux-x64": "manylinux_2_28_x86_64", "windows-x64": "win_amd64",
              "macos-arm64": "macosx_11_0_arm64", "macos-x64": "macosx_10_15_x86_64"}
 
 
-def _sources() -> list[Path]:
-    return [*(ROOT / "addon").rglob("*.py"), *(ROOT / "addon").rglob("*.toml"),
-            *(ROOT / "addon_camera").glob("*"),
-            *(ROOT / "python" / "handsculpt").rglob("*.py"), *(ROOT / "cpp").rglob("*.*"),
-            ROOT / "CMakeLists.txt", ROOT / "pyproject.toml", *(ROOT / "cmake").rglob("*.*"),
-            *(ROOT / "scripts").glob("*.py"), ROOT / "scripts" / "build-extension",
-            ROOT / "requirements-camera.txt"]
-
 
 def zip_name(platform: str, camera: bool = False) -> str:
     target = TARGET.on(platform)
@@ -59,7 +51,7 @@ def zips() -> dict[str, Path]:
     """This Python's zip of every platform, (re)built when missing or older than the sources."""
     dist = ROOT / "dist"
     wanted = [dist / zip_name(p) for p in PLATFORMS]
-    newest = max(p.stat().st_mtime for p in _sources())
+    newest = max(p.stat().st_mtime for p in build_extension.sources())
     if any(not z.exists() or z.stat().st_mtime < newest for z in wanted):
         done = subprocess.run([str(ROOT / "scripts" / "build-extension"), PYTHON],
                               capture_output=True, text=True, timeout=3000)
