@@ -11,7 +11,8 @@ Run by scripts/build-extension, which sets up both environments first. For each 
    Blender 4.5 LTS) built from it by scripts/cross_wheels.py with zig, or, with --wheels DIR,
    every platform's handsculpt wheel taken from DIR as it is (the release workflow downloads
    them from PyPI: Blender wants bundled wheels as PyPI has them);
-4. the wheels of the pure-Python dependencies (pyserial, python-osc) at the tested versions;
+4. the wheels of the pure-Python dependencies (pyserial, python-osc, websockets) at the tested
+   versions;
 5. per platform, addon/ and that platform's wheels staged, the manifest's `wheels`, `platforms`
    (that platform only) and version range filled in, the zip built by Blender's own extension
    tool and validated by the validators of the oldest and of the newest Blender the project is
@@ -87,7 +88,7 @@ PLATFORMS = {HOST: tuple(TARGETS),
 MANYLINUX = "manylinux_2_28"
 MAX_GLIBC = (2, 28)
 MAX_GLIBCXX = (3, 4, 25)
-DEPENDENCIES = ("pyserial", "python-osc")
+DEPENDENCIES = ("pyserial", "python-osc", "websockets")
 MARKER = "# BUILD-EXTENSION: wheels and platforms"
 # The camera zip: its sources, its requirements, the model files it carries.
 CAMERA_SOURCES = ROOT / "addon_camera"

@@ -239,7 +239,7 @@ def test_camera_zip_holds_the_camera_wheels_and_the_model_and_claims_the_same_ra
     assert {"mediapipe", "opencv_python_headless", "absl_py", "flatbuffers",
             "matplotlib"} <= wheels
     # Blender bundles numpy; HandSculpt's own wheels are in the main zip.
-    assert not wheels & {"numpy", "handsculpt", "pyserial", "python_osc"}
+    assert not wheels & {"numpy", "handsculpt", "pyserial", "python_osc", "websockets"}
     assert model > 1_000_000 and any("NOTICE" in n for n in names if "/" not in n)
     assert manifest["id"] == "handsculpt_camera"
     assert manifest["blender_version_min"] == TARGET.blender_min
