@@ -5,6 +5,8 @@ Subcommands:
     import  turn recordings of other tools into HandSculpt logs (handsculpt.importing)
     camera  the camera tracker: a webcam or a video -> the hand over OSC and/or a joints log
             (handsculpt.camera.cli; needs the camera part: OpenCV and MediaPipe)
+    record  a live source (the simulated glove, a glove, OSC, a Leap, VMC) -> a log, without
+            Blender (handsculpt.record)
     info    what a log holds: duration, rate, takes, handedness, ranges, hand size (handsculpt.loginfo)
     worker  Dask worker processes for `batch --scheduler` on a cluster, after checking this
             machine's handsculpt, core, bpy and Python (handsculpt.batch.worker; needs the
@@ -22,7 +24,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="handsculpt", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND")
     sub.required = True
-    from . import batch, importing, loginfo
+    from . import batch, importing, loginfo, record
     from .batch import worker             # imports distributed only when it runs
     from .camera import cli as camera     # imports OpenCV and MediaPipe only when it runs
 
@@ -31,6 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ("camera", camera, "track a hand with a webcam (or a video file)"),
             ("import", importing, "turn recordings of other tools into HandSculpt logs"),
             ("info", loginfo, "what a log holds"),
+            ("record", record, "record a live source into a log"),
             ("worker", worker, "run Dask workers for batch on a cluster")):
         command = sub.add_parser(name, help=help_, description=module.__doc__.split("\n")[0])
         module.add_arguments(command)
