@@ -214,6 +214,16 @@ def _draw_osc(layout, col, settings) -> None:
     col.prop(settings, "osc_port")
 
 
+def _draw_leap(layout, col, settings) -> None:
+    col.prop(settings, "leap_host")
+    col.prop(settings, "leap_port")
+
+
+def _draw_vmc(layout, col, settings) -> None:
+    col.prop(settings, "vmc_host")
+    col.prop(settings, "vmc_port")
+
+
 def _draw_log(layout, col, settings) -> None:
     col.prop(settings, "log_path")
     col.prop(settings, "log_offset_s")
@@ -241,7 +251,8 @@ def _draw_camera(layout, col, settings) -> None:
 
 
 # The Source panel's sections, by the name a feed class lists in its panel_sections.
-SECTIONS = {"pose": _draw_pose, "glove": _draw_glove, "osc": _draw_osc, "camera": _draw_camera,
+SECTIONS = {"pose": _draw_pose, "glove": _draw_glove, "osc": _draw_osc, "leap": _draw_leap,
+            "vmc": _draw_vmc, "camera": _draw_camera,
             "log": _draw_log, "armature": _draw_armature}
 
 

@@ -43,6 +43,10 @@ SOURCES = (
      4),
     ("CAMERA", "Camera", "A webcam or a video file, tracked by a separate process (MediaPipe "
      "hand landmarker) that sends the hand over OSC", "OUTLINER_OB_CAMERA", 5),
+    ("LEAP", "Leap Motion", "A Leap Motion or Ultraleap controller, through its tracking "
+     "service's WebSocket (protocol 6)", "VIEW_PAN", 6),
+    ("VMC", "VMC", "The hands of a VMC-protocol sender (a VTuber or motion capture app), "
+     "over OSC (UDP)", "OUTLINER_OB_ARMATURE", 7),
 )
 
 CAMERA_INPUTS = (
@@ -285,6 +289,18 @@ class HandSculptSettings(bpy.types.PropertyGroup):
                              default="127.0.0.1")
     osc_port: IntProperty(name="OSC Port", description="UDP port to listen on", min=0,
                           max=65535, default=9400)
+
+    # Leap Motion / Ultraleap (the tracking service's WebSocket)
+    leap_host: StringProperty(name="Service Host", description="The machine running the Leap "
+                              "tracking service (or its WebSocket bridge)", default="127.0.0.1")
+    leap_port: IntProperty(name="Service Port", description="The service's WebSocket port",
+                           min=1, max=65535, default=6437)
+
+    # VMC (a performer app sending OSC)
+    vmc_host: StringProperty(name="Listen Address", description="Address to listen on for "
+                             "the VMC sender (0.0.0.0: every network)", default="127.0.0.1")
+    vmc_port: IntProperty(name="VMC Port", description="UDP port the VMC sender sends to",
+                          min=0, max=65535, default=39539)
 
     # Camera (a tracker process started by Connect)
     camera_input: EnumProperty(name="Input", description="Where the tracker reads frames",

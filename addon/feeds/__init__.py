@@ -5,37 +5,44 @@ its feed for the hands now; import it as `feeds.scene_hands`).
 
 A feed gives `{hand: (5, 5, 3) mm grid}` of the hands it has seen (`grids`); one hand is the case
 of a mapping with one key. One module per job: base.py (the settings, the Feed interface, the
-rate's bounds), simulated.py, glove.py, osc.py, camera.py (with tracker_process.py, the camera's
-tracker process) and timeline.py (log replay, the armature). Adding a source kind is one Feed
+rate's bounds), simulated.py, glove.py, joints.py (the sources that send joints: osc.py,
+leap.py, vmc.py), camera.py (with tracker_process.py, the camera's tracker process) and
+timeline.py (log replay, the armature). Adding a source kind is one Feed
 class and an entry in these tables, plus its menu entry in properties.SOURCES.
 """
 
 from __future__ import annotations
 
-from . import base, camera, glove, osc, simulated, timeline, tracker_process
+from . import base, camera, glove, joints, leap, osc, simulated, timeline, tracker_process, vmc
 from .base import DEFAULT_RATE_HZ, Feed, FeedConfig, GloveChannel, LiveHand, NothingToShow, \
     SourceConfig
 from .camera import CameraFeed, CameraPairFeed
 from .glove import GloveFeed, GlovePairFeed
+from .joints import JointsFeed, JointsPairFeed
+from .leap import LeapFeed, LeapPairFeed
 from .osc import OscFeed, OscPairFeed
 from .simulated import HeldSimulatedFeed, HeldSimulatedPairFeed, SimulatedFeed, \
     SimulatedPairFeed, simulated_grid
 from .timeline import ArmatureFeed, LogFeed
+from .vmc import VmcFeed, VmcPairFeed
 
 __all__ = ["ArmatureFeed", "CameraFeed", "CameraPairFeed", "DEFAULT_RATE_HZ", "Feed", "FeedConfig",
            "GloveChannel", "GloveFeed", "GlovePairFeed", "HAND_FEEDS", "HeldSimulatedFeed",
-           "HeldSimulatedPairFeed", "LiveHand", "LogFeed", "NothingToShow", "OscFeed",
-           "OscPairFeed", "PAIR_FEEDS", "SimulatedFeed", "SimulatedPairFeed", "SourceConfig",
-           "TIMELINE_HAND_FEEDS", "TIMELINE_PAIR_FEEDS", "base", "camera", "connects", "feed_class",
-           "glove", "kind_feed", "open_feed", "osc", "simulated", "simulated_grid", "timeline",
-           "tracker_process"]
+           "HeldSimulatedPairFeed", "JointsFeed", "JointsPairFeed", "LeapFeed", "LeapPairFeed",
+           "LiveHand", "LogFeed", "NothingToShow", "OscFeed", "OscPairFeed", "PAIR_FEEDS",
+           "SimulatedFeed", "SimulatedPairFeed", "SourceConfig", "TIMELINE_HAND_FEEDS",
+           "TIMELINE_PAIR_FEEDS", "VmcFeed", "VmcPairFeed", "base", "camera", "connects",
+           "feed_class", "glove", "joints", "kind_feed", "leap", "open_feed", "osc", "simulated",
+           "simulated_grid", "timeline", "tracker_process", "vmc"]
 
 
 # The feed of each live source kind: one hand, and two.
 HAND_FEEDS: dict[str, type[Feed]] = {
-    feed.kind: feed for feed in (SimulatedFeed, GloveFeed, OscFeed, CameraFeed, ArmatureFeed)}
+    feed.kind: feed for feed in (SimulatedFeed, GloveFeed, OscFeed, LeapFeed, VmcFeed, CameraFeed,
+                                 ArmatureFeed)}
 PAIR_FEEDS: dict[str, type[Feed]] = {
-    feed.kind: feed for feed in (SimulatedPairFeed, GlovePairFeed, OscPairFeed, CameraPairFeed)}
+    feed.kind: feed for feed in (SimulatedPairFeed, GlovePairFeed, OscPairFeed, LeapPairFeed,
+                                 VmcPairFeed, CameraPairFeed)}
 # The feed of each kind the scene's settings show without a connection (the timeline, the
 # panel's sliders): one hand, and two. A kind missing here shows only while connected.
 TIMELINE_HAND_FEEDS: dict[str, type[Feed]] = {

@@ -55,6 +55,10 @@ class SourceConfig:
     tracker_baud: int = 115200
     osc_host: str = "127.0.0.1"
     osc_port: int = 9400
+    leap_host: str = "127.0.0.1"
+    leap_port: int = 6437
+    vmc_host: str = "127.0.0.1"
+    vmc_port: int = 39539
     camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
 
     def model(self) -> HandModel:

@@ -4,65 +4,37 @@ or both (each message names its hand; OscHand.latest(hand)). No bpy.
 
 from __future__ import annotations
 
-from handsculpt.devices.rig import Rig
+from .base import FeedConfig, SourceConfig
+from .joints import JointsFeed, JointsPairFeed
 
-from .base import FeedConfig, LiveHand, LiveHandFeed, PairFeed, SourceConfig
-
-__all__ = ["OscFeed", "OscPairFeed", "osc_hand"]
-
-
-def osc_hand(base: SourceConfig) -> LiveHand:
-    """A started OSC listener on the config's host and port."""
-    from handsculpt.devices.osc import OscHand
-
-    # Messages that name no hand (senders older than two hands) are the scene's hand.
-    osc = OscHand(base.osc_host, int(base.osc_port), hand=base.handedness)
-    return LiveHand("OSC", Rig(osc, model=base.model()), None).start()
+__all__ = ["OscFeed", "OscPairFeed"]
 
 
-class OscFeed(LiveHandFeed):
-    """An OSC listener: joints from another program (a Leap or VR bridge, a script)."""
+class OscFeed(JointsFeed):
+    """An OSC listener: joints from another program (a Leap or VR bridge, a script). Messages
+    that name no hand (senders older than two hands) are the scene's hand; one hand takes any
+    sample, as it did before there were two."""
 
     kind = "OSC"
-    records_joints = True
     panel_sections = ("osc",)
-    records = True
 
     @classmethod
-    def open(cls, config: FeedConfig) -> "OscFeed":
-        return cls(config.hands, osc_hand(config.base))
+    def source(cls, base: SourceConfig):
+        from handsculpt.devices.osc import OscHand
+
+        return OscHand(base.osc_host, int(base.osc_port), hand=base.handedness)
 
 
-class OscPairFeed(PairFeed):
-    """Both hands of one OSC listener (each message names its hand). `live`: the listener's
-    LiveHand, started; its recorder, statistics and errors are the connection's."""
+class OscPairFeed(JointsPairFeed):
+    """Both hands of one OSC listener (each message names its hand)."""
 
     kind = "OSC"
-    records_joints = True
-    records_two_hands = True
-
-    def __init__(self, hands: tuple[str, ...], live: LiveHand):
-        super().__init__(hands, live.nominal_rate_hz, live)
-
-    @classmethod
-    def open(cls, config: FeedConfig) -> "OscPairFeed":
-        return cls(config.hands, osc_hand(config.base))
-
-    @property
-    def osc(self):
-        return self.live.rig.glove
+    one_hand = OscFeed
 
     def _read(self, drain: bool):
-        if drain:
-            self.osc.drain()                  # only the newest of each hand is needed live
         process = getattr(self.live, "process", None)
         if process is not None and process.error() is not None:
+            if drain:
+                self.source.drain()
             return {}                         # the camera's tracker died (error() says why)
-        from handsculpt.joint_layouts import joints_to_grid
-
-        out = {}
-        for hand in self.hands:
-            sample = self.osc.latest(hand)    # as latest_grid(hand), with its arrival time
-            if sample is not None:
-                out[hand] = (joints_to_grid(sample.joints, sample.layout), sample.time)
-        return out
+        return super()._read(drain)

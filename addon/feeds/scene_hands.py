@@ -187,7 +187,8 @@ def source_config(settings) -> feeds.SourceConfig:
         glove_baud=settings.glove_baud, tracker=settings.tracker,
         tracker_url=resolve_port(settings.tracker_port, settings.tracker_port_text),
         tracker_baud=settings.tracker_baud, osc_host=settings.osc_host,
-        osc_port=settings.osc_port,
+        osc_port=settings.osc_port, leap_host=settings.leap_host, leap_port=settings.leap_port,
+        vmc_host=settings.vmc_host, vmc_port=settings.vmc_port,
         camera=feeds.tracker_process.CameraConfig(
             device=settings.camera_device, mirror=settings.camera_mirror,
             hand=settings.handedness,

@@ -70,7 +70,8 @@ def kind_comparisons(root: Path = ROOT) -> list[str]:
 
 
 def test_the_kinds_are_the_menus():
-    assert source_kinds() == {"SIMULATED", "GLOVE", "OSC", "LOG", "ARMATURE", "CAMERA"}
+    assert source_kinds() == {"SIMULATED", "GLOVE", "OSC", "LOG", "ARMATURE", "CAMERA", "LEAP",
+                              "VMC"}
 
 
 def test_no_module_compares_against_a_source_kind():
