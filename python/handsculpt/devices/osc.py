@@ -66,21 +66,19 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-import socket
 import threading
-import time
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from pythonosc import osc_bundle_builder, osc_message, osc_message_builder, udp_client
 
-from ..hands import HANDS, check_hand
+from ..hands import check_hand
 from ..joint_layouts import GRID_SHAPE, LAYOUT_JOINTS, check_layout, joints_to_grid
-from ..rotations import MAX_COORDINATE
-from .base import JointsSample, LiveSource, TrackerSample
-from .osc_wire import ADDRESS_CAMERA_STATUS, ADDRESS_JOINTS, ADDRESS_WRIST, Unparsable
+from .base import JointsSample, TrackerSample
+from .osc_receiver import OscReceiver, numbers
+from .osc_wire import ADDRESS_CAMERA_STATUS, ADDRESS_JOINTS, ADDRESS_WRIST
 from .osc_wire import Malformed as _Malformed  # the name the mutation catalog's texts use
-from .osc_wire import check_message, joints_address, read_address, split_datagram, wrist_address
+from .osc_wire import joints_address, read_address, wrist_address
 
 __all__ = [
     "ADDRESS_CAMERA_STATUS",
@@ -99,37 +97,10 @@ __all__ = [
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 9400
 
-# Largest UDP payload; a datagram is read whole or not at all.
-_MAX_DATAGRAM = 65536
-# How long one _read waits for a datagram, so stop() is noticed well within a second.
-_RECV_TIMEOUT = 0.1
-# Datagrams taken per _read after the first, without waiting, to keep up with bursts.
-_BURST = 64
 # Wrist poses kept on the side channel.
 _WRIST_BUFFER = 256
 # Quaternions shorter than this cannot be normalised.
 _MIN_QUAT_NORM = 1e-9
-
-
-def _numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int = 0) -> list[float]:
-    """The arguments (the first is argument `first` of the message) as floats times `scale`, each
-    a finite number within ±MAX_COORDINATE."""
-    values = []
-    for position, arg in enumerate(args, start=first):
-        # bool is an int subclass; OSC T/F arguments are not coordinates.
-        if isinstance(arg, bool) or not isinstance(arg, (int, float)):
-            raise _Malformed(f"{address}: argument {position} is {type(arg).__name__}, "
-                             "expected a number")
-        value = float(arg)
-        if not math.isfinite(value):
-            raise _Malformed(f"{address}: argument {position} is {value}, expected a finite number")
-        value *= scale
-        if not abs(value) <= MAX_COORDINATE:
-            raise _Malformed(f"{address}: argument {position} is {arg!r}"
-                             f"{'' if scale == 1.0 else f' (x {scale!r})'}, beyond "
-                             f"±{MAX_COORDINATE:g}, the limit for a coordinate")
-        values.append(value)
-    return values
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,7 +125,7 @@ def _camera_status(args: Sequence[Any], now: float) -> CameraStatus:
     if len(args) != 4:
         raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: needs 4 values (fps detection latency_ms "
                          f"hand), got {len(args)}")
-    fps, detection, latency, hand = _numbers(args, ADDRESS_CAMERA_STATUS)
+    fps, detection, latency, hand = numbers(args, ADDRESS_CAMERA_STATUS)
     if fps < 0.0 or latency < 0.0:
         raise _Malformed(f"{ADDRESS_CAMERA_STATUS}: fps {fps:g} and latency_ms {latency:g} "
                          "must not be negative")
@@ -199,145 +170,29 @@ class WristChannel:
         return items
 
 
-class OscHand(LiveSource):
+class OscHand(OscReceiver):
     """Hand joints from OSC over UDP; produces `JointsSample`s (see the module docstring).
 
     host, port: where to listen; port 0 picks a free port (read it from `port` once
     `wait_listening()` returned True). scale: multiplies every coordinate on arrival.
     units: the units of the wrist positions (after scaling), copied into their TrackerSamples.
     hand: the hand of messages whose address names none ("left" or "right").
+    The socket, the datagram walk, `latest(hand)`, `latest_grid(hand)` and `hands_seen` are
+    `osc_receiver.OscReceiver`'s.
     """
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, scale: float = 1.0,
                  units: str = "cm", hand: str = "right", buffer_size: int = 256,
                  reconnect: bool = True, name: str | None = None):
-        super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
+        super().__init__(host, port, buffer_size=buffer_size, reconnect=reconnect, name=name)
         if not math.isfinite(scale) or scale == 0.0:
             raise ValueError(f"scale: expected a finite non-zero number, got {scale}")
         self.hand = check_hand(hand)
-        self._hand_lock = threading.Lock()
-        self._latest_by_hand: dict[str, JointsSample] = {}
-        self.host = host
-        self._requested_port = int(port)
-        self._bound_port: int | None = None
         self.scale = float(scale)
         self.units = units
         self.wrist = WristChannel()
         # The newest camera tracker status; one reference assignment, atomic in CPython.
         self.camera_status: CameraStatus | None = None
-        self._socket: socket.socket | None = None
-        self._listening = threading.Event()
-
-    @property
-    def port(self) -> int:
-        """The port listened on: the bound one once open, else the one asked for."""
-        return self._bound_port if self._bound_port is not None else self._requested_port
-
-    def wait_listening(self, timeout: float = 1.0) -> bool:
-        """Blocks until the socket is bound (True) or `timeout` seconds pass (False)."""
-        return self._listening.wait(timeout)
-
-    def latest(self, hand: str | None = None) -> JointsSample | None:
-        """The newest sample of `hand` ("left"/"right"), or of either when None; never blocks."""
-        if check_hand(hand, optional=True) is None:
-            return super().latest()
-        with self._hand_lock:
-            return self._latest_by_hand.get(hand)
-
-    def latest_grid(self, hand: str | None = None) -> np.ndarray | None:
-        """The newest sample of `hand` (None: of either) mapped onto the (5, 5, 3) grid, or None
-        before the first."""
-        sample = self.latest(hand)
-        return None if sample is None else joints_to_grid(sample.joints, sample.layout)
-
-    @property
-    def hands_seen(self) -> tuple[str, ...]:
-        """The hands joints arrived for so far, in HANDS order."""
-        with self._hand_lock:
-            return tuple(hand for hand in HANDS if hand in self._latest_by_hand)
-
-    # --- LiveSource -----------------------------------------------------------------------------
-
-    def _open(self) -> None:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            # Keep the port once it was chosen, so a reconnect does not move it.
-            sock.bind((self.host, self.port))
-        except OSError:
-            sock.close()
-            raise
-        sock.settimeout(_RECV_TIMEOUT)
-        self._socket = sock
-        self._bound_port = sock.getsockname()[1]
-        self._listening.set()
-
-    def _close(self) -> None:
-        self._listening.clear()
-        sock, self._socket = self._socket, None
-        if sock is not None:
-            sock.close()
-
-    def _read(self) -> Iterable[JointsSample]:
-        sock = self._socket
-        if sock is None:
-            raise OSError("socket closed")
-        try:
-            datagrams = [sock.recv(_MAX_DATAGRAM)]
-        except socket.timeout:
-            return []
-        # Take what else is already queued without waiting.
-        sock.setblocking(False)
-        try:
-            for _ in range(_BURST):
-                datagrams.append(sock.recv(_MAX_DATAGRAM))
-        except (BlockingIOError, InterruptedError):
-            pass
-        finally:
-            sock.settimeout(_RECV_TIMEOUT)
-        now = time.monotonic()
-        samples: list[JointsSample] = []
-        for dgram in datagrams:
-            samples.extend(self._parse_datagram(dgram, now))
-        if samples:
-            with self._hand_lock:
-                for sample in samples:
-                    self._latest_by_hand[sample.hand] = sample
-        return samples
-
-    # --- parsing --------------------------------------------------------------------------------
-
-    def _parse_datagram(self, dgram: bytes, now: float) -> list[JointsSample]:
-        try:
-            parts = split_datagram(dgram)
-        except Unparsable as exc:
-            self._reject(f"unparsable datagram of {len(dgram)} bytes: {exc}")
-            return []
-        samples = []
-        for part in parts:
-            try:
-                if isinstance(part, _Malformed):
-                    raise part
-                check_message(part)
-                # python-osc raises several types on garbage; all mean the message is bad.
-                try:
-                    message = osc_message.OscMessage(part)
-                except Exception as exc:  # noqa: BLE001
-                    if len(parts) == 1:
-                        raise _Malformed(f"unparsable datagram of {len(dgram)} bytes: "
-                                         f"{exc}") from None
-                    raise _Malformed(f"unparsable message of {len(part)} bytes in a bundle: "
-                                     f"{exc}") from None
-                sample = self._parse_message(message, now)
-            except _Malformed as exc:
-                self._reject(str(exc))
-                continue
-            if sample is not None:
-                samples.append(sample)
-        return samples
-
-    def _reject(self, reason: str) -> None:
-        self._corrupt(1)
-        self._error(reason)
 
     def _parse_message(self, message: osc_message.OscMessage, now: float) -> JointsSample | None:
         address = message.address
@@ -363,15 +218,15 @@ class OscHand(LiveSource):
         if len(args) != 3 * count:
             raise _Malformed(f"{address}: layout {layout} needs {3 * count} values "
                              f"({count} joints x 3), got {len(args)}")
-        joints = np.array(_numbers(args, address, self.scale), dtype=np.float64).reshape(count, 3)
+        joints = np.array(numbers(args, address, self.scale), dtype=np.float64).reshape(count, 3)
         return JointsSample(time=now, joints=joints, layout=layout, hand=hand)
 
     def _parse_wrist(self, args: Sequence[Any], now: float, address: str, hand: str) -> None:
         if len(args) != 7:
             raise _Malformed(f"{address}: needs 7 values (x y z qw qx qy qz), "
                              f"got {len(args)}")
-        position = np.array(_numbers(args[:3], address, self.scale), dtype=np.float64)
-        quat = np.array(_numbers(args[3:], address, first=3), dtype=np.float64)
+        position = np.array(numbers(args[:3], address, self.scale), dtype=np.float64)
+        quat = np.array(numbers(args[3:], address, first=3), dtype=np.float64)
         norm = math.hypot(*quat)
         if norm < _MIN_QUAT_NORM:
             raise _Malformed(f"{address}: quaternion has zero length")
