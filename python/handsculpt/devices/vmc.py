@@ -187,6 +187,9 @@ class VmcHand(OscReceiver):
         # name -> (local position (3,) m, local rotation matrix); the reader thread writes it.
         self._bones: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._root = (np.zeros(3), np.eye(3))
+        # What the datagram being parsed brought; applied whole at its end, so the bones a
+        # status line sees, and every hand's kinematics, are from whole datagrams.
+        self._incoming: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._touched: set[str] = set()
         self._frame_end = False
 
@@ -227,19 +230,22 @@ class VmcHand(OscReceiver):
             self._frame_end = True
         elif address == ADDRESS_ROOT:
             _, position, rotation = _pose(args, address, extra=True)
-            with self._bones_lock:
-                self._root = (position, rotation)
+            self._incoming[ADDRESS_ROOT] = (position, rotation)
         elif address == ADDRESS_BONE:
             if args and isinstance(args[0], str) and args[0] not in _USED:
                 return None                    # a bone no hand uses (legs, head, eyes)
             name, position, rotation = _pose(args, address, extra=False)
-            with self._bones_lock:
-                self._bones[name] = (position, rotation)
+            self._incoming[name] = (position, rotation)
             if name in _HAND_OF_BONE:
                 self._touched.add(_HAND_OF_BONE[name])
         return None
 
     def _datagram_done(self, dgram: bytes, now: float) -> list[JointsSample]:
+        incoming, self._incoming = self._incoming, {}
+        with self._bones_lock:
+            if ADDRESS_ROOT in incoming:
+                self._root = incoming.pop(ADDRESS_ROOT)
+            self._bones.update(incoming)
         ends = self._frame_end or not dgram.startswith(b"/")
         self._frame_end = False
         if not ends:
