@@ -151,7 +151,7 @@ def test_the_emulator_plays_a_log_file_at_its_timestamps_from_the_command_line(r
     assert [s.hand for s in samples].count("left") == FRAMES
 
 
-# --- forward kinematics against an independent oracle -------------------------------------------
+# --- forward kinematics against an independent oracle ---------------------------------------------
 
 def random_skeleton(rng: np.random.Generator, upper_chest: bool):
     """Random local poses (float32, as on the wire) of every bone of both hands and the root:
@@ -313,7 +313,7 @@ def test_bare_messages_wait_for_the_end_of_the_frame(receiver):
     assert receiver.stats.samples == 3           # one per frame, not one per bone
 
 
-# --- refused input ----------------------------------------------------------------------------------
+# --- refused input --------------------------------------------------------------------------------
 
 BAD = {
     "garbage": b"\x00\x01garbage!",
@@ -419,3 +419,23 @@ def test_a_glove_log_gives_the_hand_models_joints():
     grid = HandModel(handedness="left").grid(Calibration.default(22).angles(raw))
     np.testing.assert_allclose(joints[:, 0], 0.0, atol=1e-9)            # the wrist
     np.testing.assert_allclose(joints[:, 1:].reshape(5, 5, 4, 3), grid[:, :, 1:], atol=1e-12)
+
+
+def test_mangled_bundles_never_raise_and_never_give_a_hand_out_of_range(two_hand_path):
+    """Random byte flips, cuts and huge floats in real emulator bundles, fed to the decoder."""
+    source = vmc.VmcHand(port=0)            # never started: the decoder alone
+    with VmcEmulator(two_hand_path, port=9) as emulator:
+        seeds = [emulator.datagram(k) for k in range(3)]
+    rng = np.random.default_rng(11)
+    for k in range(600):
+        dgram = bytearray(seeds[k % len(seeds)])
+        for _ in range(rng.integers(1, 4)):
+            spot = int(rng.integers(len(dgram)))
+            dgram[spot:spot + 4] = rng.choice([b"\x7f\x80\x00\x00", b"\x7f\x7f\xff\xff",
+                                               bytes(rng.integers(0, 256, 4, dtype=np.uint8))])
+        if k % 5 == 0:
+            dgram = dgram[:int(rng.integers(len(dgram)))]
+        for sample in source._parse_datagram(bytes(dgram), now=float(k)):
+            assert sample.joints.shape == (21, 3)
+            assert np.all(np.abs(sample.joints) <= MAX_COORDINATE)
+    assert source.stats.corrupt_frames > 0

@@ -52,7 +52,8 @@ every element's size is a non-negative multiple of 4 that fits in the bundle and
 `osc_wire.MAX_BUNDLE_DEPTH` (8) deep; an element that is neither a message nor a bundle, and a
 bundle with no elements, is one bad message. So every datagram cut short is counted, except a
 bundle cut exactly at the end of one of its elements: that is a whole bundle of fewer elements, and
-the elements in it arrive. (The datagram and address level is `devices.osc_wire`.)
+the elements in it arrive. (The datagram and address level is `devices.osc_wire`; the socket and
+the walk of a datagram into messages, shared with the VMC receiver, `devices.osc_receiver`.)
 
 Sample times are the host clock (`time.monotonic()`) when the datagram was received. Coordinates
 are multiplied by `scale` on arrival (for example 1000 for a tracker that sends metres when the hand

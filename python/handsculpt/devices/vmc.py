@@ -162,10 +162,10 @@ _USED = frozenset(_BODY + (_UPPER_CHEST,)) | frozenset(_HAND_OF_BONE)
 def _pose(args: Sequence[Any], address: str, extra: bool) -> tuple[str, np.ndarray, np.ndarray]:
     """(name, position (3,) m, rotation matrix) of a Bone/Pos or Root/Pos message's arguments."""
     if len(args) < 8 or (len(args) != 8 and not extra) or not isinstance(args[0], str):
+        unnamed = bool(args) and not isinstance(args[0], str)
         raise Malformed(f"{address}: needs a name then 7 numbers (px py pz qx qy qz qw)"
                         f"{', then optional scale and offset' if extra else ''}, got "
-                        f"{len(args)} arguments"
-                        f"{'' if not args or isinstance(args[0], str) else ', the first not a name'}")
+                        f"{len(args)} arguments{', the first not a name' if unnamed else ''}")
     values = numbers(args[1:8], f"{address} {args[0]}", first=1)
     qx, qy, qz, qw = values[3:]
     if not any((qx, qy, qz, qw)):
