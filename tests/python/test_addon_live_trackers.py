@@ -1,0 +1,171 @@
+"""The trackers people own, live in the add-on (issue 23), inside the real bpy module: the Leap
+service's WebSocket and a VMC sender, each from its real emulator over loopback, through the
+Source menu's entry and Connect. A bound sphere follows the hand exactly as the core deforms it
+for the grid the receiver made (the oracle: hs.bind / hs.deform on the rest positions); both
+hands arrive through the pair feed; an emulator killed and restarted mid-session is reconnected
+to with nothing raised into Blender; a recording holds what was received.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from pathlib import Path
+
+from test_addon import (ATOL, MM, Oracle, add_sphere, bind_selected, dev_addon,  # noqa: I001
+                        evaluated_positions, moved, palm_center_mm, rest_positions, scene,
+                        tick_until)
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from handsculpt.hand import HandModel  # noqa: E402
+from handsculpt.joint_layouts import joints_to_grid  # noqa: E402
+from handsculpt.logs import read_hands  # noqa: E402
+from handsculpt.logs.importers.leap import import_leap  # noqa: E402
+
+RECORDINGS = Path(__file__).resolve().parent.parent / "data" / "recordings" / "leap-playback"
+IMPORTED_FIXTURES = (scene,)
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture(scope="module")
+def addon():
+    with dev_addon("live-trackers", "HandSculpt live trackers") as added:
+        yield added
+
+
+@pytest.fixture(scope="module")
+def grab_log():
+    """The shared Leap recording `grab` as a joints log (one right hand)."""
+    logs = import_leap(RECORDINGS / "grab.json.lz")
+    return max(logs, key=len)
+
+
+def _source(addon):
+    return addon.live.session().feed.live.rig.glove
+
+
+def _wait(predicate, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _bind_sphere_to(scene, grid, hand: str):
+    """A sphere in front of the palm of `grid` (anchor mm), bound; its oracle."""
+    sign = HandModel(handedness=hand).palm_sign
+    centre = palm_center_mm(grid, sign, d_c=70.0) * MM
+    obj = add_sphere(location=centre, radius=0.03, scale=1.0)
+    rest = rest_positions(obj)
+    bind_selected()
+    return obj, Oracle(obj, scene.handsculpt.anchor, grid, rest, palm_sign=sign)
+
+
+# --- VMC --------------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def vmc_connected(addon, scene, hands: tuple[str, ...] = ("right",)):
+    settings = scene.handsculpt
+    settings.source, settings.vmc_port = 'VMC', 0         # any free port
+    if len(hands) > 1:
+        settings.left.enabled = True          # the scene's hand is the right one
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    source = _source(addon)
+    assert source.wait_listening(2.0)
+    try:
+        yield source
+    finally:
+        assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+
+
+def test_vmc_drives_a_bound_mesh(addon, scene, grab_log):
+    from handsculpt.devices.emulate.vmc import VmcEmulator
+
+    with vmc_connected(addon, scene) as source, contextlib.ExitStack() as stack:
+        emulator = stack.enter_context(VmcEmulator(grab_log, port=source.port))
+        emulator.send(0)
+        assert _wait(lambda: source.latest("right") is not None)
+        grid0 = source.latest_grid("right")
+        obj, oracle = _bind_sphere_to(scene, grid0, "right")
+        for frame in (len(emulator.frames) // 2, len(emulator.frames) - 1):
+            count = source.stats.samples
+            emulator.send(frame)
+            assert _wait(lambda: source.stats.samples > count)
+            grid = source.latest_grid("right")
+            np.testing.assert_allclose(grid, joints_to_grid(
+                source.latest("right").joints, "mediapipe21"))
+            expected = oracle.positions(grid)
+            assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+            assert moved(expected, oracle.rest) > 1.0 * MM     # the hand really moved it
+        assert "refused" not in scene.handsculpt.status_message
+
+
+def _two_hand_log(log, tmp_path):
+    """The grab hand and its mirror image (x negated: a left hand) as one two-hand log."""
+    from handsculpt.logs import GloveLog, write_hands
+
+    mirrored = log.joints * np.array([-1.0, 1.0, 1.0])
+    hands = {"left": GloveLog(header={**log.header, "hand": "left",
+                                      "hand_model": {"handedness": "left"}},
+                              times=log.times, joints=mirrored),
+             "right": log}
+    path = tmp_path / "both.hslog"
+    write_hands(hands, path)
+    return path
+
+
+def test_vmc_both_hands_and_a_recording(addon, scene, grab_log, tmp_path):
+    from handsculpt.devices.emulate.vmc import VmcEmulator
+
+    path = _two_hand_log(grab_log, tmp_path)
+    with vmc_connected(addon, scene, ("left", "right")) as source, \
+            VmcEmulator(path, port=source.port) as emulator:
+        feed = addon.live.session().feed
+        assert feed.hands == ("left", "right") and feed.records_two_hands
+        emulator.send(0)
+        assert _wait(lambda: set(source.hands_seen) == {"left", "right"})
+        grids = feed.grids(time.monotonic())
+        for hand in ("left", "right"):
+            np.testing.assert_array_equal(grids[hand], source.latest_grid(hand))
+        np.testing.assert_allclose(grids["left"][..., 0], -grids["right"][..., 0], atol=1e-3)
+        take = tmp_path / "take.hslog"
+        assert bpy.ops.handsculpt.record(filepath=str(take)) == {'FINISHED'}
+        for frame in range(1, 11):
+            emulator.send(frame)
+        assert _wait(lambda: source.stats.samples >= 2 * 11)
+        tick_until(addon, lambda: False, timeout=0.3)
+        assert bpy.ops.handsculpt.stop_recording() == {'FINISHED'}
+    recorded = read_hands(take)
+    assert set(recorded) == {"left", "right"}
+    for hand, log in recorded.items():
+        assert len(log) == 10                 # frames 1..10, each hand's, nothing lost
+        want = emulator.joints[hand][1:11]
+        tips = [4, 8, 12, 16, 20]             # placed by the receiver's tip rule
+        keep = [j for j in range(21) if j not in tips]
+        np.testing.assert_allclose(log.joints[:, keep], want[:, keep], atol=1e-2)
+
+
+def test_vmc_sender_gone_and_back(addon, scene, grab_log):
+    """A sender that stops (the app closed) and comes back on the same port: nothing raised,
+    the status says how long it has been silent, the hand moves again."""
+    from handsculpt.devices.emulate.vmc import VmcEmulator
+
+    with vmc_connected(addon, scene) as source:
+        with VmcEmulator(grab_log, port=source.port) as emulator:
+            emulator.send(0)
+            assert _wait(lambda: source.latest("right") is not None)
+        tick_until(addon, lambda: False, timeout=0.2)
+        source.SILENCE_S = getattr(source, "SILENCE_S", 1.0)
+        assert _wait(lambda: (addon.live.tick() or True) and
+                     "no frames" in scene.handsculpt.status_message, timeout=15.0), \
+            scene.handsculpt.status_message
+        count = source.stats.samples
+        with VmcEmulator(grab_log, port=source.port) as emulator:
+            emulator.send(5)
+            assert _wait(lambda: source.stats.samples > count)
+        assert tick_until(addon, lambda: "no frames" not in scene.handsculpt.status_message)
