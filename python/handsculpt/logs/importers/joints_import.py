@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
 
 import numpy as np
 
@@ -24,8 +23,7 @@ from ..format import FORMAT, MAX_TIME, ONE_HAND_VERSION, GloveLog, LogFormatErro
 from ..takes import split_takes
 from .handedness_check import check_handedness, geometry_handedness
 
-__all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "number_list",
-           "order_logs"]
+__all__ = ["HANDS", "check_hand", "hand_logs", "label_groups", "load_json", "order_logs"]
 
 
 def _json_int(text: str) -> int | float:
@@ -51,25 +49,6 @@ def load_json(path, text: str | None = None):
     except json.JSONDecodeError as exc:
         raise LogFormatError(path, exc.lineno, f"not valid JSON: {exc.msg} (column "
                              f"{exc.colno})") from None
-
-
-def number_list(path, frame: int, obj, name: str, count: int,
-                what: str | Callable[[], str]) -> list[float]:
-    """obj[name], which must be a list of `count` finite numbers within ±MAX_COORDINATE (so that
-    no arithmetic on them overflows), else a LogFormatError naming the file, the frame, `what`
-    (the object: "hand 3 finger 1"; or a function making it, called only for the error, so that
-    a valid value costs no text) and the field."""
-    value = obj.get(name) if isinstance(obj, dict) else None
-    ok = isinstance(value, list) and len(value) == count and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= MAX_COORDINATE
-        for x in value)
-    if not ok:
-        if callable(what):
-            what = what()
-        raise LogFormatError(path, None, f"frame {frame}: {what}: {name!r}: expected {count} "
-                             f"finite numbers within ±{MAX_COORDINATE:g}, got "
-                             f"{str(value)[:60]}")
-    return value
 
 
 def _median_rate(times: np.ndarray) -> float | None:
