@@ -4,6 +4,7 @@ the live path without hardware:
     python -m handsculpt.devices.emulate cyberglove --link /tmp/glove
     python -m handsculpt.devices.emulate fastrak --link /tmp/tracker
     python -m handsculpt.devices.emulate flock --link /tmp/bird
+    python -m handsculpt.devices.emulate leap RECORDING.json.lz --port 6437   (a WebSocket)
 
 Each prints the port path to open, then serves until interrupted.
 """
@@ -19,6 +20,7 @@ __all__ = ["PtyPort", "main"]
 
 # Emulator name -> module in this package with a main(argv) function.
 EMULATORS = {"cyberglove": "cyberglove", "fastrak": "fastrak", "flock": "flock"}
+EMULATORS["leap"] = "leap"
 
 
 def main(argv: list[str] | None = None) -> int:
