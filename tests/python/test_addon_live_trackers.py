@@ -84,7 +84,7 @@ def vmc_connected(addon, scene, hands: tuple[str, ...] = ("right",)):
 
 
 def test_vmc_drives_a_bound_mesh(addon, scene, grab_log):
-    from handsculpt.devices.emulate.vmc import VmcEmulator
+    from handsculpt.emulate.vmc import VmcEmulator
 
     with vmc_connected(addon, scene) as source, contextlib.ExitStack() as stack:
         emulator = stack.enter_context(VmcEmulator(grab_log, port=source.port))
@@ -120,7 +120,7 @@ def _two_hand_log(log, tmp_path):
 
 
 def test_vmc_both_hands_and_a_recording(addon, scene, grab_log, tmp_path):
-    from handsculpt.devices.emulate.vmc import VmcEmulator
+    from handsculpt.emulate.vmc import VmcEmulator
 
     path = _two_hand_log(grab_log, tmp_path)
     with vmc_connected(addon, scene, ("left", "right")) as source, \
@@ -153,7 +153,7 @@ def test_vmc_both_hands_and_a_recording(addon, scene, grab_log, tmp_path):
 def test_vmc_sender_gone_and_back(addon, scene, grab_log):
     """A sender that stops (the app closed) and comes back on the same port: nothing raised,
     the status says how long it has been silent, the hand moves again."""
-    from handsculpt.devices.emulate.vmc import VmcEmulator
+    from handsculpt.emulate.vmc import VmcEmulator
 
     with vmc_connected(addon, scene) as source:
         with VmcEmulator(grab_log, port=source.port) as emulator:
@@ -169,3 +169,99 @@ def test_vmc_sender_gone_and_back(addon, scene, grab_log):
             emulator.send(5)
             assert _wait(lambda: source.stats.samples > count)
         assert tick_until(addon, lambda: "no frames" not in scene.handsculpt.status_message)
+
+
+# --- Leap ---------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def grab_frames():
+    from handsculpt.emulate.leap import load_frames
+
+    return [f for f in load_frames(RECORDINGS / "grab.json.lz") if f.get("hands")]
+
+
+@contextlib.contextmanager
+def leap_connected(addon, scene, emulator, hands: tuple[str, ...] = ("right",)):
+    settings = scene.handsculpt
+    settings.source, settings.leap_port = 'LEAP', emulator.port
+    if len(hands) > 1:
+        settings.left.enabled = True
+    assert bpy.ops.handsculpt.connect() == {'FINISHED'}
+    try:
+        assert emulator.wait_clients(1, timeout=10.0)
+        yield _source(addon)
+    finally:
+        assert bpy.ops.handsculpt.disconnect() == {'FINISHED'}
+
+
+def test_leap_drives_a_bound_mesh(addon, scene, grab_frames, grab_log):
+    import json
+
+    from handsculpt.emulate.leap import LeapEmulator
+
+    imported = {round(float(t) * 1e6): j for t, j in zip(grab_log.times, grab_log.joints)}
+    with LeapEmulator([], port=0) as emulator, leap_connected(addon, scene, emulator) as source:
+        def send(frame):
+            count = source.stats.samples
+            assert emulator.send_raw(json.dumps(frame)) == 1
+            assert _wait(lambda: source.stats.samples > count)
+            sample = source.latest("right")
+            # The live joints are the importer's for the same frame.
+            np.testing.assert_allclose(sample.joints, imported[frame["timestamp"]], atol=1e-9)
+            return source.latest_grid("right")
+
+        grid0 = send(grab_frames[0])
+        obj, oracle = _bind_sphere_to(scene, grid0, "right")
+        for frame in (grab_frames[len(grab_frames) // 2], grab_frames[-1]):
+            expected = oracle.positions(send(frame))
+            assert tick_until(addon, lambda: moved(evaluated_positions(obj), expected) < ATOL)
+            assert moved(expected, oracle.rest) > 1.0 * MM
+        assert emulator.received[:2] == [{"enableGestures": False}, {"background": True}]
+
+
+def test_leap_both_hands(addon, scene, grab_frames):
+    import json
+
+    from handsculpt.emulate.leap import LeapEmulator, mirrored
+
+    frames = mirrored(grab_frames[:3])
+    with LeapEmulator([], port=0) as emulator, \
+            leap_connected(addon, scene, emulator, ("left", "right")) as source:
+        feed = addon.live.session().feed
+        assert feed.hands == ("left", "right")
+        for frame in frames:
+            emulator.send_raw(json.dumps(frame))
+        assert _wait(lambda: source.stats.samples >= 6)
+        grids = feed.grids(time.monotonic())
+        assert set(grids) == {"left", "right"}
+        np.testing.assert_allclose(grids["left"][..., 0], -grids["right"][..., 0], atol=1e-9)
+        np.testing.assert_allclose(grids["left"][..., 1:], grids["right"][..., 1:], atol=1e-9)
+
+
+def test_leap_service_killed_and_restarted(addon, scene, grab_frames):
+    """The service goes away mid-session and comes back on its port: the status says so,
+    nothing is raised into Blender, the client reconnects and the hand moves again."""
+    from handsculpt.emulate.leap import LeapEmulator
+
+    emulator = LeapEmulator(grab_frames, port=0, loop=True).start()
+    port = emulator.port
+    try:
+        with leap_connected(addon, scene, emulator) as source:
+            assert _wait(lambda: source.stats.samples > 5)
+            assert tick_until(addon, lambda: "samples/s" in scene.handsculpt.status_message), \
+                scene.handsculpt.status_message
+            emulator.stop()
+            assert _wait(lambda: not source.stats.connected)
+            assert tick_until(addon, lambda: "not connected" in scene.handsculpt.status_message
+                              or "LeapSource" in scene.handsculpt.status_message,
+                              timeout=5.0), scene.handsculpt.status_message
+            emulator = LeapEmulator(grab_frames, port=port, loop=True).start()
+            count = source.stats.samples
+            assert _wait(lambda: source.stats.connected and source.stats.samples > count + 5,
+                         timeout=20.0), source.stats
+            assert source.stats.reconnects >= 1
+            assert tick_until(addon, lambda: "samples/s" in scene.handsculpt.status_message,
+                              timeout=5.0), scene.handsculpt.status_message
+            assert addon.live.session() is not None
+    finally:
+        emulator.stop()
