@@ -13,10 +13,9 @@ Each detection's handedness follows the convention in `camera.hands` (the shape 
 label); two detections that come out as the same hand keep one, the other dropped and counted
 (`CameraStats.duplicates`, `camera.hands.resolve`). Each hand has its own smoothing filter.
 MediaPipe looks for two hands even when one is followed (so the one followed is found beside
-the other); the price: VIDEO mode runs its palm detector on every frame in which fewer hands are
-tracked than it looks for: on a one-hand 1024x512 clip the landmarker took 64 ms a frame instead
-of 22 looking for one (the best of three medians on a loaded 2-core machine), as much as with
-two hands in view (60 ms).
+the other: one looked for, it could keep tracking the other hand for good). With one hand in
+view, the palm detector this costs runs only every `landmarker.SEARCH_EVERY` frames, not on every
+frame (`camera.landmarker`): scripts/bench_camera.py measures both.
 
 Sample times: the video's frame times for a file, the host clock (time.monotonic()) for a camera.
 Latency per frame: from the frame read (host clock) to the placed and smoothed joints.
