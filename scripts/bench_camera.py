@@ -2,8 +2,11 @@
 frame read (OpenCV, from an MJPG file), MediaPipe's hand landmarker (looking for two hands, as
 the tracker does), the pinhole placement, the
 One Euro filter and the OSC send (to an OscHand listening on loopback, as the add-on's is), then
-the whole loop's throughput. rows() returns the rows for scripts/bench.py's table; run alone it
-prints them.
+the whole loop's throughput. The landmarker and the whole loop are measured twice, passes
+alternating in one run so that both see the same machine: as it was (one MediaPipe landmarker,
+palm detection on every frame with one hand in view) and as it is (`camera.landmarker`: palm
+detection only when fewer hands are tracked than looked for). rows() returns the rows for
+scripts/bench.py's table; run alone it prints them.
 
 Needs the camera part (scripts/setup: mediapipe, OpenCV, the hand model) and handsculpt.camera;
 without them rows() gives one row that says what is missing.
@@ -27,6 +30,10 @@ if not PHOTOS.is_dir():
 SIZE = (640, 480)
 HOLD = 10
 FPS = 30.0
+# Passes over the clip for each landmarker, alternating: 5 x 80 frames each, a stable median.
+ROUNDS = 5
+# The Landmarker's options in each pass: search_every None is the old single landmarker.
+MODES = {"before": {"search_every": None}, "now": {}}
 
 
 def _clip(path: Path) -> int:
@@ -64,9 +71,30 @@ def _missing() -> str | None:
     return None
 
 
-def measure() -> dict:
-    """Seconds per frame of each stage (lists, one entry per frame where the stage ran), the
-    frames, the hands found and the loop's wall time."""
+def measure(rounds: int = ROUNDS) -> dict:
+    """{mode: the seconds per frame of each stage (lists, one entry per frame where the stage
+    ran), the frames, the frames with a hand found and the loops' wall time}, MODES' modes, over
+    `rounds` passes of each, alternating."""
+    with tempfile.TemporaryDirectory() as tmp:
+        clip = Path(tmp) / "photos.avi"
+        frames = _clip(clip)
+        results = {mode: {"stages": {}, "frames": 0, "detected": 0, "wall": 0.0}
+                   for mode in MODES}
+        for _ in range(rounds):
+            for mode, options in MODES.items():
+                one = _measure_pass(clip, options)
+                total = results[mode]
+                for name, times in one["stages"].items():
+                    total["stages"].setdefault(name, []).extend(times)
+                total["frames"] += frames
+                total["detected"] += one["detected"]
+                total["wall"] += one["wall"]
+    return results
+
+
+def _measure_pass(clip: Path, options: dict) -> dict:
+    """One pass over the clip: the seconds per frame of each stage, the frames with a hand
+    found, the loop's wall time."""
     from handsculpt.camera import OneEuroFilter, place_hand
     from handsculpt.camera.frames import FrameReader
     from handsculpt.camera.landmarker import Landmarker
@@ -75,15 +103,13 @@ def measure() -> dict:
 
     stages: dict[str, list[float]] = {"read": [], "landmarker": [], "placement": [],
                                       "filter": [], "osc send": [], "frame": []}
-    with tempfile.TemporaryDirectory() as tmp, OscHand(port=0) as receiver:
-        clip = Path(tmp) / "photos.avi"
-        frames = _clip(clip)
+    with OscHand(port=0) as receiver:
         receiver.wait_listening(2.0)
         smoothing = OneEuroFilter()
         reference = reference_length_mm(1.0)
         detected = 0
         # Two hands, as the tracker looks for (camera.source: even when it follows one).
-        with FrameReader(video=clip) as reader, Landmarker(hands=2) as landmarker, \
+        with FrameReader(video=clip) as reader, Landmarker(hands=2, **options) as landmarker, \
                 OscSender(port=receiver.port) as sender:
             loop_start = time.perf_counter()
             while True:
@@ -115,30 +141,39 @@ def measure() -> dict:
                     stages["osc send"].append(t5 - t4)
                 stages["frame"].append(time.perf_counter() - t0)
             wall = time.perf_counter() - loop_start
-    return {"stages": stages, "frames": frames, "detected": detected, "wall": wall}
+    return {"stages": stages, "detected": detected, "wall": wall}
 
 
-def rows(fmt) -> list[tuple[str, ...]]:
+def rows(fmt, rounds: int = ROUNDS) -> list[tuple[str, ...]]:
     missing = _missing()
     if missing is not None:
         return [("camera tracker: not measured", "—", "", "", "—", missing[:120], "")]
-    result = measure()
-    stages, frames = result["stages"], result["frames"]
-    label = f"{frames} frames ({len(sorted(PHOTOS.glob('*.jpg')))} photos x {HOLD}, " \
-            f"{SIZE[0]}x{SIZE[1]})"
+    results = measure(rounds)
+    photos = len(sorted(PHOTOS.glob("*.jpg")))
+    label = f"{photos} photos x {HOLD} frames, {SIZE[0]}x{SIZE[1]}, {rounds} passes"
     out = []
-    for name in ("read", "landmarker", "placement", "filter", "osc send"):
-        times = stages[name]
+    for name in ("read", "placement", "filter", "osc send"):
+        times = results["now"]["stages"][name]
         if not times:
             continue
-        out.append((f"camera tracker: {name}, per frame", "—", "",
-                    "≤ 30 ms" if name == "landmarker" else "", fmt(float(np.median(times))),
+        out.append((f"camera tracker: {name}, per frame", "—", "", "", fmt(float(np.median(times))),
                     f"p95 {fmt(float(np.percentile(times, 95)))} over {len(times)} frames", ""))
-    frame_times = stages["frame"]
-    out.append((f"camera tracker: whole frame, {label}", "—", "", "≥ 30 frames/s",
-                fmt(float(np.median(frame_times))),
-                f"{frames / result['wall']:.1f} frames/s, a hand in "
-                f"{result['detected']}/{frames}", ""))
+    what = {"before": "palm detection on every frame with one hand in view (before)",
+            "now": "palm detection only when fewer hands are tracked than looked for (now)"}
+    for mode in ("before", "now"):
+        result = results[mode]
+        frames = result["frames"]
+        out.append((f"camera tracker: landmarker, two hands looked for, {what[mode]}", "—", "",
+                    "≤ 30 ms", fmt(float(np.median(result["stages"]["landmarker"]))),
+                    f"p95 {fmt(float(np.percentile(result['stages']['landmarker'], 95)))} "
+                    f"over {frames} frames", ""))
+    for mode in ("before", "now"):
+        result = results[mode]
+        frames = result["frames"]
+        out.append((f"camera tracker: whole frame, {what[mode]}, {label}", "—", "",
+                    "≥ 30 frames/s", fmt(float(np.median(result["stages"]["frame"]))),
+                    f"{frames / result['wall']:.1f} frames/s, a hand in "
+                    f"{result['detected']}/{frames}", ""))
     return out
 
 
@@ -146,6 +181,9 @@ if __name__ == "__main__":
     sys.path.insert(0, str(ROOT / "scripts"))
     from bench_common import fmt_time
 
-    for row in rows(fmt_time):
+    import argparse
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--rounds", type=int, default=ROUNDS, help="passes of each landmarker")
+    for row in rows(fmt_time, parser.parse_args().rounds):
         print("| " + " | ".join(row) + " |")
     os._exit(0)          # MediaPipe's dispatcher can fail at interpreter exit after close()
