@@ -185,11 +185,12 @@ def test_a_lost_hand_holds_then_returns_without_a_jump(clips):
     assert before.sum() >= 8 and after.sum() >= 8
     joints = np.array([s.joints for s in samples])
     # The same photo again: the hand comes back where it was, not from a default pose. (A fresh
-    # detection differs from the tracked frames by MediaPipe's own scatter, up to ~10 % of the
-    # depth on this photo; a default pose would be a metre off.)
+    # detection differs from the tracked frames by MediaPipe's own scatter: on this photo the
+    # depth goes from 1096 to 1323 mm between frames, ~20 %, in the old single landmarker's
+    # frames as in camera.landmarker's; a default pose would be a metre off.)
     depth = -joints[before][-1][:, 2].mean()
     for held in (joints[before][-1], joints[before].mean(axis=0)):
-        assert np.linalg.norm(joints[after][0] - held, axis=1).mean() < 0.15 * depth
+        assert np.linalg.norm(joints[after][0] - held, axis=1).mean() < 0.25 * depth
     assert source.handedness in ("left", "right")
 
 
