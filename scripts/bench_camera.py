@@ -14,6 +14,7 @@ without them rows() gives one row that says what is missing.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import tempfile
@@ -154,19 +155,19 @@ def rows(fmt, rounds: int = ROUNDS) -> list[tuple[str, ...]]:
     out = []
     for name in ("read", "placement", "filter", "osc send"):
         times = results["now"]["stages"][name]
-        if not times:
-            continue
-        out.append((f"camera tracker: {name}, per frame", "—", "", "", fmt(float(np.median(times))),
-                    f"p95 {fmt(float(np.percentile(times, 95)))} over {len(times)} frames", ""))
+        if times:
+            out.append((f"camera tracker: {name}, per frame", "—", "", "",
+                        fmt(float(np.median(times))),
+                        f"p95 {fmt(float(np.percentile(times, 95)))} over {len(times)} frames",
+                        ""))
     what = {"before": "palm detection on every frame with one hand in view (before)",
             "now": "palm detection only when fewer hands are tracked than looked for (now)"}
     for mode in ("before", "now"):
         result = results[mode]
-        frames = result["frames"]
+        times = result["stages"]["landmarker"]
         out.append((f"camera tracker: landmarker, two hands looked for, {what[mode]}", "—", "",
-                    "≤ 30 ms", fmt(float(np.median(result["stages"]["landmarker"]))),
-                    f"p95 {fmt(float(np.percentile(result['stages']['landmarker'], 95)))} "
-                    f"over {frames} frames", ""))
+                    "≤ 30 ms", fmt(float(np.median(times))),
+                    f"p95 {fmt(float(np.percentile(times, 95)))} over {len(times)} frames", ""))
     for mode in ("before", "now"):
         result = results[mode]
         frames = result["frames"]
@@ -181,7 +182,6 @@ if __name__ == "__main__":
     sys.path.insert(0, str(ROOT / "scripts"))
     from bench_common import fmt_time
 
-    import argparse
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--rounds", type=int, default=ROUNDS, help="passes of each landmarker")
     for row in rows(fmt_time, parser.parse_args().rounds):
