@@ -5,11 +5,13 @@ sender in one log, and the refusals (a log already there, a port in use, nothing
 from __future__ import annotations
 
 import os
+import json
 import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,3 +121,59 @@ def test_refusals(tmp_path):
     process = _record("simulated", "--out", str(tmp_path / "x.hslog"), "--seconds", "-1")
     _, err = process.communicate(timeout=60)
     assert process.returncode == 2 and "positive" in err
+
+
+RECORDINGS = Path(__file__).resolve().parent.parent / "data" / "recordings" / "leap-playback"
+
+
+def test_leap_service_into_a_log(tmp_path):
+    """The Leap emulator plays the shared `pinch` recording; `record leap` keeps every frame,
+    with the importer's joints."""
+    from handsculpt.emulate.leap import LeapEmulator, load_frames
+    from handsculpt.logs.importers.leap import import_leap
+
+    path = RECORDINGS / "pinch.json.lz"
+    imported = max(import_leap(path, split=False), key=len)
+    frames = [f for f in load_frames(path) if f.get("hands")]
+    out = tmp_path / "leap.hslog"
+    with LeapEmulator([], port=0) as emulator:
+        process = _record("leap", "--port", str(emulator.port), "--out", str(out))
+        assert emulator.wait_clients(1, timeout=30.0)
+        for frame in frames:
+            emulator.send_raw(json.dumps(frame))
+            time.sleep(0.002)
+        _wait_for(process, f"{len(frames)} samples in")
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=30)
+    assert process.returncode == 0, err
+    log = read_log(out)
+    assert log.kind == "joints" and log.header["layout"] == "mediapipe21"
+    np.testing.assert_allclose(log.joints, imported.joints, atol=1e-9)
+
+
+def test_vmc_sender_into_a_two_hand_log(tmp_path):
+    from handsculpt.emulate.vmc import VmcEmulator
+
+    port = _free_udp_port()
+    out = tmp_path / "vmc.hslog"
+    process = _record("vmc", "--port", str(port), "--hand", "both", "--out", str(out))
+    _wait_for(process, "waiting for the first sample")
+    from handsculpt.logs import GloveLog
+    from handsculpt.logs.importers.leap import import_leap
+
+    right = max(import_leap(RECORDINGS / "grab.json.lz"), key=len)
+    left = GloveLog(header={**right.header, "hand": "left", "hand_model": {"handedness": "left"}},
+                    times=right.times, joints=right.joints * np.array([-1.0, 1.0, 1.0]))
+    with VmcEmulator({"left": left, "right": right}, port=port) as emulator:
+        for frame in range(20):
+            emulator.send(frame)
+            time.sleep(0.002)
+    _wait_for(process, "40 samples in")
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=30)
+    assert process.returncode == 0, err
+    logs = read_hands(out)
+    keep = [j for j in range(21) if j not in (4, 8, 12, 16, 20)]   # tips: the receiver's rule
+    for hand, sent in (("left", left), ("right", right)):
+        assert len(logs[hand]) == 20
+        np.testing.assert_allclose(logs[hand].joints[:, keep], sent.joints[:20, keep], atol=1e-2)
