@@ -1,6 +1,6 @@
 """The live network sources inside real Blender (bpy): receive -> grid -> mesh, per source.
 
-For each source (OSC, the Leap WebSocket, VMC) its real receiver is fed by its real sender or
+For each source (OSC, the Leap WebSocket, VMC, the camera) its real receiver is fed by its real sender or
 emulator over loopback, one frame at a time: the frame is sent, the loop waits (polling every
 0.2 ms, as a timer that never sleeps would) for the receiver's reader thread to deliver it, then
 does what the add-on's tick does on Blender's thread: the source's newest sample -> the 5x5 grid
@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import socket
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -113,7 +115,86 @@ def osc_source():
             yield osc, send
 
 
-SOURCES = {"OSC": osc_source}
+RECORDINGS = Path(__file__).resolve().parent.parent / "tests" / "data" / "recordings" / \
+    "leap-playback"
+
+
+def _grab_frames() -> list:
+    from handsculpt.emulate.leap import load_frames
+
+    return [f for f in load_frames(RECORDINGS / "grab.json.lz") if f.get("hands")]
+
+
+@contextlib.contextmanager
+def leap_source():
+    """A LeapSource connected to the Leap emulator, which sends the shared `grab` recording's
+    frames one by one as WebSocket text (the service's JSON, parsed by the client)."""
+    import json
+
+    from handsculpt.devices.leap_ws import LeapSource
+    from handsculpt.emulate.leap import LeapEmulator
+
+    texts = [json.dumps(f) for f in _grab_frames()]
+    with LeapEmulator([], port=0) as emulator, LeapSource("127.0.0.1", emulator.port) as leap:
+        if not emulator.wait_clients(1, timeout=10.0):
+            raise RuntimeError("the Leap client did not connect to the emulator")
+        yield leap, lambda k: emulator.send_raw(texts[k % len(texts)])
+
+
+@contextlib.contextmanager
+def vmc_source():
+    """A VmcHand fed by the VMC emulator: the `grab` hand (imported) as a performer's bundles,
+    the whole body's bones down to the fingers, both hands (the left one mirrored)."""
+    from handsculpt.devices.vmc import VmcHand
+    from handsculpt.emulate.vmc import VmcEmulator
+    from handsculpt.logs import GloveLog
+    from handsculpt.logs.importers.leap import import_leap
+
+    right = max(import_leap(RECORDINGS / "grab.json.lz"), key=len)
+    left = GloveLog(header={**right.header, "hand": "left", "hand_model": {"handedness": "left"}},
+                    times=right.times, joints=right.joints * np.array([-1.0, 1.0, 1.0]))
+    with VmcHand("127.0.0.1", 0) as vmc:
+        vmc.wait_listening(2.0)
+        with VmcEmulator({"left": left, "right": right}, port=vmc.port) as emulator, \
+                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            # The bundles are made before the clock starts: the emulator's inverse kinematics
+            # are the sender's work, not the receiver's.
+            bundles = [emulator.datagram(k) for k in range(len(emulator.frames))]
+            yield vmc, lambda k: sock.sendto(bundles[k % len(bundles)], ("127.0.0.1", vmc.port))
+
+
+@contextlib.contextmanager
+def camera_source():
+    """The camera's tracker (handsculpt.camera.Tracker: frame read, MediaPipe, placement, the
+    One Euro filter) on the shared photos' clip (scripts/bench_camera.py), each frame's hand
+    sent over OSC as the tracker process sends it: the lag starts before the frame is read."""
+    import tempfile
+
+    import bench_camera
+    from handsculpt.camera.source import Tracker
+    from handsculpt.devices.osc import OscHand, OscSender
+
+    with tempfile.TemporaryDirectory() as tmp, OscHand("127.0.0.1", 0) as osc:
+        clip = Path(tmp) / "photos.avi"
+        bench_camera._clip(clip)
+        osc.wait_listening(2.0)
+        tracker = Tracker(video=clip)
+        try:
+            with OscSender("127.0.0.1", osc.port) as sender:
+                def send(k: int) -> None:
+                    while True:
+                        result = tracker.step()
+                        if result is None:
+                            raise RuntimeError("the photo clip ended")
+                        if result.hands:
+                            sender.send_hands(result.hands, "mediapipe21")
+                            return
+                yield osc, send
+        finally:
+            tracker.close()
+
+
+SOURCES = {"OSC": osc_source, "Leap": leap_source, "VMC": vmc_source, "camera": camera_source}
 
 
 def rows(sizes=(100_000, 1_000_000), frames: int = 40, fmt=str) -> list[tuple[str, ...]]:

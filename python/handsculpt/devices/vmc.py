@@ -70,7 +70,7 @@ from pythonosc import osc_message
 
 from ..hand import BONES_MM, FINGERTIP_TISSUE_MM
 from ..hands import HANDS, check_hand
-from ..rotations import MAX_COORDINATE, normalize, quaternion_to_matrix
+from ..rotations import MAX_COORDINATE, quaternion_to_matrix
 from .base import JointsSample
 from .osc_receiver import OscReceiver, numbers
 from .osc_wire import Malformed
@@ -159,8 +159,10 @@ _HAND_OF_BONE = {name: hand for hand in HANDS for name in hand_bones(hand) if na
 _USED = frozenset(_BODY + (_UPPER_CHEST,)) | frozenset(_HAND_OF_BONE)
 
 
-def _pose(args: Sequence[Any], address: str, extra: bool) -> tuple[str, np.ndarray, np.ndarray]:
-    """(name, position (3,) m, rotation matrix) of a Bone/Pos or Root/Pos message's arguments."""
+def _pose(args: Sequence[Any], address: str, extra: bool) -> tuple[str, tuple, tuple]:
+    """(name, position (x, y, z) m, quaternion (w, x, y, z), not normalised) of a Bone/Pos or
+    Root/Pos message's arguments. Plain floats: a bundle carries some 50 bones, and the matrices
+    of the ones a hand uses are made together when the hand is (`VmcHand._joints`)."""
     if len(args) < 8 or (len(args) != 8 and not extra) or not isinstance(args[0], str):
         unnamed = bool(args) and not isinstance(args[0], str)
         raise Malformed(f"{address}: needs a name then 7 numbers (px py pz qx qy qz qw)"
@@ -170,8 +172,7 @@ def _pose(args: Sequence[Any], address: str, extra: bool) -> tuple[str, np.ndarr
     qx, qy, qz, qw = values[3:]
     if not any((qx, qy, qz, qw)):
         raise Malformed(f"{address} {args[0]}: quaternion has zero length")
-    rotation = quaternion_to_matrix(normalize(np.array([qw, qx, qy, qz])))
-    return args[0], np.array(values[:3]), rotation
+    return args[0], tuple(values[:3]), (qw, qx, qy, qz)
 
 
 class VmcHand(OscReceiver):
@@ -184,12 +185,13 @@ class VmcHand(OscReceiver):
                  buffer_size: int = 256, reconnect: bool = True, name: str | None = None):
         super().__init__(host, port, buffer_size=buffer_size, reconnect=reconnect, name=name)
         self._bones_lock = threading.Lock()
-        # name -> (local position (3,) m, local rotation matrix); the reader thread writes it.
-        self._bones: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self._root = (np.zeros(3), np.eye(3))
+        # name -> (local position (x, y, z) m, local rotation quaternion (w, x, y, z)); the
+        # reader thread writes it.
+        self._bones: dict[str, tuple[tuple, tuple]] = {}
+        self._root = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         # What the datagram being parsed brought; applied whole at its end, so the bones a
         # status line sees, and every hand's kinematics, are from whole datagrams.
-        self._incoming: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._incoming: dict[str, tuple[tuple, tuple]] = {}
         self._touched: set[str] = set()
         self._frame_end = False
 
@@ -266,18 +268,24 @@ class VmcHand(OscReceiver):
         """The (21, 3) mediapipe21 joints of `hand` in mm, by forward kinematics."""
         with self._bones_lock:
             bones = dict(self._bones)
-            root_p, root_r = self._root
-        rotation, position = root_r, root_p
+            root = self._root
+        arm = arm_chain(hand, upper_chest=_UPPER_CHEST in bones)
+        fingers = finger_bones(hand)
+        poses = [root] + [bones[name] for name in arm] + [bones[name] for chain in fingers
+                                                           for name in chain]
+        local_p = np.array([pose[0] for pose in poses])
+        local_r = quaternion_to_matrix(np.array([pose[1] for pose in poses]))   # normalised
         with np.errstate(all="ignore"):        # huge chains overflow to inf: refused above
-            for name in arm_chain(hand, upper_chest=_UPPER_CHEST in bones):
-                local_p, local_r = bones[name]
-                rotation, position = compose(rotation, position, local_r, local_p)
+            rotation, position = local_r[0], local_p[0]
+            for k in range(1, 1 + len(arm)):
+                rotation, position = compose(rotation, position, local_r[k], local_p[k])
             points = [position]
-            for finger, chain in zip(FINGERS, finger_bones(hand)):
+            k = 1 + len(arm)
+            for finger, chain in zip(FINGERS, fingers):
                 r, p = rotation, position
-                for name in chain:
-                    local_p, local_r = bones[name]
-                    r, p = compose(r, p, local_r, local_p)
+                for _ in chain:
+                    r, p = compose(r, p, local_r[k], local_p[k])
                     points.append(p)
-                points.append(p + TIP_RATIO[finger] * (r @ local_p))
+                    k += 1
+                points.append(p + TIP_RATIO[finger] * (r @ local_p[k - 1]))
             return to_ours(np.array(points))
