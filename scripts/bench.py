@@ -146,8 +146,10 @@ def main() -> None:
         import bench_batch
         import bench_blender
         import bench_cluster
+        import bench_live
 
         rows += bench_blender.rows(args.blender_sizes, fmt=fmt_time)
+        rows += bench_live.rows(args.blender_sizes, fmt=fmt_time)
         rows += other_blender_rows(args.blender_sizes)
         rows += bench_batch.rows(fmt=fmt_time)
         rows += bench_cluster.rows(fmt=fmt_time)

@@ -202,8 +202,14 @@ def rows(sizes=(100_000, 1_000_000), frames: int = 40, fmt=str) -> list[tuple[st
 
     import handsculpt.blender as hsb
 
+    import bench_camera
+
     out = []
     for name, make in SOURCES.items():
+        missing = bench_camera._missing() if name == "camera" else None
+        if missing:
+            out.append((f"live {name}: skipped ({missing})", "", "", "", "", "", ""))
+            continue
         for n in sizes:
             with make() as (source, send):
                 m = measure_source(bpy, hsb, source, send, n, frames)
