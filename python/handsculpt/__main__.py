@@ -6,7 +6,7 @@ Subcommands:
     camera  the camera tracker: a webcam or a video -> the hand over OSC and/or a joints log
             (handsculpt.camera.cli; needs the camera part: OpenCV and MediaPipe)
     emulate a device speaking its real protocol, for trying without hardware
-            (handsculpt.devices.emulate: cyberglove, fastrak, flock, leap, vmc)
+            (handsculpt.emulate: cyberglove, fastrak, flock, leap, vmc)
     record  a live source (the simulated glove, a glove, OSC, a Leap, VMC) -> a log, without
             Blender (handsculpt.record)
     info    what a log holds: duration, rate, takes, handedness, ranges, hand size (handsculpt.loginfo)
@@ -40,7 +40,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         command = sub.add_parser(name, help=help_, description=module.__doc__.split("\n")[0])
         module.add_arguments(command)
         command.set_defaults(run=module.run_from_args)
-    # The device emulators keep their own command line (devices.emulate): passed on as it is.
+    # The device emulators keep their own command line (handsculpt.emulate), passed on as it is.
     emulate = sub.add_parser("emulate", help="emulate a device (a CyberGlove, a FASTRAK, a Flock "
                              "of Birds, a Leap service, a VMC sender) for trying without hardware",
                              add_help=False)
@@ -51,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _emulate(args: argparse.Namespace) -> int:
-    from .devices import emulate
+    from . import emulate
 
     return emulate.main(args.args)
 

@@ -876,7 +876,7 @@ def test_osc_source(addon, scene):
 
 
 def test_cyberglove_source_through_the_emulator(addon, scene, tmp_path):
-    from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
+    from handsculpt.emulate.cyberglove import CyberGloveEmulator
 
     calibration = Calibration.default(22)
     raw = calibration.raw(gesture_angles("cup"))

@@ -22,8 +22,8 @@ import serial
 from handsculpt.devices import GloveSample
 from handsculpt.devices import cyberglove as cg
 from handsculpt.devices.cyberglove import CyberGlove, RecordFormat, decode_timestamp, period_words
-from handsculpt.devices.emulate import PtyPort
-from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator, Faults
+from handsculpt.emulate import PtyPort
+from handsculpt.emulate.cyberglove import CyberGloveEmulator, Faults
 from conftest import default_sigint
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
@@ -654,7 +654,7 @@ def test_command_line_emulator(tmp_path, make_glove):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (package_root, os.environ.get("PYTHONPATH")) if p))
     process = subprocess.Popen(
-        [sys.executable, "-m", "handsculpt.devices.emulate", "cyberglove", "--sensors", "18",
+        [sys.executable, "-m", "handsculpt.emulate", "cyberglove", "--sensors", "18",
          "--left", "--link", link], stdout=subprocess.PIPE, text=True, env=env,
         preexec_fn=default_sigint)
     try:

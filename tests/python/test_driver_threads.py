@@ -16,8 +16,8 @@ import time
 import pytest
 
 from handsculpt.devices.cyberglove import CyberGlove
-from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
-from handsculpt.devices.emulate.fastrak import FastrakEmulator
+from handsculpt.emulate.cyberglove import CyberGloveEmulator
+from handsculpt.emulate.fastrak import FastrakEmulator
 from handsculpt.devices.fastrak import Fastrak
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")

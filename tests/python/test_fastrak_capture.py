@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import serial
 from handsculpt import rotations as rot
-from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record, error_record
+from handsculpt.emulate.fastrak import FastrakEmulator, encode_record, error_record
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.fastrak_records import RecordLayout
 from handsculpt.logs import LogFormatError, LogTruncatedWarning, LogWarning

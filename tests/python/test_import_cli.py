@@ -157,7 +157,7 @@ def test_file_names_per_hand_station_and_take():
 
 
 def test_a_fastrak_capture_of_two_stations_imports_as_one_tracker_log_each(tmp_path):
-    from handsculpt.devices.emulate.fastrak import encode_record
+    from handsculpt.emulate.fastrak import encode_record
     from handsculpt.rotations import euler_zyx_to_quaternion
 
     data = bytearray()

@@ -1,4 +1,4 @@
-"""The Leap live client (devices.leap_ws) against the Leap emulator (devices.emulate.leap), over
+"""The Leap live client (devices.leap_ws) against the Leap emulator (emulate.leap), over
 real WebSockets on loopback: the live joints are the importer's on the same frames, both hands;
 faults and bad frames are refused and counted, never raised; a restarted service reconnects.
 
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from handsculpt.devices.emulate.leap import LeapEmulator, load_frames, mirrored
+from handsculpt.emulate.leap import LeapEmulator, load_frames, mirrored
 from handsculpt.devices.leap_ws import MAX_FRAME_BYTES, MISLABELLED_FRAMES, LeapSource
 from handsculpt.logs.importers.leap import import_leap
 from recordings import LEAP

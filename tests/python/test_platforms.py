@@ -359,8 +359,8 @@ def test_the_pty_emulator_imports_without_termios():
     code = (
         "import sys, handsculpt.devices\n"
         "sys.modules['termios'] = None; sys.modules['tty'] = None\n"
-        "from handsculpt.devices.emulate.pty_port import PtyPort\n"
-        "import handsculpt.devices.emulate.cyberglove\n"
+        "from handsculpt.emulate.pty_port import PtyPort\n"
+        "import handsculpt.emulate.cyberglove\n"
         "try:\n"
         "    PtyPort()\n"
         "except OSError as exc:\n"

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from handsculpt import rotations as rot
-from handsculpt.devices.emulate.fastrak import encode_record
-from handsculpt.devices.emulate.flock import encode_words, quantize_words
-from handsculpt.devices.emulate.pty_port import PtyPort
+from handsculpt.emulate.fastrak import encode_record
+from handsculpt.emulate.flock import encode_words, quantize_words
+from handsculpt.emulate.pty_port import PtyPort
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds
 

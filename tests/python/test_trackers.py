@@ -20,9 +20,9 @@ import serial
 import handsculpt
 
 from handsculpt import rotations as rot
-from handsculpt.devices.emulate.fastrak import FastrakEmulator, encode_record
-from handsculpt.devices.emulate.flock import FlockEmulator, encode_words, quantize_words
-from handsculpt.devices.emulate.pty_port import PtyPort
+from handsculpt.emulate.fastrak import FastrakEmulator, encode_record
+from handsculpt.emulate.flock import FlockEmulator, encode_words, quantize_words
+from handsculpt.emulate.pty_port import PtyPort
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds, decode_words
 from conftest import default_sigint
@@ -677,7 +677,7 @@ def test_emulator_command_line_serves_until_interrupted(stack, tmp_path, name, d
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (package_root, os.environ.get("PYTHONPATH")) if p))
     process = subprocess.Popen(
-        [sys.executable, "-m", "handsculpt.devices.emulate", name, "--link", link],
+        [sys.executable, "-m", "handsculpt.emulate", name, "--link", link],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=default_sigint)
     try:

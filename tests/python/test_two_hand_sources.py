@@ -17,8 +17,8 @@ from handsculpt import two_hands
 from handsculpt.devices import HandPair, Rig
 from handsculpt.devices.base import GloveSample, JointsSample, TrackerSample
 from handsculpt.devices.cyberglove import CyberGlove
-from handsculpt.devices.emulate.cyberglove import CyberGloveEmulator
-from handsculpt.devices.emulate.fastrak import FastrakEmulator
+from handsculpt.emulate.cyberglove import CyberGloveEmulator
+from handsculpt.emulate.fastrak import FastrakEmulator
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds
 from handsculpt.devices.osc import OscHand, OscSender

@@ -1,4 +1,4 @@
-"""The VMC receiver (devices.vmc) against the VMC emulator (devices.emulate.vmc) over real UDP
+"""The VMC receiver (devices.vmc) against the VMC emulator (emulate.vmc) over real UDP
 sockets on loopback: the log's joints come back, forward kinematics checked against scipy, a
 bundle built byte by byte, missing bones, refused messages, a busy port."""
 
@@ -18,7 +18,7 @@ from pythonosc import osc_bundle_builder, osc_message_builder
 from scipy.spatial.transform import Rotation
 
 from handsculpt.devices import vmc
-from handsculpt.devices.emulate.vmc import VmcEmulator, log_joints
+from handsculpt.emulate.vmc import VmcEmulator, log_joints
 from handsculpt.hand import BONES_MM, FINGERTIP_TISSUE_MM
 from handsculpt.logs import GloveLog, read_hands, write_hands
 from handsculpt.logs.importers.leap import import_leap
@@ -138,7 +138,7 @@ def test_a_hand_with_missing_bones_is_not_sent_and_named(receiver, two_hand_path
 def test_the_emulator_plays_a_log_file_at_its_timestamps_from_the_command_line(receiver,
                                                                                  two_hand_path):
     span = float(np.ptp(read_hands(two_hand_path)["right"].times))
-    command = [sys.executable, "-m", "handsculpt.devices.emulate", "vmc", "--log",
+    command = [sys.executable, "-m", "handsculpt.emulate", "vmc", "--log",
                str(two_hand_path), "--port", str(receiver.port), "--speed", str(span / 0.2)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr

@@ -20,9 +20,12 @@ from typing import Any, Iterable
 import numpy as np
 
 from ..background import Background
+from ..hands import HANDS, check_hand
+from ..joint_layouts import joints_to_grid
 
 __all__ = [
     "GloveSample",
+    "HandsSource",
     "JointsSample",
     "LiveSource",
     "SourceStats",
@@ -227,3 +230,39 @@ class LiveSource:
             if not self._reconnect:
                 return
             self._stop.wait(backoff)
+
+
+class HandsSource(LiveSource):
+    """A live source whose joint samples name their hand (an OSC or VMC receiver, the Leap
+    client): the newest sample of each hand besides the newest of all, for a feed of both hands.
+    The reader calls `_keep_hands(samples)` with what it read."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._hand_lock = threading.Lock()
+        self._latest_by_hand: dict[str, JointsSample] = {}
+
+    def _keep_hands(self, samples: list) -> None:
+        if samples:
+            with self._hand_lock:
+                for sample in samples:
+                    self._latest_by_hand[sample.hand] = sample
+
+    def latest(self, hand: str | None = None) -> Any:
+        """The newest sample of `hand` ("left"/"right"), or of either when None; never blocks."""
+        if check_hand(hand, optional=True) is None:
+            return super().latest()
+        with self._hand_lock:
+            return self._latest_by_hand.get(hand)
+
+    def latest_grid(self, hand: str | None = None) -> np.ndarray | None:
+        """The newest sample of `hand` (None: of either) mapped onto the (5, 5, 3) grid, or None
+        before the first."""
+        sample = self.latest(hand)
+        return None if sample is None else joints_to_grid(sample.joints, sample.layout)
+
+    @property
+    def hands_seen(self) -> tuple[str, ...]:
+        """The hands joints arrived for so far, in HANDS order."""
+        with self._hand_lock:
+            return tuple(hand for hand in HANDS if hand in self._latest_by_hand)

@@ -36,7 +36,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import threading
 import time
 from typing import Iterable
 
@@ -45,11 +44,10 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from ..handedness import chirality
-from ..hands import HANDS, check_hand
 from ..joint_layouts import joints_to_grid
 from ..leap_frames import LeapFrameError, frame_hands, place_wrists
 from ..rotations import MAX_COORDINATE
-from .base import JointsSample, LiveSource
+from .base import HandsSource, JointsSample
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "MAX_FRAME_BYTES", "MISLABELLED_FRAMES",
            "PROTOCOL_VERSION", "LeapSample", "LeapServiceError", "LeapSource"]
@@ -88,7 +86,7 @@ class LeapSample(JointsSample):
     leap_id: object = None              # the Leap hand id
 
 
-class LeapSource(LiveSource):
+class LeapSource(HandsSource):
     """Hands from a Leap service over WebSocket protocol 6; produces `LeapSample`s (see the
     module docstring). host, port: the service's address. optimize_hmd: the controller is on a
     headset (sent as ``{"optimizeHMD": ...}``)."""
@@ -103,8 +101,6 @@ class LeapSource(LiveSource):
         self.service_version: object = None     # the service's "serviceVersion", once open
         self._ws = None
         self._closing: contextlib.ExitStack | None = None     # closes the connection
-        self._hand_lock = threading.Lock()
-        self._latest_by_hand: dict[str, LeapSample] = {}
         self._disagreeing: dict[object, int] = {}   # Leap hand id -> disagreeing frames in a row
         self._heard_at: float | None = None         # host time of the last message or the open
 
@@ -112,25 +108,7 @@ class LeapSource(LiveSource):
     def uri(self) -> str:
         return f"ws://{self.host}:{self.port}/v6.json"
 
-    # --- the caller side, as OscHand's --------------------------------------------------------
-
-    def latest(self, hand: str | None = None) -> LeapSample | None:
-        """The newest sample of `hand` ("left"/"right"), or of either when None; never blocks."""
-        if check_hand(hand, optional=True) is None:
-            return super().latest()
-        with self._hand_lock:
-            return self._latest_by_hand.get(hand)
-
-    def latest_grid(self, hand: str | None = None) -> np.ndarray | None:
-        """The newest sample of `hand` (None: of either) on the (5, 5, 3) grid, or None."""
-        sample = self.latest(hand)
-        return None if sample is None else joints_to_grid(sample.joints, sample.layout)
-
-    @property
-    def hands_seen(self) -> tuple[str, ...]:
-        """The hands joints arrived for so far, in HANDS order."""
-        with self._hand_lock:
-            return tuple(hand for hand in HANDS if hand in self._latest_by_hand)
+    # --- the caller side (latest, latest_grid, hands_seen: HandsSource's) -----------------------
 
     def status_line(self, now: float | None = None) -> str:
         """One line for the add-on's status: not connected (and the last error), silent ("no
@@ -205,10 +183,7 @@ class LeapSource(LiveSource):
         samples = []
         for data in messages:
             samples += self._frame_samples(data, now)
-        if samples:
-            with self._hand_lock:
-                for sample in samples:
-                    self._latest_by_hand[sample.hand] = sample
+        self._keep_hands(samples)
         return samples
 
     # --- the frames -----------------------------------------------------------------------------

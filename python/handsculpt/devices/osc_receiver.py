@@ -22,13 +22,10 @@ import threading
 import time
 from typing import Any, Iterable, Sequence
 
-import numpy as np
 from pythonosc import osc_message
 
-from ..hands import HANDS, check_hand
-from ..joint_layouts import joints_to_grid
 from ..rotations import MAX_COORDINATE
-from .base import JointsSample, LiveSource
+from .base import HandsSource, JointsSample
 from .osc_wire import Malformed, Unparsable, check_message, split_datagram
 
 __all__ = ["OscReceiver", "PortInUse", "numbers"]
@@ -68,7 +65,7 @@ def numbers(args: Sequence[Any], address: str, scale: float = 1.0, first: int = 
     return values
 
 
-class OscReceiver(LiveSource):
+class OscReceiver(HandsSource):
     """A UDP port read as OSC; subclasses implement `_parse_message` (see the module docstring).
 
     host, port: where to listen; port 0 picks a free port (read it from `port` once
@@ -78,8 +75,6 @@ class OscReceiver(LiveSource):
     def __init__(self, host: str, port: int, *, buffer_size: int = 256, reconnect: bool = True,
                  name: str | None = None):
         super().__init__(buffer_size=buffer_size, reconnect=reconnect, name=name)
-        self._hand_lock = threading.Lock()
-        self._latest_by_hand: dict[str, JointsSample] = {}
         self.host = host
         self._requested_port = int(port)
         self._bound_port: int | None = None
@@ -97,25 +92,6 @@ class OscReceiver(LiveSource):
     def wait_listening(self, timeout: float = 1.0) -> bool:
         """Blocks until the socket is bound (True) or `timeout` seconds pass (False)."""
         return self._listening.wait(timeout)
-
-    def latest(self, hand: str | None = None) -> JointsSample | None:
-        """The newest sample of `hand` ("left"/"right"), or of either when None; never blocks."""
-        if check_hand(hand, optional=True) is None:
-            return super().latest()
-        with self._hand_lock:
-            return self._latest_by_hand.get(hand)
-
-    def latest_grid(self, hand: str | None = None) -> np.ndarray | None:
-        """The newest sample of `hand` (None: of either) mapped onto the (5, 5, 3) grid, or None
-        before the first."""
-        sample = self.latest(hand)
-        return None if sample is None else joints_to_grid(sample.joints, sample.layout)
-
-    @property
-    def hands_seen(self) -> tuple[str, ...]:
-        """The hands joints arrived for so far, in HANDS order."""
-        with self._hand_lock:
-            return tuple(hand for hand in HANDS if hand in self._latest_by_hand)
 
     def silence(self, now: float | None = None) -> float | None:
         """Seconds since the last datagram (since listening began before the first), or None
@@ -173,10 +149,7 @@ class OscReceiver(LiveSource):
         samples: list[JointsSample] = []
         for dgram in datagrams:
             samples.extend(self._parse_datagram(dgram, now))
-        if samples:
-            with self._hand_lock:
-                for sample in samples:
-                    self._latest_by_hand[sample.hand] = sample
+        self._keep_hands(samples)
         return samples
 
     # --- parsing --------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ a successful lower-case command is acknowledged with its letter and 0x00; ?T ans
 Faults (set_faults, deterministic for a seed): drop or flip each outgoing byte with a probability,
 put random garbage before records; unplug_glove()/plug_glove(); unplug_port()/replug_port().
 
-Command line: python -m handsculpt.devices.emulate cyberglove [--sensors 22] [--rate 100] ...
+Command line: python -m handsculpt.emulate cyberglove [--sensors 22] [--rate 100] ...
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from typing import Callable
 
 import numpy as np
 
-from ...background import Background
+from ..background import Background
 from .pty_port import PtyPort
 
 __all__ = ["CyberGloveEmulator", "Faults", "SentRecord", "main", "wave_source"]
@@ -531,7 +531,7 @@ class CyberGloveEmulator:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m handsculpt.devices.emulate cyberglove",
+        prog="python -m handsculpt.emulate cyberglove",
         description="A CyberGlove on a pseudo-terminal: prints the port path, serves until Ctrl-C.")
     parser.add_argument("--sensors", type=int, choices=SENSOR_COUNTS, default=22)
     parser.add_argument("--left", action="store_true", help="a left-hand glove")

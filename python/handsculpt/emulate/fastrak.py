@@ -1,6 +1,6 @@
 """A Polhemus FASTRAK emulator on a pseudo-terminal, byte for byte as the driver expects it.
 
-    python -m handsculpt.devices.emulate fastrak --link /tmp/tracker --stations 2
+    python -m handsculpt.emulate fastrak --link /tmp/tracker --stations 2
 
 It understands P, C, c, F, f, U, u, Ctrl-Y, `O<st>,<items>` and `l<st>,<state>`; it sends ASCII
 or binary records for every enabled station, status records for queries, and `2 E*ERROR*` error
@@ -310,7 +310,7 @@ def encode_record(station: int, items: Sequence[int], position, angles, quaterni
 # --- the command line -------------------------------------------------------------------------
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.devices.emulate fastrak",
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.emulate fastrak",
                                      description="Emulates a Polhemus FASTRAK on a pty.")
     add_fault_arguments(parser)
     parser.add_argument("--stations", type=int, default=1, choices=range(1, MAX_STATIONS + 1),

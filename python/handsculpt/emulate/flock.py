@@ -1,6 +1,6 @@
 """An Ascension Flock of Birds emulator (one bird) on a pseudo-terminal, byte for byte.
 
-    python -m handsculpt.devices.emulate flock --link /tmp/bird
+    python -m handsculpt.emulate flock --link /tmp/bird
 
 It understands POSITION `V`, ANGLES `W`, POSITION/ANGLES `Y`, QUATERNION `\\`, POINT `B` and
 STREAM `@`; POINT also ends STREAM mode. Records are 16-bit words sent LS byte then MS byte,
@@ -138,7 +138,7 @@ class FlockEmulator(SerialEmulator):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.devices.emulate flock",
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.emulate flock",
                                      description="Emulates an Ascension Flock of Birds on a pty.")
     add_fault_arguments(parser)
     parser.add_argument("--rate", type=float, default=100.0, help="STREAM rate in Hz")

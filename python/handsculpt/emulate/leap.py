@@ -2,7 +2,7 @@
 ``ws://HOST:PORT/v6.json`` that replays a Leap playback recording (the shared
 ``leap-playback/*.json.lz``, read by the Leap importer) at its recorded timestamps:
 
-    python -m handsculpt.devices.emulate leap wave.json.lz --port 6437 --loop
+    python -m handsculpt.emulate leap wave.json.lz --port 6437 --loop
 
 Each connection gets the service's version message, ``{"serviceVersion": ..., "version": 6}``,
 then the frames from the first, each as JSON text when its timestamp (divided by `speed`) is
@@ -33,8 +33,8 @@ import time
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import serve
 
-from ...background import Background
-from ...logs.importers.leap import _frames, read_leap_json
+from ..background import Background
+from ..logs.importers.leap import _frames, read_leap_json
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "HELLO", "LeapEmulator", "load_frames", "main",
            "mirrored"]
@@ -265,7 +265,7 @@ class LeapEmulator:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.devices.emulate leap",
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.emulate leap",
                                      description="Serves a Leap playback recording as a Leap "
                                      "service (WebSocket protocol 6).")
     parser.add_argument("recording", help="a Leap playback file (.json or .json.lz)")

@@ -8,7 +8,7 @@ from typing import Callable, Sequence, Union
 
 import numpy as np
 
-from ...rotations import euler_zyx_to_quaternion, normalize, quaternion_to_euler_zyx
+from ..rotations import euler_zyx_to_quaternion, normalize, quaternion_to_euler_zyx
 
 __all__ = ["Pose", "PoseSource", "circling_pose", "pose_parts"]
 

@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ...background import Background
+from ..background import Background
 from .pty_port import PtyPort
 
 __all__ = ["Faults", "SentRecord", "SerialEmulator", "add_fault_arguments",

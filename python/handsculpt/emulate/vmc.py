@@ -2,7 +2,7 @@
 over UDP, to 127.0.0.1:39539 unless told otherwise) for one or two hands of any of our logs, at
 the log's timestamps.
 
-    python -m handsculpt.devices.emulate vmc --log take.hslog [--host H] [--port P]
+    python -m handsculpt.emulate vmc --log take.hslog [--host H] [--port P]
                                              [--speed 2] [--loop]
 
 Logs: a joints log in mediapipe21 is sent as it is; every other log a Replay can make hand grids
@@ -37,13 +37,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from pythonosc import osc_bundle_builder, osc_message_builder
 
-from ...background import Background
-from ...hand import UNIT_MM
-from ...hands import HANDS, check_hand
-from ...joint_layouts import PALM_FRACTION
-from ...logs import GloveLog, Replay, read_hands
-from ...rotations import euler_zyx_to_quaternion, matrix_to_quaternion, quaternion_to_matrix
-from .. import vmc
+from ..background import Background
+from ..hand import UNIT_MM
+from ..hands import HANDS, check_hand
+from ..joint_layouts import PALM_FRACTION
+from ..logs import GloveLog, Replay, read_hands
+from ..rotations import euler_zyx_to_quaternion, matrix_to_quaternion, quaternion_to_matrix
+from ..devices import vmc
 
 __all__ = ["VmcEmulator", "frame_bones", "log_joints", "main"]
 
@@ -257,7 +257,7 @@ class VmcEmulator:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m handsculpt.devices.emulate vmc",
+    parser = argparse.ArgumentParser(prog="python -m handsculpt.emulate vmc",
                                      description="Sends a recorded hand as VMC bundles over UDP.")
     parser.add_argument("--log", required=True, help="an HSLOG file (one or two hands)")
     parser.add_argument("--host", default=vmc.DEFAULT_HOST)
