@@ -12,8 +12,9 @@ the depsgraph's evaluation of the modifier. Timed per frame:
   source's rate (60 Hz for these: feeds.base.clamp_rate), so in Blender a frame may also wait
   up to one tick (16.7 ms) for the timer; that wait is the timer's, not the source's, and is
   left out here.
-The source's share is the lag less the mesh (grid -> evaluated mesh, the same work whatever the
-source): that is what the issue's target, under 5 ms added to the Blender frame, bounds.
+What a source adds to Blender's frame is "receive -> grid" (the target: under 5 ms); the lag
+less the mesh (grid -> evaluated mesh, the same work whatever the source) is the wire and the
+receiver's reader thread (and, for the camera, its tracker, a process of its own).
 Medians (and the 95th percentile of the lag) over `frames` frames after 3 to warm up, at each
 mesh size. rows() returns the rows for scripts/bench.py's table; run alone it prints them.
 """
@@ -213,13 +214,13 @@ def rows(sizes=(100_000, 1_000_000), frames: int = 40, fmt=str) -> list[tuple[st
         for n in sizes:
             with make() as (source, send):
                 m = measure_source(bpy, hsb, source, send, n, frames)
-            added = m["lag"] - m["mesh"]
-            out.append((f"live {name}: receive → grid (Blender's thread)", f"{n:,}", "", "",
-                        fmt(m["grid"]), "", ""))
-            out.append((f"live {name}: sent → mesh updated (lag; the mesh {fmt(m['mesh'])})",
-                        f"{n:,}", "", "≤ 5 ms added", fmt(m["lag"]),
-                        f"95%: {fmt(m['lag95'])}",
-                        f"added by the source: {fmt(added)}"))
+            rest = "tracker, wire, reader" if name == "camera" else "wire, reader"
+            out.append((f"live {name}: receive → grid, on Blender's thread", f"{n:,}", "",
+                        "≤ 5 ms added to the frame", fmt(m["grid"]), "", ""))
+            out.append((f"live {name}: sent → mesh updated (lag)", f"{n:,}", "", "",
+                        fmt(m["lag"]), f"95%: {fmt(m['lag95'])}",
+                        f"the mesh {fmt(m['mesh'])}, the rest ({rest}) "
+                        f"{fmt(m['lag'] - m['mesh'])}"))
     return out
 
 
