@@ -238,6 +238,25 @@ def test_leap_both_hands(addon, scene, grab_frames):
         np.testing.assert_allclose(grids["left"][..., 1:], grids["right"][..., 1:], atol=1e-9)
 
 
+def test_leap_one_hand_is_the_scenes_hand(addon, scene, grab_frames):
+    """One hand on (the right), both in view: the feed gives the right hand, though each frame's
+    left hand arrives after it."""
+    import json
+
+    from handsculpt.emulate.leap import LeapEmulator, mirrored
+
+    frames = mirrored(grab_frames[:3])
+    with LeapEmulator([], port=0) as emulator, leap_connected(addon, scene, emulator) as source:
+        feed = addon.live.session().feed
+        assert feed.hands == ("right",)
+        for frame in frames:
+            emulator.send_raw(json.dumps(frame))
+        assert _wait(lambda: source.stats.samples >= 6)
+        assert source.latest().hand == "left"         # the newest of all is the other hand
+        grids = feed.grids(time.monotonic())
+        np.testing.assert_array_equal(grids["right"], source.latest_grid("right"))
+
+
 def test_leap_service_killed_and_restarted(addon, scene, grab_frames):
     """The service goes away mid-session and comes back on its port: the status says so,
     nothing is raised into Blender, the client reconnects and the hand moves again."""

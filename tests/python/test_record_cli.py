@@ -22,9 +22,25 @@ from handsculpt.logs import read_hands, read_log
 pytestmark = pytest.mark.timeout(120)
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_recorder_left():
+    """A recorder a failed test left running (one that ignored its signal) is killed."""
+    yield
+    while _STARTED:
+        process = _STARTED.pop()
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+
+
 def _record(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "handsculpt", "record", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, "-m", "handsculpt", "record", *args],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _STARTED.append(process)
+    return process
 
 
 def _free_udp_port() -> int:
@@ -99,10 +115,17 @@ def test_two_hands_of_an_osc_sender_in_one_log(tmp_path):
 def test_refusals(tmp_path):
     out = tmp_path / "there.hslog"
     out.write_text("mine")
-    process = _record("simulated", "--out", str(out), "--seconds", "1")
+    # Refused before the source opens: nothing need arrive for a log already there to be safe.
+    process = _record("osc", "--port", str(_free_udp_port()), "--out", str(out),
+                      "--seconds", "1")
     _, err = process.communicate(timeout=60)
-    assert process.returncode == 2 and "exists" in err
+    assert process.returncode == 2 and "exists" in err, err
     assert out.read_text() == "mine"
+    (tmp_path / "killed.hslog.partial").write_text("a killed recording's")
+    process = _record("simulated", "--out", str(tmp_path / "killed.hslog"), "--seconds", "1")
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and "exists" in err, err
+    assert (tmp_path / "killed.hslog.partial").read_text() == "a killed recording's"
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         busy.bind(("127.0.0.1", 0))
