@@ -191,9 +191,10 @@ def _readable(path: Path) -> bool:
         return False
 
 
-def readme_cluster_lines() -> list[str]:
-    """The commands of the README's 'Trying it on one machine' block."""
-    text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+def manual_cluster_lines() -> list[str]:
+    """The commands of the manual's 'Trying it on one machine' block (docs/cluster.md)."""
+    page = Path(__file__).resolve().parents[2] / "docs" / "cluster.md"
+    text = page.read_text(encoding="utf-8")
     block = text.split("<!-- cluster-try -->", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
     return [line for line in block.splitlines() if line.strip()]
 
@@ -206,14 +207,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_the_readme_cluster_commands_work_as_written(data, tmp_path):
-    """The README's lines in a folder with takes/ and sphere.ply: a scheduler, two workers by
+def test_the_manual_cluster_commands_work_as_written(data, tmp_path):
+    """The manual's lines in a folder with takes/ and sphere.ply: a scheduler, two workers by
     `handsculpt worker`, the batch: the local run's bytes. Only the ports are changed (free
     ones) and .venv/bin/ is this environment's."""
-    lines = readme_cluster_lines()
+    lines = manual_cluster_lines()
     assert len(lines) == 3 and lines[0].endswith("&") and lines[1].endswith("&")
     (tmp_path / "takes").mkdir()
-    for log in data["logs"]:                 # as NAME.hslog.gz, as the README's glob wants
+    for log in data["logs"]:                 # as NAME.hslog.gz, as the manual's glob wants
         raw = log.read_bytes()
         packed = raw if raw[:2] == b"\x1f\x8b" else gzip.compress(raw)
         (tmp_path / "takes" / f"{log.name.split('.')[0]}.hslog.gz").write_bytes(packed)
