@@ -7,6 +7,7 @@ docs_dir: docs
 site_dir: build/site
 exclude_docs: |
   hooks/
+  performance-table.md
 strict: true
 use_directory_urls: false
 

@@ -1,11 +1,14 @@
 """HandSculpt benchmark: fit, bind and deform side by side with the paper and the targets.
 
 Run through scripts/bench. Prints one Markdown table; every figure is measured in this run.
+`--markdown PATH` also writes it, headed by the machine and the date, for docs/performance.md
+(which includes docs/performance-table.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import subprocess
 import sys
@@ -62,6 +65,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30, help="deform frames timed per size")
     parser.add_argument("--blender-sizes", type=int, nargs="*", default=[100_000, 1_000_000],
                         help="mesh sizes for the comparison inside Blender (none to skip)")
+    parser.add_argument("--markdown", type=Path, metavar="PATH",
+                        help="also write the table, headed by the machine and the date, to PATH "
+                             "(docs/performance-table.md for the manual)")
     args = parser.parse_args()
 
     scene = CoreScene.make()
@@ -163,17 +169,46 @@ def main() -> None:
 
     rows += bench_two_hands.rows(fmt=fmt_time)
 
-    print(f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads")
+    print(machine_line())
     print(f"deform traffic per vertex: {_core.DEFORM_BYTES_READ} B read + "
           f"{_core.DEFORM_BYTES_WRITTEN} B written\n")
-    header = ("stage", "vertices", "paper (SGI Indigo², 200 MHz)", "target", "HandSculpt",
-              "per vertex, or the alternative", "comparison")
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---" for _ in header) + "|")
-    for row in rows:
-        print("| " + " | ".join(row) + " |")
+    table = markdown_table(rows)
+    print(table, end="")
+    if args.markdown:
+        write_markdown(args.markdown, table)
 
+
+TABLE_HEADER = ("stage", "vertices", "paper (SGI Indigo², 200 MHz)", "target", "HandSculpt",
+                "per vertex, or the alternative", "comparison")
+
+
+def machine_line() -> str:
+    """What the figures depend on: the processor, the CPUs, the kernel threads and the ISA level
+    the kernels chose at run time (HANDSCULPT_ISA caps it)."""
+    return (f"HandSculpt {hs.__version__} on {platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} CPUs, {hs.get_num_threads()} kernel threads, "
+            f"kernels {hs.kernel_isa()}")
+
+
+def markdown_table(rows) -> str:
+    """The rows as one Markdown table under TABLE_HEADER, a line each, ending in a newline."""
+    lines = ["| " + " | ".join(TABLE_HEADER) + " |",
+             "|" + "|".join("---" for _ in TABLE_HEADER) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(path: Path, table: str, when: datetime.datetime | None = None) -> None:
+    """The table for the manual, headed by the machine and the date (UTC), written whole or not at
+    all (a temporary file beside PATH, renamed over it): a killed run leaves the old page."""
+    from handsculpt.atomic import atomic_open
+
+    when = when or datetime.datetime.now(datetime.timezone.utc)
+    head = (f"Measured by `scripts/bench` on {when:%Y-%m-%d} ({when:%H:%M} UTC): {machine_line()}; "
+            f"deform traffic per vertex {_core.DEFORM_BYTES_READ} B read + "
+            f"{_core.DEFORM_BYTES_WRITTEN} B written.\n\n")
+    with atomic_open(path, "w", encoding="utf-8") as f:
+        f.write(head + table)
 
 if __name__ == "__main__":
     main()
