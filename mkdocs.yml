@@ -45,6 +45,9 @@ plugins:
             docstring_style: sphinx
             show_if_no_docstring: true
             filters: ["!^_"]
+            # A module constant's comment is its docstring (docs/hooks/comment_docstrings.py).
+            extensions:
+              - docs/hooks/comment_docstrings.py:CommentDocstrings
 
 hooks:
   - docs/hooks/generated.py

@@ -134,8 +134,11 @@ void WarnIfCenterIsNear(const Binding& b, const HandSurface& surface) {
 }  // namespace
 
 void BindBinding(py::module_& m) {
-  m.attr("ProjectionWarning") = py::reinterpret_steal<py::object>(PyErr_NewException(
-      "handsculpt._core.ProjectionWarning", PyExc_UserWarning, nullptr));
+  m.attr("ProjectionWarning") = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
+      "handsculpt._core.ProjectionWarning",
+      "Warned by bind when P_c lies close to the hand surface: rays from it meet the hand at "
+      "grazing angles, so the vertices there follow it with a large gain.",
+      PyExc_UserWarning, nullptr));
 
   py::class_<Projection>(m, "Projection", "A projection mode (paper §5.2).")
       .def_property_readonly("mode",

@@ -55,6 +55,8 @@ def _axis(text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Adds `handsculpt batch`'s arguments to `parser` (the command line's subcommand shares
+    them)."""
     parser.add_argument("logs", nargs="+", metavar="LOG", help="glove logs (HSLOG, .gz too); a "
                         "two-hand log deforms with both hands")
     parser.add_argument("--pair", action="store_true", help="join a left and a right log named "
@@ -144,6 +146,7 @@ def _usage_error(args: argparse.Namespace, message: str) -> int:
 
 
 def run_from_args(args: argparse.Namespace) -> int:
+    """Runs the batch the parsed arguments describe; returns the exit status."""
     try:
         settings = BatchSettings(
             fps=args.fps, start=args.start, end=args.end, bind_time=args.bind_time,
@@ -197,6 +200,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`handsculpt batch` from `argv` (default: sys.argv); returns the exit status."""
     parser = argparse.ArgumentParser(prog="handsculpt batch", description=DESCRIPTION)
     add_arguments(parser)
     return run_from_args(parser.parse_args(argv))

@@ -18,7 +18,7 @@ from .mesh import BatchError
 
 __all__ = ["PC2_HEADER", "PC2_MAGIC", "PC2_MAX_SAMPLES", "PC2Writer", "pc2_header", "read_pc2"]
 
-PC2_MAGIC = b"POINTCACHE2\0"
+PC2_MAGIC = b"POINTCACHE2\0"             # the first 12 bytes of a PC2 file
 PC2_HEADER = struct.Struct("<12siiffi")   # magic, version, points, start frame, sample rate, samples
 # PC2 stores the frame count as an int32.
 PC2_MAX_SAMPLES = 2**31 - 1

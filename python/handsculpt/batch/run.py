@@ -45,13 +45,13 @@ __all__ = ["ChunkResult", "ChunkTask", "GRID_CHUNK", "PAUSE_AFTER_ENV", "PAUSE_O
 GRID_CHUNK = 256
 # Test hook: a chunk stops dead (os._exit) after writing this many frames in this process.
 STOP_AFTER_ENV = "HANDSCULPT_BATCH_STOP_AFTER"
-STOP_EXIT_CODE = 75
+STOP_EXIT_CODE = 75           # the exit status of a chunk stopped by STOP_AFTER_ENV
 # Test hook: a chunk checkpoints after this many frames and then sleeps (holding its lock) for
 # up to PAUSE_SECONDS, so that a test can start a second run beside it or kill it. With
 # PAUSE_ONCE_ENV naming a file, only the process that creates that file pauses (it writes its
 # pid and its parent's there): the task run again after the kill goes on.
 PAUSE_AFTER_ENV = "HANDSCULPT_BATCH_PAUSE_AFTER"
-PAUSE_ONCE_ENV = "HANDSCULPT_BATCH_PAUSE_ONCE"
+PAUSE_ONCE_ENV = "HANDSCULPT_BATCH_PAUSE_ONCE"  # test hook: see PAUSE_AFTER_ENV
 PAUSE_SECONDS = 120.0
 
 # One Blender scene per process: chunks in threads of one process (a Dask worker with several

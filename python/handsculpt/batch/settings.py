@@ -19,7 +19,7 @@ from .mesh import check_axes
 
 __all__ = ["BatchSettings", "Chunk", "FORMATS", "Job", "JobResult", "PlanLimits", "make_jobs"]
 
-FORMATS = ("pc2", "ply", "blend", "abc", "usd")
+FORMATS = ("pc2", "ply", "blend", "abc", "usd")  # the output formats, --format's choices
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 # Default plan limits (PlanLimits, --max-frames / --max-gb). 1,000,000 frames are 9.3 hours at
@@ -193,6 +193,8 @@ class Chunk:
 
 @dataclasses.dataclass
 class JobResult:
+    """How one job (one log) ended: ok, or the error that stopped it."""
+
     name: str
     log: str
     ok: bool

@@ -22,8 +22,8 @@ ATTR_MAPPING = "hs_mapping"    # FLOAT_COLOR: the mapping view (optional)
 # (added unscaled; the binding's rest shape is the mesh plus this). Absent until an Engage.
 ATTR_BASE = "hs_base"
 
-MODIFIER_NAME = "HandSculpt"
-NODE_GROUP_NAME = "HandSculpt Deform"
+MODIFIER_NAME = "HandSculpt"          # the Geometry Nodes modifier on a bound mesh
+NODE_GROUP_NAME = "HandSculpt Deform"  # the node group that modifier runs
 PROP_KEY = "handsculpt"        # ID property on the mesh: the binding's small arrays and settings
 
 # Custom property naming what a HandSculpt helper object is ("anchor", "center", "preview").
@@ -53,7 +53,7 @@ class NotBoundError(ValueError):
 
 @dataclasses.dataclass
 class BindSettings:
-    """What a bind uses, stored with the binding (mesh[PROP_KEY]["settings"])."""
+    """What a bind uses, stored with the binding (`mesh[PROP_KEY]["settings"]`)."""
 
     border_mm: float = 20.0            # border ring width of the hand surface
     ramp: str = "linear"               # border weight: "linear", "smooth", "none"

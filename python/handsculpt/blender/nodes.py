@@ -292,6 +292,7 @@ def set_strength(obj, value: float) -> None:
 
 
 def get_strength(obj) -> float:
+    """The Strength input of the object's HandSculpt modifier (set_strength sets it)."""
     mod = _require_modifier(obj)
     return float(_get_input(mod, strength_identifier(mod.node_group)))
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..hands import HANDS, check_hands
 
-MAGIC = "#handsculpt-log"
+MAGIC = "#handsculpt-log"             # the first text of every log's header line
 FORMAT = "HSLOG"
 # The newest version this package reads and writes. Version 2 adds the kinds "angles" and
 # "tracker"; glove and joints lines are the same in both, so the writer marks glove and joints logs
@@ -22,7 +22,7 @@ FORMAT = "HSLOG"
 # is the two-hand log (TWO_HAND_VERSION), and only it: a log of one hand is still written as
 # version 1 or 2.
 VERSION = 3
-VERSIONS = (1, 2, 3)
+VERSIONS = (1, 2, 3)                  # the versions this package reads
 TWO_HAND_VERSION = 3
 # The newest version of a one-hand log.
 ONE_HAND_VERSION = 2
@@ -55,7 +55,7 @@ MAX_HEADER_BYTES = 1 << 24
 # Sensor bytes per glove sample (a CyberGlove has 18 or 22) and joints per joints sample (26 in
 # OpenXR): far above any device, low enough that every valid line fits MAX_LINE_BYTES.
 MAX_SENSORS = 256
-MAX_JOINTS = 1024
+MAX_JOINTS = 1024                     # joints per joints sample at most (see MAX_SENSORS)
 # Sample times (seconds): 1e10 s is three centuries, past any monotonic clock and Unix time, so a
 # larger time is damage or a unit mistake (milliseconds since 1970 are 1.7e12), and spans of
 # such times stay exact enough to count frames at any rate.
