@@ -7,11 +7,17 @@ docs_dir: docs
 site_dir: build/site
 exclude_docs: |
   hooks/
+  overrides/
 strict: true
 use_directory_urls: false
 
 theme:
   name: material
+  # The theme's templates that the site changes (the repository link: see its comment).
+  custom_dir: docs/overrides
+  # The system's fonts: Material's default loads Roboto from fonts.googleapis.com, and the
+  # manual is read offline too (the browser check fails any request that leaves the site).
+  font: false
   features:
     - navigation.sections
     - navigation.indexes
