@@ -8,8 +8,8 @@ headless browser.
   opened in Debian's chromium (headless_chromium.py): a console error, an uncaught exception, a
   failed request or a response >= 400, or an image that did not load fails the test, naming the
   page and the problem. A planted missing image and a planted script error are shown failing.
-- The home page's screenshot is this test's artifact: build/test-artifacts/docs-home.png (kept
-  after the run; CI uploads it).
+- The home page's screenshot is this test's artifact: build/test-artifacts/docs-home.png, kept
+  after the run for a person (or a CI job's artifact upload) to look at.
 
 The docs toolchain (mkdocs, Material, mkdocstrings) is installed in the 3.11 .venv only
 (requirements-dev.txt), so these tests run there and are skipped under 3.13; under 3.11 a
