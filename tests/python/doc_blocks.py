@@ -16,6 +16,7 @@ import contextlib
 import io
 import json
 import sys
+import textwrap
 import traceback
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -39,12 +40,23 @@ class Block:
     expected_line: int | None = None
 
 
+def _fence(line: str) -> str:
+    """The fence that `line` opens (``` or ~~~, three or more), or ''."""
+    stripped = line.strip()
+    char = stripped[:1]
+    if char not in ("`", "~"):
+        return ""
+    fence = stripped[: len(stripped) - len(stripped.lstrip(char))]
+    return fence if len(fence) >= 3 else ""
+
+
 def _fence_body(lines: list[str], start: int, page: str) -> tuple[list[str], int]:
     """The lines of the fenced block whose opening fence is lines[start], and the index of its
-    closing fence."""
-    fence = lines[start][: len(lines[start]) - len(lines[start].lstrip("`"))]
+    closing fence (the same character, at least as many times, alone on its line)."""
+    fence = _fence(lines[start])
     for end in range(start + 1, len(lines)):
-        if lines[end].strip() == fence:
+        closing = lines[end].strip()
+        if closing.startswith(fence) and set(closing) == {fence[0]}:
             return lines[start + 1:end], end
     raise MarkError(f"{page}:{start + 1}: the block opened here is never closed")
 
@@ -55,6 +67,10 @@ def find_blocks(path: Path, page: str) -> list[Block]:
     blocks = []
     i = 0
     while i < len(lines):
+        if _fence(lines[i]):
+            # A block not marked runnable: what it holds is text (markers in it too).
+            i = _fence_body(lines, i, page)[1] + 1
+            continue
         if lines[i].strip() != RUN_MARK:
             if lines[i].strip() == OUTPUT_MARK:
                 raise MarkError(f"{page}:{i + 1}: {OUTPUT_MARK} without a runnable block above")
@@ -63,7 +79,8 @@ def find_blocks(path: Path, page: str) -> list[Block]:
         if i + 1 >= len(lines) or lines[i + 1].strip() != "```python":
             raise MarkError(f"{page}:{i + 1}: {RUN_MARK} must be directly above a ```python block")
         body, end = _fence_body(lines, i + 1, page)
-        block = Block(page, i + 3, "\n".join(body) + "\n")
+        # Dedented: a block inside a list item is indented with it.
+        block = Block(page, i + 3, textwrap.dedent("\n".join(body) + "\n"))
         after = end + 1
         while after < len(lines) and not lines[after].strip():
             after += 1
@@ -72,7 +89,7 @@ def find_blocks(path: Path, page: str) -> list[Block]:
                 raise MarkError(f"{page}:{after + 1}: {OUTPUT_MARK} must be directly above a "
                                 "```text block")
             shown, end = _fence_body(lines, after + 1, page)
-            block.expected = "".join(line + "\n" for line in shown)
+            block.expected = textwrap.dedent("".join(line + "\n" for line in shown))
             block.expected_line = after + 3
         blocks.append(block)
         i = end + 1

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 import doc_blocks
+import handsculpt
 from doc_blocks import Block, MarkError, find_blocks
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,10 +42,13 @@ def page_failures(blocks: list[Block], cwd: Path) -> list[str]:
     block that raised or printed other than its output block, as 'page:line: what'."""
     if not blocks:
         return []
+    # This interpreter and PYTHONPATH, so the blocks import the handsculpt these tests do; its
+    # folders made absolute, as the blocks run elsewhere (PYTHONPATH=python is a usual one).
+    # -P keeps the runner's own folder (tests/python) off the blocks' sys.path.
     env = dict(os.environ)
-    # This process's handsculpt: its folder first, as PYTHONPATH has it here (the worktree's
-    # python/ when the tests run the branch's code).
-    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    if env.get("PYTHONPATH"):
+        env["PYTHONPATH"] = os.pathsep.join(
+            os.path.abspath(p) for p in env["PYTHONPATH"].split(os.pathsep) if p)
     done = subprocess.run(
         [sys.executable, "-P", str(RUNNER)], input=doc_blocks.blocks_as_json(blocks),
         capture_output=True, text=True, cwd=cwd, env=env, timeout=PAGE_TIMEOUT, check=False)
@@ -128,6 +132,30 @@ def test_a_raising_block_fails_with_the_pages_line(tmp_path: Path) -> None:
     assert failures[0].startswith("planted.md:16: the block raised")
     # The traceback points at the page's own line of the bad name.
     assert 'File "planted.md", line 17' in failures[0] and "NameError" in failures[0]
+
+
+def test_markers_inside_other_blocks_are_text(tmp_path: Path) -> None:
+    text = ("````markdown\n<!-- run -->\n```python\nraise SystemExit(1)\n```\n````\n\n"
+            "~~~\n<!-- output -->\n~~~\n\n" + GOOD.format(second=12))
+    blocks = _planted(tmp_path, text)
+    assert [b.line for b in blocks] == [5 + 11, 16 + 11]  # GOOD's lines, 11 further down
+    assert page_failures(blocks, tmp_path) == []
+
+
+def test_a_block_in_a_list_item_runs_dedented(tmp_path: Path) -> None:
+    text = ("1. A step:\n\n   <!-- run -->\n   ```python\n   if True:\n       print('a')\n   ```\n"
+            "   <!-- output -->\n   ```text\n   a\n   ```\n")
+    blocks = _planted(tmp_path, text)
+    assert blocks[0].expected == "a\n"
+    assert page_failures(blocks, tmp_path) == []
+
+
+def test_blocks_import_this_processs_handsculpt_and_not_the_tests(tmp_path: Path) -> None:
+    text = ("<!-- run -->\n```python\nimport handsculpt, importlib.util\n"
+            "print(handsculpt.__file__)\nprint(importlib.util.find_spec('doc_blocks'))\n```\n")
+    blocks = _planted(tmp_path, text)
+    blocks[0].expected = f"{handsculpt.__file__}\nNone\n"
+    assert page_failures(blocks, tmp_path) == []
 
 
 def test_blocks_run_in_a_fresh_directory(tmp_path: Path) -> None:
