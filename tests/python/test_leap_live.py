@@ -178,7 +178,10 @@ def test_a_message_over_the_librarys_limit_is_counted_and_the_client_reconnects(
             emulator.send_raw("x" * (4 * MAX_FRAME_BYTES + 1))
             assert wait_until(lambda: source.stats.reconnects >= 1)
             assert source.stats.corrupt_frames == 1
-            assert emulator.wait_clients() and emulator.send_raw(json.dumps(wave[0])) == 1
+            # The new connection, not the old one: the service may not have seen the old
+            # one close yet, and a send to it reaches nobody.
+            assert wait_until(lambda: emulator.connections >= 2)
+            assert emulator.send_raw(json.dumps(wave[0])) >= 1
             assert source.wait_for_sample(WAIT, after=0) is not None
 
 
