@@ -53,8 +53,10 @@ plugins:
             show_if_no_docstring: true
             filters: ["!^_"]
             # A module constant's comment is its docstring (docs/hooks/comment_docstrings.py).
+            # The compiled core joins the sources read from python/ (docs/hooks/compiled_core.py).
             extensions:
               - docs/hooks/comment_docstrings.py:CommentDocstrings
+              - docs/hooks/compiled_core.py:CompiledCore
 
 hooks:
   - docs/hooks/generated.py

@@ -3,8 +3,9 @@ handsculpt.logs, handsculpt.blender and handsculpt.batch is in the built site's 
 (objects.inv, written by mkdocstrings) and has a docstring that is not empty.
 
 The docstrings are read the way the site reads them: griffe, statically from python/ (so
-handsculpt.blender needs no bpy), the compiled core by inspection, with the comment-docstring
-extension of docs/hooks (a constant's comment is its docstring).
+handsculpt.blender needs no bpy), with the extensions of docs/hooks: the compiled core, which
+is not in python/, by inspection of the installed one, and a constant's comment as its
+docstring.
 """
 
 from __future__ import annotations
@@ -23,15 +24,14 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "docs/hooks"))
 
 from comment_docstrings import CommentDocstrings  # noqa: E402
-
-import handsculpt  # noqa: E402,F401  (griffe inspects the compiled core of the imported package)
+from compiled_core import CompiledCore  # noqa: E402
 
 MODULES = ("handsculpt", "handsculpt.logs", "handsculpt.blender", "handsculpt.batch")
 
 
 def load(module: str, search_path: Path = ROOT / "python"):
     loader = griffe.GriffeLoader(search_paths=[str(search_path)],
-                                 extensions=griffe.load_extensions(CommentDocstrings()))
+                                 extensions=griffe.load_extensions(CommentDocstrings(), CompiledCore()))
     found = loader.load(module)
     loader.resolve_aliases(implicit=True, external=False)
     return found

@@ -12,7 +12,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from test_addon import addon  # noqa: F401  (the fixture: the add-on enabled from the tree)
+from test_addon import dev_addon
 
 import bpy  # noqa: E402
 import bpy_extras.io_utils  # noqa: E402  (on sys.path once bpy is imported)
@@ -23,6 +23,14 @@ sys.path.insert(0, str(ROOT / "docs/hooks"))
 
 import addon_reference  # noqa: E402
 import panel_page  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def addon():
+    """The add-on enabled from the tree, from this module's own extension repository."""
+    with dev_addon("docs-panel", "HandSculpt docs panel") as added:
+        yield added
+
 
 # What every PropertyGroup and Operator has without the add-on declaring it.
 BUILTIN = {"rna_type", "name", "bl_idname"}
@@ -73,7 +81,7 @@ def differences(props: list, rna_props) -> list[str]:
     return found
 
 
-def _preferences_rna(addon):  # noqa: F811
+def _preferences_rna(addon):
     return bpy.context.preferences.addons[addon.name].preferences.bl_rna.properties
 
 
@@ -86,7 +94,7 @@ def _hand_rna():
     return _settings_rna()["left"].fixed_type.properties
 
 
-def test_settings_match_the_registered_ones(addon):  # noqa: F811
+def test_settings_match_the_registered_ones(addon):
     classes = addon_reference.settings()
     assert differences(classes["HandSculptSettings"],
                        _settings_rna()) == []
@@ -95,7 +103,7 @@ def test_settings_match_the_registered_ones(addon):  # noqa: F811
     assert differences(classes["HandSculptPreferences"], _preferences_rna(addon)) == []
 
 
-def test_operators_match_the_registered_ones(addon):  # noqa: F811
+def test_operators_match_the_registered_ones(addon):
     read = {op.idname: op for op in addon_reference.operators()}
     registered = {f"handsculpt.{name}" for name in dir(bpy.ops.handsculpt)}
     assert set(read) == registered
@@ -125,7 +133,7 @@ def test_the_page_shows_every_property_and_operator():
         assert panel_page._cell(op.description) in page
 
 
-def test_a_drifted_description_is_found(addon):  # noqa: F811
+def test_a_drifted_description_is_found(addon):
     """The check can fail: a reading whose tooltip, default or item differs is reported."""
     props = addon_reference.settings()["HandSculptSettings"]
     rna = _settings_rna()
