@@ -27,9 +27,7 @@ import argparse
 import collections
 import dataclasses
 import math
-import os
 import random
-import select
 import sys
 import threading
 import time
@@ -38,6 +36,7 @@ from typing import Callable
 import numpy as np
 
 from ..background import Background
+from .foreground import serve_until_interrupted
 from .pty_port import PtyPort
 
 __all__ = ["CyberGloveEmulator", "Faults", "SentRecord", "main", "wave_source"]
@@ -130,25 +129,6 @@ def _encode_ticks(ticks: int) -> bytes:
     return bytes([marker]) + bytes(body)
 
 
-class _UartPty(PtyPort):
-    """A PtyPort whose write never blocks: like a UART without flow control, bytes the host does
-    not take in time are lost (otherwise an unread pty would stall the emulator for good)."""
-
-    def write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while self._master >= 0 and view:
-            try:
-                written = os.write(self._master, view)
-            except BlockingIOError:
-                _, ready, _ = select.select([], [self._master], [], 0.01)
-                if not ready:
-                    return
-                continue
-            except OSError:
-                return
-            view = view[written:]
-
-
 class CyberGloveEmulator:
     """A CyberGlove unit behind `path`; start() (or `with`) runs it on its own thread."""
 
@@ -181,7 +161,7 @@ class CyberGloveEmulator:
         self._glove_plugged = True
         self._lock = threading.Lock()           # faults, logs
         self._port_lock = threading.Lock()      # the pty, shared with unplug_port()/replug_port()
-        self._port = _UartPty(link)
+        self._port = PtyPort(link, drop_unread=True)
         self._sent: collections.deque = collections.deque(maxlen=100_000)
         self._received: collections.deque = collections.deque(maxlen=100_000)
         self._server = Background(self._serve, "cyberglove-emulator")
@@ -550,14 +530,7 @@ def main(argv: list[str] | None = None) -> int:
                                   restart_delay=args.restart_delay,
                                   raw=wave_source(args.sensors))
     emulator.set_faults(drop=args.drop, flip=args.flip, garbage=args.garbage)
-    with emulator:
-        print(emulator.path, flush=True)
-        try:
-            while True:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
-    return 0
+    return serve_until_interrupted(emulator, emulator.path)
 
 
 if __name__ == "__main__":

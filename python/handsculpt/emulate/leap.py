@@ -35,6 +35,7 @@ from websockets.sync.server import serve
 
 from ..background import Background
 from ..logs.importers.leap import _frames, read_leap_json
+from .foreground import serve_until_interrupted
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "HELLO", "LeapEmulator", "load_frames", "main",
            "mirrored"]
@@ -291,13 +292,5 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"emulate leap: {exc.strerror or exc}", file=sys.stderr)
         return 1
-    with emulator:
-        print(emulator.uri, flush=True)
-        print(f"Leap service replaying {len(frames)} frames; Ctrl-C to stop", file=sys.stderr,
-              flush=True)
-        try:
-            while True:
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-    return 0
+    return serve_until_interrupted(emulator, emulator.uri,
+                                   f"Leap service replaying {len(frames)} frames")

@@ -17,8 +17,13 @@ __all__ = ["PtyPort"]
 
 
 class PtyPort:
-    def __init__(self, link: str | None = None):
+    """With `drop_unread`, a write never blocks: like a UART without flow control, bytes the
+    driver does not take within 10 ms are lost (so that an unread pty cannot stall a device that
+    streams); without it, a write waits for the driver to read."""
+
+    def __init__(self, link: str | None = None, drop_unread: bool = False):
         self._link = link
+        self._drop_unread = drop_unread
         self._master = -1
         self._slave = -1
         self._open()
@@ -65,13 +70,17 @@ class PtyPort:
             return b""
 
     def write(self, data: bytes) -> None:
-        """Sends bytes to the driver (dropped while unplugged)."""
+        """Sends bytes to the driver (dropped while unplugged, and with `drop_unread` what it
+        does not take in time)."""
         view = memoryview(data)
         while self._master >= 0 and view:
             try:
                 written = os.write(self._master, view)
             except BlockingIOError:
-                select.select([], [self._master], [], 0.05)
+                wait = 0.01 if self._drop_unread else 0.05
+                _, ready, _ = select.select([], [self._master], [], wait)
+                if not ready and self._drop_unread:
+                    return
                 continue
             except OSError:
                 return

@@ -11,7 +11,6 @@ import argparse
 import collections
 import dataclasses
 import random
-import sys
 import threading
 import time
 from typing import Callable
@@ -19,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from ..background import Background
+from . import foreground
 from .pty_port import PtyPort
 
 __all__ = ["Faults", "SentRecord", "SerialEmulator", "add_fault_arguments",
@@ -193,13 +193,6 @@ def add_fault_arguments(parser: argparse.ArgumentParser) -> None:
 
 def serve_until_interrupted(emulator: SerialEmulator, args: argparse.Namespace,
                             description: str) -> int:
+    """Serves with the command line's faults until Ctrl-C (foreground.serve_until_interrupted)."""
     emulator.set_faults(drop=args.drop, flip=args.flip, garbage=args.garbage)
-    with emulator:
-        print(emulator.path, flush=True)
-        print(f"{description}; Ctrl-C to stop", file=sys.stderr, flush=True)
-        try:
-            while True:
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
-    return 0
+    return foreground.serve_until_interrupted(emulator, emulator.path, description)
