@@ -9,6 +9,7 @@ to with nothing raised into Blender; a recording holds what was received.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from handsculpt.hand import HandModel  # noqa: E402
 from handsculpt.joint_layouts import joints_to_grid  # noqa: E402
 from handsculpt.logs import read_hands  # noqa: E402
 from handsculpt.logs.importers.leap import import_leap  # noqa: E402
+import polling  # noqa: E402
 
 RECORDINGS = Path(__file__).resolve().parent.parent / "data" / "recordings" / "leap-playback"
 IMPORTED_FIXTURES = (scene,)
@@ -47,13 +49,7 @@ def _source(addon):
     return addon.live.session().feed.live.rig.glove
 
 
-def _wait(predicate, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+_wait = functools.partial(polling.wait_until, timeout=10.0)
 
 
 def _bind_sphere_to(scene, grid, hand: str):

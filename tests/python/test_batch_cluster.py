@@ -26,7 +26,7 @@ from handsculpt.plyio import write_ply  # noqa: E402
 from dask_cluster import local_cluster  # noqa: E402
 from test_batch import PYTHONPATH, sphere_in_front, write_take  # noqa: E402
 from test_batch_chunks import assert_same_outputs  # noqa: E402
-from test_trackers import wait_until  # noqa: E402
+from polling import wait_until  # noqa: E402
 
 DEADLINE_S = 120.0
 

@@ -28,7 +28,7 @@ from handsculpt.plyio import write_ply  # noqa: E402
 
 from conftest import default_sigint  # noqa: E402
 from test_batch import PYTHONPATH, sphere_in_front, write_take  # noqa: E402
-from test_trackers import wait_until  # noqa: E402
+from polling import wait_until  # noqa: E402
 
 # Guards against a hung child, not a measurement: every wait ends far sooner.
 DEADLINE_S = 120.0

@@ -35,7 +35,7 @@ distributed = pytest.importorskip("distributed")
 
 from conftest import default_sigint  # noqa: E402
 from dask_cluster import local_cluster, source_root, worker_environ  # noqa: E402
-from test_trackers import wait_until  # noqa: E402  (polls until true or the timeout)
+from polling import wait_until  # noqa: E402  (polls until true or the timeout)
 
 # Seconds a worker command may take to join a scheduler (it imports bpy first) or to stop.
 JOIN_TIMEOUT = 60.0

@@ -25,6 +25,7 @@ from handsculpt.devices.cyberglove import CyberGlove, RecordFormat, decode_times
 from handsculpt.emulate import PtyPort
 from handsculpt.emulate.cyberglove import CyberGloveEmulator, Faults
 from conftest import default_sigint
+from polling import wait_until
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
 
@@ -60,15 +61,6 @@ def cycling_ticks(values):
         return values[state["n"] % len(values)]
 
     return ticks
-
-
-def wait_until(predicate, timeout: float = 2.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 def collect(glove: CyberGlove, n: int, timeout: float = 2.0) -> list[GloveSample]:

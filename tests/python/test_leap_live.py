@@ -8,6 +8,7 @@ generous time-outs; no check depends on how fast the machine is."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import socket
@@ -18,6 +19,7 @@ import pytest
 from handsculpt.emulate.leap import LeapEmulator, load_frames, mirrored
 from handsculpt.devices.leap_ws import MAX_FRAME_BYTES, MISLABELLED_FRAMES, LeapSource
 from handsculpt.logs.importers.leap import import_leap
+import polling
 from recordings import LEAP
 
 WAVE = LEAP / "wave.json.lz"
@@ -27,13 +29,7 @@ FAST = 8.0
 WAIT = 15.0
 
 
-def wait_until(condition, timeout: float = WAIT) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return condition()
+wait_until = functools.partial(polling.wait_until, timeout=WAIT)
 
 
 @pytest.fixture(scope="module")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import gzip
 import inspect
 import math
@@ -35,6 +36,8 @@ from handsculpt.logs import (
     write_log,
 )
 from handsculpt.logs.writer import partial_path
+
+import polling
 
 SENSORS = 22
 CALIBRATION = {"gain": [0.5] * SENSORS, "offset": [12] * SENSORS, "note": "vendor file"}
@@ -724,13 +727,7 @@ class ListSource(LiveSource):
         return []
 
 
-def wait_until(predicate, timeout: float = 3.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return False
+wait_until = functools.partial(polling.wait_until, timeout=3.0)
 
 
 def test_recorder_pairs_glove_and_tracker_into_a_log(tmp_path, rng):

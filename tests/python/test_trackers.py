@@ -26,20 +26,12 @@ from handsculpt.emulate.pty_port import PtyPort
 from handsculpt.devices.fastrak import Fastrak
 from handsculpt.devices.flock import FlockOfBirds, decode_words
 from conftest import default_sigint
+from polling import wait_until
 
 C45 = math.sqrt(0.5)
 
 
 # --- helpers ----------------------------------------------------------------------------------
-
-def wait_until(predicate, timeout: float = 2.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return bool(predicate())
-
 
 def fresh_samples(source, count: int, timeout: float = 2.0) -> list:
     """`count` samples that arrive after this call (older ones are drained away)."""

@@ -27,7 +27,7 @@ from handsculpt.devices.simulated import SimulatedGlove
 from handsculpt.hand import Calibration, HandModel, gesture_angles
 from handsculpt.hands import HANDS, check_hand
 from handsculpt.joint_layouts import joints_to_grid
-from test_trackers import wait_until  # polls until true, 2 s (ARRIVAL) by default
+from polling import wait_until  # polls until true, 2 s (ARRIVAL) by default
 
 # Seconds to wait for a datagram on loopback, or for devices on ptys, before failing.
 ARRIVAL = 2.0
