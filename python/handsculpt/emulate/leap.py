@@ -34,14 +34,14 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import serve
 
 from ..background import Background
+# Where the client connects by default: the service's address.
+from ..devices.leap_ws import DEFAULT_HOST, DEFAULT_PORT
 from ..logs.importers.leap import _frames, read_leap_json
 from .foreground import serve_until_interrupted
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "HELLO", "LeapEmulator", "load_frames", "main",
            "mirrored"]
 
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 6437
 # What the Orion v4 service says first.
 HELLO = {"serviceVersion": "4.1.0+52211", "version": 6}
 # Added to a hand's id for its mirror image (Leap's ids of one session are far below).
