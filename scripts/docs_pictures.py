@@ -45,9 +45,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "python"))
 
 import handsculpt as hs  # noqa: E402
+from handsculpt.atomic import atomic_open  # noqa: E402
 from handsculpt import sample  # noqa: E402
 from handsculpt.logs import Replay  # noqa: E402
 from handsculpt.logs.importers.leap import import_leap  # noqa: E402
@@ -120,7 +120,8 @@ def draw_regions(out: Path) -> Path:
                  fontsize=10)
     fig.tight_layout()
     path = out / "projection-regions.png"
-    fig.savefig(path)
+    with atomic_open(path) as f:
+        fig.savefig(f, format="png")
     plt.close(fig)
     return path
 
@@ -254,7 +255,8 @@ def draw_two_hands(out: Path) -> Path:
     fig.suptitle("Two-hand blend weights (rule \"distance\"), a sphere between two palms; "
                  "grey: neither hand maps it; dashed: the rest outline", fontsize=10)
     path = out / "two-hand-weights.png"
-    fig.savefig(path)
+    with atomic_open(path) as f:
+        fig.savefig(f, format="png")
     plt.close(fig)
     return path
 
@@ -316,7 +318,8 @@ def draw_replay(out: Path) -> Path:
                  "bound at t = 0 (dashed: its outline there), deformed by hs.deform",
                  fontsize=10)
     path = out / "replay-hand-mesh.png"
-    fig.savefig(path)
+    with atomic_open(path) as f:
+        fig.savefig(f, format="png")
     plt.close(fig)
     return path
 

@@ -99,6 +99,8 @@ def render(leap, vmc, rest, shapes, mapped, labels, out_png: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from handsculpt.atomic import atomic_open
+
     every = np.concatenate([*leap, *shapes])
     middle = 0.5 * (every.min(axis=0) + every.max(axis=0))
     half = 0.5 * float((every.max(axis=0) - every.min(axis=0)).max()) * 0.9
@@ -124,7 +126,8 @@ def render(leap, vmc, rest, shapes, mapped, labels, out_png: Path) -> None:
                  f"bound to the open hand ({mapped:,} vertices mapped) follows the grasp",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(out_png)
+    with atomic_open(out_png) as f:
+        fig.savefig(f, format="png")
     plt.close(fig)
 
 
