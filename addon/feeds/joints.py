@@ -51,11 +51,8 @@ class JointsFeed(LiveHandFeed):
             return super().grids(now, drain)
         if drain:
             source.drain()                    # only the newest of the hand is needed live
-        from handsculpt.joint_layouts import joints_to_grid
-
-        sample = source.latest(hand)
-        return {} if sample is None else {self.hands[0]: joints_to_grid(sample.joints,
-                                                                         sample.layout)}
+        grid = source.latest_grid(hand)
+        return {} if grid is None else {self.hands[0]: grid}
 
 
 class JointsPairFeed(PairFeed):
