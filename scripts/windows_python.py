@@ -31,6 +31,7 @@ import sys
 import tarfile
 import tempfile
 import urllib.request
+import warnings
 import zipfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -347,42 +348,78 @@ def start_windows(minor: str, args: Sequence[str], *, paths: Iterable[str | os.P
 
 
 # Seconds to wait for a killed wine process's pipe to close before asking wineserver to end
-# everything in the prefix (a Windows child that wine started outside the session holds it).
+# everything in the prefix (a Windows child that wine started outside the session holds it), and
+# for the prefix's wineserver to exit once its processes have ended.
 _KILL_GRACE = 10.0
+
+
+def _wineserver(flag: str) -> bool:
+    """Runs `wineserver FLAG` for the prefix; False if it ran past _KILL_GRACE."""
+    try:
+        subprocess.run([shutil.which("wineserver") or "wineserver", flag],
+                       env=_wine_environment(), stdin=subprocess.DEVNULL, capture_output=True,
+                       timeout=_KILL_GRACE)
+    except subprocess.TimeoutExpired:
+        return False
+    except OSError:
+        pass
+    return True
 
 
 def stop_windows(process: subprocess.Popen) -> bytes:
     """Ends a start_windows() process and returns what it had written: SIGKILL to its session
     (python.exe and what it started), then, if its output pipe is still open after
-    _KILL_GRACE seconds, `wineserver -k` for the prefix (every Windows process in it). Bounded:
-    never waits on a pipe that nothing will close."""
+    _KILL_GRACE seconds, `wineserver -k` for the prefix (every Windows process in it). Returns
+    once the prefix's wineserver has exited (`wineserver -w`), so that the next start_windows()
+    starts a fresh one instead of meeting the old one while it closes the killed process's
+    handles and ends the prefix's system processes. Bounded: never waits on a pipe that nothing
+    will close, nor on a server that does not exit (it is then killed)."""
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(process.pid, signal.SIGKILL)
     try:
         out, _ = process.communicate(timeout=_KILL_GRACE)
-        return out or b""
     except subprocess.TimeoutExpired:
-        pass
-    wineserver = shutil.which("wineserver") or "wineserver"
-    with contextlib.suppress(OSError, subprocess.TimeoutExpired):
-        subprocess.run([wineserver, "-k"], env=_wine_environment(), stdin=subprocess.DEVNULL,
-                       capture_output=True, timeout=_KILL_GRACE)
-    try:
-        out, _ = process.communicate(timeout=_KILL_GRACE)
-        return out or b""
-    except subprocess.TimeoutExpired:
-        if process.stdout is not None:
-            process.stdout.close()
-        process.kill()
-        process.wait(timeout=_KILL_GRACE)
-        return b""
+        _wineserver("-k")
+        try:
+            out, _ = process.communicate(timeout=_KILL_GRACE)
+        except subprocess.TimeoutExpired:
+            if process.stdout is not None:
+                process.stdout.close()
+            process.kill()
+            process.wait(timeout=_KILL_GRACE)
+            out = b""
+    if not _wineserver("-w"):
+        _wineserver("-k")
+        _wineserver("-w")
+    return out or b""
 
 
 def run_windows(minor: str, args: Sequence[str], *, paths: Iterable[str | os.PathLike] = (),
                 cwd: str | os.PathLike | None = None, timeout: float = 600.0,
                 env: Mapping[str, str] | None = None, stdin: bytes = b"") -> Result:
     """Runs runtime(minor)'s python.exe with args under wine (start_windows()) and returns its
-    exit status and output; WindowsTimeout (after stop_windows()) past timeout seconds."""
+    exit status and output; WindowsTimeout (after stop_windows()) past timeout seconds.
+
+    A run that exits non-zero without writing a byte is run once more, with a warning. The
+    tests' scripts all write something before they fail (a traceback at least), so nothing at
+    all means that wine did not run python.exe: seen once in CI, exit 1 and no output on the run
+    right after a killed process, and never here in some hundred tries. Run again, the second
+    run's result is returned, however it ends; a script that means to exit non-zero in silence
+    runs twice."""
+    result = _run_once(minor, args, paths=paths, cwd=cwd, timeout=timeout, env=env,
+                       stdin=stdin)
+    if result.rc != 0 and not result.output:
+        _wineserver("-w")
+        warnings.warn(f"`python.exe {' '.join(args)}` under wine exited {result.rc} without "
+                      f"any output; ran it again", RuntimeWarning, stacklevel=2)
+        result = _run_once(minor, args, paths=paths, cwd=cwd, timeout=timeout, env=env,
+                           stdin=stdin)
+    return result
+
+
+def _run_once(minor: str, args: Sequence[str], *, paths: Iterable[str | os.PathLike],
+              cwd: str | os.PathLike | None, timeout: float, env: Mapping[str, str] | None,
+              stdin: bytes) -> Result:
     process = start_windows(minor, args, paths=paths, cwd=cwd, env=env)
     try:
         out, _ = process.communicate(stdin, timeout=timeout)

@@ -219,3 +219,15 @@ def test_a_killed_holder_leaves_no_stale_lock(windows, tmp_path):
         windows_python.stop_windows(holder)
     again = windows.run(["tests/windows/lock_check.py", "try", out])
     assert again.rc == 0 and "acquired" in again.output, again.output
+
+
+def test_a_silent_failure_under_wine_is_run_again_with_a_warning(windows, tmp_path):
+    tally = tmp_path / "runs.txt"
+    code = (f"import sys\nopen({windows_python.windows_path(tally)!r}, 'a').write('run\\n')\n"
+            f"sys.exit(1)\n")
+    with pytest.warns(RuntimeWarning, match="exited 1 without any output; ran it again"):
+        done = windows.run(["-c", code])
+    assert (done.rc, done.output) == (1, "")
+    assert tally.read_text().splitlines() == ["run", "run"]
+    loud = windows.run(["-c", "import sys\nprint('failing')\nsys.exit(1)\n"])
+    assert (loud.rc, loud.output.strip()) == (1, "failing")
