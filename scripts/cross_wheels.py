@@ -125,7 +125,12 @@ def stage_headers(platform: Platform, python: str, into: Path) -> Path:
 
 def import_library(python: str, into: Path, zig: Path) -> Path:
     """lib/libpython3X.a: the import library of the embeddable CPython's python3X.dll, from the
-    DLL's own export table (data exports marked DATA: they are reached through __imp_ only)."""
+    DLL's own export table (data exports marked DATA: they are reached through __imp_ only).
+
+    The DLL is copied beside it: CMake's FindPython takes a Python_LIBRARY with no DLL found
+    next to it for a static libpython, and then links the host's python3.X-config --libs
+    (-ldl -lm, which no Windows linker has) whenever a config tool is on PATH, as pyenv puts
+    one there for the processes it starts."""
     import pefile  # noqa: PLC0415  (only the Windows build needs it)
 
     digits = python.replace(".", "")
@@ -148,11 +153,13 @@ def import_library(python: str, into: Path, zig: Path) -> Path:
     definition.write_text("\n".join(lines) + "\n", encoding="ascii")
     library = into / f"libpython{digits}.a"
     run([zig, "dlltool", "-d", definition, "-l", library, "-m", "i386:x86-64"])
+    shutil.copy2(dll, into / dll.name)
     return library
 
 
-def build_module(platform: Platform, python: str, work: Path, jobs: int = 2) -> Path:
-    """The target's _core module, built in work/ (incrementally on a rerun)."""
+def configure_module(platform: Platform, python: str, work: Path) -> Path:
+    """The target's build folder, work/build, configured by CMake (the zig toolchain, the
+    staged headers, on Windows the import library): the folder to build _core in."""
     zig = zig_binary()
     host = venv_python(python)
     headers = stage_headers(platform, python, work / "include")
@@ -174,9 +181,17 @@ def build_module(platform: Platform, python: str, work: Path, jobs: int = 2) -> 
     bin_dir = host.parent
     cmake, ninja = bin_dir / "cmake", bin_dir / "ninja"
     build = work / "build"
-    say(f"{platform.name} CPython {python}: building the core in {build.relative_to(ROOT)}")
+    shown = build.relative_to(ROOT) if build.is_relative_to(ROOT) else build
+    say(f"{platform.name} CPython {python}: building the core in {shown}")
     run([cmake, "-S", ROOT, "-B", build, "-G", "Ninja", f"-DCMAKE_MAKE_PROGRAM={ninja}",
          *[f"-D{k}={v}" for k, v in defines.items()]])
+    return build
+
+
+def build_module(platform: Platform, python: str, work: Path, jobs: int = 2) -> Path:
+    """The target's _core module, built in work/ (incrementally on a rerun)."""
+    build = configure_module(platform, python, work)
+    ninja = venv_python(python).parent / "ninja"
     run([ninja, "-C", build, f"-j{jobs}", "_core"])
     module = build / f"_core{platform.suffix(python)}"
     if not module.is_file():
