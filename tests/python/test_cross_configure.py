@@ -60,8 +60,7 @@ TARGETS = [(name, python) for name, platform in cross_wheels.PLATFORMS.items()
            for python in platform.pythons]
 
 
-@pytest.mark.parametrize("name, python", [t for t in TARGETS if t[1] == MINOR] or
-                         [pytest.param(None, None, marks=pytest.mark.skip(f"none for {MINOR}"))])
+@pytest.mark.parametrize("name, python", [t for t in TARGETS if t[1] == MINOR])
 def test_a_cross_built_core_links_no_host_library_with_a_config_tool_on_path(
         name, python, tmp_path, monkeypatch):
     config = host_like_config(tmp_path / "host")
