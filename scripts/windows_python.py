@@ -403,7 +403,7 @@ def run_windows(minor: str, args: Sequence[str], *, paths: Iterable[str | os.Pat
     A run that exits non-zero without writing a byte is run once more, with a warning. The
     tests' scripts all write something before they fail (a traceback at least), so nothing at
     all means that wine did not run python.exe: seen once in CI, exit 1 and no output on the run
-    right after a killed process, and never here in some hundred tries. Run again, the second
+    right after a killed process, and never here in about 80 tries. Run again, the second
     run's result is returned, however it ends; a script that means to exit non-zero in silence
     runs twice."""
     result = _run_once(minor, args, paths=paths, cwd=cwd, timeout=timeout, env=env,
